@@ -69,9 +69,14 @@ fn grid_train_eval_round_trip() {
     let out = ok(&["train", s(&g), "--out", s(&net), "--inputs", "principal", "--hidden", "8", "--max-epochs", "30"]);
     assert!(String::from_utf8_lossy(&out.stderr).contains("6-8-2"));
     let text = std::fs::read_to_string(&net).unwrap();
-    for key in ["\"format\"", "\"version\"", "\"inputs\"", "\"grid_sha256\"", "\"range_deg\"", "\"camera\"", "\"w1\""] {
+    for key in ["\"format\"", "\"version\"", "\"inputs\"", "\"grid_sha256\"", "\"range_deg\"", "\"camera\"", "\"w1\"", "\"reference\""] {
         assert!(text.contains(key), "{key}");
     }
+    // The table `train` wrote is what `tabulate` computes from the weights.
+    let again = dir().join("rt_tabulated.json");
+    let out = ok(&["tabulate", s(&net), "--out", s(&again)]);
+    assert!(String::from_utf8_lossy(&out.stderr).contains("reference table:"));
+    assert_eq!(std::fs::read_to_string(&again).unwrap(), text);
     let ev = dir().join("ev");
     let out = ok(&["eval", s(&net), "--target", "whale", "--out-dir", s(&ev)]);
     let stdout = String::from_utf8_lossy(&out.stdout);
@@ -127,6 +132,8 @@ fn bad_networks_are_clear_errors() {
     let fewer = text.replacen("\"pa20\",", "", 1);
     std::fs::write(d.join("fewer.json"), fewer).unwrap();
     fails(&["eval", s(&d.join("fewer.json"))], &["fewer.json", "inputs listed for a network with"]);
+    std::fs::write(d.join("width.json"), text.replacen("\"width\": 8", "\"width\": 7", 1)).unwrap();
+    fails(&["eval", s(&d.join("width.json"))], &["width.json", "reference table", "7 values per node", "expected 8"]);
     std::fs::write(d.join("other.json"), "{\"format\": \"something else\"}").unwrap();
     fails(&["eval", s(&d.join("other.json"))], &["other.json", "not a moment-servo tilt network"]);
     fails(&["eval", s(&shipped), "--target", "nosuch"], &["unknown target `nosuch`"]);

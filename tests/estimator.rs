@@ -177,8 +177,10 @@ fn rolled_off_centre_views_read_their_zyx_tilt() {
     let mut rng = moment_servo::rng::SplitMix64::new(7);
     for name in ["star", "whale"] {
         let est = NnTilt::new(net(name)).unwrap();
+        let exact = NnTilt::new(NetFile { reference: None, ..net(name) }).unwrap();
         let target = Target::by_name(name).unwrap();
         let (mut worst, mut sum, n) = (0.0f64, 0.0, 60);
+        let mut table_vs_exact = 0.0f64;
         for _ in 0..n {
             // Within the grid's reach: a rolled view's network reading is
             // the yx part of its rotation, whose angles are bounded by the
@@ -200,8 +202,70 @@ fn rolled_off_centre_views_read_their_zyx_tilt() {
             let e = (t.beta - truth.beta).abs().max((t.gamma - truth.gamma).abs()).to_degrees();
             worst = worst.max(e);
             sum += e * e;
+            let t_exact = exact.estimate(&View { mu: &mu, c_t_o: None }).unwrap();
+            table_vs_exact = table_vs_exact.max((t.beta - t_exact.beta).abs().max((t.gamma - t_exact.gamma).abs()).to_degrees());
         }
-        eprintln!("{name}: rolled off-centre views, max error {worst:.3} deg, RMS {:.3} deg", (sum / n as f64).sqrt());
+        eprintln!(
+            "{name}: rolled off-centre views, max error {worst:.3} deg, RMS {:.3} deg; table vs exact reference: max {table_vs_exact:.2e} deg",
+            (sum / n as f64).sqrt()
+        );
         assert!(worst < 0.7, "{name}: {worst} deg");
+        assert!(table_vs_exact < 1e-3, "{name}: the table moves estimates by {table_vs_exact} deg");
     }
+}
+
+/// Each shipped network carries its reference table (estimator::reference),
+/// and the table gives what the exact reference views give: phi = theta_ref
+/// + alpha_ref and (where the estimator compares readings) the reference
+/// inputs, over the whole range of readings it keeps.
+#[test]
+fn shipped_tables_match_the_exact_reference() {
+    use moment_servo::estimator::nn::{flips_under_half_turn, RANGE_MARGIN_DEG};
+    use std::f64::consts::PI;
+    let mut rng = moment_servo::rng::SplitMix64::new(11);
+    for name in ["star", "whale", "star_paper", "whale_paper"] {
+        let est = NnTilt::new(net(name)).unwrap();
+        let table = est.net.reference.as_ref().expect("shipped with a reference table");
+        let compares = est.net.inputs.iter().any(flips_under_half_turn);
+        let norm = &est.net.network.input_norm;
+        let r = est.reading_range_deg() + RANGE_MARGIN_DEG;
+        let (mut phi_err, mut x_err, mut refused, n) = (0.0f64, 0.0f64, 0, 300);
+        let mut out = vec![0.0; table.width];
+        for _ in 0..n {
+            let t = Tilt::from_deg(rng.uniform(-r, r), rng.uniform(-r, r));
+            let exact = est.exact_reference_values(t).unwrap();
+            if !table.lookup(t.beta, t.gamma, &mut out) {
+                // Only where the star's image orientation is all but
+                // undefined: tilted ~55 deg about its long axis, its second
+                // moments are nearly isotropic.
+                let total = (t.beta.cos() * t.gamma.cos()).acos().to_degrees();
+                assert!(name.starts_with("star") && total > 47.0, "{name}: refused at {t:?}");
+                refused += 1;
+                continue;
+            }
+            phi_err = phi_err.max(((out[0] - exact[0] + PI).rem_euclid(2.0 * PI) - PI).abs());
+            if compares {
+                for k in 1..table.width {
+                    x_err = x_err.max((norm.forward(k - 1, out[k]) - norm.forward(k - 1, exact[k])).abs());
+                }
+            }
+        }
+        eprintln!("{name}: table vs exact over +-{r} deg: phi max {phi_err:.2e} rad, inputs max {x_err:.2e} (normalized), {refused}/{n} left to the exact path");
+        assert!(phi_err < 2e-4 && x_err < 1e-3, "{name}: phi {phi_err}, inputs {x_err}");
+        assert!(refused <= n / 50, "{name}: {refused} refused");
+    }
+}
+
+/// A table made for another network, or one that does not fit its network,
+/// is refused when the estimator is made.
+#[test]
+fn a_table_from_another_network_is_refused() {
+    let mut star = net("star_paper");
+    star.reference = net("whale_paper").reference;
+    let err = NnTilt::new(star).unwrap_err().to_string();
+    assert!(err.contains("reference table") && err.contains("the exact reference gives"), "{err}");
+    let mut whale = net("whale");
+    whale.reference = net("star").reference;
+    let err = NnTilt::new(whale).unwrap_err().to_string();
+    assert!(err.contains("7 values per node for a network with 7 inputs (expected 8)"), "{err}");
 }

@@ -32,6 +32,8 @@ enum Command {
     Grid(grid::Args),
     /// Train a tilt network (MLP, Levenberg-Marquardt) on a grid CSV.
     Train(train::Args),
+    /// (Re)compute the reference table of a network file (its weights untouched).
+    Tabulate(train::TabulateArgs),
     /// Test a tilt network on the half-step grid (and off the training manifold).
     Eval(eval::Args),
     /// One servo run of a scene (simulated PUMA 260, or --backend hardware); writes log, summary and plots.
@@ -54,6 +56,7 @@ pub fn main() -> ExitCode {
         Command::Render(args) => render::run(args),
         Command::Grid(args) => grid::run(args),
         Command::Train(args) => train::run(args),
+        Command::Tabulate(args) => train::tabulate(args),
         Command::Eval(args) => eval::run(args),
         Command::Run(args) => run::run(args),
         Command::Compare(args) => compare::run(args),

@@ -4,8 +4,8 @@ use anyhow::{bail, Context, Result};
 use moment_servo::estimator::grid::Grid;
 use moment_servo::estimator::netfile::{NetFile, Provenance, Training};
 use moment_servo::estimator::train::{train, TrainConfig};
-use moment_servo::estimator::Feature;
-use std::path::PathBuf;
+use moment_servo::estimator::{Feature, NnTilt};
+use std::path::{Path, PathBuf};
 
 #[derive(clap::Args)]
 pub struct Args {
@@ -35,6 +35,12 @@ pub struct Args {
     /// Wall-clock budget, seconds.
     #[arg(long, default_value_t = 50.0)]
     time_limit_s: f64,
+    /// Spacing of the reference table stored with the network (the
+    /// estimator's roll reference over its reading, `estimator::reference`),
+    /// degrees; 0 stores none (the estimator then computes it exactly, some
+    /// 30-80 times slower).
+    #[arg(long, default_value_t = 1.0)]
+    table_step_deg: f64,
     /// Only measure whether the inputs determine (beta, gamma) on this grid
     /// (sign gap, worst confusion at least 5 degrees apart); train nothing.
     #[arg(long)]
@@ -132,7 +138,58 @@ pub fn run(args: Args) -> Result<()> {
         Training { config: cfg, report },
     );
     let out = args.out.as_ref().expect("clap requires --out without --check");
+    let mut file = file;
+    if args.table_step_deg > 0.0 {
+        // The trained weights are not lost to a table that cannot be made.
+        if let Err(e) = add_table(&mut file, args.table_step_deg) {
+            eprintln!("warning: writing the network without a reference table: {e:#}");
+        }
+    }
+    write(&file, out)
+}
+
+fn write(file: &NetFile, out: &Path) -> Result<()> {
     std::fs::write(out, file.to_json()).with_context(|| format!("cannot write {}", out.display()))?;
     eprintln!("-> {}", out.display());
     Ok(())
+}
+
+/// Tabulates the estimator's reference values at `step_deg` into the file.
+fn add_table(file: &mut NetFile, step_deg: f64) -> Result<()> {
+    if !(step_deg.is_finite() && step_deg > 0.0 && step_deg <= 10.0) {
+        bail!("the table step must lie in (0, 10] degrees, got {step_deg}");
+    }
+    let t0 = std::time::Instant::now();
+    let nn = NnTilt::new(NetFile { reference: None, ..file.clone() })?;
+    let table = nn.tabulate(step_deg)?;
+    eprintln!(
+        "reference table: {} x {} nodes over +-{} deg at {} deg, {:.2} s",
+        table.n,
+        table.n,
+        table.half_range_deg,
+        table.step_deg,
+        t0.elapsed().as_secs_f64()
+    );
+    file.reference = Some(table);
+    Ok(())
+}
+
+/// `moment-servo tabulate`: (re)computes the reference table of a network
+/// file, leaving its weights as they are (for files written without one).
+#[derive(clap::Args)]
+pub struct TabulateArgs {
+    /// Network file.
+    net: PathBuf,
+    /// Where to write the network with its table (may be the input).
+    #[arg(long, value_name = "NET.json")]
+    out: PathBuf,
+    /// Spacing of the table, degrees.
+    #[arg(long, default_value_t = 1.0)]
+    step_deg: f64,
+}
+
+pub fn tabulate(args: TabulateArgs) -> Result<()> {
+    let mut file = NetFile::read(&args.net)?;
+    add_table(&mut file, args.step_deg)?;
+    write(&file, &args.out)
 }

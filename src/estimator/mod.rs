@@ -19,6 +19,7 @@ pub mod nn;
 pub mod netfile;
 pub mod pose;
 pub mod recentre;
+pub mod reference;
 pub mod separability;
 pub mod train;
 

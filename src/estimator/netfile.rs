@@ -8,12 +8,14 @@
 //!   "inputs": ["c1", "c2", "c3", "c4"], "outputs": ["beta_deg", "gamma_deg"],
 //!   "network": { "n_in": 4, "n_hidden": 40, "n_out": 2, "w1": [...], ... },
 //!   "provenance": { "target": "whale", "camera": {...}, "range_deg": 40, ... },
-//!   "training": { "config": {...}, "report": {...} } }
+//!   "training": { "config": {...}, "report": {...} },
+//!   "reference": { "half_range_deg": 54, "step_deg": 1, "n": 109, "width": 7, "values": [...] } }
 //! ```
 
 use super::features::Feature;
 use super::grid::GridSpec;
 use super::mlp::Mlp;
+use super::reference::ReferenceTable;
 use super::train::{TrainConfig, TrainReport};
 use serde::{Deserialize, Serialize};
 use std::path::Path;
@@ -75,6 +77,11 @@ pub struct NetFile {
     pub network: Mlp,
     pub provenance: Provenance,
     pub training: Training,
+    /// The estimator's reference quantities over the reading
+    /// ([`ReferenceTable`]), written by `train`. Optional: without it the
+    /// estimator computes them exactly, about 30-80 times slower.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub reference: Option<ReferenceTable>,
 }
 
 impl NetFile {
@@ -87,6 +94,7 @@ impl NetFile {
             network,
             provenance,
             training,
+            reference: None,
         }
     }
 
@@ -118,6 +126,9 @@ impl NetFile {
                 path: p(),
                 message: format!("{} inputs listed for a network with {} inputs", net.inputs.len(), net.network.n_in),
             });
+        }
+        if let Some(table) = &net.reference {
+            table.check(net.inputs.len()).map_err(|e| NetError::Invalid { path: p(), message: e.to_string() })?;
         }
         if net.outputs != NET_OUTPUTS || net.network.n_out != 2 {
             return Err(NetError::Invalid {

@@ -15,6 +15,9 @@
 //! 3. T = net(x). The reference: the grid's own view whose label is T (a
 //!    grid pose, re-centred as the grid was), with rotation
 //!    cd_R_ref = T_ref Rz(theta_ref) and image orientation alpha_ref.
+//!    phi = theta_ref + alpha_ref and the reference's inputs depend on T
+//!    alone: the network file tabulates them ([`super::reference`]), and
+//!    they are computed exactly only where its table does not reach.
 //! 4. The view is the reference turned about the optical axis by
 //!    theta - theta_ref, which turns the image by theta_ref - theta:
 //!    theta = theta_ref + alpha_ref - alpha_v.
@@ -30,7 +33,11 @@
 //! reference is at Z_d and the view need not be) is kept. For a centrally
 //! symmetric target the two tie and agree: Rz(pi) T Rz(theta) = (-T)
 //! Rz(theta + pi) is the same image by the target's symmetry, and a left
-//! factor Rz(pi) leaves the ZYX (beta, gamma) unchanged.
+//! factor Rz(pi) leaves the ZYX (beta, gamma) unchanged. A reading outside
+//! the network's range (the grid's, plus [`RANGE_MARGIN_DEG`]) is an
+//! extrapolation, not the label of any grid view: it is dropped when the
+//! other reading lies within the range (for an asymmetric target the wrong
+//! reading is often far out).
 //!
 //! **Deviation from the paper**, which feeds the network's output to m_x, m_y
 //! directly: that is right only with no roll, and the paper's tasks start
@@ -41,11 +48,17 @@
 use super::features::{self, Context, Feature};
 use super::pose::{euler_of, grid_pose, yx_part, Tilt};
 use super::recentre;
+use super::reference::{ReferenceTable, TableError};
 use super::{EstimateError, NetFile, TiltEstimator, View};
 use crate::moments::CentralMoments;
 use crate::render::{ExactCamera, MomentSource};
 use crate::target::{Target, TargetError};
 use nalgebra::{Rotation3, Vector3};
+use std::f64::consts::PI;
+
+/// How far beyond the grid's range a reading is still taken for one, degrees
+/// (the network's own error at the range's edge is a fraction of a degree).
+pub const RANGE_MARGIN_DEG: f64 = 2.0;
 
 /// Why a network estimator cannot be made.
 #[derive(Debug, thiserror::Error)]
@@ -54,6 +67,8 @@ pub enum NnTiltError {
     Target { name: String, source: TargetError },
     #[error("the network was trained for target `{net}`, not `{given}`")]
     WrongTarget { net: String, given: String },
+    #[error("the network file's reference table: {0}")]
+    Table(String),
 }
 
 /// The network estimator (module doc).
@@ -79,7 +94,9 @@ impl NnTilt {
     pub fn new(net: NetFile) -> Result<Self, NnTiltError> {
         let name = net.provenance.grid.target.clone();
         let target = Target::by_name(&name).map_err(|source| NnTiltError::Target { name, source })?;
-        Ok(Self { net, target })
+        let nn = Self { net, target };
+        nn.check_table()?;
+        Ok(nn)
     }
 
     /// For a target given (its name must be the grid's).
@@ -87,7 +104,9 @@ impl NnTilt {
         if net.provenance.grid.target != target.name {
             return Err(NnTiltError::WrongTarget { net: net.provenance.grid.target.clone(), given: target.name.clone() });
         }
-        Ok(Self { net, target })
+        let nn = Self { net, target };
+        nn.check_table()?;
+        Ok(nn)
     }
 
     pub fn target(&self) -> &Target {
@@ -124,12 +143,12 @@ impl NnTilt {
         Ok(recentre::recentre(mu, self.input_order())?)
     }
 
-    /// Step 3: the reference view of T, its roll theta_ref, orientation
-    /// alpha_ref and inputs. On a re-centred grid the label of the grid pose
-    /// P is yx_part(cd_R_P c_R_v(P)), a little off P: P is found by the
-    /// fixed point P <- P + (T - label(P)) from P = T (the label moves with P
-    /// at a rate near 1; three steps leave 1e-10 rad).
-    fn reference(&self, t: Tilt) -> Result<(f64, f64, Vec<f64>), EstimateError> {
+    /// Step 3, exactly: the reference view of T, its roll theta_ref,
+    /// orientation alpha_ref and inputs. On a re-centred grid the label of
+    /// the grid pose P is yx_part(cd_R_P c_R_v(P)), a little off P: P is
+    /// found by the fixed point P <- P + (T - label(P)) from P = T (the label
+    /// moves with P at a rate near 1; three steps leave 1e-10 rad).
+    fn exact_reference(&self, t: Tilt) -> Result<(f64, f64, Vec<f64>), EstimateError> {
         let spec = &self.net.provenance.grid;
         let order = self.input_order() + if self.recentred() { recentre::EXTRA_ORDERS } else { 0 };
         let source = ExactCamera { cam: spec.camera };
@@ -151,10 +170,81 @@ impl NnTilt {
         unreachable!("the loop returns")
     }
 
-    /// Steps 3-4 for the inputs x read at orientation alpha_v.
-    fn read(&self, x: &[f64], alpha_v: f64) -> Result<Reading, EstimateError> {
-        let t = self.from_inputs(x);
-        let (theta_ref, alpha_ref, x_ref) = self.reference(t)?;
+    /// The values a [`ReferenceTable`] holds at T: phi = theta_ref +
+    /// alpha_ref, then x_ref, computed exactly.
+    pub fn exact_reference_values(&self, t: Tilt) -> Result<Vec<f64>, EstimateError> {
+        let (theta_ref, alpha_ref, x) = self.exact_reference(t)?;
+        Ok(std::iter::once(theta_ref + alpha_ref).chain(x).collect())
+    }
+
+    /// phi and x_ref at T (step 3): from the network file's table where it
+    /// covers T, else exactly.
+    fn reference_values(&self, t: Tilt) -> Result<Vec<f64>, EstimateError> {
+        if let Some(table) = &self.net.reference {
+            let mut out = vec![0.0; table.width];
+            if table.lookup(t.beta, t.gamma, &mut out) {
+                return Ok(out);
+            }
+        }
+        self.exact_reference_values(t)
+    }
+
+    /// The range of readings a table should cover: the grid's, with its
+    /// extra depths' wider range where it has them, degrees.
+    pub fn reading_range_deg(&self) -> f64 {
+        let g = &self.net.provenance.grid;
+        if g.extra_depths_m.is_empty() { g.range_deg } else { g.range_deg.max(g.extra_range_deg) }
+    }
+
+    /// Tabulates the reference values over the readings kept
+    /// ([`Self::reading_range_deg`] + [`RANGE_MARGIN_DEG`], one node beyond)
+    /// at `step_deg`: what `train` stores in the network file.
+    pub fn tabulate(&self, step_deg: f64) -> Result<ReferenceTable, TableError> {
+        ReferenceTable::build(self.reading_range_deg() + RANGE_MARGIN_DEG, step_deg, 1 + self.net.inputs.len(), |b, g| {
+            self.exact_reference_values(Tilt::new(b, g)).map_err(|e| e.to_string())
+        })
+    }
+
+    /// Checks the file's table, if any, against the exact values at a few
+    /// nodes (the centre and two off-diagonal ones): a table made for another
+    /// grid or inputs, or edited, is refused.
+    fn check_table(&self) -> Result<(), NnTiltError> {
+        let Some(table) = &self.net.reference else { return Ok(()) };
+        let bad = |m: String| NnTiltError::Table(m);
+        table.check(self.net.inputs.len()).map_err(|e| bad(e.to_string()))?;
+        let n = table.n;
+        let norm = &self.net.network.input_norm;
+        for (i, j) in [(n / 2, n / 2), (n / 4, 3 * n / 4), (3 * n / 4, n / 3)] {
+            let ((b, g), stored) = table.node_at(i, j);
+            let exact = self.exact_reference_values(Tilt::new(b, g)).map_err(|e| bad(e.to_string()))?;
+            let dphi = (stored[0] - exact[0] + PI).rem_euclid(2.0 * PI) - PI;
+            let dx = (1..table.width).map(|k| (norm.forward(k - 1, stored[k]) - norm.forward(k - 1, exact[k])).abs()).fold(0.0, f64::max);
+            if dphi.abs() > 1e-5 || dx > 1e-4 {
+                return Err(bad(format!(
+                    "at ({:.1}, {:.1}) deg it holds phi {:.6}, inputs {:?}; the exact reference gives {:.6}, {:?}",
+                    b.to_degrees(),
+                    g.to_degrees(),
+                    stored[0],
+                    &stored[1..],
+                    exact[0],
+                    &exact[1..]
+                )));
+            }
+        }
+        Ok(())
+    }
+
+    /// Whether the reading T lies within the network's range (the grid's,
+    /// [`Self::reading_range_deg`], plus [`RANGE_MARGIN_DEG`]).
+    fn in_range(&self, t: Tilt) -> bool {
+        let r = (self.reading_range_deg() + RANGE_MARGIN_DEG).to_radians();
+        t.beta.abs() <= r && t.gamma.abs() <= r
+    }
+
+    /// Steps 3-4 for the reading T of the inputs x, read at orientation alpha_v.
+    fn read(&self, t: Tilt, x: &[f64], alpha_v: f64) -> Result<Reading, EstimateError> {
+        let r = self.reference_values(t)?;
+        let (phi, x_ref) = (r[0], &r[1..]);
         let norm = &self.net.network.input_norm;
         let residual = self
             .net
@@ -164,7 +254,7 @@ impl NnTilt {
             .filter(|(_, f)| **f != Feature::Sa)
             .map(|(k, _)| (norm.forward(k, x[k]) - norm.forward(k, x_ref[k])).powi(2))
             .sum::<f64>();
-        Ok(Reading { t, theta: theta_ref + alpha_ref - alpha_v, residual })
+        Ok(Reading { t, theta: phi - alpha_v, residual })
     }
 }
 
@@ -195,15 +285,26 @@ impl TiltEstimator for NnTilt {
         let (c_r_v, mu_v) = self.as_grid_sees(view.mu)?;
         let alpha_v = mu_v.alpha()?;
         let x = features::compute(&mu_v, &self.net.inputs, &self.context())?;
-        let mut best = self.read(&x, alpha_v)?;
+        let mut readings = Vec::with_capacity(2);
         if self.net.inputs.iter().any(flips_under_half_turn) {
             let flipped: Vec<f64> =
                 self.net.inputs.iter().zip(&x).map(|(f, v)| if flips_under_half_turn(f) { -v } else { *v }).collect();
-            let other = self.read(&flipped, alpha_v + std::f64::consts::PI)?;
-            if other.residual < best.residual {
-                best = other;
+            readings.push((self.from_inputs(&flipped), flipped, alpha_v + PI));
+        }
+        readings.insert(0, (self.from_inputs(&x), x, alpha_v));
+        // Readings beyond the network's range are extrapolations: kept only
+        // when no reading lies within it.
+        if readings.iter().any(|r| self.in_range(r.0)) {
+            readings.retain(|r| self.in_range(r.0));
+        }
+        let mut best: Option<Reading> = None;
+        for (t, x, alpha) in &readings {
+            let r = self.read(*t, x, *alpha)?;
+            if best.is_none_or(|b| r.residual < b.residual) {
+                best = Some(r);
             }
         }
+        let best = best.expect("at least one reading");
         let cd_r_c = best.t.cd_r_c() * Rotation3::from_axis_angle(&Vector3::z_axis(), best.theta) * c_r_v.inverse();
         let (tilt, _) = euler_of(&cd_r_c);
         if !(tilt.beta.is_finite() && tilt.gamma.is_finite()) {
