@@ -1,6 +1,7 @@
 //! Tilt estimator benchmarks: one estimate from an image's central moments
 //! (the shipped networks: features, re-centring where the net asks for it,
-//! the MLP), the MLP alone, and the whole default training grid.
+//! the MLP, the reference table; against the exact reference views), the
+//! MLP alone, and the whole default training grid.
 
 use criterion::{criterion_group, criterion_main, Criterion};
 use moment_servo::camera::Intrinsics;
@@ -23,6 +24,12 @@ fn bench(c: &mut Criterion) {
         let mu = CentralMoments::from_raw(&src.moments(&target, &pose, nn.moment_order()).unwrap()).unwrap();
         c.bench_function(&format!("estimate {name} ({})", nn.name()), |b| {
             b.iter(|| nn.estimate(&View { mu: black_box(&mu), c_t_o: None }).unwrap())
+        });
+        // Baseline: the same estimate with the reference views computed
+        // exactly (the network file without its table).
+        let exact = NnTilt::new(NetFile { reference: None, ..nn.net.clone() }).unwrap();
+        c.bench_function(&format!("estimate {name}, exact reference (no table)"), |b| {
+            b.iter(|| exact.estimate(&View { mu: black_box(&mu), c_t_o: None }).unwrap())
         });
         let x = vec![0.1; nn.net.network.n_in];
         c.bench_function(&format!("mlp {name}"), |b| b.iter(|| nn.net.network.eval(black_box(&x))));

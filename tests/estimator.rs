@@ -215,9 +215,9 @@ fn rolled_off_centre_views_read_their_zyx_tilt() {
 }
 
 /// Each shipped network carries its reference table (estimator::reference),
-/// and the table gives what the exact reference views give: phi = theta_ref
-/// + alpha_ref and (where the estimator compares readings) the reference
-/// inputs, over the whole range of readings it keeps.
+/// and the table gives what the exact reference views give: phi, the sum
+/// theta_ref + alpha_ref, and (where the estimator compares readings) the
+/// reference inputs, over the whole range of readings it keeps.
 #[test]
 fn shipped_tables_match_the_exact_reference() {
     use moment_servo::estimator::nn::{flips_under_half_turn, RANGE_MARGIN_DEG};

@@ -19,8 +19,10 @@
 //! w_-1 = -s(s-1)(s-2)/6, w_0 = (s+1)(s-1)(s-2)/2, w_1 = -(s+1)s(s-2)/2, w_2 = (s+1)s(s-1)/6,
 //!
 //! with s, t the position of T in its cell. It reproduces cubics, so its
-//! error is O(h^4): at h = 1 deg phi is within 1e-7 rad of the exact value
-//! (test `table_matches_the_exact_reference`). phi is defined modulo 2 pi: the
+//! error is O(h^4): at h = 1 deg phi is within 4.4e-7 rad of the exact value
+//! for the whale and 4.7e-5 rad for the star, whose orientation turns fast
+//! where a tilt of ~50 deg about its long axis makes its image nearly
+//! isotropic (tests/estimator.rs, `shipped_tables_match_the_exact_reference`). phi is defined modulo 2 pi: the
 //! 16 values are unwrapped about the cell's first node. Where they still
 //! spread by more than [`MAX_SPREAD`] (the image orientation turning through
 //! +-90 degrees, where the network's principal-frame inputs jump and the
