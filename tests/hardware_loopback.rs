@@ -103,10 +103,18 @@ struct StopReport {
     ratio_drift: f64,
 }
 
+/// The stop is timed from the cycle in which the server accepted the
+/// controller's last command, on the arm's clock. `dead_at`, taken by this
+/// test just before the controller is abandoned or killed, is only near it: a
+/// stall of this test's thread right after it would count as the watchdog's
+/// time (a clean CI run once saw the fault 96 ms after `dead_at`, the server
+/// cycling every 3.3 ms at worst).
 fn stop_report(trace: &[TraceSample], dead_at: Duration) -> StopReport {
     let after: Vec<&TraceSample> = trace.iter().filter(|s| s.arm_time >= dead_at).collect();
     let fault = after.iter().find(|s| s.status.fault == Some(FaultCode::Watchdog)).expect("no watchdog fault in the trace");
     let standstill = after.iter().find(|s| s.arm_time >= fault.arm_time && still(s)).expect("never came to rest");
+    let first_with_last_count = trace.iter().position(|s| s.commands_accepted == fault.commands_accepted).expect("the fault sample itself");
+    let silent_at = if first_with_last_count == 0 { dead_at } else { trace[first_with_last_count].arm_time };
     let dt = P.as_secs_f64();
     let mut peak_out: f64 = 0.0;
     let mut peak_meas: f64 = 0.0;
@@ -121,7 +129,7 @@ fn stop_report(trace: &[TraceSample], dead_at: Duration) -> StopReport {
             ratio_drift = ratio_drift.max((w[1].qd_out_rad_s[1] / w[1].qd_out_rad_s[0] - r0).abs());
         }
     }
-    StopReport { fault_after: fault.arm_time - dead_at, standstill_after: standstill.arm_time - dead_at, peak_out_decel: peak_out, peak_measured_decel: peak_meas, ratio_drift }
+    StopReport { fault_after: fault.arm_time - silent_at, standstill_after: standstill.arm_time - silent_at, peak_out_decel: peak_out, peak_measured_decel: peak_meas, ratio_drift }
 }
 
 fn check_stop(name: &str, r: &StopReport) -> Result<(), String> {
@@ -130,7 +138,7 @@ fn check_stop(name: &str, r: &StopReport) -> Result<(), String> {
     let slack = Duration::from_millis(25);
     let lag = Duration::from_secs_f64(6.0 * TAU_S);
     eprintln!(
-        "{name}: watchdog {:?}; fault latched {:.1} ms after the controller died; standstill after {:.1} ms \
+        "{name}: watchdog {:?}; fault latched {:.1} ms after the controller's last command; standstill after {:.1} ms \
          (bound {:.1} ms + drive lag {:.1} ms); peak output decel {:.2} rad/s^2, measured {:.2} (limit {:.1}); path ratio drift {:.2e}",
         cfg.watchdog,
         ms(r.fault_after),
@@ -143,7 +151,8 @@ fn check_stop(name: &str, r: &StopReport) -> Result<(), String> {
         r.ratio_drift
     );
     let decel = cfg.joints.iter().map(|j| j.stop_decel_rad_s2).fold(0.0, f64::max);
-    // The last command may have left up to a cycle before `dead_at` was taken.
+    // The last command was accepted up to a cycle before the sample that
+    // first counts it.
     if r.fault_after + 2 * P < cfg.watchdog {
         return Err(format!("fault before the watchdog bound: {:?}", r.fault_after));
     }

@@ -93,6 +93,9 @@ pub struct TraceSample {
     pub qd_rad_s: Vec<f64>,
     pub qd_out_rad_s: Vec<f64>,
     pub status: ArmStatus,
+    /// Commands accepted so far ([`ArmCounters::commands_accepted`]): when it
+    /// last grew is when the controller last spoke, on the arm's clock.
+    pub commands_accepted: u32,
 }
 
 /// The server's latest state and session.
@@ -292,6 +295,7 @@ impl<D: JointDriver + 'static> ArmServer<D> {
                     qd_rad_s: msg.qd_rad_s.clone(),
                     qd_out_rad_s: msg.qd_out_rad_s.clone(),
                     status: msg.status,
+                    commands_accepted: msg.counters.commands_accepted,
                 });
             }
             sh.snapshot = Some(ServerSnapshot { state: msg.to_arm_state(Instant::now()), peer: self.peer });
