@@ -476,20 +476,10 @@ fn pose_deg(xyz: [f64; 3], rpy_deg: [f64; 3]) -> Isometry3<f64> {
 pub const VIEW_MARGIN_PX: f64 = 0.0;
 
 impl Scene {
-    /// The loop's configuration for this scene: its gain, period and desired
-    /// depth, the paper's invariants for its target, c_x = c_y = 1 and the
-    /// default stop rules.
+    /// The loop's configuration for this scene ([`crate::servo::ServoConfig::new`]
+    /// with its gain, period, desired depth and target).
     pub fn servo_config(&self, method: crate::servo::Method) -> crate::servo::ServoConfig {
-        crate::servo::ServoConfig {
-            method,
-            law: crate::control::Law { gain: self.gain, ..crate::control::Law::default() },
-            period_s: self.period_s,
-            z_d: self.depth_m,
-            cx: 1.0,
-            cy: 1.0,
-            tahri_pair: crate::control::tahri::InvariantPair::for_target(&self.target.name),
-            stop: crate::servo::StopRules::default(),
-        }
+        crate::servo::ServoConfig::new(method, self.gain, self.period_s, self.depth_m, &self.target.name)
     }
 
     /// Reads, validates and resolves a scene file.

@@ -1,6 +1,6 @@
 //! `moment-servo compare`: Tasks 1-4 x every method, in parallel, to one table.
 
-use super::run::{config, estimator};
+use super::run::estimator;
 use super::source::{make_source, RendererArg, SERVO_SUPERSAMPLE};
 use anyhow::{Context, Result};
 use moment_servo::render::{CpuRenderer, Renderer};
@@ -48,7 +48,7 @@ fn one(scene_path: &Path, method: Method, renderer: RendererArg, supersample: u3
         let scene = Scene::load(scene_path)?;
         let (src, _) = make_source(renderer, scene.camera, supersample)?;
         let est = estimator(method, &scene, None)?;
-        let servo = Servo::new(config(method, &scene), &scene.target, src.as_ref(), est.as_deref(), &scene.desired.c_t_o)?;
+        let servo = Servo::new(scene.servo_config(method), &scene.target, src.as_ref(), est.as_deref(), &scene.desired.c_t_o)?;
         let mut plant = RobotPlant::new(scene.sim(SimConfig::default())?);
         let images = Renderer::Cpu(CpuRenderer::new(scene.camera, 4)?);
         let (summary, _) = run_to_dir(&servo, &mut plant, &scene.name, &scene.desired.c_t_o, Some(&images), &dir)

@@ -9,7 +9,7 @@ use moment_servo::estimator::{NetFile, NnTilt};
 use moment_servo::render::{CpuRenderer, Renderer};
 use moment_servo::scene::Scene;
 use moment_servo::servo::report::run_to_dir;
-use moment_servo::servo::{Method, Servo, ServoConfig, TiltEstimator};
+use moment_servo::servo::{Method, Servo, TiltEstimator};
 use moment_servo::sim::{RobotPlant, SimConfig};
 use std::path::{Path, PathBuf};
 
@@ -77,16 +77,11 @@ pub fn default_net(scene: &Scene) -> PathBuf {
     scene.path.parent().unwrap_or(Path::new(".")).join("nets").join(format!("{}.json", scene.target.name))
 }
 
-/// The loop's configuration from a scene ([`Scene::servo_config`]).
-pub fn config(method: Method, scene: &Scene) -> ServoConfig {
-    scene.servo_config(method)
-}
-
 pub fn run(args: Args) -> Result<()> {
     let scene = Scene::load(&args.scene)?;
     let (src, images_desc) = make_source(args.renderer, scene.camera, args.supersample)?;
     let est = estimator(args.method, &scene, args.net.as_deref())?;
-    let servo = Servo::new(config(args.method, &scene), &scene.target, src.as_ref(), est.as_deref(), &scene.desired.c_t_o)?;
+    let servo = Servo::new(scene.servo_config(args.method), &scene.target, src.as_ref(), est.as_deref(), &scene.desired.c_t_o)?;
     let images = Renderer::Cpu(CpuRenderer::new(scene.camera, 4)?);
     let (summary, warnings) = match args.backend {
         Backend::Sim => {

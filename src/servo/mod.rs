@@ -143,6 +143,25 @@ pub struct ServoConfig {
     pub stop: StopRules,
 }
 
+impl ServoConfig {
+    /// The paper's loop for `method` on the target named `target`: gain
+    /// `gain`, period `period_s`, desired depth `z_d`, c_x = c_y = 1, the
+    /// paper's invariants for the target ([`InvariantPair::for_target`]) and
+    /// the default stop rules.
+    pub fn new(method: Method, gain: f64, period_s: f64, z_d: f64, target: &str) -> Self {
+        Self {
+            method,
+            law: Law { gain, ..Law::default() },
+            period_s,
+            z_d,
+            cx: 1.0,
+            cy: 1.0,
+            tahri_pair: InvariantPair::for_target(target),
+            stop: StopRules::default(),
+        }
+    }
+}
+
 /// One control step, as logged.
 #[derive(Debug, Clone)]
 pub struct Step {

@@ -31,13 +31,11 @@
 pub mod maps;
 
 use crate::camera::Intrinsics;
-use crate::control::tahri::InvariantPair;
-use crate::control::Law;
 use crate::rng::SplitMix64;
 use crate::render::MomentSource;
 use crate::scene::desired_c_t_o;
 use crate::servo::log::{pose_error, Summary};
-use crate::servo::{border_distance_px, FreeCamera, Method, Plant, Servo, ServoConfig, StopReason, StopRules, TiltEstimator};
+use crate::servo::{border_distance_px, FreeCamera, Method, Plant, Servo, ServoConfig, StopReason, TiltEstimator};
 use crate::target::Target;
 use nalgebra::{Isometry3, Translation3, Unit, UnitQuaternion, Vector3};
 use serde::{Deserialize, Serialize};
@@ -180,16 +178,7 @@ pub fn servo_for<'a>(
     source: &'a dyn MomentSource,
     estimator: Option<&'a dyn TiltEstimator>,
 ) -> Option<Servo<'a>> {
-    let config = ServoConfig {
-        method,
-        law: Law { gain: spec.gain, ..Law::default() },
-        period_s: spec.period_s,
-        z_d: spec.z_d_m,
-        cx: 1.0,
-        cy: 1.0,
-        tahri_pair: InvariantPair::for_target(&spec.target),
-        stop: StopRules::default(),
-    };
+    let config = ServoConfig::new(method, spec.gain, spec.period_s, spec.z_d_m, &spec.target);
     Servo::new(config, target, source, estimator, &desired_c_t_o(spec.z_d_m)).ok()
 }
 
