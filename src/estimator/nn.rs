@@ -94,9 +94,7 @@ impl NnTilt {
     pub fn new(net: NetFile) -> Result<Self, NnTiltError> {
         let name = net.provenance.grid.target.clone();
         let target = Target::by_name(&name).map_err(|source| NnTiltError::Target { name, source })?;
-        let nn = Self { net, target };
-        nn.check_table()?;
-        Ok(nn)
+        Self::checked(net, target)
     }
 
     /// For a target given (its name must be the grid's).
@@ -104,6 +102,11 @@ impl NnTilt {
         if net.provenance.grid.target != target.name {
             return Err(NnTiltError::WrongTarget { net: net.provenance.grid.target.clone(), given: target.name.clone() });
         }
+        Self::checked(net, target)
+    }
+
+    /// The estimator, once its file's table has passed [`Self::check_table`].
+    fn checked(net: NetFile, target: Target) -> Result<Self, NnTiltError> {
         let nn = Self { net, target };
         nn.check_table()?;
         Ok(nn)
@@ -143,12 +146,13 @@ impl NnTilt {
         Ok(recentre::recentre(mu, self.input_order())?)
     }
 
-    /// Step 3, exactly: the reference view of T, its roll theta_ref,
-    /// orientation alpha_ref and inputs. On a re-centred grid the label of
+    /// Step 3, exactly: the values a [`ReferenceTable`] holds at T, phi =
+    /// theta_ref + alpha_ref (the reference view's roll and image
+    /// orientation), then its inputs x_ref. On a re-centred grid the label of
     /// the grid pose P is yx_part(cd_R_P c_R_v(P)), a little off P: P is
     /// found by the fixed point P <- P + (T - label(P)) from P = T (the label
     /// moves with P at a rate near 1; three steps leave 1e-10 rad).
-    fn exact_reference(&self, t: Tilt) -> Result<(f64, f64, Vec<f64>), EstimateError> {
+    pub fn exact_reference_values(&self, t: Tilt) -> Result<Vec<f64>, EstimateError> {
         let spec = &self.net.provenance.grid;
         let order = self.input_order() + if self.recentred() { recentre::EXTRA_ORDERS } else { 0 };
         let source = ExactCamera { cam: spec.camera };
@@ -161,20 +165,13 @@ impl NnTilt {
             let label = yx_part(&cd_r_v);
             let (db, dg) = (t.beta - label.beta, t.gamma - label.gamma);
             if !self.recentred() || k == 4 || db.abs().max(dg.abs()) < 1e-10 {
-                let alpha_ref = mu_v.alpha()?;
-                let x = features::compute(&mu_v, &self.net.inputs, &self.context())?;
-                return Ok((roll_of(&cd_r_v), alpha_ref, x));
+                let phi = roll_of(&cd_r_v) + mu_v.alpha()?;
+                let x_ref = features::compute(&mu_v, &self.net.inputs, &self.context())?;
+                return Ok(std::iter::once(phi).chain(x_ref).collect());
             }
             p = Tilt::new(p.beta + db, p.gamma + dg);
         }
         unreachable!("the loop returns")
-    }
-
-    /// The values a [`ReferenceTable`] holds at T: phi = theta_ref +
-    /// alpha_ref, then x_ref, computed exactly.
-    pub fn exact_reference_values(&self, t: Tilt) -> Result<Vec<f64>, EstimateError> {
-        let (theta_ref, alpha_ref, x) = self.exact_reference(t)?;
-        Ok(std::iter::once(theta_ref + alpha_ref).chain(x).collect())
     }
 
     /// phi and x_ref at T (step 3): from the network file's table where it
@@ -285,13 +282,12 @@ impl TiltEstimator for NnTilt {
         let (c_r_v, mu_v) = self.as_grid_sees(view.mu)?;
         let alpha_v = mu_v.alpha()?;
         let x = features::compute(&mu_v, &self.net.inputs, &self.context())?;
-        let mut readings = Vec::with_capacity(2);
-        if self.net.inputs.iter().any(flips_under_half_turn) {
+        let flipped = self.net.inputs.iter().any(flips_under_half_turn).then(|| {
             let flipped: Vec<f64> =
                 self.net.inputs.iter().zip(&x).map(|(f, v)| if flips_under_half_turn(f) { -v } else { *v }).collect();
-            readings.push((self.from_inputs(&flipped), flipped, alpha_v + PI));
-        }
-        readings.insert(0, (self.from_inputs(&x), x, alpha_v));
+            (self.from_inputs(&flipped), flipped, alpha_v + PI)
+        });
+        let mut readings: Vec<(Tilt, Vec<f64>, f64)> = std::iter::once((self.from_inputs(&x), x, alpha_v)).chain(flipped).collect();
         // Readings beyond the network's range are extrapolations: kept only
         // when no reading lies within it.
         if readings.iter().any(|r| self.in_range(r.0)) {
