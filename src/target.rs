@@ -132,7 +132,6 @@ impl Target {
         Ok(Self { name, shape: Shape::Mask(Mask { id, image, width_m, height_m }) })
     }
 
-    /// The outline, if the target is a polygon.
     /// Whether the outline is its own image under a half turn about the
     /// target's origin (every vertex v has -v among the vertices, to 1e-9 of
     /// the target's size): such a target looks the same from a pose and from
@@ -143,6 +142,7 @@ impl Target {
         v.iter().all(|p| v.iter().any(|q| (p.coords + q.coords).norm() <= 1e-9 * size))
     }
 
+    /// The outline, if the target is a polygon.
     pub fn polygon(&self) -> Option<&[Point2<f64>]> {
         match &self.shape {
             Shape::Polygon { outline, .. } => Some(outline),

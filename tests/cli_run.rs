@@ -89,8 +89,6 @@ fn the_arm_is_stopped_after_a_failed_run() {
 #[test]
 fn a_nan_in_the_loop_is_a_safe_stop() {
     use moment_servo::camera::Intrinsics;
-    
-    
     use moment_servo::estimator::{EstimateError, Tilt, TiltEstimator, TrueTilt, View};
     use moment_servo::moments::Moments;
     use moment_servo::render::{ExactCamera, MomentSource, RenderError};

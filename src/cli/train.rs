@@ -37,8 +37,8 @@ pub struct Args {
     time_limit_s: f64,
     /// Spacing of the reference table stored with the network (the
     /// estimator's roll reference over its reading, `estimator::reference`),
-    /// degrees; 0 stores none (the estimator then computes it exactly, some
-    /// 30-80 times slower).
+    /// degrees; 0 stores none (the estimator then computes it exactly, 14-58
+    /// times slower).
     #[arg(long, default_value_t = 1.0)]
     table_step_deg: f64,
     /// Only measure whether the inputs determine (beta, gamma) on this grid
@@ -125,7 +125,7 @@ pub fn run(args: Args) -> Result<()> {
         report.validation_rms[1],
         report.seconds
     );
-    let file = NetFile::new(
+    let mut file = NetFile::new(
         inputs,
         net,
         Provenance {
@@ -138,7 +138,6 @@ pub fn run(args: Args) -> Result<()> {
         Training { config: cfg, report },
     );
     let out = args.out.as_ref().expect("clap requires --out without --check");
-    let mut file = file;
     if args.table_step_deg > 0.0 {
         // The trained weights are not lost to a table that cannot be made.
         if let Err(e) = add_table(&mut file, args.table_step_deg) {

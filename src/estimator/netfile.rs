@@ -79,7 +79,7 @@ pub struct NetFile {
     pub training: Training,
     /// The estimator's reference quantities over the reading
     /// ([`ReferenceTable`]), written by `train`. Optional: without it the
-    /// estimator computes them exactly, about 30-80 times slower.
+    /// estimator computes them exactly, 14-58 times slower (BENCHMARKS.md).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub reference: Option<ReferenceTable>,
 }

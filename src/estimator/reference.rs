@@ -22,8 +22,9 @@
 //! error is O(h^4): at h = 1 deg phi is within 4.4e-7 rad of the exact value
 //! for the whale and 4.7e-5 rad for the star, whose orientation turns fast
 //! where a tilt of ~50 deg about its long axis makes its image nearly
-//! isotropic (tests/estimator.rs, `shipped_tables_match_the_exact_reference`). phi is defined modulo 2 pi: the
-//! 16 values are unwrapped about the cell's first node. Where they still
+//! isotropic (tests/estimator.rs, `shipped_tables_match_the_exact_reference`).
+//! phi is defined modulo 2 pi: the 16 values are unwrapped about the cell's
+//! first node. Where they still
 //! spread by more than [`MAX_SPREAD`] (the image orientation turning through
 //! +-90 degrees, where the network's principal-frame inputs jump and the
 //! interpolant would be meaningless), or where T lies outside the table, the
@@ -46,8 +47,8 @@ pub enum TableError {
 
 /// The table (module doc). `values[(i n + j) width + k]` is the k-th value at
 /// (beta_i, gamma_j): k = 0 is phi (radians), k >= 1 the inputs in the
-/// network's order. Stored as f32: phi to 2e-7 rad, which is below the
-/// interpolation's own error at h = 2 deg and far below any estimate's.
+/// network's order. Stored as f32: phi to 2e-7 rad, the size of the
+/// interpolation's own error at h = 1 deg and far below any estimate's.
 #[derive(Debug, Clone, PartialEq, Deserialize)]
 pub struct ReferenceTable {
     /// H: the nodes run over [-H, H] in beta and gamma, degrees.

@@ -22,7 +22,7 @@ pub fn write_map(dir: &Path, method: Method, rows: &[RunRow], width: u32, height
     root.fill(&WHITE).map_err(err)?;
     let panels = root.split_evenly((1, 3));
     let mine: Vec<&RunRow> = rows.iter().filter(|r| r.method == method).collect();
-    let ok = mine.iter().filter(|r| r.succeeded()).count();
+    let ok = mine.iter().filter(|r| r.success).count();
     let pairs: [(Axis, Axis); 3] = [
         (("tilt (deg)", 0.0..40.0, |r| r.pose.tilt_deg), ("depth (m)", 0.2..0.6, |r| r.pose.depth_m)),
         (("tilt (deg)", 0.0..40.0, |r| r.pose.tilt_deg), ("roll (deg)", -90.0..90.0, |r| r.pose.roll_deg)),
@@ -40,7 +40,7 @@ pub fn write_map(dir: &Path, method: Method, rows: &[RunRow], width: u32, height
         chart.configure_mesh().x_desc(xa.0).y_desc(ya.0).label_style((FAMILY, 11)).axis_desc_style((FAMILY, 12)).draw().map_err(err)?;
         for (good, colour) in [(false, RGBColor(200, 30, 30)), (true, RGBColor(20, 150, 60))] {
             chart
-                .draw_series(mine.iter().filter(|r| r.succeeded() == good).map(|r| Circle::new(((xa.2)(r), (ya.2)(r)), 2, colour.filled())))
+                .draw_series(mine.iter().filter(|r| r.success == good).map(|r| Circle::new(((xa.2)(r), (ya.2)(r)), 2, colour.filled())))
                 .map_err(err)?;
         }
     }

@@ -112,10 +112,6 @@ pub struct RunRow {
 pub const CSV_HEADER: &str = "index,method,depth_m,tilt_deg,tilt_dir_deg,roll_deg,u_px,v_px,reason,time_s,pose_error_mm,pose_error_deg,path_ratio,success";
 
 impl RunRow {
-    pub fn succeeded(&self) -> bool {
-        self.success
-    }
-
     /// The outcome's name: the loop's reason, or `false_convergence`.
     pub fn outcome(&self) -> String {
         if self.reason == StopReason::Converged && !self.success {
@@ -244,13 +240,13 @@ pub fn stats(spec: &SweepSpec, rows: &[RunRow]) -> Vec<MethodStats> {
         .map(|&m| {
             let mine: Vec<&RunRow> = rows.iter().filter(|r| r.method == m).collect();
             let ok: Vec<f64> = {
-                let mut t: Vec<f64> = mine.iter().filter(|r| r.succeeded()).map(|r| r.time_s).collect();
+                let mut t: Vec<f64> = mine.iter().filter(|r| r.success).map(|r| r.time_s).collect();
                 t.sort_by(f64::total_cmp);
                 t
             };
             let q = |p: f64| ok[((ok.len() - 1) as f64 * p).round() as usize];
             let mut failures: Vec<(String, usize)> = Vec::new();
-            for r in mine.iter().filter(|r| !r.succeeded()) {
+            for r in mine.iter().filter(|r| !r.success) {
                 let o = r.outcome();
                 match failures.iter_mut().find(|f| f.0 == o) {
                     Some(f) => f.1 += 1,
