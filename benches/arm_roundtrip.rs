@@ -7,9 +7,9 @@
 //! I/O thread waking, decoding, answering, encoding, send, receipt, decode).
 
 use criterion::{criterion_group, criterion_main, Criterion};
-use moment_servo::backend::protocol::{self, CommandMsg, Message, RequestResult, StateMsg};
-use moment_servo::backend::udp_arm::{UdpArm, UdpArmConfig};
-use moment_servo::backend::{Arm, ArmCounters, ArmStatus};
+use moment_servo_arm::protocol::{self, CommandMsg, Message, RequestResult, StateMsg};
+use moment_servo_arm::udp_arm::{UdpArm, UdpArmConfig};
+use moment_servo_arm::{Arm, ArmCounters, ArmStatus};
 use std::hint::black_box;
 use std::net::UdpSocket;
 use std::time::Duration;

@@ -4,13 +4,13 @@
 //! MLP alone, and the whole default training grid.
 
 use criterion::{criterion_group, criterion_main, Criterion};
-use moment_servo::camera::Intrinsics;
-use moment_servo::estimator::grid::{generate, GridSpec};
-use moment_servo::estimator::pose::view_pose;
-use moment_servo::estimator::{NetFile, NnTilt, Tilt, TiltEstimator, View};
-use moment_servo::moments::CentralMoments;
-use moment_servo::render::{ExactCamera, MomentSource};
-use moment_servo::target::Target;
+use moment_servo_core::camera::Intrinsics;
+use moment_servo_core::estimator::grid::{generate, GridSpec};
+use moment_servo_core::estimator::pose::view_pose;
+use moment_servo_core::estimator::{NetFile, NnTilt, Tilt, TiltEstimator, View};
+use moment_servo_core::moments::CentralMoments;
+use moment_servo_core::source::{ExactCamera, MomentSource};
+use moment_servo_core::target::Target;
 use std::hint::black_box;
 use std::path::Path;
 

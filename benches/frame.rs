@@ -14,14 +14,15 @@
 //! Each prints its share of the 50 ms control period.
 
 use criterion::{criterion_group, criterion_main, Criterion};
-use moment_servo::backend::frame_source::FrameSource;
-use moment_servo::backend::{BackendError, Camera, Frame, Pixels};
-use moment_servo::estimator::{NetFile, NnTilt};
-use moment_servo::render::{ExactCamera, MomentSource, Renderer, RendererKind, SERVO_SUPERSAMPLE};
-use moment_servo::robot::{IkOptions, Robot};
-use moment_servo::scene::Scene;
-use moment_servo::servo::{Method, Plant, PlantError, Servo, ServoConfig, StopRules};
-use moment_servo::sim::joint_velocity_for;
+use moment_servo_arm::frame_source::FrameSource;
+use moment_servo_arm::{BackendError, Camera, Frame, Pixels};
+use moment_servo_core::estimator::{NetFile, NnTilt};
+use moment_servo_core::source::{ExactCamera, MomentSource};
+use moment_servo_sim::render::{Renderer, RendererKind, SERVO_SUPERSAMPLE};
+use moment_servo_core::robot::{IkOptions, Robot};
+use moment_servo_core::scene::Scene;
+use moment_servo_core::servo::{Method, Plant, PlantError, Servo, ServoConfig, StopRules};
+use moment_servo_core::servo::joint_velocity_for;
 use nalgebra::{DVector, Isometry3, Vector6};
 use std::path::Path;
 use std::time::{Duration, Instant};

@@ -9,8 +9,8 @@
 //! implementations (tools/visp-golden) can be timed on the very same pixels.
 
 use criterion::{black_box, criterion_group, criterion_main, Criterion};
-use moment_servo::camera::{Intrinsics, NormalizedPoint};
-use moment_servo::moments::{Density, GrayView, Moments};
+use moment_servo_core::camera::{Intrinsics, NormalizedPoint};
+use moment_servo_core::moments::{Density, GrayView, Moments};
 
 /// A 5-point star of outer radius `r` (normalized), inner radius 0.45 r.
 fn star(r: f64) -> Vec<NormalizedPoint> {

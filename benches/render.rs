@@ -4,9 +4,10 @@
 //! camera (exact polygon moments) is the baseline of the same run.
 
 use criterion::{black_box, criterion_group, criterion_main, Criterion};
-use moment_servo::camera::Intrinsics;
-use moment_servo::render::{CpuRenderer, ExactCamera, GpuRenderer, MomentSource, Renderer};
-use moment_servo::target::Target;
+use moment_servo_core::camera::Intrinsics;
+use moment_servo_core::source::{ExactCamera, MomentSource};
+use moment_servo_sim::render::{CpuRenderer, GpuRenderer, Renderer};
+use moment_servo_core::target::Target;
 use nalgebra::{Isometry3, Translation3, UnitQuaternion};
 
 fn bench(c: &mut Criterion) {

@@ -12,18 +12,19 @@
 //! seconds (the issue asks for at least 20 on this machine).
 
 use criterion::{criterion_group, criterion_main, Criterion};
-use moment_servo::estimator::{NetFile, NnTilt};
-use moment_servo::render::{ExactCamera, MomentSource, Renderer, RendererKind, SERVO_SUPERSAMPLE};
-use moment_servo::scene::Scene;
-use moment_servo::servo::{Method, Servo, StopReason};
-use moment_servo::sim::{RobotPlant, SimConfig};
+use moment_servo_core::estimator::{NetFile, NnTilt};
+use moment_servo_core::source::{ExactCamera, MomentSource};
+use moment_servo_sim::render::{Renderer, RendererKind, SERVO_SUPERSAMPLE};
+use moment_servo_core::scene::Scene;
+use moment_servo_core::servo::{Method, Servo, StopReason};
+use moment_servo_sim::world::{RobotPlant, SimConfig, SimWorld};
 use std::path::Path;
 use std::time::Instant;
 
 fn one_run(scene: &Scene, src: &dyn MomentSource, nn: &NnTilt) -> f64 {
     let config = scene.servo_config(Method::Nn);
     let servo = Servo::new(config, &scene.target, src, Some(nn), &scene.desired.c_t_o).unwrap();
-    let mut plant = RobotPlant::new(scene.sim(SimConfig::default()).unwrap());
+    let mut plant = RobotPlant::new(SimWorld::for_scene(&scene, SimConfig::default()).unwrap());
     let out = servo.run(&mut plant, |_| {});
     assert_eq!(out.reason, StopReason::Converged, "{}", out.detail);
     out.t_s

@@ -10,9 +10,9 @@
 //! The budgets: under 50 us and under 3 ms.
 
 use criterion::{black_box, criterion_group, criterion_main, Criterion};
-use moment_servo::robot::DiffIk;
-use moment_servo::scene::Scene;
-use moment_servo::sim::SimConfig;
+use moment_servo_core::robot::DiffIk;
+use moment_servo_core::scene::Scene;
+use moment_servo_sim::world::{SimConfig, SimWorld};
 use nalgebra::{DVector, Vector6};
 use std::path::Path;
 
@@ -22,7 +22,7 @@ fn scene() -> Scene {
 
 fn physics_step(c: &mut Criterion) {
     let s = scene();
-    let mut sim = s.sim(SimConfig::default()).unwrap();
+    let mut sim = SimWorld::for_scene(&s, SimConfig::default()).unwrap();
     let mut qd = DVector::zeros(6);
     qd[0] = 0.05;
     sim.step_control_period(&qd).unwrap();
@@ -41,7 +41,7 @@ fn physics_step(c: &mut Criterion) {
 
 fn control_period(c: &mut Criterion) {
     let s = scene();
-    let mut sim = s.sim(SimConfig::default()).unwrap();
+    let mut sim = SimWorld::for_scene(&s, SimConfig::default()).unwrap();
     let robot = sim.robot.clone();
     let ik = DiffIk::new(&robot);
     let twist = Vector6::new(0.01, -0.01, 0.03, 0.05, -0.05, 0.1);

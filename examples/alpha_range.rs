@@ -2,8 +2,8 @@
 //! Tasks 1-4, sweeping the rotation psi about the optical axis (the camera at
 //! about the tasks' distance). `STRETCH=1.7 cargo run --example alpha_range`
 //! tries a star stretched 1.7x instead of the shipped 1.3x (same area).
-use moment_servo::moments::{CentralMoments, Moments};
-use moment_servo::target::{project_polygon, Target};
+use moment_servo_core::moments::{CentralMoments, Moments};
+use moment_servo_core::target::{project_polygon, Target};
 use nalgebra::{Isometry3, Rotation3, Translation3, UnitQuaternion, Vector3};
 fn main() {
     for (shape, b, g, xg, yg) in [("star", -30.0f64, 36.0f64, -152.0, 218.0), ("star", 38.0, -36.0, 156.0, -164.0), ("whale", -30.0, 36.0, -147.0, 218.0), ("whale", 38.0, -36.0, 154.0, -164.0)] {

@@ -3,10 +3,10 @@
 //! the outline 10 px inside (`cargo run --example design_tasks [MARGIN_PX]`).
 //! Task 2 uses the table's alpha = -70.4 deg, reachable with the 1.7x star
 //! (examples/alpha_range.rs).
-use moment_servo::camera::Intrinsics;
-use moment_servo::robot::se3;
-use moment_servo::scene::{desired_c_t_o, solve_initial_pose, view_margin_px, FeaturesPx};
-use moment_servo::target::Target;
+use moment_servo_core::camera::Intrinsics;
+use moment_servo_core::robot::se3;
+use moment_servo_core::scene::{desired_c_t_o, solve_initial_pose, view_margin_px, FeaturesPx};
+use moment_servo_core::target::Target;
 fn main() {
     let cam = Intrinsics::default();
     let tasks = [

@@ -5,10 +5,10 @@
 //! and away from singularities. Prints the best layouts and their joint seeds.
 //! The first layouts; the scenes now take theirs from examples/servo_placement.rs,
 //! which checks the servo's actual camera path instead of the straight one.
-use moment_servo::camera::Intrinsics;
-use moment_servo::robot::{puma260_urdf_path, PoseIkOptions, Robot};
-use moment_servo::scene::{desired_c_t_o, solve_initial_pose, FeaturesPx};
-use moment_servo::target::Target;
+use moment_servo_core::camera::Intrinsics;
+use moment_servo_core::robot::{puma260_urdf_path, PoseIkOptions, Robot};
+use moment_servo_core::scene::{desired_c_t_o, solve_initial_pose, FeaturesPx};
+use moment_servo_core::target::Target;
 use nalgebra::{DVector, Isometry3, Translation3, UnitQuaternion, Vector3};
 
 fn margin(r: &Robot, q: &DVector<f64>) -> f64 {

@@ -13,13 +13,13 @@
 //! prints the best layouts per task with the base pose and joint seeds to
 //! paste into scenes/taskN.toml; `... servo_placement scenes/task1.toml ...`
 //! scores the layouts the scene files hold.
-use moment_servo::control::tahri::InvariantPair;
-use moment_servo::control::Law;
-use moment_servo::render::ExactCamera;
-use moment_servo::robot::{puma260_urdf_path, se3, PoseIkOptions, Robot};
-use moment_servo::scene::{solve_initial_pose, FeaturesPx};
-use moment_servo::servo::{se3_exp, FreeCamera, Method, Servo, ServoConfig, StopRules};
-use moment_servo::target::Target;
+use moment_servo_core::control::tahri::InvariantPair;
+use moment_servo_core::control::Law;
+use moment_servo_core::source::ExactCamera;
+use moment_servo_core::robot::{puma260_urdf_path, se3, PoseIkOptions, Robot};
+use moment_servo_core::scene::{solve_initial_pose, FeaturesPx};
+use moment_servo_core::servo::{se3_exp, FreeCamera, Method, Servo, ServoConfig, StopRules};
+use moment_servo_core::target::Target;
 use nalgebra::{DVector, Isometry3, Translation3, UnitQuaternion, Vector3};
 
 /// The tasks' initial features as the scene files ask for them.
@@ -36,7 +36,7 @@ const SUB: usize = 4;
 
 /// The servo's camera path o_T_c on a free camera, SUB samples per period.
 fn servo_path(target: &Target, c_t_o0: &Isometry3<f64>) -> (Vec<Isometry3<f64>>, String) {
-    let cam = moment_servo::camera::Intrinsics::default();
+    let cam = moment_servo_core::camera::Intrinsics::default();
     let src = ExactCamera { cam };
     let pair = if target.name == "star" { InvariantPair::STAR } else { InvariantPair::WHALE };
     let config = ServoConfig { method: Method::TrueAngles, law: Law { gain: 0.6, ..Law::default() }, period_s: PERIOD, z_d: Z_D,
@@ -119,7 +119,7 @@ fn deg(q: &DVector<f64>) -> String {
 /// Scores the layout of scene files along their servo paths.
 fn check_scenes(files: &[String]) {
     for f in files {
-        let scene = moment_servo::scene::Scene::load(std::path::Path::new(f)).unwrap();
+        let scene = moment_servo_core::scene::Scene::load(std::path::Path::new(f)).unwrap();
         let (path, what) = servo_path(&scene.target, &scene.initial.c_t_o);
         match track(&scene.robot, &scene.w_t_b, &scene.w_t_o, &path, &scene.initial.q, 1) {
             Some(t) => println!(
@@ -137,7 +137,7 @@ fn main() {
         return check_scenes(&files);
     }
     let robot = Robot::from_urdf_file(&puma260_urdf_path(), "camera").unwrap();
-    let cam = moment_servo::camera::Intrinsics::default();
+    let cam = moment_servo_core::camera::Intrinsics::default();
     let only: Option<usize> = std::env::args().nth(1).map(|s| s.parse().unwrap());
     let w_t_o = se3::pose_from_xyz_rpy([0.0, 0.0, 0.002], [std::f64::consts::PI, 0.0, 0.0]);
     let mut state = 12345u64;

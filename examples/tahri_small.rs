@@ -1,11 +1,11 @@
 //! tahri2005 from small displacements on the free camera with the analytic camera (`cargo run --release --example tahri_small`): the star's c4, c6 rows are singular at its symmetric desired view.
-use moment_servo::render::ExactCamera;
-use moment_servo::servo::Method;
-use moment_servo::sweep::{run_one, servo_for, InitialPose, SweepSpec};
-use moment_servo::target::Target;
+use moment_servo_core::source::ExactCamera;
+use moment_servo_core::servo::Method;
+use moment_servo_core::sweep::{run_one, servo_for, InitialPose, SweepSpec};
+use moment_servo_core::target::Target;
 use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
 fn main() {
-    let cam = moment_servo::camera::Intrinsics::default();
+    let cam = moment_servo_core::camera::Intrinsics::default();
     let src = ExactCamera { cam };
     for name in ["star", "whale"] {
         let t = Target::by_name(name).unwrap();

@@ -1,9 +1,7 @@
 //! The `moment-servo` command line: parse, call the library, write files.
 
-mod cli;
-
 use std::process::ExitCode;
 
 fn main() -> ExitCode {
-    cli::main()
+    moment_servo::cli::main()
 }

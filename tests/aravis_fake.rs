@@ -6,9 +6,9 @@
 //! holds one test so that no two fake cameras compete for the port.
 #![cfg(feature = "camera-aravis")]
 
-use moment_servo::backend::aravis_camera::{AravisCamera, AravisConfig, MonoFormat};
-use moment_servo::backend::camera_uri::open_camera;
-use moment_servo::backend::{BackendError, Camera, Pixels};
+use moment_servo_arm::aravis_camera::{AravisCamera, AravisConfig, MonoFormat};
+use moment_servo_arm::camera_uri::open_camera;
+use moment_servo_arm::{BackendError, Camera, Pixels};
 use std::path::PathBuf;
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};

@@ -57,18 +57,18 @@ fn a_lost_target_ends_the_run_with_its_reason_and_an_intact_log() {
 /// its last joint velocities; `SimWorld::joint_state` reports a sleeping link at rest).
 #[test]
 fn the_arm_is_stopped_after_a_failed_run() {
-    use moment_servo::control::tahri::InvariantPair;
-    use moment_servo::control::Law;
-    use moment_servo::render::ExactCamera;
-    use moment_servo::scene::Scene;
-    use moment_servo::servo::{Method, Plant, Servo, ServoConfig, StopReason, StopRules};
-    use moment_servo::sim::{RobotPlant, SimConfig};
+    use moment_servo_core::control::tahri::InvariantPair;
+    use moment_servo_core::control::Law;
+    use moment_servo_core::source::ExactCamera;
+    use moment_servo_core::scene::Scene;
+    use moment_servo_core::servo::{Method, Plant, Servo, ServoConfig, StopReason, StopRules};
+    use moment_servo_sim::world::{RobotPlant, SimConfig, SimWorld};
     let scene = Scene::load(&Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes/task2.toml")).unwrap();
     let src = ExactCamera { cam: scene.camera };
     let config = ServoConfig { method: Method::Tahri2005, law: Law::default(), period_s: 0.05, z_d: scene.depth_m, cx: 1.0, cy: 1.0,
         tahri_pair: InvariantPair::STAR, stop: StopRules::default() };
     let servo = Servo::new(config, &scene.target, &src, None, &scene.desired.c_t_o).unwrap();
-    let mut plant = RobotPlant::new(scene.sim(SimConfig::default()).unwrap());
+    let mut plant = RobotPlant::new(SimWorld::for_scene(&scene, SimConfig::default()).unwrap());
     let out = servo.run(&mut plant, |_| {});
     assert_eq!(out.reason, StopReason::LeftFieldOfView);
     let q0 = plant.joints().unwrap().0;
@@ -88,15 +88,16 @@ fn the_arm_is_stopped_after_a_failed_run() {
 /// the arm is left commanded to rest.
 #[test]
 fn a_nan_in_the_loop_is_a_safe_stop() {
-    use moment_servo::camera::Intrinsics;
-    use moment_servo::estimator::{EstimateError, Tilt, TiltEstimator, TrueTilt, View};
-    use moment_servo::moments::Moments;
-    use moment_servo::render::{ExactCamera, MomentSource, RenderError};
-    use moment_servo::scene::Scene;
-    use moment_servo::servo::report::run_to_dir;
-    use moment_servo::servo::{Method, Plant, Servo, StopReason};
-    use moment_servo::sim::{RobotPlant, SimConfig};
-    use moment_servo::target::Target;
+    use moment_servo_core::camera::Intrinsics;
+    use moment_servo_core::estimator::{EstimateError, Tilt, TiltEstimator, TrueTilt, View};
+    use moment_servo_core::moments::Moments;
+    use moment_servo_core::source::{ExactCamera, MomentSource};
+    use moment_servo_core::source::SourceError;
+    use moment_servo_core::scene::Scene;
+    use moment_servo::report::run_to_dir;
+    use moment_servo_core::servo::{Method, Plant, Servo, StopReason};
+    use moment_servo_sim::world::{RobotPlant, SimConfig, SimWorld};
+    use moment_servo_core::target::Target;
     use nalgebra::Isometry3;
     use std::sync::atomic::{AtomicUsize, Ordering};
 
@@ -105,7 +106,7 @@ fn a_nan_in_the_loop_is_a_safe_stop() {
         calls: AtomicUsize,
     }
     impl MomentSource for Breaking {
-        fn moments(&self, t: &Target, p: &Isometry3<f64>, order: usize) -> Result<Moments, RenderError> {
+        fn moments(&self, t: &Target, p: &Isometry3<f64>, order: usize) -> Result<Moments, SourceError> {
             let m = self.inner.moments(t, p, order)?;
             if self.calls.fetch_add(1, Ordering::SeqCst) < 20 {
                 return Ok(m);
@@ -142,7 +143,7 @@ fn a_nan_in_the_loop_is_a_safe_stop() {
     ];
     for (what, servo, reason, name) in cases {
         let dir = tmp(&format!("nan-{what}"));
-        let mut plant = RobotPlant::new(scene.sim(SimConfig::default()).unwrap());
+        let mut plant = RobotPlant::new(SimWorld::for_scene(&scene, SimConfig::default()).unwrap());
         let (summary, _) = run_to_dir(&servo, &mut plant, &scene.name, &scene.desired.c_t_o, None, &dir).unwrap();
         assert_eq!(summary.reason, reason, "{what}: {}", summary.detail);
         let json: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(dir.join("summary.json")).unwrap()).unwrap();

@@ -6,9 +6,9 @@
 mod common;
 
 use common::{moved, plane_of, project, random_polygon, random_pose, Rng};
-use moment_servo::control::tahri::{self, InvariantPair};
-use moment_servo::control::{euler_zyx, paper_features, paper_interaction, plane_from_tilt};
-use moment_servo::moments::CentralMoments;
+use moment_servo_core::control::tahri::{self, InvariantPair};
+use moment_servo_core::control::{euler_zyx, paper_features, paper_interaction, plane_from_tilt};
+use moment_servo_core::moments::CentralMoments;
 use nalgebra::{Isometry3, Matrix6, Point3, Vector6};
 
 fn mu_of(c_t_o: &Isometry3<f64>, obj: &[Point3<f64>]) -> CentralMoments {

@@ -3,14 +3,14 @@
 //! invariants (NOTES.md, trap 5), the whale's double point of c1..c4, and the
 //! estimator's analytic twin.
 
-use moment_servo::camera::Intrinsics;
-use moment_servo::estimator::eval::{evaluate, ErrorStats, Placement};
-use moment_servo::estimator::grid::{generate, sha256_hex};
-use moment_servo::estimator::pose::{grid_pose, view_pose};
-use moment_servo::estimator::{features, Feature, NetFile, NnTilt, Tilt, TiltEstimator, TrueTilt, View};
-use moment_servo::moments::CentralMoments;
-use moment_servo::render::{ExactCamera, MomentSource};
-use moment_servo::target::Target;
+use moment_servo_core::camera::Intrinsics;
+use moment_servo_core::estimator::eval::{evaluate, ErrorStats, Placement};
+use moment_servo_core::estimator::grid::{generate, sha256_hex};
+use moment_servo_core::estimator::pose::{grid_pose, view_pose};
+use moment_servo_core::estimator::{features, Feature, NetFile, NnTilt, Tilt, TiltEstimator, TrueTilt, View};
+use moment_servo_core::moments::CentralMoments;
+use moment_servo_core::source::{ExactCamera, MomentSource};
+use moment_servo_core::target::Target;
 use std::path::Path;
 
 fn net(name: &str) -> NetFile {
@@ -131,8 +131,8 @@ fn the_analytic_twin_returns_the_true_angles() {
 /// the truth, for views centred at 0.1..0.6 m with tilts up to 35 degrees.
 #[test]
 fn depth_and_plane_from_area_and_tilt() {
-    use moment_servo::estimator::depth::{depth_from_area, depth_from_area_tilted, plane_from_tilt, ratio_cosine, RatioTable};
-    use moment_servo::estimator::GridSpec;
+    use moment_servo_core::estimator::depth::{depth_from_area, depth_from_area_tilted, plane_from_tilt, ratio_cosine, RatioTable};
+    use moment_servo_core::estimator::GridSpec;
     let whale = Target::whale().unwrap();
     let spec = GridSpec::paper("whale", Intrinsics::default());
     let grid = generate(&spec, &whale, &source(), &|| {}).unwrap();
@@ -172,9 +172,9 @@ fn depth_and_plane_from_area_and_tilt() {
 /// Z_d only, extrapolates: up to 1.05 deg off at 45 deg, measured.)
 #[test]
 fn rolled_off_centre_views_read_their_zyx_tilt() {
-    use moment_servo::estimator::pose::tilt_of_pose;
+    use moment_servo_core::estimator::pose::tilt_of_pose;
     use nalgebra::{Isometry3, Rotation3, Translation3, UnitQuaternion, Vector3};
-    let mut rng = moment_servo::rng::SplitMix64::new(7);
+    let mut rng = moment_servo_core::rng::SplitMix64::new(7);
     for name in ["star", "whale"] {
         let est = NnTilt::new(net(name)).unwrap();
         let exact = NnTilt::new(NetFile { reference: None, ..net(name) }).unwrap();
@@ -220,9 +220,9 @@ fn rolled_off_centre_views_read_their_zyx_tilt() {
 /// reference inputs, over the whole range of readings it keeps.
 #[test]
 fn shipped_tables_match_the_exact_reference() {
-    use moment_servo::estimator::nn::{flips_under_half_turn, RANGE_MARGIN_DEG};
+    use moment_servo_core::estimator::nn::{flips_under_half_turn, RANGE_MARGIN_DEG};
     use std::f64::consts::PI;
-    let mut rng = moment_servo::rng::SplitMix64::new(11);
+    let mut rng = moment_servo_core::rng::SplitMix64::new(11);
     for name in ["star", "whale", "star_paper", "whale_paper"] {
         let est = NnTilt::new(net(name)).unwrap();
         let table = est.net.reference.as_ref().expect("shipped with a reference table");

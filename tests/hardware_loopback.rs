@@ -6,13 +6,13 @@
 //! disturb each other on a small machine.
 #![cfg(feature = "hardware")]
 
-use moment_servo::backend::arm_server::{ArmServer, ArmServerConfig, ArmServerHandle, ServerSnapshot, TraceSample};
-use moment_servo::backend::driver::{EStopInput, KinematicDriver};
-use moment_servo::backend::protocol::{self, CommandMsg, Message, RequestAction, RequestMsg, RequestResult, StateMsg};
-use moment_servo::backend::proxy::{FaultProxy, LinkFaults, ProxyConfig};
-use moment_servo::backend::safety::SafetyConfig;
-use moment_servo::backend::udp_arm::{UdpArm, UdpArmConfig};
-use moment_servo::backend::{Arm, BackendError, FaultCode};
+use moment_servo_arm::arm_server::{ArmServer, ArmServerConfig, ArmServerHandle, ServerSnapshot, TraceSample};
+use moment_servo_arm::driver::{EStopInput, KinematicDriver};
+use moment_servo_arm::protocol::{self, CommandMsg, Message, RequestAction, RequestMsg, RequestResult, StateMsg};
+use moment_servo_arm::proxy::{FaultProxy, LinkFaults, ProxyConfig};
+use moment_servo_arm::safety::SafetyConfig;
+use moment_servo_arm::udp_arm::{UdpArm, UdpArmConfig};
+use moment_servo_arm::{Arm, BackendError, FaultCode};
 use std::net::{SocketAddr, UdpSocket};
 use std::sync::{Mutex, MutexGuard};
 use std::time::{Duration, Instant};

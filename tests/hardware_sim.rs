@@ -7,8 +7,8 @@
 //! stop bound.
 #![cfg(feature = "hardware")]
 
-use moment_servo::backend::serve_sim::{serve_sim, SimServeConfig};
-use moment_servo::scene::Scene;
+use moment_servo_sim::serve::{serve_sim, SimServeConfig};
+use moment_servo_core::scene::Scene;
 use nalgebra::{Quaternion, UnitQuaternion, Vector3};
 use std::path::Path;
 use std::process::Command;
@@ -94,7 +94,7 @@ fn a_task_through_the_hardware_backend_converges_like_the_in_process_run() {
 #[test]
 fn a_killed_controller_stops_the_simulated_arm_within_the_stop_bound() {
     let _one = serial();
-    use moment_servo::backend::FaultCode;
+    use moment_servo_arm::FaultCode;
     use std::time::{Duration, Instant};
     let root = Path::new(env!("CARGO_MANIFEST_DIR"));
     let scene = Scene::load(&root.join("scenes/task1.toml")).unwrap();
@@ -114,7 +114,7 @@ fn a_killed_controller_stops_the_simulated_arm_within_the_stop_bound() {
         .unwrap();
     // Mid-run: 2 s of accepted commands at 500 Hz, the arm moving.
     let moving = served.arm.wait_for(Duration::from_secs(30), |s| s.state.counters.commands_accepted > 1000);
-    let speed = |s: &moment_servo::backend::arm_server::ServerSnapshot| s.state.qd_rad_s.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+    let speed = |s: &moment_servo_arm::arm_server::ServerSnapshot| s.state.qd_rad_s.iter().fold(0.0f64, |m, v| m.max(v.abs()));
     let moving = moving.expect("the run never got going");
     assert!(speed(&moving) > 1e-3, "the arm is not moving: {:?}", moving.state.qd_rad_s);
     child.kill().unwrap();

@@ -1,8 +1,8 @@
 //! Image moments of a finely rasterized polygon converge to the polygon's
 //! exact moments as the pixels shrink.
 
-use moment_servo::camera::{Intrinsics, NormalizedPoint};
-use moment_servo::moments::{CentralMoments, Density, GrayView, Moments};
+use moment_servo_core::camera::{Intrinsics, NormalizedPoint};
+use moment_servo_core::moments::{CentralMoments, Density, GrayView, Moments};
 
 /// A non-symmetric 11-gon in normalized coordinates, about 0.25 across.
 fn shape() -> Vec<NormalizedPoint> {

@@ -5,10 +5,10 @@
 mod common;
 
 use common::{moved, plane_of, project, random_polygon, random_pose, Rng};
-use moment_servo::camera::NormalizedPoint;
-use moment_servo::moments::interaction::{l_alpha, l_area, l_invariants, l_m, l_mu, l_xg, l_yg, Row};
-use moment_servo::moments::{CentralMoments, Invariants, Moments};
-use moment_servo::plane::Plane;
+use moment_servo_core::camera::NormalizedPoint;
+use moment_servo_core::moments::interaction::{l_alpha, l_area, l_invariants, l_m, l_mu, l_xg, l_yg, Row};
+use moment_servo_core::moments::{CentralMoments, Invariants, Moments};
+use moment_servo_core::plane::Plane;
 
 const ORDER: usize = 6;
 

@@ -2,8 +2,8 @@
 //! the origin, and the ratios c_k do not change under 2D rotation, translation
 //! and scale, to 1e-9 relative, on random non-degenerate polygons.
 
-use moment_servo::camera::NormalizedPoint;
-use moment_servo::moments::{CentralMoments, Invariants};
+use moment_servo_core::camera::NormalizedPoint;
+use moment_servo_core::moments::{CentralMoments, Invariants};
 use proptest::prelude::*;
 
 /// (total order, degree) of each I_k, for its natural scale s_order^degree.

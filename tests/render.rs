@@ -5,10 +5,11 @@
 mod common;
 
 use common::Rng;
-use moment_servo::camera::Intrinsics;
-use moment_servo::moments::CentralMoments;
-use moment_servo::render::{CpuRenderer, ExactCamera, GpuRenderer, MomentSource, Renderer, RendererKind};
-use moment_servo::target::{Target, TargetError};
+use moment_servo_core::camera::Intrinsics;
+use moment_servo_core::moments::CentralMoments;
+use moment_servo_core::source::{ExactCamera, MomentSource};
+use moment_servo_sim::render::{CpuRenderer, GpuRenderer, Renderer, RendererKind};
+use moment_servo_core::target::{Target, TargetError};
 use nalgebra::{Isometry3, Translation3, Unit, UnitQuaternion, Vector3};
 use std::sync::OnceLock;
 
@@ -182,8 +183,8 @@ fn mask_targets_render_alike_on_both_renderers() {
 /// Figs. 10, 14, 18, 22); their moments are the scene's features.
 #[test]
 fn render_draws_each_tasks_views() {
-    use moment_servo::moments::{Density, GrayView, Moments};
-    use moment_servo::scene::Scene;
+    use moment_servo_core::moments::{Density, GrayView, Moments};
+    use moment_servo_core::scene::Scene;
     let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
     let dir = std::env::temp_dir().join(format!("moment-servo-views-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();

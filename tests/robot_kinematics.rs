@@ -1,7 +1,7 @@
 //! The f64 kinematics against rapier and against finite differences; bad URDFs.
 
-use moment_servo::robot::{puma260_urdf_path, se3, DiffIk, Robot, RobotError, RobotModel};
-use moment_servo::sim::{Props, SimConfig, SimWorld};
+use moment_servo_core::robot::{puma260_urdf_path, se3, DiffIk, Robot, RobotError, RobotModel};
+use moment_servo_sim::world::{Props, SimConfig, SimWorld};
 use nalgebra::{DVector, Isometry3, Vector6};
 
 /// Deterministic xorshift, uniform in [0, 1).
@@ -270,6 +270,6 @@ fn the_urdf_loads_in_the_standard_urdf_parser() {
         Err(_) => println!("check_urdf not installed (apt-get install liburdfdom-tools): only urdf-rs checked"),
     }
     // urdf-rs, the parser rapier3d-urdf uses.
-    let robot = rapier3d_urdf::urdf_rs::read_file(puma260_urdf_path()).unwrap();
+    let robot = urdf_rs::read_file(puma260_urdf_path()).unwrap();
     assert_eq!(robot.links.len(), 9);
 }

@@ -2,10 +2,10 @@
 //! through a `MomentSource` (the exact polygon camera) at the camera pose the
 //! robot's joint angles give, against Tables 3-4; reachability; bad scenes.
 
-use moment_servo::render::ExactCamera;
-use moment_servo::robot::se3;
-use moment_servo::scene::{Features, FeaturesPx, Scene, SceneError};
-use moment_servo::sim::SimConfig;
+use moment_servo_core::source::ExactCamera;
+use moment_servo_core::robot::se3;
+use moment_servo_core::scene::{Features, FeaturesPx, Scene, SceneError};
+use moment_servo_sim::world::{SimConfig, SimWorld};
 use nalgebra::{DVector, Isometry3, Translation3};
 use std::path::{Path, PathBuf};
 
@@ -90,7 +90,7 @@ fn each_task_shows_the_papers_initial_and_desired_features() {
 fn the_simulated_arm_at_each_task_start_sees_the_initial_features() {
     for p in &PAPER {
         let scene = Scene::load(&scene_path(p.file)).unwrap();
-        let sim = scene.sim(SimConfig::default()).unwrap();
+        let sim = SimWorld::for_scene(&scene, SimConfig::default()).unwrap();
         // c_T_o from the simulated state gives the same view as the scene.
         let (dp, dr) = se3::pose_distance(&sim.c_t_o(), &scene.initial.c_t_o);
         assert!(dp < 1e-5 && dr < 1e-5, "{}: {dp} m {dr} rad", p.file);
@@ -100,7 +100,7 @@ fn the_simulated_arm_at_each_task_start_sees_the_initial_features() {
         check(p.file, "initial (rapier camera pose)", &as_array(&f), &asked);
         // Nothing touches the arm at either end of the task (contacts are
         // found by a physics step).
-        let mut probe = scene.sim(SimConfig::default()).unwrap();
+        let mut probe = SimWorld::for_scene(&scene, SimConfig::default()).unwrap();
         for q in [&scene.initial.q, &scene.desired.q] {
             probe.set_configuration(q).unwrap();
             probe.step_control_period(&DVector::zeros(6)).unwrap();

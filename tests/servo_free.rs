@@ -1,13 +1,13 @@
 //! The loop on a free-flying camera (no arm): the control law alone, with the
 //! analytic camera, from the paper's Task 1 tilt.
 
-use moment_servo::camera::Intrinsics;
-use moment_servo::control::tahri::InvariantPair;
-use moment_servo::control::Law;
-use moment_servo::render::ExactCamera;
-use moment_servo::servo::log::{pose_error, Summary};
-use moment_servo::servo::{FreeCamera, Method, Plant, Servo, ServoConfig, StopReason, StopRules};
-use moment_servo::target::Target;
+use moment_servo_core::camera::Intrinsics;
+use moment_servo_core::control::tahri::InvariantPair;
+use moment_servo_core::control::Law;
+use moment_servo_core::source::ExactCamera;
+use moment_servo_core::servo::log::{pose_error, Summary};
+use moment_servo_core::servo::{FreeCamera, Method, Plant, Servo, ServoConfig, StopReason, StopRules};
+use moment_servo_core::target::Target;
 use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
 
 fn rzyx(alpha: f64, gamma: f64, beta: f64) -> UnitQuaternion<f64> {
@@ -60,8 +60,8 @@ fn true_angles_converge_straight() {
 
 #[test]
 fn a_run_writes_its_files() {
-    use moment_servo::render::{CpuRenderer, Renderer};
-    use moment_servo::servo::report::{run_to_dir, FILES};
+    use moment_servo_sim::render::{CpuRenderer, Renderer};
+    use moment_servo::report::{run_to_dir, FILES};
     let cam = Intrinsics::default();
     let src = ExactCamera { cam };
     let star = Target::star().unwrap();

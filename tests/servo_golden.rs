@@ -6,12 +6,12 @@
 //! runs, path_ratio). A change that breaks or newly wins convergence, ends a
 //! run for another reason, or bends a converged path fails.
 
-use moment_servo::estimator::{NetFile, NnTilt, TiltEstimator};
-use moment_servo::render::{Renderer, RendererKind, SERVO_SUPERSAMPLE};
-use moment_servo::scene::Scene;
-use moment_servo::servo::log::Summary;
-use moment_servo::servo::{Method, Plant, Servo};
-use moment_servo::sim::{RobotPlant, SimConfig};
+use moment_servo_core::estimator::{NetFile, NnTilt, TiltEstimator};
+use moment_servo_sim::render::{Renderer, RendererKind, SERVO_SUPERSAMPLE};
+use moment_servo_core::scene::Scene;
+use moment_servo_core::servo::log::Summary;
+use moment_servo_core::servo::{Method, Plant, Servo};
+use moment_servo_sim::world::{RobotPlant, SimConfig, SimWorld};
 use rayon::prelude::*;
 use std::path::Path;
 
@@ -19,7 +19,7 @@ use std::path::Path;
 struct Golden {
     scene: String,
     method: Method,
-    reason: moment_servo::servo::StopReason,
+    reason: moment_servo_core::servo::StopReason,
     time_s: f64,
     path_ratio: Option<f64>,
 }
@@ -33,7 +33,7 @@ fn run(task: &str, method: Method) -> Summary {
     });
     let config = scene.servo_config(method);
     let servo = Servo::new(config, &scene.target, &src, net.as_deref(), &scene.desired.c_t_o).unwrap();
-    let mut plant = RobotPlant::new(scene.sim(SimConfig::default()).unwrap());
+    let mut plant = RobotPlant::new(SimWorld::for_scene(&scene, SimConfig::default()).unwrap());
     let (mut steps, mut norms) = (Vec::new(), Vec::new());
     let out = servo.run(&mut plant, |s| {
         norms.push(servo.scaled(&s.e).norm());
@@ -72,7 +72,7 @@ fn every_task_and_method_matches_its_golden_outcome() {
     // within 1 mm and 0.1 deg (checked above), on a path at most 1.1 times
     // the straight line.
     for (g, (_, s)) in golden.iter().zip(&results) {
-        if g.method == Method::Nn && !(s.reason == moment_servo::servo::StopReason::Converged && s.path_ratio <= 1.1) {
+        if g.method == Method::Nn && !(s.reason == moment_servo_core::servo::StopReason::Converged && s.path_ratio <= 1.1) {
             failures.push(format!("{} nn: {:?}, path ratio {:.3} (must converge, path ratio <= 1.1)", g.scene, s.reason, s.path_ratio));
         }
     }

@@ -1,10 +1,10 @@
 //! CI regression: the paper's tasks run headless on the simulated PUMA 260.
 
-use moment_servo::render::ExactCamera;
-use moment_servo::scene::Scene;
-use moment_servo::servo::log::Summary;
-use moment_servo::servo::{Method, Plant, Servo, StopReason};
-use moment_servo::sim::{RobotPlant, SimConfig};
+use moment_servo_core::source::ExactCamera;
+use moment_servo_core::scene::Scene;
+use moment_servo_core::servo::log::Summary;
+use moment_servo_core::servo::{Method, Plant, Servo, StopReason};
+use moment_servo_sim::world::{RobotPlant, SimConfig, SimWorld};
 use nalgebra::DVector;
 use std::path::Path;
 
@@ -15,7 +15,7 @@ fn run(task: &str, method: Method) -> (Summary, f64) {
     let src = ExactCamera { cam: scene.camera };
     let config = scene.servo_config(method);
     let servo = Servo::new(config, &scene.target, &src, None, &scene.desired.c_t_o).unwrap();
-    let mut plant = RobotPlant::new(scene.sim(SimConfig::default()).unwrap());
+    let mut plant = RobotPlant::new(SimWorld::for_scene(&scene, SimConfig::default()).unwrap());
     let (mut steps, mut norms) = (Vec::new(), Vec::new());
     let mut arm_sigma_min = f64::INFINITY;
     let out = servo.run(&mut plant, |s| {

@@ -2,8 +2,8 @@
 //! motors moves the simulated camera as the twist predicts; the joint state is
 //! rapier's.
 
-use moment_servo::robot::{puma260_urdf_path, se3, DiffIk};
-use moment_servo::sim::{Props, SimConfig, SimWorld};
+use moment_servo_core::robot::{puma260_urdf_path, se3, DiffIk};
+use moment_servo_sim::world::{Props, SimConfig, SimWorld};
 use nalgebra::{DVector, Isometry3, Vector6};
 
 fn deg(v: &[f64]) -> DVector<f64> {
@@ -62,7 +62,7 @@ fn a_constant_camera_twist_for_one_second_moves_the_camera_as_predicted() {
 fn an_approach_from_a_task_start_moves_the_camera_as_predicted() {
     // Task 2's initial configuration (camera 0.53 m from the target, tilted):
     // 10 cm along the optical axis while turning about x and y.
-    let scene = moment_servo::scene::Scene::load(
+    let scene = moment_servo_core::scene::Scene::load(
         &std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes/task2.toml"),
     )
     .unwrap();

@@ -2,10 +2,10 @@
 //! of the unsharded sweep; a merge with a shard missing or repeated is
 //! refused; the pose distribution keeps every start in view.
 
-use moment_servo::camera::Intrinsics;
-use moment_servo::servo::border_distance_px;
-use moment_servo::sweep::{initial_pose, wilson, MARGIN_PX};
-use moment_servo::target::Target;
+use moment_servo_core::camera::Intrinsics;
+use moment_servo_core::servo::border_distance_px;
+use moment_servo_core::sweep::{initial_pose, wilson, MARGIN_PX};
+use moment_servo_core::target::Target;
 use std::path::{Path, PathBuf};
 use std::process::Command;
 

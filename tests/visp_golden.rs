@@ -6,10 +6,10 @@
 //! non-invariant I8: see tests/golden/visp/README.md), so L_c5 is checked against
 //! the finite-difference row stored beside ViSP's numbers instead.
 
-use moment_servo::camera::NormalizedPoint;
-use moment_servo::inspect::Report;
-use moment_servo::plane::Plane;
-use moment_servo::polyfile::read_xy;
+use moment_servo_core::camera::NormalizedPoint;
+use moment_servo_core::inspect::Report;
+use moment_servo_core::plane::Plane;
+use moment_servo_core::polyfile::read_xy;
 use serde_json::Value;
 use std::path::Path;
 

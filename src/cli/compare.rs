@@ -3,12 +3,12 @@
 use super::run::estimator;
 use super::source::{make_source, RendererArg, SERVO_SUPERSAMPLE};
 use anyhow::{Context, Result};
-use moment_servo::render::{CpuRenderer, Renderer};
-use moment_servo::scene::Scene;
-use moment_servo::servo::log::Summary;
-use moment_servo::servo::report::run_to_dir;
-use moment_servo::servo::{Method, Servo};
-use moment_servo::sim::{RobotPlant, SimConfig};
+use moment_servo_sim::render::{CpuRenderer, Renderer};
+use moment_servo_core::scene::Scene;
+use moment_servo_core::servo::log::Summary;
+use crate::report::run_to_dir;
+use moment_servo_core::servo::{Method, Servo};
+use moment_servo_sim::world::{RobotPlant, SimConfig, SimWorld};
 use rayon::prelude::*;
 use std::fmt::Write;
 use std::path::{Path, PathBuf};
@@ -19,7 +19,7 @@ pub struct Args {
     #[arg(default_values = ["scenes/task1.toml", "scenes/task2.toml", "scenes/task3.toml", "scenes/task4.toml"])]
     scenes: Vec<PathBuf>,
     /// Methods to run (default: all).
-    #[arg(long, value_enum, value_delimiter = ',')]
+    #[arg(long, value_parser = super::choice::<Method>(), value_delimiter = ',')]
     methods: Vec<Method>,
     #[arg(long, default_value = "out/compare")]
     out: PathBuf,
@@ -49,7 +49,7 @@ fn one(scene_path: &Path, method: Method, renderer: RendererArg, supersample: u3
         let (src, _) = make_source(renderer, scene.camera, supersample)?;
         let est = estimator(method, &scene, None)?;
         let servo = Servo::new(scene.servo_config(method), &scene.target, src.as_ref(), est.as_deref(), &scene.desired.c_t_o)?;
-        let mut plant = RobotPlant::new(scene.sim(SimConfig::default())?);
+        let mut plant = RobotPlant::new(SimWorld::for_scene(&scene, SimConfig::default())?);
         let images = Renderer::Cpu(CpuRenderer::new(scene.camera, 4)?);
         let (summary, _) = run_to_dir(&servo, &mut plant, &scene.name, &scene.desired.c_t_o, Some(&images), &dir)
             .with_context(|| format!("writing {}", dir.display()))?;

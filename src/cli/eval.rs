@@ -3,9 +3,9 @@
 use super::source::{make_source, RendererArg, SUPERSAMPLE};
 use anyhow::{Context, Result};
 use indicatif::{ProgressBar, ProgressStyle};
-use moment_servo::estimator::eval::{evaluate, half_step_axis, points_csv, write_heatmap, ErrorStats, Placement};
-use moment_servo::estimator::{NetFile, NnTilt, TiltEstimator};
-use moment_servo::target::Target;
+use moment_servo_core::estimator::eval::{evaluate, half_step_axis, points_csv, write_heatmap, ErrorStats, Placement};
+use moment_servo_core::estimator::{NetFile, NnTilt, TiltEstimator};
+use moment_servo_core::target::Target;
 use std::path::PathBuf;
 
 #[derive(clap::Args)]
@@ -85,7 +85,7 @@ pub fn run(args: Args) -> Result<()> {
 fn off_manifold(
     est: &dyn TiltEstimator,
     target: &Target,
-    source: &dyn moment_servo::render::MomentSource,
+    source: &dyn moment_servo_core::source::MomentSource,
     range: f64,
     csv: &std::path::Path,
 ) -> Result<()> {

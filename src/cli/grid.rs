@@ -3,9 +3,9 @@
 use super::source::{make_source, RendererArg, SUPERSAMPLE};
 use anyhow::{Context, Result};
 use indicatif::{ProgressBar, ProgressStyle};
-use moment_servo::camera::Intrinsics;
-use moment_servo::estimator::grid::{generate, GridSpec};
-use moment_servo::target::Target;
+use moment_servo_core::camera::Intrinsics;
+use moment_servo_core::estimator::grid::{generate, GridSpec};
+use moment_servo_core::target::Target;
 use std::path::PathBuf;
 
 #[derive(clap::Args)]

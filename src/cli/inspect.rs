@@ -1,11 +1,11 @@
 //! `moment-servo inspect`: the user's window into what the controller sees.
 
 use anyhow::{bail, Context, Result};
-use moment_servo::polyfile;
-use moment_servo::camera::{Intrinsics, NormalizedPoint};
-use moment_servo::inspect::{Report, REPORT_ORDER};
-use moment_servo::moments::{Density, GrayView, Moments};
-use moment_servo::plane::Plane;
+use moment_servo_core::polyfile;
+use moment_servo_core::camera::{Intrinsics, NormalizedPoint};
+use moment_servo_core::inspect::{Report, REPORT_ORDER};
+use moment_servo_core::moments::{Density, GrayView, Moments};
+use moment_servo_core::plane::Plane;
 use std::path::{Path, PathBuf};
 
 #[derive(clap::Args)]

@@ -12,8 +12,17 @@ mod source;
 mod sweep;
 mod train;
 
+use clap::builder::{PossibleValue, PossibleValuesParser, TypedValueParser};
 use clap::{Parser, Subcommand};
+use moment_servo_core::Named;
 use std::process::ExitCode;
+
+/// The parser of a [`Named`] set (the methods, the renderers): its names,
+/// each with its help line in `--help`.
+pub(crate) fn choice<T: Named + Send + Sync>() -> impl TypedValueParser<Value = T> {
+    PossibleValuesParser::new(T::ALL.iter().map(|v| PossibleValue::new(v.name()).help(v.help())))
+        .map(|name| T::from_name(&name).expect("clap admits only the listed names"))
+}
 
 #[derive(Parser)]
 #[command(name = "moment-servo", version, about = "Image-moment visual servoing of planar objects")]

@@ -1,9 +1,9 @@
 //! `moment-servo render`: the camera image of a target from a given pose.
 
 use anyhow::{bail, Context, Result};
-use moment_servo::camera::Intrinsics;
-use moment_servo::render::{Renderer, RendererKind};
-use moment_servo::target::Target;
+use moment_servo_core::camera::Intrinsics;
+use moment_servo_sim::render::{Renderer, RendererKind};
+use moment_servo_core::target::Target;
 use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
 use std::path::PathBuf;
 
@@ -39,7 +39,7 @@ pub struct Args {
     /// Camera intrinsics (TOML); default the JAI CM-030 GE with an 8 mm lens.
     #[arg(long, value_name = "FILE")]
     camera: Option<PathBuf>,
-    #[arg(long, value_enum, default_value = "auto")]
+    #[arg(long, value_parser = super::choice::<RendererKind>(), default_value = "auto")]
     renderer: RendererKind,
     /// Samples per pixel side: 1 binary, 4 anti-aliased (16 levels).
     #[arg(long, default_value_t = 4)]
@@ -84,7 +84,7 @@ pub fn pose(translation: [f64; 3], rotation_deg: [f64; 3]) -> Isometry3<f64> {
 
 pub fn run(args: Args) -> Result<()> {
     let (cam, target, c_t_o) = if let Some(path) = &args.scene {
-        let scene = moment_servo::scene::Scene::load(path)?;
+        let scene = moment_servo_core::scene::Scene::load(path)?;
         let pose = match args.at {
             Some(At::Initial) => scene.initial.c_t_o,
             _ => scene.desired.c_t_o,

@@ -5,12 +5,12 @@
 
 use super::source::{make_source, RendererArg};
 use anyhow::{bail, Context, Result};
-use moment_servo::estimator::{NetFile, NnTilt};
-use moment_servo::render::{CpuRenderer, Renderer};
-use moment_servo::scene::Scene;
-use moment_servo::servo::report::run_to_dir;
-use moment_servo::servo::{Method, Servo, TiltEstimator};
-use moment_servo::sim::{RobotPlant, SimConfig};
+use moment_servo_core::estimator::{NetFile, NnTilt};
+use moment_servo_sim::render::{CpuRenderer, Renderer};
+use moment_servo_core::scene::Scene;
+use crate::report::run_to_dir;
+use moment_servo_core::servo::{Method, Servo, TiltEstimator};
+use moment_servo_sim::world::{RobotPlant, SimConfig, SimWorld};
 use std::path::{Path, PathBuf};
 
 #[derive(clap::Args)]
@@ -18,7 +18,7 @@ pub struct Args {
     /// The scene (e.g. scenes/task1.toml).
     #[arg(default_value = "scenes/task1.toml")]
     pub scene: PathBuf,
-    #[arg(long, value_enum, default_value = "nn")]
+    #[arg(long, value_parser = super::choice::<Method>(), default_value = "nn")]
     pub method: Method,
     /// Output directory.
     #[arg(long, default_value = "out/run")]
@@ -89,7 +89,7 @@ pub fn run(args: Args) -> Result<()> {
                 bail!("--arm and --camera need --backend hardware");
             }
             eprintln!("images: {images_desc}");
-            let mut plant = RobotPlant::new(scene.sim(SimConfig::default())?);
+            let mut plant = RobotPlant::new(SimWorld::for_scene(&scene, SimConfig::default())?);
             run_to_dir(&servo, &mut plant, &scene.name, &scene.desired.c_t_o, Some(&images), &args.out)
                 .with_context(|| format!("writing the results to {}", args.out.display()))?
         }
@@ -115,7 +115,7 @@ pub fn run(args: Args) -> Result<()> {
         summary.path_ratio
     );
     println!("results: {}", args.out.display());
-    for f in moment_servo::servo::report::FILES {
+    for f in crate::report::FILES {
         println!("  {}", args.out.join(f).display());
     }
     if !summary.reason.is_success() {
@@ -128,7 +128,7 @@ pub fn run(args: Args) -> Result<()> {
 #[cfg(not(feature = "hardware"))]
 mod hardware {
     use super::*;
-    use moment_servo::servo::log::Summary;
+    use moment_servo_core::servo::log::Summary;
 
     pub fn run(_: Servo, _: &Scene, _: Option<&str>, _: Option<&str>, _: u64, _: &Renderer, _: &Path) -> Result<(Summary, Vec<String>)> {
         bail!("this build has no hardware backend: build with `cargo build --release --features hardware`")
@@ -138,12 +138,12 @@ mod hardware {
 #[cfg(feature = "hardware")]
 mod hardware {
     use super::*;
-    use moment_servo::backend::arm_plant::ArmPlant;
-    use moment_servo::backend::camera_uri::open_camera;
-    use moment_servo::backend::frame_source::FrameSource;
-    use moment_servo::backend::udp_arm::{UdpArm, UdpArmConfig};
-    use moment_servo::backend::Arm;
-    use moment_servo::servo::log::Summary;
+    use moment_servo_arm::arm_plant::ArmPlant;
+    use moment_servo_arm::camera_uri::open_camera;
+    use moment_servo_arm::frame_source::FrameSource;
+    use moment_servo_arm::udp_arm::{UdpArm, UdpArmConfig};
+    use moment_servo_arm::Arm;
+    use moment_servo_core::servo::log::Summary;
     use std::net::{SocketAddr, ToSocketAddrs};
 
     /// The desired features come from the scene's model (rendered at the

@@ -1,8 +1,9 @@
 //! The `--renderer` choice shared by `grid` and `eval`.
 
 use anyhow::Result;
-use moment_servo::camera::Intrinsics;
-use moment_servo::render::{ExactCamera, MomentSource, Renderer, RendererKind};
+use moment_servo_core::camera::Intrinsics;
+use moment_servo_core::source::{ExactCamera, MomentSource};
+use moment_servo_sim::render::{Renderer, RendererKind};
 
 #[derive(Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
 pub enum RendererArg {
@@ -31,7 +32,7 @@ impl RendererArg {
 /// grey-level (coverage) moments (NOTES.md: several times cleaner than binary).
 pub const SUPERSAMPLE: u32 = 4;
 
-pub use moment_servo::render::SERVO_SUPERSAMPLE;
+pub use moment_servo_sim::render::SERVO_SUPERSAMPLE;
 
 /// The moment source for a `--renderer` choice, and a line saying what it is.
 pub fn make_source(r: RendererArg, cam: Intrinsics, supersample: u32) -> Result<(Box<dyn MomentSource>, String)> {

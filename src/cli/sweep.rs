@@ -1,14 +1,14 @@
 //! `moment-servo sweep` and `moment-servo merge`: a method's basin of
-//! convergence over random initial poses (`moment_servo::sweep`), sharded for
+//! convergence over random initial poses (`moment_servo_core::sweep`), sharded for
 //! clusters.
 
 use super::source::{make_source, RendererArg, SERVO_SUPERSAMPLE};
 use anyhow::{bail, ensure, Context, Result};
 use indicatif::{ProgressBar, ProgressStyle};
-use moment_servo::estimator::{NetFile, NnTilt};
-use moment_servo::servo::{Method, TiltEstimator};
-use moment_servo::sweep::{self, initial_pose, run_one, RunRow, SweepSpec};
-use moment_servo::target::Target;
+use moment_servo_core::estimator::{NetFile, NnTilt};
+use moment_servo_core::servo::{Method, TiltEstimator};
+use moment_servo_core::sweep::{initial_pose, run_one, RunRow, SweepSpec};
+use moment_servo_core::target::Target;
 use rayon::prelude::*;
 use std::path::{Path, PathBuf};
 
@@ -18,7 +18,7 @@ pub struct Args {
     #[arg(long, default_value = "star")]
     target: String,
     /// Methods, comma-separated; every method runs from the same poses.
-    #[arg(long = "methods", alias = "method", value_enum, value_delimiter = ',', default_value = "nn")]
+    #[arg(long = "methods", alias = "method", value_parser = super::choice::<Method>(), value_delimiter = ',', default_value = "nn")]
     methods: Vec<Method>,
     /// Number of initial poses.
     #[arg(long, default_value_t = 1000)]
@@ -71,22 +71,22 @@ fn write(path: &Path, text: &str) -> Result<()> {
 fn write_results(dir: &Path, spec: &SweepSpec, rows: &[RunRow], shard: Option<(usize, usize)>) -> Result<()> {
     std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
     write(&dir.join("spec.json"), &serde_json::to_string_pretty(spec)?)?;
-    let text = sweep::runs_csv(spec, rows);
+    let text = moment_servo_core::sweep::runs_csv(spec, rows);
     write(&dir.join("runs.csv"), &text)?;
     // Everything else from the rows as written: a merge reads them back from
     // the shards' text, and must give the same bytes.
-    let rows = &sweep::parse_runs_csv(&text).map_err(|e| anyhow::anyhow!("re-reading runs.csv: {e}"))?;
+    let rows = &moment_servo_core::sweep::parse_runs_csv(&text).map_err(|e| anyhow::anyhow!("re-reading runs.csv: {e}"))?;
     if let Some((k, n)) = shard {
         write(&dir.join("shard.json"), &serde_json::to_string(&ShardInfo { k, n })?)?;
         return Ok(());
     }
-    let stats = sweep::stats(spec, rows);
+    let stats = moment_servo_core::sweep::stats(spec, rows);
     write(&dir.join("summary.json"), &serde_json::to_string_pretty(&stats)?)?;
-    let md = sweep::summary_md(spec, &stats);
+    let md = moment_servo_core::sweep::summary_md(spec, &stats);
     write(&dir.join("summary.md"), &md)?;
-    let cam = moment_servo::camera::Intrinsics::default();
+    let cam = moment_servo_core::camera::Intrinsics::default();
     for &m in &spec.methods {
-        sweep::maps::write_map(dir, m, rows, cam.width, cam.height).map_err(|e| anyhow::anyhow!("the map of {}: {e}", m.name()))?;
+        crate::report::maps::write_map(dir, m, rows, cam.width, cam.height).map_err(|e| anyhow::anyhow!("the map of {}: {e}", m.name()))?;
     }
     print!("{md}");
     Ok(())
@@ -94,7 +94,7 @@ fn write_results(dir: &Path, spec: &SweepSpec, rows: &[RunRow], shard: Option<(u
 
 pub fn run(args: Args) -> Result<()> {
     let target = Target::by_name(&args.target)?;
-    let cam = moment_servo::camera::Intrinsics::default();
+    let cam = moment_servo_core::camera::Intrinsics::default();
     let (source, images) = make_source(args.renderer, cam, args.supersample)?;
     let nn: Option<NnTilt> = if args.methods.iter().any(|m| m.needs_estimator()) {
         let path = args.net.clone().unwrap_or_else(|| PathBuf::from(format!("scenes/nets/{}.json", target.name)));
@@ -106,7 +106,7 @@ pub fn run(args: Args) -> Result<()> {
     let spec = SweepSpec { target: target.name.clone(), methods: args.methods.clone(), n: args.n, seed: args.seed, images: if args.renderer == RendererArg::Exact { "exact".into() } else { images.clone() }, z_d_m: 0.1, gain: 0.6, period_s: 0.05 };
     let shard = args.shard.as_deref().map(parse_shard).transpose()?;
     let indices: Vec<usize> = match shard {
-        Some((k, n)) => sweep::shard_indices(args.n, k, n).collect(),
+        Some((k, n)) => moment_servo_core::sweep::shard_indices(args.n, k, n).collect(),
         None => (0..args.n).collect(),
     };
     eprintln!("sweep: {} on {} poses ({} in this run), methods {}, images: {}", spec.target, spec.n, indices.len(),
@@ -114,7 +114,7 @@ pub fn run(args: Args) -> Result<()> {
     let bar = ProgressBar::new((indices.len() * spec.methods.len()) as u64);
     bar.set_style(ProgressStyle::with_template("{bar:40} {pos}/{len} runs, {elapsed} elapsed, {eta} left").unwrap_or_else(|_| ProgressStyle::default_bar()));
     let est = nn.as_ref().map(|n| n as &dyn TiltEstimator);
-    let servos: Vec<_> = spec.methods.iter().map(|&m| (m, sweep::servo_for(&spec, m, &target, source.as_ref(), est))).collect();
+    let servos: Vec<_> = spec.methods.iter().map(|&m| (m, moment_servo_core::sweep::servo_for(&spec, m, &target, source.as_ref(), est))).collect();
     let t0 = std::time::Instant::now();
     let rows: Vec<RunRow> = indices
         .par_iter()
@@ -149,7 +149,7 @@ pub fn merge(args: MergeArgs) -> Result<()> {
             bail!("{}: shard {}/{} given twice", dir.display(), sh.k, sh.n);
         }
         seen_shards.push((sh.k, sh.n));
-        rows.extend(sweep::parse_runs_csv(&read("runs.csv")?).map_err(|e| anyhow::anyhow!("{}: runs.csv: {e}", dir.display()))?);
+        rows.extend(moment_servo_core::sweep::parse_runs_csv(&read("runs.csv")?).map_err(|e| anyhow::anyhow!("{}: runs.csv: {e}", dir.display()))?);
     }
     let spec = spec.context("no shards")?;
     // Every pose of the sweep, every method, exactly once.

@@ -1,10 +1,10 @@
 //! `moment-servo train`: fit a tilt network to a grid CSV.
 
 use anyhow::{bail, Context, Result};
-use moment_servo::estimator::grid::Grid;
-use moment_servo::estimator::netfile::{NetFile, Provenance, Training};
-use moment_servo::estimator::train::{train, TrainConfig};
-use moment_servo::estimator::{Feature, NnTilt};
+use moment_servo_core::estimator::grid::Grid;
+use moment_servo_core::estimator::netfile::{NetFile, Provenance, Training};
+use moment_servo_core::estimator::train::{train, TrainConfig};
+use moment_servo_core::estimator::{Feature, NnTilt};
 use std::path::{Path, PathBuf};
 
 #[derive(clap::Args)]
@@ -76,7 +76,7 @@ pub fn run(args: Args) -> Result<()> {
         let at_zd: Vec<usize> = (0..pose.len()).filter(|&k| pose[k][2] == grid.spec.depth_m).collect();
         let angles: Vec<(f64, f64)> = at_zd.iter().map(|&k| (pose[k][0], pose[k][1])).collect();
         let x: Vec<Vec<f64>> = at_zd.iter().map(|&k| x[k].clone()).collect();
-        let s = moment_servo::estimator::separability::measure(&angles, &x, 5.0);
+        let s = moment_servo_core::estimator::separability::measure(&angles, &x, 5.0);
         println!("inputs {} on {shown} ({} views), distances in min-max normalized input units:", names.join(","), x.len());
         println!(
             "  sign gap |x(b, g) - x(-b, -g)|: median {:.3e}, min {:.3e} at ({}, {}) deg",
@@ -88,9 +88,9 @@ pub fn run(args: Args) -> Result<()> {
         );
         return Ok(());
     }
-    let need = moment_servo::estimator::train::min_samples(inputs.len(), args.hidden, 2, args.validation.clamp(0.0, 0.9));
+    let need = moment_servo_core::estimator::train::min_samples(inputs.len(), args.hidden, 2, args.validation.clamp(0.0, 0.9));
     if x.len() < need {
-        return Err(moment_servo::estimator::GridError::TooFewRows { path: shown, got: x.len(), need }.into());
+        return Err(moment_servo_core::estimator::GridError::TooFewRows { path: shown, got: x.len(), need }.into());
     }
     let area = grid.select(&["area_px".into()], &shown)?;
     let centre = pose.iter().position(|r| r[0] == 0.0 && r[1] == 0.0 && r[2] == grid.spec.depth_m);

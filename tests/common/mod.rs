@@ -2,12 +2,12 @@
 //! 3D in front of a camera, and their exact perspective projection.
 #![allow(dead_code)]
 
-use moment_servo::camera::NormalizedPoint;
-use moment_servo::plane::Plane;
+use moment_servo_core::camera::NormalizedPoint;
+use moment_servo_core::plane::Plane;
 use nalgebra::{Isometry3, Point3, Rotation3, Translation3, Unit, UnitQuaternion, Vector3};
 
 /// The library's seedable generator, so tests need no seed plumbing.
-pub use moment_servo::rng::SplitMix64 as Rng;
+pub use moment_servo_core::rng::SplitMix64 as Rng;
 
 /// A star-shaped, non-symmetric simple polygon in the object plane z = 0,
 /// `n` vertices, radius about `r` metres.

@@ -1,0 +1,92 @@
+//! Camera frames as the loop's [`MomentSource`]: each call takes the next
+//! frame and returns its image moments (each pixel's square integrated
+//! exactly, grey density = intensity, `moments::image`), in normalized
+//! coordinates through the camera's intrinsics. The pose argument is
+//! ignored: the image is whatever the camera sees. It also records how close
+//! the imaged region came to the border, which the loop takes over the
+//! projection of a pose it does not know.
+
+use crate::{BackendError, Camera, Frame, Pixels};
+use moment_servo_core::camera::Intrinsics;
+use moment_servo_core::moments::{Density, GrayView, Moments};
+use moment_servo_core::source::{MomentSource, SourceError};
+use moment_servo_core::target::Target;
+use nalgebra::Isometry3;
+use std::sync::Mutex;
+
+/// A camera as a moment source.
+pub struct FrameSource {
+    camera: Mutex<Box<dyn Camera>>,
+    cam: Intrinsics,
+    /// Intensities at or below this (of full scale) are background: they are
+    /// zeroed before integrating (0 keeps every pixel; a real camera needs its
+    /// black level here).
+    pub black_level: f64,
+    last: Mutex<Option<FrameInfo>>,
+}
+
+/// What the last frame showed.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct FrameInfo {
+    pub sequence: u64,
+    /// Smallest distance from the region's pixels to the image border, pixels.
+    pub border_px: f64,
+}
+
+impl FrameSource {
+    pub fn new(camera: Box<dyn Camera>, cam: Intrinsics) -> Self {
+        Self { camera: Mutex::new(camera), cam, black_level: 0.0, last: Mutex::new(None) }
+    }
+
+    /// What the last frame showed.
+    pub fn last(&self) -> Option<FrameInfo> {
+        *self.last.lock().expect("frame info lock")
+    }
+
+    /// The 8-bit image of a frame, background zeroed, and its region's
+    /// border distance (-inf when it has no region).
+    pub fn to_gray(&self, f: &Frame) -> Result<(Vec<u8>, f64), BackendError> {
+        if (f.width, f.height) != (self.cam.width, self.cam.height) {
+            return Err(BackendError::Camera(format!("a {} x {} frame from a camera calibrated at {} x {}", f.width, f.height, self.cam.width, self.cam.height)));
+        }
+        let full = f64::from((1u32 << f.significant_bits) - 1);
+        let black = self.black_level;
+        let to8 = |x: f64| -> u8 {
+            let v = x / full;
+            if v <= black { 0 } else { (v * 255.0).round().clamp(0.0, 255.0) as u8 }
+        };
+        let px: Vec<u8> = match &f.pixels {
+            Pixels::Mono8(p) => p.iter().map(|&x| to8(f64::from(x))).collect(),
+            Pixels::Mono16(p) => p.iter().map(|&x| to8(f64::from(x))).collect(),
+        };
+        let (w, h) = (f.width as usize, f.height as usize);
+        let mut border = f64::INFINITY;
+        for v in 0..h {
+            let row = &px[v * w..(v + 1) * w];
+            if let (Some(first), Some(last)) = (row.iter().position(|&x| x > 0), row.iter().rposition(|&x| x > 0)) {
+                let d = (first as f64).min((w - 1 - last) as f64).min(v as f64).min((h - 1 - v) as f64);
+                border = border.min(d);
+            }
+        }
+        Ok((px, if border.is_finite() { border } else { f64::NEG_INFINITY }))
+    }
+}
+
+impl MomentSource for FrameSource {
+    fn moments(&self, _target: &Target, _c_t_o: &Isometry3<f64>, order: usize) -> Result<Moments, SourceError> {
+        let frame = self.camera.lock().map_err(|_| SourceError::Frame("the camera lock is poisoned".into()))?.frame();
+        let frame = frame.map_err(|e| SourceError::Frame(e.to_string()))?;
+        let (px, border) = self.to_gray(&frame).map_err(|e| SourceError::Frame(e.to_string()))?;
+        *self.last.lock().expect("frame info lock") = Some(FrameInfo { sequence: frame.sequence, border_px: border });
+        let view = GrayView::new(frame.width as usize, frame.height as usize, &px)?;
+        Ok(Moments::from_image(&view, &self.cam, Density::Grey, order)?)
+    }
+
+    fn intrinsics(&self) -> &Intrinsics {
+        &self.cam
+    }
+
+    fn image_border_px(&self) -> Option<f64> {
+        self.last().map(|l| l.border_px)
+    }
+}

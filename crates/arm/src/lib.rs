@@ -1,0 +1,450 @@
+//! What the loop talks to: an [`Arm`] (joint state in, joint velocity out) and a
+//! [`Camera`] (grey frames with their capture time), with their implementations.
+//!
+//! The split follows the interfaces real arms offer an external PC (UR RTDE,
+//! KUKA RSI, ABB EGM, Franka FCI): the arm owns the
+//! clock and streams its state; the controller answers each state with a joint
+//! velocity tagged by that state's sequence and a validity time; every safety
+//! rule (watchdog, limits, enable, homing, fault latch) lives on the arm side, in
+//! [`arm_server`], so a dead or confused controller cannot move the arm.
+//!
+//! - [`protocol`]: the wire format (fixed-size, versioned, little-endian UDP
+//!   datagrams with a CRC32), pure encode/decode.
+//! - [`driver`]: the [`driver::JointDriver`] seam under the arm server (a real
+//!   motion controller, the rapier simulation of the sim crate, or the
+//!   [`driver::KinematicDriver`]).
+//! - [`safety`]: the arm-side supervisor, a deterministic state machine.
+//! - [`arm_server`]: the supervisor and a driver behind a UDP socket.
+//! - [`proxy`]: a loopback fault-injection proxy (drop, delay, duplicate,
+//!   reorder, corrupt) for tests.
+//! - [`arm_plant`], [`frame_source`]: any [`Arm`] and [`Camera`] as the loop's
+//!   plant and moment source (`moment-servo run --backend hardware`).
+//! - [`sim_camera`]: the client of the simulator's camera (`sim://HOST:PORT`).
+//! - `udp_arm` (feature `client`): the controller-side [`Arm`] over UDP.
+//! - `camera_uri` (feature `client`): `aravis://...`, `v4l2://...` and
+//!   `sim://...` URIs.
+//! - `aravis_camera` (feature `camera-aravis`), `v4l2_camera` (feature
+//!   `camera-v4l2`): [`Camera`] sources.
+//!
+//! The server, the proxy and the protocol are pure Rust and always built: the
+//! simulator serves the same protocol, so the default build can run the arm side.
+
+pub mod arm_plant;
+pub mod arm_server;
+pub mod driver;
+pub mod frame_source;
+pub mod protocol;
+pub mod proxy;
+pub mod safety;
+pub mod sim_camera;
+
+#[cfg(feature = "client")]
+pub mod udp_arm;
+
+#[cfg(feature = "client")]
+pub mod camera_uri;
+
+#[cfg(feature = "camera-aravis")]
+pub mod aravis_camera;
+
+#[cfg(feature = "camera-v4l2")]
+pub mod v4l2_camera;
+
+use std::time::{Duration, Instant};
+use thiserror::Error;
+
+/// Why the arm latched a fault. The latch holds until an explicit reset, and a
+/// reset never re-enables: the operator (or controller) must enable again.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum FaultCode {
+    /// No valid command within the watchdog bound while commands were expected.
+    Watchdog,
+    /// The e-stop chain opened (read from the driver; the e-stop itself is
+    /// hardware, outside the protocol).
+    EStop,
+    /// The joint driver reported an error (encoder, amplifier, bus).
+    Driver,
+}
+
+impl FaultCode {
+    /// The wire code (0 is "no fault").
+    pub const fn code(self) -> u16 {
+        match self {
+            FaultCode::Watchdog => 1,
+            FaultCode::EStop => 2,
+            FaultCode::Driver => 3,
+        }
+    }
+
+    /// The fault of a wire code; `Ok(None)` for 0, `Err(code)` for an unknown one.
+    pub const fn from_code(code: u16) -> Result<Option<FaultCode>, u16> {
+        match code {
+            0 => Ok(None),
+            1 => Ok(Some(FaultCode::Watchdog)),
+            2 => Ok(Some(FaultCode::EStop)),
+            3 => Ok(Some(FaultCode::Driver)),
+            other => Err(other),
+        }
+    }
+}
+
+/// The arm's status flags, as reported with every state.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct ArmStatus {
+    /// Drives enabled (by an explicit request; never by a command).
+    pub enabled: bool,
+    /// Joint positions are referenced (incremental encoders need homing).
+    pub homed: bool,
+    /// The latched fault, if any. While set, the arm stops and ignores commands.
+    pub fault: Option<FaultCode>,
+    /// The e-stop chain is open right now.
+    pub estop: bool,
+    /// A valid, unexpired command is being followed.
+    pub command_active: bool,
+    /// A joint soft limit is braking the arm this cycle.
+    pub soft_limited: bool,
+    /// A controller session is open (the arm knows whom to stream to).
+    pub connected: bool,
+}
+
+impl ArmStatus {
+    /// Whether the arm would follow a valid command now.
+    pub fn ready(&self) -> bool {
+        self.enabled && self.homed && self.fault.is_none() && !self.estop
+    }
+}
+
+/// Arm-side counters: every rejected packet is counted under exactly one kind,
+/// checked in the order the fields are listed (decode errors first, then
+/// session, then sequence, then limits, then readiness). Counts saturate.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct ArmCounters {
+    /// Cycles run (a state is produced each cycle and sent while a session is open).
+    pub states_sent: u32,
+    pub commands_accepted: u32,
+    /// Shorter than its header or its declared length.
+    pub truncated: u32,
+    pub bad_magic: u32,
+    pub bad_version: u32,
+    /// Longer than declared, or a length that does not fit its type and joint count.
+    pub bad_length: u32,
+    pub bad_checksum: u32,
+    /// Unknown type, mode or action, non-zero reserved bytes, joint count out of range.
+    pub malformed: u32,
+    /// A NaN or infinite number in the payload.
+    pub non_finite: u32,
+    /// From an address other than the open session's.
+    pub wrong_peer: u32,
+    /// A state message sent to the arm.
+    pub wrong_direction: u32,
+    /// A command for another number of joints than the arm has.
+    pub wrong_joint_count: u32,
+    /// Tagged with a sequence the arm has not sent yet.
+    pub future_sequence: u32,
+    /// A second command for the state sequence of an accepted one.
+    pub duplicate: u32,
+    /// Tagged with a sequence older than the last accepted command's.
+    pub out_of_order: u32,
+    /// Tagged with a state too many cycles old.
+    pub stale: u32,
+    /// Arrived after its validity ran out.
+    pub expired: u32,
+    /// A joint velocity above the arm's limit: rejected whole, never clamped.
+    pub over_velocity_limit: u32,
+    /// Valid, but the arm is not enabled, not homed, faulted or e-stopped.
+    pub not_ready: u32,
+    /// Cycles in which the acceleration limit shaped the output (not a rejection).
+    pub accel_limited_cycles: u32,
+    /// Cycles in which a soft limit braked the arm (not a rejection).
+    pub soft_limit_cycles: u32,
+    pub watchdog_trips: u32,
+    /// Cycles that started more than one period late.
+    pub overrun_cycles: u32,
+    pub requests_accepted: u32,
+    pub requests_refused: u32,
+}
+
+impl ArmCounters {
+    /// Number of counters on the wire (protocol version 1).
+    pub const COUNT: usize = 25;
+
+    /// The counters in wire order.
+    pub fn to_array(&self) -> [u32; Self::COUNT] {
+        [
+            self.states_sent,
+            self.commands_accepted,
+            self.truncated,
+            self.bad_magic,
+            self.bad_version,
+            self.bad_length,
+            self.bad_checksum,
+            self.malformed,
+            self.non_finite,
+            self.wrong_peer,
+            self.wrong_direction,
+            self.wrong_joint_count,
+            self.future_sequence,
+            self.duplicate,
+            self.out_of_order,
+            self.stale,
+            self.expired,
+            self.over_velocity_limit,
+            self.not_ready,
+            self.accel_limited_cycles,
+            self.soft_limit_cycles,
+            self.watchdog_trips,
+            self.overrun_cycles,
+            self.requests_accepted,
+            self.requests_refused,
+        ]
+    }
+
+    /// The counters from wire order.
+    pub fn from_array(a: &[u32; Self::COUNT]) -> Self {
+        ArmCounters {
+            states_sent: a[0],
+            commands_accepted: a[1],
+            truncated: a[2],
+            bad_magic: a[3],
+            bad_version: a[4],
+            bad_length: a[5],
+            bad_checksum: a[6],
+            malformed: a[7],
+            non_finite: a[8],
+            wrong_peer: a[9],
+            wrong_direction: a[10],
+            wrong_joint_count: a[11],
+            future_sequence: a[12],
+            duplicate: a[13],
+            out_of_order: a[14],
+            stale: a[15],
+            expired: a[16],
+            over_velocity_limit: a[17],
+            not_ready: a[18],
+            accel_limited_cycles: a[19],
+            soft_limit_cycles: a[20],
+            watchdog_trips: a[21],
+            overrun_cycles: a[22],
+            requests_accepted: a[23],
+            requests_refused: a[24],
+        }
+    }
+
+    /// All rejected packets and commands, of every kind.
+    pub fn rejected(&self) -> u64 {
+        let a = self.to_array();
+        // truncated ..= not_ready
+        a[2..=18].iter().map(|&c| u64::from(c)).sum()
+    }
+}
+
+/// One joint state of the arm, as the loop sees it. A plain value.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ArmState {
+    /// The arm's sequence number of this state (strictly increasing per session).
+    pub sequence: u64,
+    /// The arm's own clock when the joints were read.
+    pub arm_time: Duration,
+    /// When this host obtained the state (receipt for a remote arm).
+    pub host_time: Instant,
+    /// Joint positions, rad; `q_rad.len()` is the joint count.
+    pub q_rad: Vec<f64>,
+    /// Measured joint velocities, rad/s.
+    pub qd_rad_s: Vec<f64>,
+    /// The velocity the arm sent to its drives this cycle, after all limits, rad/s.
+    pub qd_out_rad_s: Vec<f64>,
+    pub status: ArmStatus,
+    /// Arm-side counters (zero for arms that do not report them).
+    pub counters: ArmCounters,
+    /// Round trip the arm measured for the last accepted command: its state's
+    /// send time to the command's receipt, on the arm's clock.
+    pub last_command_latency: Option<Duration>,
+}
+
+impl ArmState {
+    pub fn joint_count(&self) -> usize {
+        self.q_rad.len()
+    }
+}
+
+/// Pixels of a grey frame, row-major, no padding.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum Pixels {
+    Mono8(Vec<u8>),
+    /// 16-bit containers; [`Frame::significant_bits`] tells how many are used
+    /// (10 for the JAI CM-030 GE's Mono10).
+    Mono16(Vec<u16>),
+}
+
+/// One grey camera frame. A plain value.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Frame {
+    pub width: u32,
+    pub height: u32,
+    pub pixels: Pixels,
+    /// Bits used per pixel (8 for Mono8; 10, 12 or 16 in Mono16 containers).
+    pub significant_bits: u8,
+    /// Host time of the exposure, as well as the source can tell (a camera's
+    /// timestamp mapped to the host clock, or the receipt time minus a known delay).
+    pub captured_at: Instant,
+    /// The device's own timestamp, ns, where it gives one.
+    pub device_timestamp_ns: Option<u64>,
+    /// The source's frame counter.
+    pub sequence: u64,
+}
+
+impl Frame {
+    /// A frame after checking that the pixel count is width x height and that the
+    /// bit depth fits the container.
+    pub fn new(
+        width: u32,
+        height: u32,
+        pixels: Pixels,
+        significant_bits: u8,
+        captured_at: Instant,
+        sequence: u64,
+    ) -> Result<Self, BackendError> {
+        let expected = width as usize * height as usize;
+        let (found, container) = match &pixels {
+            Pixels::Mono8(p) => (p.len(), 8),
+            Pixels::Mono16(p) => (p.len(), 16),
+        };
+        if found != expected || expected == 0 {
+            return Err(BackendError::FrameSize { width, height, pixels: found });
+        }
+        if significant_bits == 0 || significant_bits > container {
+            return Err(BackendError::FrameBits { bits: significant_bits, container });
+        }
+        Ok(Frame { width, height, pixels, significant_bits, captured_at, device_timestamp_ns: None, sequence })
+    }
+
+    /// The pixel at column `u`, row `v`, scaled to [0, 1]; `None` outside.
+    pub fn intensity(&self, u: u32, v: u32) -> Option<f64> {
+        if u >= self.width || v >= self.height {
+            return None;
+        }
+        let i = v as usize * self.width as usize + u as usize;
+        let full = f64::from((1u32 << self.significant_bits) - 1);
+        match &self.pixels {
+            Pixels::Mono8(p) => p.get(i).map(|&x| f64::from(x) / full),
+            Pixels::Mono16(p) => p.get(i).map(|&x| f64::from(x) / full),
+        }
+    }
+}
+
+/// Errors of the backends.
+#[derive(Debug, Error)]
+pub enum BackendError {
+    #[error("{context}: {source}")]
+    Io { context: &'static str, source: std::io::Error },
+    #[error("command has {found} joint velocities, the arm has {expected} joints")]
+    JointCount { expected: usize, found: usize },
+    #[error("joint velocity {index} is not finite ({value})")]
+    NonFinite { index: usize, value: f64 },
+    #[error("validity must be positive and finite, got {0:?}")]
+    BadValidity(Duration),
+    #[error(transparent)]
+    Encode(#[from] protocol::EncodeError),
+    #[error("no state from the arm yet")]
+    NoState,
+    #[error("no state from the arm for {silent_for:?} (link timeout {timeout:?})")]
+    LinkLost { silent_for: Duration, timeout: Duration },
+    #[error("the arm refused {action:?}: {result:?}")]
+    Refused { action: protocol::RequestAction, result: protocol::RequestResult },
+    #[error("timed out after {after:?} waiting for {what}")]
+    Timeout { what: &'static str, after: Duration },
+    #[error("the backend's I/O thread has stopped")]
+    Disconnected,
+    #[error("frame of {width} x {height} pixels has {pixels} pixel values")]
+    FrameSize { width: u32, height: u32, pixels: usize },
+    #[error("frame with {bits} significant bits in a {container}-bit container")]
+    FrameBits { bits: u8, container: u8 },
+    #[error("camera: {0}")]
+    Camera(String),
+    #[error("camera URI `{uri}`: {reason}")]
+    CameraUri { uri: String, reason: String },
+}
+
+/// The arm as the loop sees it. Object-safe, so the loop holds a `Box<dyn Arm>`
+/// and never knows whether it drives the simulation or a real arm.
+pub trait Arm: Send {
+    /// Number of joints.
+    fn joint_count(&self) -> usize;
+
+    /// The latest state. An error when there is none, or (for a remote arm) when
+    /// the link has been silent too long: a stale state must not pass as fresh.
+    fn state(&mut self) -> Result<ArmState, BackendError>;
+
+    /// Set the joint velocity (rad/s) to follow for at most `validity` from now;
+    /// after that the arm stops by itself unless a newer command came. The arm
+    /// enforces its own limits and may refuse the command (see its counters).
+    fn command_joint_velocity(&mut self, qd_rad_s: &[f64], validity: Duration) -> Result<(), BackendError>;
+
+    /// Command zero velocity: the arm ramps down at its acceleration limit and
+    /// stays enabled.
+    fn stop(&mut self) -> Result<(), BackendError>;
+
+    /// A line on the link's health (states lost, late, round trips), for
+    /// arms behind a link.
+    fn link_report(&self) -> Option<String> {
+        None
+    }
+}
+
+/// A camera as the loop sees it: one call, the next frame. Object-safe.
+pub trait Camera: Send {
+    /// The next frame; blocks up to the source's own timeout.
+    fn frame(&mut self) -> Result<Frame, BackendError>;
+}
+
+/// Checks a joint velocity command against a joint count: length and finiteness.
+pub fn check_joint_velocity(qd_rad_s: &[f64], joints: usize) -> Result<(), BackendError> {
+    if qd_rad_s.len() != joints {
+        return Err(BackendError::JointCount { expected: joints, found: qd_rad_s.len() });
+    }
+    if let Some((index, &value)) = qd_rad_s.iter().enumerate().find(|(_, v)| !v.is_finite()) {
+        return Err(BackendError::NonFinite { index, value });
+    }
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn counters_round_trip_through_wire_order() {
+        let mut a = [0u32; ArmCounters::COUNT];
+        for (i, x) in a.iter_mut().enumerate() {
+            *x = i as u32 * 7 + 1;
+        }
+        let c = ArmCounters::from_array(&a);
+        assert_eq!(c.to_array(), a);
+        assert_eq!(c.bad_checksum, 6 * 7 + 1);
+        assert_eq!(c.requests_refused, 24 * 7 + 1);
+    }
+
+    #[test]
+    fn rejected_sums_exactly_the_rejection_kinds() {
+        let c = ArmCounters { states_sent: 100, commands_accepted: 50, truncated: 1, not_ready: 2, accel_limited_cycles: 9, ..Default::default() };
+        assert_eq!(c.rejected(), 3);
+    }
+
+    #[test]
+    fn frame_checks_size_and_depth() {
+        let t = Instant::now();
+        assert!(Frame::new(2, 2, Pixels::Mono8(vec![0; 4]), 8, t, 0).is_ok());
+        assert!(matches!(Frame::new(2, 2, Pixels::Mono8(vec![0; 3]), 8, t, 0), Err(BackendError::FrameSize { .. })));
+        assert!(matches!(Frame::new(2, 1, Pixels::Mono8(vec![0; 2]), 10, t, 0), Err(BackendError::FrameBits { .. })));
+        let f = Frame::new(2, 1, Pixels::Mono16(vec![0, 1023]), 10, t, 0).unwrap();
+        assert_eq!(f.intensity(1, 0), Some(1.0));
+        assert_eq!(f.intensity(2, 0), None);
+    }
+
+    #[test]
+    fn joint_velocity_check_names_the_bad_joint() {
+        assert!(check_joint_velocity(&[0.0; 6], 6).is_ok());
+        assert!(matches!(check_joint_velocity(&[0.0; 5], 6), Err(BackendError::JointCount { expected: 6, found: 5 })));
+        assert!(matches!(check_joint_velocity(&[0.0, f64::NAN], 2), Err(BackendError::NonFinite { index: 1, .. })));
+    }
+}

@@ -1,0 +1,550 @@
+//! The closed loop: image -> moments -> tilt and plane estimates -> features
+//! and interaction matrix -> law -> camera twist -> plant, every period, with
+//! a log row per step and one named reason at the end.
+
+pub mod log;
+pub mod plant;
+
+pub use plant::{joint_velocity_for, se3_exp, FreeCamera, Plant, PlantError};
+
+use crate::camera::Intrinsics;
+use crate::control::tahri::{self, InvariantPair};
+pub use crate::estimator::TiltEstimator;
+use crate::estimator::View;
+use crate::control::{euler_zyx, paper_features, paper_interaction, plane_from_tilt, ControlError, Law};
+use crate::moments::CentralMoments;
+use crate::plane::Plane;
+use crate::source::{MomentSource, SourceError};
+use crate::target::{project_polygon, Target};
+use nalgebra::{Isometry3, Vector3, Vector6};
+use serde::{Deserialize, Serialize};
+
+/// The servoing methods, all run by the same loop.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Method {
+    /// The paper's: NN tilt, depth from the area, plane from both.
+    Nn,
+    /// As `nn`, with the depth from the area corrected for the tilt
+    /// ([`tilt_corrected_depth`]).
+    NnTiltDepth,
+    /// The paper's features with the depth fixed at Z_d and A = B = 0.
+    NnConstantDepth,
+    /// Tahri-Chaumette 2005: x_n, y_n, a_n, two invariants, alpha; desired plane.
+    Tahri2005,
+    /// Ablation: NN tilt, true plane from the simulation.
+    NnTrueDepth,
+    /// Ablation: true tilt angles, depth from the area.
+    TrueAngles,
+}
+
+impl Method {
+    pub const ALL: [Method; 6] = [Method::Nn, Method::NnTiltDepth, Method::NnConstantDepth, Method::Tahri2005, Method::NnTrueDepth, Method::TrueAngles];
+
+    /// Whether the method needs a tilt estimator.
+    pub fn needs_estimator(self) -> bool {
+        matches!(self, Method::Nn | Method::NnTiltDepth | Method::NnConstantDepth | Method::NnTrueDepth)
+    }
+
+    /// The name on the command line and in files.
+    pub fn name(self) -> &'static str {
+        match self {
+            Method::Nn => "nn",
+            Method::NnTiltDepth => "nn-tilt-depth",
+            Method::NnConstantDepth => "nn-constant-depth",
+            Method::Tahri2005 => "tahri2005",
+            Method::NnTrueDepth => "nn-true-depth",
+            Method::TrueAngles => "true-angles",
+        }
+    }
+}
+
+impl crate::Named for Method {
+    const ALL: &'static [Self] = &Method::ALL;
+
+    fn name(self) -> &'static str {
+        Method::name(self)
+    }
+
+    fn help(self) -> &'static str {
+        match self {
+            Method::Nn => "the paper's: NN tilt, depth from the area, plane from both",
+            Method::NnTiltDepth => "as nn, with the depth from the area corrected for the tilt",
+            Method::NnConstantDepth => "the paper's features with the depth fixed at Z_d and A = B = 0",
+            Method::Tahri2005 => "Tahri-Chaumette 2005: x_n, y_n, a_n, two invariants, alpha; desired plane",
+            Method::NnTrueDepth => "ablation: NN tilt, the true plane from the simulation",
+            Method::TrueAngles => "ablation: the true tilt angles, depth from the area",
+        }
+    }
+}
+
+/// Thresholds that end a run.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct StopRules {
+    /// Converged when |x_g - x_g*|, |y_g - y_g*| (pixels) ...
+    pub tol_centroid_px: f64,
+    /// ... |a - a*| / a* ...
+    pub tol_area_rel: f64,
+    /// ... alpha (degrees) ...
+    pub tol_angle_deg: f64,
+    /// ... and the tilt features m_x, m_y (degrees: they are estimates, and a
+    /// network fed with rendered images reads them to a few hundredths of a
+    /// degree, so they get their own, looser tolerance) stay below these ...
+    pub tol_tilt_deg: f64,
+    /// ... for this many consecutive steps.
+    pub settle_steps: usize,
+    /// Failure: the target comes closer than this to the image border, pixels.
+    pub border_margin_px: f64,
+    /// Failure: the scaled feature error grows beyond this factor of its start.
+    pub divergence_factor: f64,
+    /// Failure: no convergence within this simulated time, seconds.
+    pub timeout_s: f64,
+}
+
+impl Default for StopRules {
+    fn default() -> Self {
+        Self {
+            tol_centroid_px: 0.05,
+            tol_area_rel: 2e-4,
+            tol_angle_deg: 0.01,
+            tol_tilt_deg: 0.1,
+            settle_steps: 3,
+            border_margin_px: 1.0,
+            divergence_factor: 10.0,
+            timeout_s: 40.0,
+        }
+    }
+}
+
+/// How a run ended.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum StopReason {
+    Converged,
+    LeftFieldOfView,
+    JointLimit,
+    IllConditioned,
+    Diverged,
+    Timeout,
+    EstimatorFailure,
+    /// The image gave non-finite moments (a broken camera or renderer).
+    BadImage,
+    PlantFailure,
+}
+
+impl StopReason {
+    pub fn is_success(self) -> bool {
+        self == StopReason::Converged
+    }
+
+    /// The name in summary.json and the sweeps' CSV (`left_field_of_view`).
+    pub fn name(self) -> String {
+        serde_json::to_value(self).ok().and_then(|v| v.as_str().map(str::to_string)).unwrap_or_default()
+    }
+}
+
+/// Everything the loop needs besides the plant, the image source and the estimator.
+#[derive(Debug, Clone)]
+pub struct ServoConfig {
+    pub method: Method,
+    pub law: Law,
+    pub period_s: f64,
+    /// Desired depth Z_d of the target (fronto-parallel, centred), metres.
+    pub z_d: f64,
+    /// c_x, c_y of m_x = c_x beta, m_y = c_y gamma.
+    pub cx: f64,
+    pub cy: f64,
+    /// The invariants of the tahri2005 features.
+    pub tahri_pair: InvariantPair,
+    pub stop: StopRules,
+}
+
+impl ServoConfig {
+    /// The paper's loop for `method` on the target named `target`: gain
+    /// `gain`, period `period_s`, desired depth `z_d`, c_x = c_y = 1, the
+    /// paper's invariants for the target ([`InvariantPair::for_target`]) and
+    /// the default stop rules.
+    pub fn new(method: Method, gain: f64, period_s: f64, z_d: f64, target: &str) -> Self {
+        Self {
+            method,
+            law: Law { gain, ..Law::default() },
+            period_s,
+            z_d,
+            cx: 1.0,
+            cy: 1.0,
+            tahri_pair: InvariantPair::for_target(target),
+            stop: StopRules::default(),
+        }
+    }
+}
+
+/// One control step, as logged.
+#[derive(Debug, Clone)]
+pub struct Step {
+    pub t_s: f64,
+    pub s: Vector6<f64>,
+    pub s_star: Vector6<f64>,
+    pub e: Vector6<f64>,
+    pub u: Vector6<f64>,
+    pub joints: Option<(Vec<f64>, Vec<f64>)>,
+    pub b_t_c: Isometry3<f64>,
+    pub beta_true: f64,
+    pub gamma_true: f64,
+    pub beta_est: f64,
+    pub gamma_est: f64,
+    pub z_true: f64,
+    pub z_est: f64,
+    pub plane_true: Plane,
+    pub plane_est: Plane,
+    pub cond: f64,
+    pub border_px: f64,
+}
+
+/// What a run produced.
+#[derive(Debug, Clone)]
+pub struct Outcome {
+    pub reason: StopReason,
+    pub detail: String,
+    pub steps: usize,
+    pub t_s: f64,
+}
+
+/// The truth about the current view: tilt of cd_R_c = c_R_o^T (the target is
+/// fronto-parallel in the desired frame), the plane, the centroid depth.
+#[derive(Debug, Clone, Copy)]
+pub struct Truth {
+    pub beta: f64,
+    pub gamma: f64,
+    pub plane: Plane,
+    /// Depth of the target's origin (its centroid), metres.
+    pub z: f64,
+}
+
+impl Truth {
+    pub fn of(c_t_o: &Isometry3<f64>) -> Self {
+        let (_, gamma, beta) = euler_zyx(&c_t_o.rotation.to_rotation_matrix().transpose());
+        let n = c_t_o.rotation * Vector3::z();
+        let d = n.dot(&c_t_o.translation.vector);
+        let (n, d) = if d < 0.0 { (-n, -d) } else { (n, d) };
+        Self { beta, gamma, plane: Plane::new(n.x / d, n.y / d, n.z / d), z: c_t_o.translation.z }
+    }
+}
+
+/// Smallest distance, in pixels, from the projected outline to the image
+/// border (negative once a vertex is outside); -inf when behind the camera.
+pub fn border_distance_px(target: &Target, cam: &Intrinsics, c_t_o: &Isometry3<f64>) -> f64 {
+    let pts: Vec<_> = match target.polygon() {
+        Some(outline) => match project_polygon(c_t_o, outline) {
+            Ok(p) => p,
+            Err(_) => return f64::NEG_INFINITY,
+        },
+        None => target
+            .vertices_in_camera(c_t_o)
+            .iter()
+            .map(|p| crate::camera::NormalizedPoint::new(p.x / p.z, p.y / p.z))
+            .collect(),
+    };
+    let (w, h) = (cam.width as f64, cam.height as f64);
+    pts.iter()
+        .map(|p| {
+            let q = cam.to_pixel(*p);
+            (q.u + 0.5).min(w - 0.5 - q.u).min(q.v + 0.5).min(h - 0.5 - q.v)
+        })
+        .fold(f64::INFINITY, f64::min)
+}
+
+/// Depth of the target's centre and distance of its plane from the area and
+/// the tilt: (Z_g, d).
+///
+/// A plane element dA at X, on the plane n·X = d, images to the normalized
+/// area dA (n·X) / Z^3 = dA d / Z^3; for the whole target, to first order in
+/// its size, a = A_o d / Z_g^3 with d = Z_g n·g, g = (x_g, y_g, 1). At the
+/// desired view (fronto-parallel, centred at Z_d) a* = A_o / Z_d^2, so
+///
+/// Z_g = Z_d sqrt(a* n·g / a),  d = Z_g n·g,
+///
+/// n = (-sin gamma, sin beta cos gamma, cos beta cos gamma) from the tilt.
+/// Without the tilt (n·g = 1) it is the paper's eq. 23 corrected (NOTES.md
+/// trap 1), which the `nn` method uses as d; on the grid (centred, n·g =
+/// cos beta cos gamma) it is the grid's area-ratio correction with the
+/// affine ratio ([`crate::estimator::depth::depth_from_area_tilted`]).
+pub fn tilt_corrected_depth(beta: f64, gamma: f64, mu: &CentralMoments, a_star: f64, z_d: f64) -> (f64, f64) {
+    let n = Vector3::new(-gamma.sin(), beta.sin() * gamma.cos(), beta.cos() * gamma.cos());
+    let ng = n.dot(&Vector3::new(mu.xg(), mu.yg(), 1.0));
+    let z = z_d * (a_star * ng / mu.area()).sqrt();
+    (z, z * ng)
+}
+
+/// Wraps an orientation difference to (-pi/2, pi/2]: alpha is defined modulo pi.
+fn wrap_half_pi(a: f64) -> f64 {
+    let p = std::f64::consts::PI;
+    let mut x = a % p;
+    if x > p / 2.0 {
+        x -= p;
+    } else if x <= -p / 2.0 {
+        x += p;
+    }
+    x
+}
+
+/// The features of the current view for a method: s, J, the tilt and plane used.
+struct Measurement {
+    s: Vector6<f64>,
+    j: nalgebra::Matrix6<f64>,
+    beta: f64,
+    gamma: f64,
+    plane: Plane,
+    z_est: f64,
+}
+
+/// The closed loop over one plant.
+pub struct Servo<'a> {
+    pub config: ServoConfig,
+    pub target: &'a Target,
+    pub source: &'a dyn MomentSource,
+    pub estimator: Option<&'a dyn TiltEstimator>,
+    /// Area a* and features s* of the desired view.
+    a_star: f64,
+    s_star: Vector6<f64>,
+}
+
+/// Order of the moments the loop computes (the invariants' rows need 6).
+const ORDER: usize = 6;
+
+impl<'a> Servo<'a> {
+    /// Prepares a run: renders the desired view (target fronto-parallel at
+    /// c_T_o* = `cd_t_o`) to get s*.
+    pub fn new(
+        config: ServoConfig,
+        target: &'a Target,
+        source: &'a dyn MomentSource,
+        estimator: Option<&'a dyn TiltEstimator>,
+        cd_t_o: &Isometry3<f64>,
+    ) -> Result<Self, ServoError> {
+        if config.method.needs_estimator() && estimator.is_none() {
+            return Err(ServoError::NoEstimator(config.method.name()));
+        }
+        let order = estimator.map_or(ORDER, |e| e.moment_order().max(ORDER));
+        let mu = CentralMoments::from_raw(&source.moments(target, cd_t_o, order)?).map_err(SourceError::from)?;
+        let mut me = Self { config, target, source, estimator, a_star: mu.area(), s_star: Vector6::zeros() };
+        let truth = Truth::of(cd_t_o);
+        let m = me.measure(&mu, &truth, cd_t_o).map_err(|e| ServoError::Desired(e.to_string()))?;
+        // At the desired pose m_x* = m_y* = 0 by definition, whatever the estimator says.
+        me.s_star = m.s;
+        if me.config.method != Method::Tahri2005 {
+            me.s_star[3] = 0.0;
+            me.s_star[4] = 0.0;
+        }
+        Ok(me)
+    }
+
+    /// The desired features s*.
+    pub fn s_star(&self) -> Vector6<f64> {
+        self.s_star
+    }
+
+    fn measure(&self, mu: &CentralMoments, truth: &Truth, c_t_o: &Isometry3<f64>) -> Result<Measurement, StepFailure> {
+        let cfg = &self.config;
+        // Depth from the area, the paper's eq. 23 corrected (NOTES.md trap 1):
+        // area scales as 1/Z^2, so Z_i = Z_d sqrt(a* / a).
+        let z_area = cfg.z_d * (self.a_star / mu.area()).sqrt();
+        let est = |mu: &CentralMoments| -> Result<(f64, f64), StepFailure> {
+            let e = self.estimator.ok_or(StepFailure::Estimator("no estimator".into()))?;
+            let view = View { mu, c_t_o: Some(c_t_o) };
+            // The estimator reads rolled, off-centre views (estimator::nn).
+            let t = e.estimate(&view).map_err(|err| StepFailure::Estimator(err.to_string()))?;
+            let (b, g) = (t.beta, t.gamma);
+            if !(b.is_finite() && g.is_finite()) {
+                return Err(StepFailure::Estimator("non-finite tilt estimate".into()));
+            }
+            Ok((b, g))
+        };
+        let (beta, gamma, plane, z_est) = match cfg.method {
+            Method::Nn => {
+                let (b, g) = est(mu)?;
+                (b, g, plane_from_tilt(b, g, z_area), z_area)
+            }
+            Method::NnTiltDepth => {
+                let (b, g) = est(mu)?;
+                let (z, d) = tilt_corrected_depth(b, g, mu, self.a_star, cfg.z_d);
+                (b, g, plane_from_tilt(b, g, d), z)
+            }
+            Method::TrueAngles => (truth.beta, truth.gamma, plane_from_tilt(truth.beta, truth.gamma, z_area), z_area),
+            Method::NnConstantDepth => {
+                let (b, g) = est(mu)?;
+                (b, g, Plane::fronto_parallel(cfg.z_d), cfg.z_d)
+            }
+            Method::NnTrueDepth => {
+                let (b, g) = est(mu)?;
+                (b, g, truth.plane, 1.0 / truth.plane.inverse_depth(mu.xg(), mu.yg()))
+            }
+            Method::Tahri2005 => (f64::NAN, f64::NAN, Plane::fronto_parallel(cfg.z_d), cfg.z_d),
+        };
+        let (s, j) = if cfg.method == Method::Tahri2005 {
+            (
+                tahri::features(mu, cfg.tahri_pair, self.a_star, cfg.z_d)?,
+                tahri::interaction(mu, &plane, cfg.tahri_pair, self.a_star, cfg.z_d)?,
+            )
+        } else {
+            (paper_features(mu, beta, gamma, cfg.cx, cfg.cy)?, paper_interaction(mu, &plane, beta, gamma, cfg.cx, cfg.cy)?)
+        };
+        Ok(Measurement { s, j, beta, gamma, plane, z_est })
+    }
+
+    /// e = s - s*, with the orientation wrapped (alpha is defined modulo pi).
+    fn error(&self, s: &Vector6<f64>) -> Vector6<f64> {
+        let mut e = s - self.s_star;
+        e[5] = wrap_half_pi(e[5]);
+        e
+    }
+
+    /// Each error component in units of its convergence tolerance.
+    pub fn scaled(&self, e: &Vector6<f64>) -> Vector6<f64> {
+        let cam = self.source.intrinsics();
+        let st = &self.config.stop;
+        let ang = st.tol_angle_deg.to_radians();
+        let (xy, a) = if self.config.method == Method::Tahri2005 {
+            // x_n = a_n x_g with a_n ~ Z*: the centroid tolerance scaled alike.
+            let an = self.config.z_d;
+            (st.tol_centroid_px / cam.px * an, st.tol_area_rel * an / 2.0)
+        } else {
+            (st.tol_centroid_px / cam.px, st.tol_area_rel * self.a_star)
+        };
+        let tilt = st.tol_tilt_deg.to_radians();
+        let (t3, t4) = if self.config.method == Method::Tahri2005 { (1e-4, 1e-4) } else { (tilt, tilt) };
+        Vector6::new(e[0] / xy, e[1] / xy, e[2] / a, e[3] / t3, e[4] / t4, e[5] / ang)
+    }
+
+    /// Runs to the end, calling `on_step` after every logged step (it may
+    /// write the log incrementally). The plant is always commanded to stop.
+    pub fn run(&self, plant: &mut dyn Plant, mut on_step: impl FnMut(&Step)) -> Outcome {
+        let out = self.run_inner(plant, &mut on_step);
+        plant.stop();
+        out
+    }
+
+    fn run_inner(&self, plant: &mut dyn Plant, on_step: &mut dyn FnMut(&Step)) -> Outcome {
+        let cfg = &self.config;
+        let cam = *self.source.intrinsics();
+        let max_steps = (cfg.stop.timeout_s / cfg.period_s).ceil() as usize;
+        let mut settled = 0;
+        let mut e_prev: Option<Vector6<f64>> = None;
+        let mut start_norm = None;
+        let end = |reason, detail: String, k: usize| Outcome { reason, detail, steps: k, t_s: k as f64 * cfg.period_s };
+        for k in 0..=max_steps {
+            let c_t_o = plant.c_t_o();
+            let truth = Truth::of(&c_t_o);
+            let order = self.estimator.map_or(ORDER, |e| e.moment_order().max(ORDER));
+            let m = self.source.moments(self.target, &c_t_o, order);
+            // A source of real images measures the border on the image; for
+            // one that images a pose, the outline is projected.
+            let border = self.source.image_border_px().unwrap_or_else(|| border_distance_px(self.target, &cam, &c_t_o));
+            if border < cfg.stop.border_margin_px {
+                return end(StopReason::LeftFieldOfView, format!("the target is {border:.1} px from the image border"), k);
+            }
+            let m = match m {
+                Ok(m) => m,
+                Err(e @ SourceError::Frame(_)) => return end(StopReason::BadImage, format!("no frame: {e}"), k),
+                Err(e) => return end(StopReason::LeftFieldOfView, format!("no usable image: {e}"), k),
+            };
+            if !m.data().iter().all(|v| v.is_finite()) {
+                return end(StopReason::BadImage, "the image's moments are not finite".into(), k);
+            }
+            let mu = match CentralMoments::from_raw(&m) {
+                Ok(mu) => mu,
+                Err(e) => return end(StopReason::LeftFieldOfView, format!("no usable image: {e}"), k),
+            };
+            let m = match self.measure(&mu, &truth, &c_t_o) {
+                Ok(m) => m,
+                Err(StepFailure::Estimator(s)) => return end(StopReason::EstimatorFailure, s, k),
+                Err(StepFailure::Control(e)) => return end(StopReason::EstimatorFailure, e.to_string(), k),
+            };
+            let e = self.error(&m.s);
+            let scaled = self.scaled(&e);
+            let norm = scaled.norm();
+            let start = *start_norm.get_or_insert(norm);
+            let (u, cond) = match cfg.law.twist(&m.j, &e, e_prev.as_ref(), cfg.period_s) {
+                Ok(r) => r,
+                Err(ControlError::IllConditioned { cond, max }) => {
+                    return end(StopReason::IllConditioned, format!("cond(J) = {cond:.3e} > {max:.1e}"), k);
+                }
+                Err(err) => return end(StopReason::EstimatorFailure, err.to_string(), k),
+            };
+            let converged_now = scaled.amax() < 1.0;
+            let step = Step {
+                t_s: k as f64 * cfg.period_s,
+                s: m.s,
+                s_star: self.s_star,
+                e,
+                u,
+                joints: plant.joints(),
+                b_t_c: plant.b_t_c(),
+                beta_true: truth.beta,
+                gamma_true: truth.gamma,
+                beta_est: m.beta,
+                gamma_est: m.gamma,
+                z_true: truth.z,
+                z_est: m.z_est,
+                plane_true: truth.plane,
+                plane_est: m.plane,
+                cond,
+                border_px: border,
+            };
+            on_step(&step);
+            settled = if converged_now { settled + 1 } else { 0 };
+            if settled >= cfg.stop.settle_steps {
+                return end(StopReason::Converged, format!("all features within tolerance for {settled} steps"), k);
+            }
+            if norm > cfg.stop.divergence_factor * start.max(1.0) {
+                return end(StopReason::Diverged, format!("scaled error {norm:.3e} > {} x its start", cfg.stop.divergence_factor), k);
+            }
+            if k == max_steps {
+                break;
+            }
+            if let Err(err) = plant.apply(&u, cfg.period_s) {
+                let reason = match err {
+                    PlantError::JointLimit { .. } => StopReason::JointLimit,
+                    PlantError::Singular { .. } => StopReason::IllConditioned,
+                    PlantError::Other(_) => StopReason::PlantFailure,
+                };
+                return end(reason, err.to_string(), k);
+            }
+            e_prev = Some(e);
+        }
+        end(StopReason::Timeout, format!("not converged within {} s", cfg.stop.timeout_s), max_steps)
+    }
+}
+
+/// A step that could not produce features.
+#[derive(Debug)]
+enum StepFailure {
+    Estimator(String),
+    Control(ControlError),
+}
+
+impl From<ControlError> for StepFailure {
+    fn from(e: ControlError) -> Self {
+        StepFailure::Control(e)
+    }
+}
+
+impl std::fmt::Display for StepFailure {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            StepFailure::Estimator(s) => write!(f, "estimator: {s}"),
+            StepFailure::Control(e) => write!(f, "{e}"),
+        }
+    }
+}
+
+/// Errors before a run starts.
+#[derive(Debug, thiserror::Error)]
+pub enum ServoError {
+    #[error("method {0} needs a tilt estimator (a network file)")]
+    NoEstimator(&'static str),
+    #[error("the desired view: {0}")]
+    Render(#[from] SourceError),
+    #[error("the desired view gives no features: {0}")]
+    Desired(String),
+}

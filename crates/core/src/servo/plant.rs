@@ -1,0 +1,109 @@
+//! What the loop moves: a plant takes camera twists and reports the truth the
+//! simulation knows (for images, logs and pose errors). The free-flying camera
+//! here; the simulated PUMA 260 in the sim crate, a real arm in the arm crate,
+//! both turning twists into joint velocities by [`joint_velocity_for`].
+
+use crate::robot::{DiffIk, IkOptions, Robot, RobotError};
+use nalgebra::{DVector, Isometry3, Matrix3, Translation3, UnitQuaternion, Vector3, Vector6};
+use thiserror::Error;
+
+/// Why a plant refused or stopped a motion.
+#[derive(Debug, Clone, PartialEq, Error)]
+pub enum PlantError {
+    #[error("joint {joint} would leave its limits ({value:.4} rad outside [{lower:.4}, {upper:.4}])")]
+    JointLimit { joint: String, value: f64, lower: f64, upper: f64 },
+    #[error("the arm is at a singular configuration (cond = {cond:.3e})")]
+    Singular { cond: f64 },
+    #[error("plant failure: {0}")]
+    Other(String),
+}
+
+/// A plant driven by camera twists.
+pub trait Plant {
+    /// The target's pose in the camera frame, c_T_o (truth).
+    fn c_t_o(&self) -> Isometry3<f64>;
+    /// The camera's pose in the base frame, b_T_c (truth).
+    fn b_t_c(&self) -> Isometry3<f64>;
+    /// Joint positions and velocities, if the plant has joints.
+    fn joints(&self) -> Option<(Vec<f64>, Vec<f64>)> {
+        None
+    }
+    /// Applies the camera twist u = [v; w] (camera frame) for `dt_s` seconds.
+    fn apply(&mut self, u: &Vector6<f64>, dt_s: f64) -> Result<(), PlantError>;
+    /// Commands zero velocity (end of run, or a safe stop).
+    fn stop(&mut self);
+}
+
+/// exp of the twist xi = [v; w] in SE(3): the motion of a frame moving with
+/// constant body twist xi for unit time (Murray-Li-Sastry, eq. 2.36):
+/// R = exp([w]x), t = (I + (1 - cos t)/t^2 [w]x + (t - sin t)/t^3 [w]x^2) v, t = |w|.
+pub fn se3_exp(xi: &Vector6<f64>) -> Isometry3<f64> {
+    let v = Vector3::new(xi[0], xi[1], xi[2]);
+    let w = Vector3::new(xi[3], xi[4], xi[5]);
+    let th = w.norm();
+    let wx = w.cross_matrix();
+    let vmat = if th < 1e-9 {
+        Matrix3::identity() + wx * 0.5 + wx * wx / 6.0
+    } else {
+        Matrix3::identity() + wx * ((1.0 - th.cos()) / (th * th)) + wx * wx * ((th - th.sin()) / (th * th * th))
+    };
+    Isometry3::from_parts(Translation3::from(vmat * v), UnitQuaternion::from_scaled_axis(w))
+}
+
+/// A camera that moves exactly as commanded (ViSP's free-flying camera): the
+/// reference plant for testing the control law alone.
+#[derive(Debug, Clone)]
+pub struct FreeCamera {
+    pub b_t_c: Isometry3<f64>,
+    pub b_t_o: Isometry3<f64>,
+}
+
+impl Plant for FreeCamera {
+    fn c_t_o(&self) -> Isometry3<f64> {
+        self.b_t_c.inverse() * self.b_t_o
+    }
+    fn b_t_c(&self) -> Isometry3<f64> {
+        self.b_t_c
+    }
+    fn apply(&mut self, u: &Vector6<f64>, dt_s: f64) -> Result<(), PlantError> {
+        if !u.iter().all(|x| x.is_finite()) {
+            return Err(PlantError::Other("non-finite twist".into()));
+        }
+        self.b_t_c *= se3_exp(&(u * dt_s));
+        Ok(())
+    }
+    fn stop(&mut self) {}
+}
+
+/// The joint velocities that move the camera (at joints `q`) by the twist `u`
+/// for `dt_s`: the checked damped least squares IK first, where a joint that
+/// would leave its range stops the run (a joint limit is a failure of the
+/// method, not something to hide); a velocity limit alone scales the twist
+/// down and keeps its direction. Shared by the simulated arm and the
+/// hardware plant, so both turn a twist into the same command.
+pub fn joint_velocity_for(robot: &Robot, ik: IkOptions, q: &DVector<f64>, u: &Vector6<f64>, dt_s: f64) -> Result<DVector<f64>, PlantError> {
+    let ik = DiffIk { robot, options: ik };
+    let sol = match ik.solve(q, u, dt_s) {
+        Ok(s) => s,
+        Err(RobotError::VelocityLimit { .. }) => ik.solve_clamped(q, u, dt_s).map_err(|e| PlantError::Other(e.to_string()))?,
+        Err(RobotError::PositionLimit { joint, value, lower, upper }) => {
+            return Err(PlantError::JointLimit { joint, value, lower, upper });
+        }
+        Err(e) => return Err(PlantError::Other(e.to_string())),
+    };
+    Ok(sol.qd)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn exp_of_pure_motions() {
+        let t = se3_exp(&Vector6::new(0.1, 0.0, 0.0, 0.0, 0.0, 0.0));
+        assert!((t.translation.vector - Vector3::new(0.1, 0.0, 0.0)).norm() < 1e-15);
+        // A screw: rotation about z with velocity along x moves on a circle.
+        let t = se3_exp(&Vector6::new(1.0, 0.0, 0.0, 0.0, 0.0, std::f64::consts::PI));
+        assert!((t.translation.vector - Vector3::new(0.0, 2.0 / std::f64::consts::PI, 0.0)).norm() < 1e-12);
+    }
+}

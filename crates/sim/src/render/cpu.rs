@@ -1,0 +1,173 @@
+//! The CPU rasterizer: the same images as the wgpu one, where no adapter exists.
+//!
+//! Sampling model (shared with `shaders/target.wgsl`): the image is sampled on a
+//! regular S x S grid per pixel, sub-sample (i, j) of pixel (u, v) at
+//! framebuffer coordinates (u + (i + 1/2)/S, v + (j + 1/2)/S), where the
+//! framebuffer coordinate of the pixel centre (u, v) is (u + 1/2, v + 1/2).
+//! A sample is in the target when it lies inside the projected outline, with
+//! spans half-open on the right like the GPU's top-left fill rule. The pixel's
+//! value is round(255 n / S^2), n the number of samples inside. S = 1 gives a
+//! binary image, S = 4 a 16-level anti-aliased one.
+
+use super::{homography, RenderError};
+use moment_servo_core::source::SourceError;
+use moment_servo_core::camera::Intrinsics;
+use moment_servo_core::target::{Shape, Target, TargetError, MIN_DEPTH_M};
+use image::GrayImage;
+use nalgebra::{Isometry3, Matrix3, Point2, Vector3};
+
+/// Scanline rasterizer of targets, f64 throughout.
+#[derive(Debug, Clone, Copy)]
+pub struct CpuRenderer {
+    pub cam: Intrinsics,
+    /// Samples per pixel side, 1 (binary) to 16.
+    pub supersample: u32,
+}
+
+impl CpuRenderer {
+    pub fn new(cam: Intrinsics, supersample: u32) -> Result<Self, RenderError> {
+        cam.validate().map_err(RenderError::Camera)?;
+        super::check_supersample(supersample)?;
+        Ok(Self { cam, supersample })
+    }
+
+    /// Renders the target at c_T_o (its pose in the camera frame).
+    pub fn render(&self, target: &Target, c_t_o: &Isometry3<f64>) -> Result<GrayImage, RenderError> {
+        let h = homography(&self.cam, c_t_o);
+        let (w, ht, s) = (self.cam.width as usize, self.cam.height as usize, self.supersample as usize);
+        let mut counts = vec![0u16; w * ht];
+        for p in target.vertices_in_camera(c_t_o) {
+            if !(p.z >= MIN_DEPTH_M) {
+                return Err(TargetError::BehindCamera { depth_m: p.z }.into());
+            }
+        }
+        match &target.shape {
+            Shape::Polygon { outline, .. } => {
+                let fb: Vec<Point2<f64>> = outline.iter().map(|q| apply(&h, q)).collect();
+                fill_polygon(&fb, w, ht, s, &mut counts);
+            }
+            Shape::Mask(m) => {
+                let inv = h.try_inverse().ok_or(RenderError::Source(SourceError::Degenerate))?;
+                let corners: Vec<Point2<f64>> = [(-0.5, -0.5), (0.5, -0.5), (0.5, 0.5), (-0.5, 0.5)]
+                    .iter()
+                    .map(|&(x, y)| apply(&h, &Point2::new(x * m.width_m, y * m.height_m)))
+                    .collect();
+                let (tw, th) = (m.image.width() as f64, m.image.height() as f64);
+                let texels = m.image.as_raw();
+                let inside = |xo: f64, yo: f64| {
+                    let tx = ((xo / m.width_m + 0.5) * tw).floor();
+                    let ty = ((yo / m.height_m + 0.5) * th).floor();
+                    tx >= 0.0 && ty >= 0.0 && tx < tw && ty < th && texels[ty as usize * tw as usize + tx as usize] > 127
+                };
+                fill_mapped(&corners, &inv, w, ht, s, &mut counts, inside);
+            }
+        }
+        // round(255 c / S^2) for every possible count c, looked up per pixel.
+        let n = (s * s) as u32;
+        let lut: Vec<u8> = (0..=n).map(|c| ((c * 255 + n / 2) / n) as u8).collect();
+        let pixels = counts.iter().map(|&c| lut[c as usize]).collect();
+        Ok(GrayImage::from_raw(self.cam.width, self.cam.height, pixels).expect("buffer matches size"))
+    }
+}
+
+/// (x, y) of the homography H applied to the object-plane point q.
+fn apply(h: &Matrix3<f64>, q: &Point2<f64>) -> Point2<f64> {
+    let p = h * Vector3::new(q.x, q.y, 1.0);
+    Point2::new(p.x / p.z, p.y / p.z)
+}
+
+/// Even-odd scanline fill of a polygon in framebuffer coordinates on the
+/// S x S sub-sample grid, adding the samples inside to the pixel counts.
+fn fill_polygon(fb: &[Point2<f64>], w: usize, h: usize, s: usize, counts: &mut [u16]) {
+    let sf = s as f64;
+    let (ymin, ymax) = fb.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), p| (a.min(p.y), b.max(p.y)));
+    let r0 = ((ymin * sf - 0.5).ceil().max(0.0)) as usize;
+    let r1 = ((ymax * sf - 0.5).floor().min((h * s) as f64 - 1.0)).max(-1.0);
+    if r1 < r0 as f64 {
+        return;
+    }
+    let mut xs: Vec<f64> = Vec::with_capacity(16);
+    for r in r0..=r1 as usize {
+        let y = (r as f64 + 0.5) / sf;
+        xs.clear();
+        for k in 0..fb.len() {
+            let (a, b) = (fb[k], fb[(k + 1) % fb.len()]);
+            if (a.y <= y) != (b.y <= y) {
+                xs.push(a.x + (y - a.y) * (b.x - a.x) / (b.y - a.y));
+            }
+        }
+        xs.sort_by(f64::total_cmp);
+        let row = &mut counts[(r / s) * w..(r / s + 1) * w];
+        for pair in xs.chunks_exact(2) {
+            add_span(row, w, s, pair[0], pair[1]);
+        }
+    }
+}
+
+/// Adds the sub-samples k with centre (k + 1/2)/S in [xl, xr) to their pixels.
+fn add_span(row: &mut [u16], w: usize, s: usize, xl: f64, xr: f64) {
+    let sf = s as f64;
+    let k0 = (xl * sf - 0.5).ceil().max(0.0);
+    let k1 = (xr * sf - 0.5).ceil().min((w * s) as f64);
+    if !(k1 > k0) {
+        return;
+    }
+    let (k0, k1) = (k0 as usize, k1 as usize);
+    let (u0, u1) = (k0 / s, (k1 - 1) / s);
+    if u0 == u1 {
+        row[u0] += (k1 - k0) as u16;
+        return;
+    }
+    row[u0] += (s * (u0 + 1) - k0) as u16;
+    for c in &mut row[u0 + 1..u1] {
+        *c += s as u16;
+    }
+    row[u1] += (k1 - s * u1) as u16;
+}
+
+/// Fills a mapped texture: every sub-sample inside the projected quad `corners`
+/// is mapped back to the object plane by `inv` and counted where `inside`.
+fn fill_mapped(
+    corners: &[Point2<f64>],
+    inv: &Matrix3<f64>,
+    w: usize,
+    h: usize,
+    s: usize,
+    counts: &mut [u16],
+    inside: impl Fn(f64, f64) -> bool,
+) {
+    let sf = s as f64;
+    let (mut x0, mut x1, mut y0, mut y1) = (f64::INFINITY, f64::NEG_INFINITY, f64::INFINITY, f64::NEG_INFINITY);
+    for c in corners {
+        (x0, x1, y0, y1) = (x0.min(c.x), x1.max(c.x), y0.min(c.y), y1.max(c.y));
+    }
+    let clampi = |v: f64, hi: usize| v.max(0.0).min(hi as f64) as usize;
+    let (k0, k1) = (clampi((x0 * sf - 0.5).floor(), w * s), clampi((x1 * sf + 0.5).ceil(), w * s));
+    let (r0, r1) = (clampi((y0 * sf - 0.5).floor(), h * s), clampi((y1 * sf + 0.5).ceil(), h * s));
+    for r in r0..r1 {
+        let y = (r as f64 + 0.5) / sf;
+        for k in k0..k1 {
+            let x = (k as f64 + 0.5) / sf;
+            let o = inv * Vector3::new(x, y, 1.0);
+            if o.z != 0.0 && inside(o.x / o.z, o.y / o.z) {
+                counts[(r / s) * w + k / s] += 1;
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn span_counts_partial_and_full_pixels() {
+        let mut row = vec![0u16; 4];
+        // S = 4: samples at (k + 0.5)/4; [0.3, 2.1) holds k = 1..=7 (centres 0.375 .. 1.875) and k = 8 (2.125 > 2.1: no).
+        add_span(&mut row, 4, 4, 0.3, 2.1);
+        assert_eq!(row, vec![3, 4, 0, 0]);
+        let mut row = vec![0u16; 4];
+        add_span(&mut row, 4, 1, 0.5, 2.5);
+        assert_eq!(row, vec![1, 1, 0, 0]);
+    }
+}

@@ -1,0 +1,85 @@
+//! `serve-sim`: the rapier simulation of a scene behind the same interfaces a
+//! real cell has: the arm server (protocol v1 over UDP, every safety rule on
+//! the arm side) over a [`SimDriver`], and the simulator's camera over TCP
+//! ([`camera`]), both sharing one world.
+
+pub mod camera;
+pub mod driver;
+
+use crate::world::{SimConfig, SimError, SimWorld};
+use camera::{sim_camera_renderer, spawn_sim_camera, SimCameraHandle};
+use driver::SimDriver;
+use moment_servo_arm::arm_server::{ArmClock, ArmServer, ArmServerConfig, ArmServerHandle, ServerError};
+use moment_servo_arm::driver::DriverError;
+use moment_servo_arm::safety::SafetyConfig;
+use moment_servo_arm::BackendError;
+use moment_servo_core::scene::Scene;
+use std::net::SocketAddr;
+use std::sync::{Arc, Mutex};
+use std::time::Duration;
+
+/// Where and how to serve.
+#[derive(Debug, Clone)]
+pub struct SimServeConfig {
+    pub arm_bind: SocketAddr,
+    pub camera_bind: SocketAddr,
+    /// The arm's servo period (2 ms: 500 Hz).
+    pub period: Duration,
+    /// Samples per pixel side of the camera images.
+    pub supersample: u32,
+    /// The arm's watchdog. 100 ms by default, not a real arm's 20 ms
+    /// ([`SafetyConfig::puma260`]): the simulator shares the machine with the
+    /// controller and with rapier and the renderer, and on a loaded 2-core
+    /// machine the controller's I/O thread was starved past 20 ms within 2 s
+    /// of a run (the server itself overran its cycle 7 times in 12 s).
+    pub watchdog: Duration,
+}
+
+impl Default for SimServeConfig {
+    fn default() -> Self {
+        let lo = |port| SocketAddr::from(([127, 0, 0, 1], port));
+        Self { arm_bind: lo(0), camera_bind: lo(0), period: Duration::from_millis(2), supersample: crate::render::SERVO_SUPERSAMPLE, watchdog: Duration::from_millis(100) }
+    }
+}
+
+impl SimServeConfig {
+    /// The arm server's safety rules for `robot`: the URDF's limits
+    /// ([`SafetyConfig::from_robot`]) at this period, with this watchdog.
+    pub fn safety(&self, robot: &moment_servo_core::robot::Robot) -> SafetyConfig {
+        SafetyConfig { watchdog: self.watchdog, max_validity: self.watchdog.max(Duration::from_millis(100)), ..SafetyConfig::from_robot(robot, self.period) }
+    }
+}
+
+#[derive(Debug, thiserror::Error)]
+pub enum ServeSimError {
+    #[error(transparent)]
+    Sim(#[from] SimError),
+    #[error("the simulated joint driver: {0}")]
+    Driver(#[from] DriverError),
+    #[error("the arm server: {0}")]
+    Server(#[from] ServerError),
+    #[error("the sim camera: {0}")]
+    Camera(#[from] BackendError),
+    #[error("the sim camera's renderer: {0}")]
+    Render(#[from] crate::render::RenderError),
+}
+
+/// A running simulated cell. Dropping it stops both servers.
+pub struct SimServe {
+    pub arm: ArmServerHandle,
+    pub camera: SimCameraHandle,
+    pub world: Arc<Mutex<SimWorld>>,
+}
+
+/// Serves `scene`: the arm at the scene's initial configuration, limits from
+/// its URDF ([`SafetyConfig::from_robot`]), remote enable/home/reset allowed
+/// (a simulator has no pendant), safety on the cycle clock ([`ArmClock::Cycles`]).
+pub fn serve_sim(scene: &Scene, cfg: &SimServeConfig) -> Result<SimServe, ServeSimError> {
+    let world = SimWorld::for_scene(scene, SimConfig::default())?;
+    let safety = cfg.safety(&world.robot);
+    let world = Arc::new(Mutex::new(world));
+    let driver = SimDriver::new(world.clone(), cfg.period)?;
+    let arm = ArmServer::new(driver, ArmServerConfig { bind: cfg.arm_bind, clock: ArmClock::Cycles, ..ArmServerConfig::loopback(safety) })?.spawn()?;
+    let camera = spawn_sim_camera(world.clone(), scene.target.clone(), sim_camera_renderer(scene.camera, cfg.supersample)?, cfg.camera_bind)?;
+    Ok(SimServe { arm, camera, world })
+}

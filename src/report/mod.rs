@@ -1,0 +1,100 @@
+//! What a run leaves for a person to open: the incremental log, the summary
+//! and the plots of one run ([`run_to_dir`], [`plots`]), and the maps of a
+//! sweep ([`maps`]).
+
+pub mod maps;
+pub mod plots;
+
+use moment_servo_core::moments::CentralMoments;
+use moment_servo_core::servo::log::{CsvLog, Summary};
+use moment_servo_core::servo::{Method, Plant, Servo, Step};
+use moment_servo_core::source::ImageSource;
+use nalgebra::Isometry3;
+use std::path::{Path, PathBuf};
+
+/// The files a run writes into its directory.
+pub const FILES: [&str; 6] = ["log.csv", "summary.json", "feature_errors.png", "estimates.png", "camera_path.png", "images.png"];
+
+/// Names, display scales and units of the six features of a method.
+pub fn feature_axes(method: Method, px: f64, py: f64) -> ([&'static str; 6], [f64; 6], [&'static str; 6]) {
+    let deg = 180.0 / std::f64::consts::PI;
+    if method == Method::Tahri2005 {
+        (["x_n", "y_n", "a_n", "c_i", "c_j", "alpha"], [1e3, 1e3, 1e3, 1.0, 1.0, deg], ["mm", "mm", "mm", "1", "1", "deg"])
+    } else {
+        (["x_g", "y_g", "a", "m_x", "m_y", "alpha"], [px, py, px * py, deg, deg, deg], ["px", "px", "px^2", "deg", "deg", "deg"])
+    }
+}
+
+/// Runs `servo` on `plant` and writes everything into `out`. The log is
+/// written row by row; the summary and plots once the run has ended. A
+/// failure to write a plot is reported but loses nothing else.
+pub fn run_to_dir(
+    servo: &Servo,
+    plant: &mut dyn Plant,
+    scene: &str,
+    cd_t_o: &Isometry3<f64>,
+    images: Option<&dyn ImageSource>,
+    out: &Path,
+) -> std::io::Result<(Summary, Vec<String>)> {
+    std::fs::create_dir_all(out)?;
+    let n_joints = plant.joints().map_or(0, |(q, _)| q.len());
+    let mut log = CsvLog::create(&out.join("log.csv"), n_joints)?;
+    let c_t_o_start = plant.c_t_o();
+    let mut steps: Vec<Step> = Vec::new();
+    let mut norms = Vec::new();
+    let mut write_err: Option<std::io::Error> = None;
+    let outcome = servo.run(plant, |s| {
+        if write_err.is_none()
+            && let Err(e) = log.write(s)
+        {
+            write_err = Some(e);
+        }
+        norms.push(servo.scaled(&s.e).norm());
+        steps.push(s.clone());
+    });
+    let c_t_o_end = plant.c_t_o();
+    let summary = Summary::new(servo.config.method, scene, &outcome, &steps, &c_t_o_end, cd_t_o, &norms);
+    std::fs::write(out.join("summary.json"), serde_json::to_string_pretty(&summary).map_err(std::io::Error::other)?)?;
+    if let Some(e) = write_err {
+        return Err(e);
+    }
+    let mut warnings = Vec::new();
+    let cam = *servo.source.intrinsics();
+    let (names, scale, units) = feature_axes(servo.config.method, cam.px, cam.py);
+    let p = |f: &str| -> PathBuf { out.join(f) };
+    if let Err(e) = plots::feature_errors(&p("feature_errors.png"), &steps, names, scale, units) {
+        warnings.push(format!("feature_errors.png: {e}"));
+    }
+    if let Err(e) = plots::estimates(&p("estimates.png"), &steps) {
+        warnings.push(format!("estimates.png: {e}"));
+    }
+    if let Some(last) = steps.last() {
+        let b_t_cd = last.b_t_c * (c_t_o_end * cd_t_o.inverse());
+        if let Err(e) = plots::camera_path(&p("camera_path.png"), &steps, &b_t_cd) {
+            warnings.push(format!("camera_path.png: {e}"));
+        }
+    }
+    if let Some(r) = images {
+        let mut views = Vec::new();
+        for pose in [c_t_o_start, *cd_t_o, c_t_o_end] {
+            match r.image(servo.target, &pose) {
+                Ok(img) => {
+                    let g = r
+                        .moments(servo.target, &pose, 1)
+                        .ok()
+                        .and_then(|m| CentralMoments::from_raw(&m).ok())
+                        .map(|mu| (cam.u0 + cam.px * mu.xg(), cam.v0 + cam.py * mu.yg()));
+                    views.push(plots::annotate(&img, servo.target, &cam, &pose, g));
+                }
+                Err(e) => {
+                    warnings.push(format!("images.png: a view could not be rendered: {e}"));
+                    views.push(image::RgbImage::new(cam.width, cam.height));
+                }
+            }
+        }
+        if let Err(e) = plots::side_by_side(&p("images.png"), &views) {
+            warnings.push(format!("images.png: {e}"));
+        }
+    }
+    Ok((summary, warnings))
+}
