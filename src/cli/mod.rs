@@ -1,12 +1,15 @@
 //! Subcommands of `moment-servo`. Each is thin: parse arguments, call the
 //! library, write files. Bad input is one line on stderr and exit status 2.
 
+#[cfg(feature = "sim")]
 mod compare;
 mod eval;
 mod grid;
 mod inspect;
+#[cfg(feature = "sim")]
 mod render;
 mod run;
+#[cfg(feature = "sim")]
 mod serve_sim;
 mod source;
 mod sweep;
@@ -36,6 +39,7 @@ enum Command {
     /// Moments, invariants, alpha and interaction matrices of a polygon or an image.
     Inspect(inspect::Args),
     /// The camera image (PNG) of a target seen from a given pose.
+    #[cfg(feature = "sim")]
     Render(render::Args),
     /// Render a target at every (beta, gamma) of a grid; write moments and invariants as CSV.
     Grid(grid::Args),
@@ -48,8 +52,10 @@ enum Command {
     /// One servo run of a scene (simulated PUMA 260, or --backend hardware); writes log, summary and plots.
     Run(run::Args),
     /// Tasks x methods in parallel, to compare.md and compare.json.
+    #[cfg(feature = "sim")]
     Compare(compare::Args),
     /// The simulated arm and camera of a scene behind the hardware interfaces (UDP arm server, TCP camera).
+    #[cfg(feature = "sim")]
     ServeSim(serve_sim::Args),
     /// Servo runs from random initial poses (free camera): success rates, times, maps; shardable.
     Sweep(sweep::Args),
@@ -62,13 +68,16 @@ pub fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
         Command::Inspect(args) => inspect::run(args),
+        #[cfg(feature = "sim")]
         Command::Render(args) => render::run(args),
         Command::Grid(args) => grid::run(args),
         Command::Train(args) => train::run(args),
         Command::Tabulate(args) => train::tabulate(args),
         Command::Eval(args) => eval::run(args),
         Command::Run(args) => run::run(args),
+        #[cfg(feature = "sim")]
         Command::Compare(args) => compare::run(args),
+        #[cfg(feature = "sim")]
         Command::ServeSim(args) => serve_sim::run(args),
         Command::Sweep(args) => sweep::run(args),
         Command::Merge(args) => sweep::merge(args),

@@ -5,12 +5,11 @@
 
 use super::source::{make_source, RendererArg};
 use anyhow::{bail, Context, Result};
-use moment_servo_core::estimator::{NetFile, NnTilt};
-use moment_servo_sim::render::{CpuRenderer, Renderer};
-use moment_servo_core::scene::Scene;
 use crate::report::run_to_dir;
+use moment_servo_core::estimator::{NetFile, NnTilt};
+use moment_servo_core::scene::Scene;
 use moment_servo_core::servo::{Method, Servo, TiltEstimator};
-use moment_servo_sim::world::{RobotPlant, SimConfig, SimWorld};
+use moment_servo_core::source::ImageSource;
 use std::path::{Path, PathBuf};
 
 #[derive(clap::Args)]
@@ -82,20 +81,18 @@ pub fn run(args: Args) -> Result<()> {
     let (src, images_desc) = make_source(args.renderer, scene.camera, args.supersample)?;
     let est = estimator(args.method, &scene, args.net.as_deref())?;
     let servo = Servo::new(scene.servo_config(args.method), &scene.target, src.as_ref(), est.as_deref(), &scene.desired.c_t_o)?;
-    let images = Renderer::Cpu(CpuRenderer::new(scene.camera, 4)?);
+    let images = report_images(&scene)?;
     let (summary, warnings) = match args.backend {
         Backend::Sim => {
             if args.arm.is_some() || args.camera.is_some() {
                 bail!("--arm and --camera need --backend hardware");
             }
             eprintln!("images: {images_desc}");
-            let mut plant = RobotPlant::new(SimWorld::for_scene(&scene, SimConfig::default())?);
-            run_to_dir(&servo, &mut plant, &scene.name, &scene.desired.c_t_o, Some(&images), &args.out)
-                .with_context(|| format!("writing the results to {}", args.out.display()))?
+            sim::run(&servo, &scene, images.as_deref(), &args.out)?
         }
         Backend::Hardware => {
             eprintln!("desired view: {images_desc}");
-            hardware::run(servo, &scene, args.arm.as_deref(), args.camera.as_deref(), args.link_timeout_ms, &images, &args.out)?
+            hardware::run(servo, &scene, args.arm.as_deref(), args.camera.as_deref(), args.link_timeout_ms, images.as_deref(), &args.out)?
         }
     };
     for w in &warnings {
@@ -125,12 +122,50 @@ pub fn run(args: Args) -> Result<()> {
     Ok(())
 }
 
+/// The renderer of the report's initial, desired and final views (the CPU
+/// twin at 4 x 4); none in a build without the simulator.
+fn report_images(scene: &Scene) -> Result<Option<Box<dyn ImageSource>>> {
+    #[cfg(feature = "sim")]
+    {
+        use moment_servo_sim::render::{CpuRenderer, Renderer};
+        Ok(Some(Box::new(Renderer::Cpu(CpuRenderer::new(scene.camera, 4)?))))
+    }
+    #[cfg(not(feature = "sim"))]
+    {
+        let _ = scene;
+        Ok(None)
+    }
+}
+
+#[cfg(feature = "sim")]
+mod sim {
+    use super::*;
+    use moment_servo_core::servo::log::Summary;
+    use moment_servo_sim::world::{RobotPlant, SimConfig, SimWorld};
+
+    /// The run on the rapier arm in this process.
+    pub fn run(servo: &Servo, scene: &Scene, images: Option<&dyn ImageSource>, out: &Path) -> Result<(Summary, Vec<String>)> {
+        let mut plant = RobotPlant::new(SimWorld::for_scene(scene, SimConfig::default())?);
+        run_to_dir(servo, &mut plant, &scene.name, &scene.desired.c_t_o, images, out).with_context(|| format!("writing the results to {}", out.display()))
+    }
+}
+
+#[cfg(not(feature = "sim"))]
+mod sim {
+    use super::*;
+    use moment_servo_core::servo::log::Summary;
+
+    pub fn run(_: &Servo, _: &Scene, _: Option<&dyn ImageSource>, _: &Path) -> Result<(Summary, Vec<String>)> {
+        bail!("this build has no simulator: build with the default feature `sim`, or use `--backend hardware`")
+    }
+}
+
 #[cfg(not(feature = "hardware"))]
 mod hardware {
     use super::*;
     use moment_servo_core::servo::log::Summary;
 
-    pub fn run(_: Servo, _: &Scene, _: Option<&str>, _: Option<&str>, _: u64, _: &Renderer, _: &Path) -> Result<(Summary, Vec<String>)> {
+    pub fn run(_: Servo, _: &Scene, _: Option<&str>, _: Option<&str>, _: u64, _: Option<&dyn ImageSource>, _: &Path) -> Result<(Summary, Vec<String>)> {
         bail!("this build has no hardware backend: build with `cargo build --release --features hardware`")
     }
 }
@@ -150,7 +185,15 @@ mod hardware {
     /// desired pose, as `servo` was built); every image of the run comes from
     /// the camera. The arm is homed and enabled by request (the server may
     /// refuse: its pendant decides), then servoed; it is left enabled at rest.
-    pub fn run(servo: Servo, scene: &Scene, arm: Option<&str>, camera: Option<&str>, link_timeout_ms: u64, images: &Renderer, out: &Path) -> Result<(Summary, Vec<String>)> {
+    pub fn run(
+        servo: Servo,
+        scene: &Scene,
+        arm: Option<&str>,
+        camera: Option<&str>,
+        link_timeout_ms: u64,
+        images: Option<&dyn ImageSource>,
+        out: &Path,
+    ) -> Result<(Summary, Vec<String>)> {
         let arm = arm.context("--backend hardware needs --arm udp://HOST:PORT")?;
         let camera = camera.context("--backend hardware needs --camera URI")?;
         let addr: SocketAddr = arm
@@ -177,7 +220,7 @@ mod hardware {
         let mut plant = ArmPlant::new(arm_box, scene.robot.clone(), scene.w_t_b, scene.w_t_o).context("the arm's first state")?;
         let mut servo = servo;
         servo.source = &frames;
-        let r = run_to_dir(&servo, &mut plant, &scene.name, &scene.desired.c_t_o, Some(images), out)
+        let r = run_to_dir(&servo, &mut plant, &scene.name, &scene.desired.c_t_o, images, out)
             .with_context(|| format!("writing the results to {}", out.display()))?;
         let s = plant.state();
         eprintln!("arm: {} commands accepted, {} rejected, {} watchdog trips", s.counters.commands_accepted, s.counters.rejected(), s.counters.watchdog_trips);

@@ -3,7 +3,6 @@
 use anyhow::Result;
 use moment_servo_core::camera::Intrinsics;
 use moment_servo_core::source::{ExactCamera, MomentSource};
-use moment_servo_sim::render::{Renderer, RendererKind};
 
 #[derive(Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
 pub enum RendererArg {
@@ -32,19 +31,30 @@ impl RendererArg {
 /// grey-level (coverage) moments (NOTES.md: several times cleaner than binary).
 pub const SUPERSAMPLE: u32 = 4;
 
-pub use moment_servo_sim::render::SERVO_SUPERSAMPLE;
+pub use moment_servo_core::source::SERVO_SUPERSAMPLE;
 
 /// The moment source for a `--renderer` choice, and a line saying what it is.
 pub fn make_source(r: RendererArg, cam: Intrinsics, supersample: u32) -> Result<(Box<dyn MomentSource>, String)> {
-    let raster = |kind| -> Result<(Box<dyn MomentSource>, String)> {
-        let r = Renderer::new(kind, cam, supersample)?;
-        let d = r.describe();
-        Ok((Box::new(r), d))
-    };
-    match r {
-        RendererArg::Exact => Ok((Box::new(ExactCamera { cam }), "exact polygon camera".into())),
-        RendererArg::Cpu => raster(RendererKind::Cpu),
-        RendererArg::Wgpu => raster(RendererKind::Wgpu),
-        RendererArg::Auto => raster(RendererKind::Auto),
+    if r == RendererArg::Exact {
+        return Ok((Box::new(ExactCamera { cam }), "exact polygon camera".into()));
     }
+    raster(r, cam, supersample)
+}
+
+#[cfg(feature = "sim")]
+fn raster(r: RendererArg, cam: Intrinsics, supersample: u32) -> Result<(Box<dyn MomentSource>, String)> {
+    use moment_servo_sim::render::{Renderer, RendererKind};
+    let kind = match r {
+        RendererArg::Cpu => RendererKind::Cpu,
+        RendererArg::Wgpu => RendererKind::Wgpu,
+        RendererArg::Exact | RendererArg::Auto => RendererKind::Auto,
+    };
+    let r = Renderer::new(kind, cam, supersample)?;
+    let d = r.describe();
+    Ok((Box::new(r), d))
+}
+
+#[cfg(not(feature = "sim"))]
+fn raster(r: RendererArg, _: Intrinsics, _: u32) -> Result<(Box<dyn MomentSource>, String)> {
+    anyhow::bail!("--renderer {} needs the simulator's renderers: build with the default feature `sim`", r.name())
 }

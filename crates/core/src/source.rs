@@ -30,6 +30,15 @@ pub enum SourceError {
     Frame(String),
 }
 
+/// Samples per pixel side of the servo's camera images (`run`, `compare`,
+/// `sweep`, `serve-sim`): 15 x 15, the most the wgpu path's 8-bit sample
+/// counts hold. The network
+/// reads the tilt from third-order moments, which 4 x 4 sampling leaves too
+/// noisy: at the desired whale view (Task 3), over 20 sub-pixel shifts, the
+/// tilt error is 0.47 deg RMS at 4 x 4, 0.26 at 8 x 8 and 0.15 at 16 x 16
+/// (`cargo run --release --example noise_diag`).
+pub const SERVO_SUPERSAMPLE: u32 = 15;
+
 /// Anything that turns a camera pose into the moments of the target's image.
 /// `&self` and `Sync`, so grids and sweeps can share one source across threads.
 pub trait MomentSource: Sync {

@@ -62,14 +62,9 @@ pub fn homography(cam: &Intrinsics, c_t_o: &Isometry3<f64>) -> Matrix3<f64> {
     k * rt
 }
 
-/// Samples per pixel side of the servo's camera images (`run`, `compare`,
-/// `sweep`, `serve-sim`): 15 x 15, the most the wgpu path's 8-bit sample
-/// counts hold. The network
-/// reads the tilt from third-order moments, which 4 x 4 sampling leaves too
-/// noisy: at the desired whale view (Task 3), over 20 sub-pixel shifts, the
-/// tilt error is 0.47 deg RMS at 4 x 4, 0.26 at 8 x 8 and 0.15 at 16 x 16
-/// (`cargo run --release --example noise_diag`).
-pub const SERVO_SUPERSAMPLE: u32 = gpu::MAX_GPU_SUPERSAMPLE;
+pub use moment_servo_core::source::SERVO_SUPERSAMPLE;
+// The servo's images must be within what the wgpu path's 8-bit sample counts hold.
+const _: () = assert!(SERVO_SUPERSAMPLE <= gpu::MAX_GPU_SUPERSAMPLE);
 
 /// Which rasterizer renders camera images.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
