@@ -10,7 +10,7 @@
 //! gives [c_v; c_w] (camera frame, what visual servoing commands).
 //!
 //! ```
-//! use moment_servo::robot::{puma260_urdf_path, DiffIk, Robot};
+//! use moment_servo_core::robot::{puma260_urdf_path, DiffIk, Robot};
 //! use nalgebra::{DVector, Vector6};
 //! let robot = Robot::from_urdf_file(&puma260_urdf_path(), "camera").unwrap();
 //! let q = DVector::from_vec(vec![0.2, 0.5, -0.9, -0.3, 1.2, -0.4]);
