@@ -6,7 +6,7 @@
 //! exactly the round trip the arm sees each cycle (encode, send, the client's
 //! I/O thread waking, decoding, answering, encoding, send, receipt, decode).
 
-use criterion::{criterion_group, criterion_main, Criterion};
+use criterion::{Criterion, criterion_group, criterion_main};
 use moment_servo_arm::protocol::{self, CommandMsg, Message, RequestResult, StateMsg};
 use moment_servo_arm::udp_arm::{UdpArm, UdpArmConfig};
 use moment_servo_arm::{Arm, ArmCounters, ArmStatus};
@@ -88,7 +88,10 @@ fn loopback_bench(c: &mut Criterion) {
     });
     g.finish();
     let stats = arm.link_stats();
-    eprintln!("client turnaround (state receipt to command send): p50 {} us, p99 {} us over {} states", stats.turnaround.p50_us, stats.turnaround.p99_us, stats.turnaround.samples);
+    eprintln!(
+        "client turnaround (state receipt to command send): p50 {} us, p99 {} us over {} states",
+        stats.turnaround.p50_us, stats.turnaround.p99_us, stats.turnaround.samples
+    );
 }
 
 criterion_group!(benches, protocol_bench, loopback_bench);

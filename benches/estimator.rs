@@ -3,9 +3,9 @@
 //! the MLP, the reference table; against the exact reference views), the
 //! MLP alone, and the whole default training grid.
 
-use criterion::{criterion_group, criterion_main, Criterion};
+use criterion::{Criterion, criterion_group, criterion_main};
 use moment_servo_core::camera::Intrinsics;
-use moment_servo_core::estimator::grid::{generate, GridSpec};
+use moment_servo_core::estimator::grid::{GridSpec, generate};
 use moment_servo_core::estimator::pose::view_pose;
 use moment_servo_core::estimator::{NetFile, NnTilt, Tilt, TiltEstimator, View};
 use moment_servo_core::moments::CentralMoments;

@@ -13,16 +13,16 @@
 //!
 //! Each prints its share of the 50 ms control period.
 
-use criterion::{criterion_group, criterion_main, Criterion};
+use criterion::{Criterion, criterion_group, criterion_main};
 use moment_servo_arm::frame_source::FrameSource;
 use moment_servo_arm::{BackendError, Camera, Frame, Pixels};
 use moment_servo_core::estimator::{NetFile, NnTilt};
-use moment_servo_core::source::{ExactCamera, MomentSource};
-use moment_servo_sim::render::{Renderer, RendererKind, SERVO_SUPERSAMPLE};
 use moment_servo_core::robot::{IkOptions, Robot};
 use moment_servo_core::scene::Scene;
-use moment_servo_core::servo::{Method, Plant, PlantError, Servo, ServoConfig, StopRules};
 use moment_servo_core::servo::joint_velocity_for;
+use moment_servo_core::servo::{Method, Plant, PlantError, Servo, ServoConfig, StopRules};
+use moment_servo_core::source::{ExactCamera, MomentSource};
+use moment_servo_sim::render::{Renderer, RendererKind, SERVO_SUPERSAMPLE};
 use nalgebra::{DVector, Isometry3, Vector6};
 use std::path::Path;
 use std::time::{Duration, Instant};
@@ -73,7 +73,8 @@ fn frame(c: &mut Criterion) {
     let cpu = Renderer::new(RendererKind::Cpu, scene.camera, SERVO_SUPERSAMPLE).unwrap();
     let img = cpu.render(&scene.target, &scene.initial.c_t_o).unwrap();
     let (w, h) = img.dimensions();
-    let frames = FrameSource::new(Box::new(Replay(Frame::new(w, h, Pixels::Mono8(img.into_raw()), 8, Instant::now(), 1).unwrap())), scene.camera);
+    let frames =
+        FrameSource::new(Box::new(Replay(Frame::new(w, h, Pixels::Mono8(img.into_raw()), 8, Instant::now(), 1).unwrap())), scene.camera);
     let exact = ExactCamera { cam: scene.camera };
     let stop = StopRules { timeout_s: STEPS as f64 * scene.period_s, divergence_factor: f64::INFINITY, ..StopRules::default() };
     let config = ServoConfig { stop, ..scene.servo_config(Method::Nn) };
@@ -85,7 +86,11 @@ fn frame(c: &mut Criterion) {
         let t0 = Instant::now();
         steps(&servo, &scene);
         let per = t0.elapsed() / (STEPS as u32 + 1);
-        eprintln!("{name}: {per:?} per frame, {:.1} % of the {:?} period", 100.0 * per.as_secs_f64() / scene.period_s, Duration::from_secs_f64(scene.period_s));
+        eprintln!(
+            "{name}: {per:?} per frame, {:.1} % of the {:?} period",
+            100.0 * per.as_secs_f64() / scene.period_s,
+            Duration::from_secs_f64(scene.period_s)
+        );
         g.bench_function(name, |b| b.iter(|| steps(&servo, &scene)));
     }
     g.finish();

@@ -8,7 +8,7 @@
 //! The two star images are written to target/bench-data/ so that other
 //! implementations (tools/visp-golden) can be timed on the very same pixels.
 
-use criterion::{black_box, criterion_group, criterion_main, Criterion};
+use criterion::{Criterion, black_box, criterion_group, criterion_main};
 use moment_servo_core::camera::{Intrinsics, NormalizedPoint};
 use moment_servo_core::moments::{Density, GrayView, Moments};
 
@@ -94,15 +94,9 @@ fn bench(c: &mut Criterion) {
         }
         let view = GrayView::new(cam.width as usize, cam.height as usize, &img).expect("buffer fits");
         let mut g = c.benchmark_group(format!("image_moments_order5/{name}_{count}px"));
-        g.bench_function("moment-servo", |b| {
-            b.iter(|| Moments::from_image(black_box(&view), &cam, Density::Binary { threshold: 127 }, 5))
-        });
-        g.bench_function("moment-servo grey", |b| {
-            b.iter(|| Moments::from_image(black_box(&view), &cam, Density::Grey, 5))
-        });
-        g.bench_function("baseline per-pixel (ViSP's algorithm)", |b| {
-            b.iter(|| per_pixel_moments(black_box(&img), &cam, 127, 5))
-        });
+        g.bench_function("moment-servo", |b| b.iter(|| Moments::from_image(black_box(&view), &cam, Density::Binary { threshold: 127 }, 5)));
+        g.bench_function("moment-servo grey", |b| b.iter(|| Moments::from_image(black_box(&view), &cam, Density::Grey, 5)));
+        g.bench_function("baseline per-pixel (ViSP's algorithm)", |b| b.iter(|| per_pixel_moments(black_box(&img), &cam, 127, 5)));
         g.finish();
     }
     let poly: Vec<NormalizedPoint> = (0..100)
@@ -112,9 +106,7 @@ fn bench(c: &mut Criterion) {
             NormalizedPoint::new(0.02 + r * t.cos(), r * t.sin())
         })
         .collect();
-    c.bench_function("polygon_moments_order5/100_vertices", |b| {
-        b.iter(|| Moments::from_polygon(black_box(&poly), 5))
-    });
+    c.bench_function("polygon_moments_order5/100_vertices", |b| b.iter(|| Moments::from_polygon(black_box(&poly), 5)));
 }
 
 criterion_group!(benches, bench);

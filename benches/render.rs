@@ -3,11 +3,11 @@
 //! The renderers are set up once, outside the timed loop. The analytic
 //! camera (exact polygon moments) is the baseline of the same run.
 
-use criterion::{black_box, criterion_group, criterion_main, Criterion};
+use criterion::{Criterion, black_box, criterion_group, criterion_main};
 use moment_servo_core::camera::Intrinsics;
 use moment_servo_core::source::{ExactCamera, MomentSource};
-use moment_servo_sim::render::{CpuRenderer, GpuRenderer, Renderer};
 use moment_servo_core::target::Target;
+use moment_servo_sim::render::{CpuRenderer, GpuRenderer, Renderer};
 use nalgebra::{Isometry3, Translation3, UnitQuaternion};
 
 fn bench(c: &mut Criterion) {
@@ -22,9 +22,7 @@ fn bench(c: &mut Criterion) {
             Ok(gpu) => {
                 let r = Renderer::Gpu(gpu);
                 eprintln!("wgpu adapter: {}", r.describe());
-                g.bench_function(format!("wgpu {s}x{s} render+readback+moments"), |b| {
-                    b.iter(|| r.moments(black_box(&whale), &pose, 5))
-                });
+                g.bench_function(format!("wgpu {s}x{s} render+readback+moments"), |b| b.iter(|| r.moments(black_box(&whale), &pose, 5)));
             }
             Err(e) => eprintln!("no wgpu benchmark: {e}"),
         }

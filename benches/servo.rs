@@ -11,12 +11,12 @@
 //! Each bench prints its real-time factor, simulated seconds over wall
 //! seconds (the issue asks for at least 20 on this machine).
 
-use criterion::{criterion_group, criterion_main, Criterion};
+use criterion::{Criterion, criterion_group, criterion_main};
 use moment_servo_core::estimator::{NetFile, NnTilt};
-use moment_servo_core::source::{ExactCamera, MomentSource};
-use moment_servo_sim::render::{Renderer, RendererKind, SERVO_SUPERSAMPLE};
 use moment_servo_core::scene::Scene;
 use moment_servo_core::servo::{Method, Servo, StopReason};
+use moment_servo_core::source::{ExactCamera, MomentSource};
+use moment_servo_sim::render::{Renderer, RendererKind, SERVO_SUPERSAMPLE};
 use moment_servo_sim::world::{RobotPlant, SimConfig, SimWorld};
 use std::path::Path;
 use std::time::Instant;

@@ -9,7 +9,7 @@
 //!
 //! The budgets: under 50 us and under 3 ms.
 
-use criterion::{black_box, criterion_group, criterion_main, Criterion};
+use criterion::{Criterion, black_box, criterion_group, criterion_main};
 use moment_servo_core::robot::DiffIk;
 use moment_servo_core::scene::Scene;
 use moment_servo_sim::world::{SimConfig, SimWorld};

@@ -5,7 +5,7 @@
 //! (examples/alpha_range.rs).
 use moment_servo_core::camera::Intrinsics;
 use moment_servo_core::robot::se3;
-use moment_servo_core::scene::{desired_c_t_o, solve_initial_pose, view_margin_px, FeaturesPx};
+use moment_servo_core::scene::{FeaturesPx, desired_c_t_o, solve_initial_pose, view_margin_px};
 use moment_servo_core::target::Target;
 fn main() {
     let cam = Intrinsics::default();
@@ -29,7 +29,8 @@ fn main() {
             let s = f.y_g_px.signum();
             for _ in 0..50 {
                 let mid = 0.5 * (lo + hi);
-                let mut g = f; g.y_g_px = s * mid;
+                let mut g = f;
+                g.y_g_px = s * mid;
                 let ok = solve(&g).ok().and_then(|p| view_margin_px(&t, &cam, &p).ok()).is_some_and(|(m, _)| m >= margin);
                 if ok { lo = mid } else { hi = mid }
             }
@@ -39,7 +40,12 @@ fn main() {
         let c_t_o = solve(&f).unwrap();
         let cd_t_c = desired_c_t_o(0.1) * c_t_o.inverse();
         let rpy = se3::rpy(&cd_t_c.rotation);
-        println!("  cd_T_c xyz {:?} rpy_deg {:?} depth {:.4}", cd_t_c.translation.vector.as_slice(), rpy.map(f64::to_degrees), c_t_o.translation.vector.z);
+        println!(
+            "  cd_T_c xyz {:?} rpy_deg {:?} depth {:.4}",
+            cd_t_c.translation.vector.as_slice(),
+            rpy.map(f64::to_degrees),
+            c_t_o.translation.vector.z
+        );
         let o_t_c = c_t_o.inverse();
         println!("  camera in target frame {:?} (dist {:.3})", o_t_c.translation.vector.as_slice(), o_t_c.translation.vector.norm());
     }

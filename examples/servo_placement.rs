@@ -13,12 +13,12 @@
 //! prints the best layouts per task with the base pose and joint seeds to
 //! paste into scenes/taskN.toml; `... servo_placement scenes/task1.toml ...`
 //! scores the layouts the scene files hold.
-use moment_servo_core::control::tahri::InvariantPair;
 use moment_servo_core::control::Law;
+use moment_servo_core::control::tahri::InvariantPair;
+use moment_servo_core::robot::{PoseIkOptions, Robot, puma260_urdf_path, se3};
+use moment_servo_core::scene::{FeaturesPx, solve_initial_pose};
+use moment_servo_core::servo::{FreeCamera, Method, Servo, ServoConfig, StopRules, se3_exp};
 use moment_servo_core::source::ExactCamera;
-use moment_servo_core::robot::{puma260_urdf_path, se3, PoseIkOptions, Robot};
-use moment_servo_core::scene::{solve_initial_pose, FeaturesPx};
-use moment_servo_core::servo::{se3_exp, FreeCamera, Method, Servo, ServoConfig, StopRules};
 use moment_servo_core::target::Target;
 use nalgebra::{DVector, Isometry3, Translation3, UnitQuaternion, Vector3};
 
@@ -39,8 +39,16 @@ fn servo_path(target: &Target, c_t_o0: &Isometry3<f64>) -> (Vec<Isometry3<f64>>,
     let cam = moment_servo_core::camera::Intrinsics::default();
     let src = ExactCamera { cam };
     let pair = if target.name == "star" { InvariantPair::STAR } else { InvariantPair::WHALE };
-    let config = ServoConfig { method: Method::TrueAngles, law: Law { gain: 0.6, ..Law::default() }, period_s: PERIOD, z_d: Z_D,
-        cx: 1.0, cy: 1.0, tahri_pair: pair, stop: StopRules::default() };
+    let config = ServoConfig {
+        method: Method::TrueAngles,
+        law: Law { gain: 0.6, ..Law::default() },
+        period_s: PERIOD,
+        z_d: Z_D,
+        cx: 1.0,
+        cy: 1.0,
+        tahri_pair: pair,
+        stop: StopRules::default(),
+    };
     let cd_t_o = Isometry3::from_parts(Translation3::new(0.0, 0.0, Z_D), UnitQuaternion::identity());
     let servo = Servo::new(config, target, &src, None, &cd_t_o).unwrap();
     let mut plant = FreeCamera { b_t_c: Isometry3::identity(), b_t_o: *c_t_o0 };
@@ -84,7 +92,14 @@ fn lowest_z(r: &Robot, w_t_b: &Isometry3<f64>, q: &DVector<f64>) -> f64 {
 }
 
 /// Follows the path from q0 by continuation; None if it fails or jumps.
-fn track(r: &Robot, w_t_b: &Isometry3<f64>, w_t_o: &Isometry3<f64>, path: &[Isometry3<f64>], q0: &DVector<f64>, stride: usize) -> Option<Track> {
+fn track(
+    r: &Robot,
+    w_t_b: &Isometry3<f64>,
+    w_t_o: &Isometry3<f64>,
+    path: &[Isometry3<f64>],
+    q0: &DVector<f64>,
+    stride: usize,
+) -> Option<Track> {
     let opts = PoseIkOptions { max_iterations: 100, ..Default::default() };
     let b_t_o = w_t_b.inverse() * w_t_o;
     let mut q = q0.clone();
@@ -124,7 +139,12 @@ fn check_scenes(files: &[String]) {
         match track(&scene.robot, &scene.w_t_b, &scene.w_t_o, &path, &scene.initial.q, 1) {
             Some(t) => println!(
                 "{f}: {what}; sigma_min {:.4}, margin {:.1} deg, speed {:.2} of limit, lowest link {:.3} m, min |sin th5| {:.2}, on the desired branch: {}",
-                t.sigma_min, t.margin_rad.to_degrees(), t.speed_ratio, t.low_z, t.th5_min, (&t.q1 - &scene.desired.q).amax() < 0.01
+                t.sigma_min,
+                t.margin_rad.to_degrees(),
+                t.speed_ratio,
+                t.low_z,
+                t.th5_min,
+                (&t.q1 - &scene.desired.q).amax() < 0.01
             ),
             None => println!("{f}: {what}; the arm cannot follow the path (IK fails, jumps, or a speed / height limit)"),
         }
@@ -147,8 +167,9 @@ fn main() {
         state ^= state << 17;
         (state >> 11) as f64 / (1u64 << 53) as f64
     };
-    let seeds: Vec<DVector<f64>> =
-        (0..32).map(|_| DVector::from_iterator(6, robot.limits().iter().map(|l| l.lower + (l.upper - l.lower) * (0.1 + 0.8 * rnd())))).collect();
+    let seeds: Vec<DVector<f64>> = (0..32)
+        .map(|_| DVector::from_iterator(6, robot.limits().iter().map(|l| l.lower + (l.upper - l.lower) * (0.1 + 0.8 * rnd()))))
+        .collect();
     for (ti, (name, shape, f)) in TASKS.iter().enumerate() {
         if only.is_some_and(|o| o != ti + 1) {
             continue;
@@ -165,8 +186,11 @@ fn main() {
                 for yaw_k in 0..24 {
                     let yaw = (yaw_k as f64 * 15.0).to_radians();
                     let phi = phi_deg.to_radians();
-                    let b_t_o = Isometry3::from_parts(Translation3::new(r_m * phi.cos(), r_m * phi.sin(), 0.002),
-                        UnitQuaternion::from_axis_angle(&Vector3::z_axis(), yaw) * UnitQuaternion::from_axis_angle(&Vector3::x_axis(), std::f64::consts::PI));
+                    let b_t_o = Isometry3::from_parts(
+                        Translation3::new(r_m * phi.cos(), r_m * phi.sin(), 0.002),
+                        UnitQuaternion::from_axis_angle(&Vector3::z_axis(), yaw)
+                            * UnitQuaternion::from_axis_angle(&Vector3::x_axis(), std::f64::consts::PI),
+                    );
                     let w_t_b = w_t_o * b_t_o.inverse();
                     let b_t_c0 = w_t_b.inverse() * w_t_o * o_t_c0;
                     let mut branches: Vec<DVector<f64>> = Vec::new();
@@ -198,16 +222,31 @@ fn main() {
         }
         results.sort_by(|a, b| b.0.score.total_cmp(&a.0.score));
         for (t, r_m, phi, yaw) in results.iter().take(5) {
-            let b_t_o = Isometry3::from_parts(Translation3::new(r_m * phi.to_radians().cos(), r_m * phi.to_radians().sin(), 0.002),
-                UnitQuaternion::from_axis_angle(&Vector3::z_axis(), yaw.to_radians()) * UnitQuaternion::from_axis_angle(&Vector3::x_axis(), std::f64::consts::PI));
+            let b_t_o = Isometry3::from_parts(
+                Translation3::new(r_m * phi.to_radians().cos(), r_m * phi.to_radians().sin(), 0.002),
+                UnitQuaternion::from_axis_angle(&Vector3::z_axis(), yaw.to_radians())
+                    * UnitQuaternion::from_axis_angle(&Vector3::x_axis(), std::f64::consts::PI),
+            );
             let w_t_b = w_t_o * b_t_o.inverse();
             let rpy = se3::rpy(&w_t_b.rotation);
             println!(
                 "  score {:.2} (sigma_min {:.4}, margin {:.1} deg, speed {:.2} of limit, lowest link {:.3} m, min |sin th5| {:.2}): r {r_m} phi {phi} yaw {yaw}",
-                t.score, t.sigma_min, t.margin_rad.to_degrees(), t.speed_ratio, t.low_z, t.th5_min
+                t.score,
+                t.sigma_min,
+                t.margin_rad.to_degrees(),
+                t.speed_ratio,
+                t.low_z,
+                t.th5_min
             );
-            println!("    base_xyz_m = [{:.4}, {:.4}, {:.4}]  base_rpy_deg = [{:.1}, {:.1}, {:.1}]", w_t_b.translation.x, w_t_b.translation.y,
-                w_t_b.translation.z, rpy[0].to_degrees(), rpy[1].to_degrees(), rpy[2].to_degrees());
+            println!(
+                "    base_xyz_m = [{:.4}, {:.4}, {:.4}]  base_rpy_deg = [{:.1}, {:.1}, {:.1}]",
+                w_t_b.translation.x,
+                w_t_b.translation.y,
+                w_t_b.translation.z,
+                rpy[0].to_degrees(),
+                rpy[1].to_degrees(),
+                rpy[2].to_degrees()
+            );
             println!("    initial q_seed_deg = [{}]\n    desired q_seed_deg = [{}]", deg(&t.q0), deg(&t.q1));
         }
     }

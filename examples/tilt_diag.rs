@@ -1,8 +1,8 @@
 //! What the tilt network reads at each task's initial view (exact moments): the truth, the ideal and actual reading in the re-centred virtual camera, and the full estimate (`cargo run --release --example tilt_diag`).
-use moment_servo_core::estimator::{features, pose, recentre, NetFile, NnTilt, TiltEstimator, View};
+use moment_servo_core::estimator::{NetFile, NnTilt, TiltEstimator, View, features, pose, recentre};
 use moment_servo_core::moments::CentralMoments;
-use moment_servo_core::source::{ExactCamera, MomentSource};
 use moment_servo_core::scene::Scene;
+use moment_servo_core::source::{ExactCamera, MomentSource};
 fn main() {
     for k in 1..=4 {
         let sc = Scene::load(std::path::Path::new(&format!("scenes/task{k}.toml"))).unwrap();
@@ -25,8 +25,22 @@ fn main() {
         let read_g = nn.from_inputs(&xg);
         let full = nn.estimate(&View { mu: &mu, c_t_o: None }).unwrap();
         let d = |t: pose::Tilt| format!("({:.2}, {:.2})", t.beta.to_degrees(), t.gamma.to_degrees());
-        println!("task{k} {}: truth {} euler-alpha {:.1} | ideal v-read {} net v-read {} | net on grid view {} | alpha_v {:.1} alpha_grid {:.1} | estimate() {}",
-            sc.target.name, d(truth), ealpha.to_degrees(), d(ideal), d(read), d(read_g), mu_v.alpha().unwrap().to_degrees(), mu_g.alpha().unwrap().to_degrees(), d(full));
-        println!("   x_view {:?}\n   x_grid {:?}", x.iter().map(|v| format!("{v:.4}")).collect::<Vec<_>>(), xg.iter().map(|v| format!("{v:.4}")).collect::<Vec<_>>());
+        println!(
+            "task{k} {}: truth {} euler-alpha {:.1} | ideal v-read {} net v-read {} | net on grid view {} | alpha_v {:.1} alpha_grid {:.1} | estimate() {}",
+            sc.target.name,
+            d(truth),
+            ealpha.to_degrees(),
+            d(ideal),
+            d(read),
+            d(read_g),
+            mu_v.alpha().unwrap().to_degrees(),
+            mu_g.alpha().unwrap().to_degrees(),
+            d(full)
+        );
+        println!(
+            "   x_view {:?}\n   x_grid {:?}",
+            x.iter().map(|v| format!("{v:.4}")).collect::<Vec<_>>(),
+            xg.iter().map(|v| format!("{v:.4}")).collect::<Vec<_>>()
+        );
     }
 }

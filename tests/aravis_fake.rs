@@ -50,7 +50,12 @@ fn aravis_source_reads_mono8_and_mono16_frames_from_the_fake_gige_camera() {
     };
     let serial = format!("MS{}", std::process::id());
     let _fake = FakeCamera(
-        Command::new(tool).args(["-i", "127.0.0.1", "-s", &serial]).stdout(Stdio::null()).stderr(Stdio::null()).spawn().expect("starting the fake camera"),
+        Command::new(tool)
+            .args(["-i", "127.0.0.1", "-s", &serial])
+            .stdout(Stdio::null())
+            .stderr(Stdio::null())
+            .spawn()
+            .expect("starting the fake camera"),
     );
     let mut cfg = AravisConfig::new(Some("127.0.0.1".into()));
     cfg.timeout = Duration::from_secs(3);

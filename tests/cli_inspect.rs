@@ -27,8 +27,7 @@ fn fails(args: &[&str], needles: &[&str]) {
     assert_eq!(out.status.code(), Some(2), "args {args:?}: status {:?}, stderr {err}", out.status);
     assert!(!err.contains("panicked"), "panic: {err}");
     // clap's argument errors add a "For more information, try '--help'." hint.
-    let lines: Vec<&str> =
-        err.lines().filter(|l| !l.trim().is_empty() && !l.starts_with("For more information")).collect();
+    let lines: Vec<&str> = err.lines().filter(|l| !l.trim().is_empty() && !l.starts_with("For more information")).collect();
     assert_eq!(lines.len(), 1, "one line expected, got: {err}");
     for n in needles {
         assert!(err.contains(n), "stderr for {args:?} lacks `{n}`: {err}");

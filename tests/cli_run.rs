@@ -57,16 +57,24 @@ fn a_lost_target_ends_the_run_with_its_reason_and_an_intact_log() {
 /// its last joint velocities; `SimWorld::joint_state` reports a sleeping link at rest).
 #[test]
 fn the_arm_is_stopped_after_a_failed_run() {
-    use moment_servo_core::control::tahri::InvariantPair;
     use moment_servo_core::control::Law;
-    use moment_servo_core::source::ExactCamera;
+    use moment_servo_core::control::tahri::InvariantPair;
     use moment_servo_core::scene::Scene;
     use moment_servo_core::servo::{Method, Plant, Servo, ServoConfig, StopReason, StopRules};
+    use moment_servo_core::source::ExactCamera;
     use moment_servo_sim::world::{RobotPlant, SimConfig, SimWorld};
     let scene = Scene::load(&Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes/task2.toml")).unwrap();
     let src = ExactCamera { cam: scene.camera };
-    let config = ServoConfig { method: Method::Tahri2005, law: Law::default(), period_s: 0.05, z_d: scene.depth_m, cx: 1.0, cy: 1.0,
-        tahri_pair: InvariantPair::STAR, stop: StopRules::default() };
+    let config = ServoConfig {
+        method: Method::Tahri2005,
+        law: Law::default(),
+        period_s: 0.05,
+        z_d: scene.depth_m,
+        cx: 1.0,
+        cy: 1.0,
+        tahri_pair: InvariantPair::STAR,
+        stop: StopRules::default(),
+    };
     let servo = Servo::new(config, &scene.target, &src, None, &scene.desired.c_t_o).unwrap();
     let mut plant = RobotPlant::new(SimWorld::for_scene(&scene, SimConfig::default()).unwrap());
     let out = servo.run(&mut plant, |_| {});
@@ -88,16 +96,16 @@ fn the_arm_is_stopped_after_a_failed_run() {
 /// the arm is left commanded to rest.
 #[test]
 fn a_nan_in_the_loop_is_a_safe_stop() {
+    use moment_servo::report::run_to_dir;
     use moment_servo_core::camera::Intrinsics;
     use moment_servo_core::estimator::{EstimateError, Tilt, TiltEstimator, TrueTilt, View};
     use moment_servo_core::moments::Moments;
-    use moment_servo_core::source::{ExactCamera, MomentSource};
-    use moment_servo_core::source::SourceError;
     use moment_servo_core::scene::Scene;
-    use moment_servo::report::run_to_dir;
     use moment_servo_core::servo::{Method, Plant, Servo, StopReason};
-    use moment_servo_sim::world::{RobotPlant, SimConfig, SimWorld};
+    use moment_servo_core::source::SourceError;
+    use moment_servo_core::source::{ExactCamera, MomentSource};
     use moment_servo_core::target::Target;
+    use moment_servo_sim::world::{RobotPlant, SimConfig, SimWorld};
     use nalgebra::Isometry3;
     use std::sync::atomic::{AtomicUsize, Ordering};
 
@@ -136,10 +144,18 @@ fn a_nan_in_the_loop_is_a_safe_stop() {
     let exact = ExactCamera { cam: scene.camera };
     let failing = Failing { calls: AtomicUsize::new(0) };
     let cases: [(&str, Servo, StopReason, &str); 2] = [
-        ("camera", Servo::new(config(Method::TrueAngles), &scene.target, &broken_camera, None, &scene.desired.c_t_o).unwrap(),
-            StopReason::BadImage, "bad_image"),
-        ("network", Servo::new(config(Method::Nn), &scene.target, &exact, Some(&failing), &scene.desired.c_t_o).unwrap(),
-            StopReason::EstimatorFailure, "estimator_failure"),
+        (
+            "camera",
+            Servo::new(config(Method::TrueAngles), &scene.target, &broken_camera, None, &scene.desired.c_t_o).unwrap(),
+            StopReason::BadImage,
+            "bad_image",
+        ),
+        (
+            "network",
+            Servo::new(config(Method::Nn), &scene.target, &exact, Some(&failing), &scene.desired.c_t_o).unwrap(),
+            StopReason::EstimatorFailure,
+            "estimator_failure",
+        ),
     ];
     for (what, servo, reason, name) in cases {
         let dir = tmp(&format!("nan-{what}"));
@@ -148,7 +164,10 @@ fn a_nan_in_the_loop_is_a_safe_stop() {
         assert_eq!(summary.reason, reason, "{what}: {}", summary.detail);
         let json: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(dir.join("summary.json")).unwrap()).unwrap();
         assert_eq!(json["reason"], name);
-        assert!(json["detail"].as_str().unwrap().contains("not finite") || json["detail"].as_str().unwrap().contains("non-finite"), "{what}: {json}");
+        assert!(
+            json["detail"].as_str().unwrap().contains("not finite") || json["detail"].as_str().unwrap().contains("non-finite"),
+            "{what}: {json}"
+        );
         let log = std::fs::read_to_string(dir.join("log.csv")).unwrap();
         let lines: Vec<&str> = log.lines().collect();
         let cols = lines[0].split(',').count();

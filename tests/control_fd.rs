@@ -5,7 +5,7 @@
 
 mod common;
 
-use common::{moved, plane_of, project, random_polygon, random_pose, Rng};
+use common::{Rng, moved, plane_of, project, random_polygon, random_pose};
 use moment_servo_core::control::tahri::{self, InvariantPair};
 use moment_servo_core::control::{euler_zyx, paper_features, paper_interaction, plane_from_tilt};
 use moment_servo_core::moments::CentralMoments;

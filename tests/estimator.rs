@@ -4,10 +4,10 @@
 //! estimator's analytic twin.
 
 use moment_servo_core::camera::Intrinsics;
-use moment_servo_core::estimator::eval::{evaluate, ErrorStats, Placement};
+use moment_servo_core::estimator::eval::{ErrorStats, Placement, evaluate};
 use moment_servo_core::estimator::grid::{generate, sha256_hex};
 use moment_servo_core::estimator::pose::{grid_pose, view_pose};
-use moment_servo_core::estimator::{features, Feature, NetFile, NnTilt, Tilt, TiltEstimator, TrueTilt, View};
+use moment_servo_core::estimator::{Feature, NetFile, NnTilt, Tilt, TiltEstimator, TrueTilt, View, features};
 use moment_servo_core::moments::CentralMoments;
 use moment_servo_core::source::{ExactCamera, MomentSource};
 use moment_servo_core::target::Target;
@@ -63,7 +63,8 @@ fn shipped_networks_name_the_grid_this_build_renders() {
 #[test]
 fn shipped_networks_read_views_off_the_training_manifold() {
     let axis: Vec<f64> = (0..8).map(|k| -35.0 + 10.0 * k as f64).collect();
-    for (name, x_px, y_px, z, max_deg) in [("whale", 0.0, 0.0, 0.45, 0.5), ("star", 0.0, 0.0, 0.45, 2.0), ("whale", 100.0, -60.0, 0.1, 1.0)] {
+    for (name, x_px, y_px, z, max_deg) in [("whale", 0.0, 0.0, 0.45, 0.5), ("star", 0.0, 0.0, 0.45, 2.0), ("whale", 100.0, -60.0, 0.1, 1.0)]
+    {
         let est = NnTilt::new(net(name)).unwrap();
         let target = Target::by_name(name).unwrap();
         let p = evaluate(&est, &target, &source(), &axis, Placement { x_px, y_px, depth_m: z }, &|| {}).unwrap();
@@ -131,8 +132,8 @@ fn the_analytic_twin_returns_the_true_angles() {
 /// the truth, for views centred at 0.1..0.6 m with tilts up to 35 degrees.
 #[test]
 fn depth_and_plane_from_area_and_tilt() {
-    use moment_servo_core::estimator::depth::{depth_from_area, depth_from_area_tilted, plane_from_tilt, ratio_cosine, RatioTable};
     use moment_servo_core::estimator::GridSpec;
+    use moment_servo_core::estimator::depth::{RatioTable, depth_from_area, depth_from_area_tilted, plane_from_tilt, ratio_cosine};
     let whale = Target::whale().unwrap();
     let spec = GridSpec::paper("whale", Intrinsics::default());
     let grid = generate(&spec, &whale, &source(), &|| {}).unwrap();
@@ -155,7 +156,9 @@ fn depth_and_plane_from_area_and_tilt() {
             e_plane = e_plane.max((1.0 / p.inverse_depth(c.x / c.z, c.y / c.z) - c.z).abs() / c.z);
         }
     }
-    eprintln!("depth from area, max relative error: eq. 23 {e_plain:.2e}, x cos b cos g {e_cos:.2e}, x grid ratio {e_table:.2e}; plane at the centre {e_plane:.2e}");
+    eprintln!(
+        "depth from area, max relative error: eq. 23 {e_plain:.2e}, x cos b cos g {e_cos:.2e}, x grid ratio {e_table:.2e}; plane at the centre {e_plane:.2e}"
+    );
     // Measured: 1.9e-1, 4.0e-3, 3.9e-3, 5.4e-3. The grid's ratio is exact at
     // Z_d only; farther away perspective enlarges the near side less, and the
     // ratio tends to cos b cos g.
@@ -220,7 +223,7 @@ fn rolled_off_centre_views_read_their_zyx_tilt() {
 /// reference inputs, over the whole range of readings it keeps.
 #[test]
 fn shipped_tables_match_the_exact_reference() {
-    use moment_servo_core::estimator::nn::{flips_under_half_turn, RANGE_MARGIN_DEG};
+    use moment_servo_core::estimator::nn::{RANGE_MARGIN_DEG, flips_under_half_turn};
     use std::f64::consts::PI;
     let mut rng = moment_servo_core::rng::SplitMix64::new(11);
     for name in ["star", "whale", "star_paper", "whale_paper"] {
@@ -250,7 +253,9 @@ fn shipped_tables_match_the_exact_reference() {
                 }
             }
         }
-        eprintln!("{name}: table vs exact over +-{r} deg: phi max {phi_err:.2e} rad, inputs max {x_err:.2e} (normalized), {refused}/{n} left to the exact path");
+        eprintln!(
+            "{name}: table vs exact over +-{r} deg: phi max {phi_err:.2e} rad, inputs max {x_err:.2e} (normalized), {refused}/{n} left to the exact path"
+        );
         assert!(phi_err < 2e-4 && x_err < 1e-3, "{name}: phi {phi_err}, inputs {x_err}");
         assert!(refused <= n / 50, "{name}: {refused} refused");
     }

@@ -78,7 +78,9 @@ fn at_speed(h: &ArmServerHandle, v: &[f64]) -> ServerSnapshot {
 /// Waits until the arm runs at `v`; `None` if the watchdog tripped first (with
 /// UR's 20 ms watchdog, a host stall of the controller's thread does that).
 fn speed_or_fault(h: &ArmServerHandle, v: &[f64]) -> Option<ServerSnapshot> {
-    let s = h.wait_for(Duration::from_secs(5), |s| s.state.status.fault.is_some() || s.state.qd_rad_s.iter().zip(v).all(|(a, b)| (a - b).abs() < 1e-3));
+    let s = h.wait_for(Duration::from_secs(5), |s| {
+        s.state.status.fault.is_some() || s.state.qd_rad_s.iter().zip(v).all(|(a, b)| (a - b).abs() < 1e-3)
+    });
     match s {
         Some(s) if s.state.status.fault.is_none() => Some(s),
         Some(_) => None,
@@ -129,7 +131,13 @@ fn stop_report(trace: &[TraceSample], dead_at: Duration) -> StopReport {
             ratio_drift = ratio_drift.max((w[1].qd_out_rad_s[1] / w[1].qd_out_rad_s[0] - r0).abs());
         }
     }
-    StopReport { fault_after: fault.arm_time - silent_at, standstill_after: standstill.arm_time - silent_at, peak_out_decel: peak_out, peak_measured_decel: peak_meas, ratio_drift }
+    StopReport {
+        fault_after: fault.arm_time - silent_at,
+        standstill_after: standstill.arm_time - silent_at,
+        peak_out_decel: peak_out,
+        peak_measured_decel: peak_meas,
+        ratio_drift,
+    }
 }
 
 fn check_stop(name: &str, r: &StopReport) -> Result<(), String> {
@@ -190,7 +198,11 @@ fn watchdog_experiment(name: &str, run: impl Fn() -> Option<(Vec<TraceSample>, D
         let early = trace.iter().any(|t| t.arm_time < dead_at && t.status.fault.is_some());
         let gap = worst_cycle_gap(&trace, dead_at);
         let stalled = early || gap > Duration::from_millis(8);
-        let result = if early { Err("watchdog tripped before the controller died".to_string()) } else { check_stop(name, &stop_report(&trace, dead_at)) };
+        let result = if early {
+            Err("watchdog tripped before the controller died".to_string())
+        } else {
+            check_stop(name, &stop_report(&trace, dead_at))
+        };
         match result {
             Ok(()) => return,
             Err(e) if stalled && attempt < 3 => eprintln!("{name}: {e}; the host stalled (worst cycle gap {gap:?}); retrying"),
@@ -232,7 +244,10 @@ fn controller_gone_silent_mid_motion_stops_within_the_watchdog_bound() {
         // back into the ramp-down with).
         let trace = h.trace();
         let since: Vec<&TraceSample> = trace.iter().filter(|t| t.arm_time >= rest.state.arm_time).collect();
-        assert!(since.last().is_some_and(|t| t.arm_time >= rest.state.arm_time + Duration::from_millis(80)), "no 80 ms of trace after the rest");
+        assert!(
+            since.last().is_some_and(|t| t.arm_time >= rest.state.arm_time + Duration::from_millis(80)),
+            "no 80 ms of trace after the rest"
+        );
         assert!(since.iter().all(|t| still(t)));
         Some((trace, dead_at))
     });
@@ -267,7 +282,9 @@ fn controller_process_killed_mid_motion_stops_the_arm() {
             .stderr(std::process::Stdio::null())
             .spawn()
             .expect("spawning the controller process");
-        let moving = h.wait_for(Duration::from_secs(15), |s| s.state.status.fault.is_some() || s.state.qd_rad_s.iter().zip(&V).all(|(a, b)| (a - b).abs() < 1e-3));
+        let moving = h.wait_for(Duration::from_secs(15), |s| {
+            s.state.status.fault.is_some() || s.state.qd_rad_s.iter().zip(&V).all(|(a, b)| (a - b).abs() < 1e-3)
+        });
         if moving.as_ref().is_none_or(|s| s.state.status.fault.is_some()) {
             let _ = child.kill();
             let _ = child.wait();
@@ -335,7 +352,12 @@ fn moderate_loss_delay_duplication_and_reordering_still_converge() {
         s.counters.stale,
         s.counters.expired,
         s.counters.bad_checksum,
-        s.counters.truncated + s.counters.bad_magic + s.counters.bad_version + s.counters.bad_length + s.counters.malformed + s.counters.non_finite,
+        s.counters.truncated
+            + s.counters.bad_magic
+            + s.counters.bad_version
+            + s.counters.bad_length
+            + s.counters.malformed
+            + s.counters.non_finite,
         link.states_received,
         link.states_lost,
         link.states_late,
@@ -369,7 +391,8 @@ fn heavy_loss_stops_safely_with_a_latched_fault_and_reset_recovers() {
         }
         let bad_at = h.start().elapsed();
         proxy.set_faults(LinkFaults::lossy(0.6), LinkFaults::lossy(0.6));
-        let stopped = h.wait_for(Duration::from_secs(5), |s| s.state.status.fault.is_some() && s.state.qd_rad_s.iter().all(|v| v.abs() < 1e-4));
+        let stopped =
+            h.wait_for(Duration::from_secs(5), |s| s.state.status.fault.is_some() && s.state.qd_rad_s.iter().all(|v| v.abs() < 1e-4));
         let stopped = stopped.expect("heavy loss did not stop the arm");
         assert_eq!(stopped.state.status.fault, Some(FaultCode::Watchdog));
         // It stays stopped while the (lossy) controller keeps commanding.
@@ -510,7 +533,8 @@ fn no_motion_unless_enabled_and_homed() {
     let (h, _) = start(false, vec![0.0; 6]);
     let mut arm = connect(h.addr());
     arm.command_joint_velocity(&V, Duration::from_secs(30)).unwrap();
-    let s = h.wait_for(Duration::from_secs(5), |s| s.state.counters.not_ready >= 50).expect("commands were not answered as not ready").state;
+    let s =
+        h.wait_for(Duration::from_secs(5), |s| s.state.counters.not_ready >= 50).expect("commands were not answered as not ready").state;
     assert_eq!(s.q_rad, vec![0.0; 6], "moved while disabled");
     assert!(matches!(arm.home(), Err(BackendError::Refused { result: RequestResult::RefusedNotEnabled, .. })));
     arm.enable().unwrap();
@@ -538,7 +562,9 @@ fn estop_is_reported_latched_and_needs_release_and_reset() {
     arm.command_joint_velocity(&V, Duration::from_secs(30)).unwrap();
     at_speed(&h, &V);
     estop.press();
-    let s = h.wait_for(Duration::from_secs(2), |s| s.state.status.estop && s.state.qd_rad_s.iter().all(|v| v.abs() < 1e-4)).expect("e-stop not reported");
+    let s = h
+        .wait_for(Duration::from_secs(2), |s| s.state.status.estop && s.state.qd_rad_s.iter().all(|v| v.abs() < 1e-4))
+        .expect("e-stop not reported");
     assert_eq!(s.state.status.fault, Some(FaultCode::EStop));
     let seen = arm.wait_state(s.state.sequence, Duration::from_secs(1)).unwrap();
     assert!(seen.status.estop, "the controller must see the e-stop");
@@ -559,7 +585,9 @@ fn soft_limits_stop_the_arm_before_the_limit() {
     let (h, _) = start(true, q0);
     let mut arm = ready_arm(h.addr());
     arm.command_joint_velocity(&[0.9, 0.0, 0.0, 0.0, 0.0, 0.0], Duration::from_secs(30)).unwrap();
-    let s = h.wait_for(Duration::from_secs(5), |s| s.state.status.soft_limited && s.state.qd_rad_s[0].abs() < 1e-5).expect("never braked to rest");
+    let s = h
+        .wait_for(Duration::from_secs(5), |s| s.state.status.soft_limited && s.state.qd_rad_s[0].abs() < 1e-5)
+        .expect("never braked to rest");
     std::thread::sleep(Duration::from_millis(100));
     let trace = h.trace();
     let max_q = trace.iter().map(|t| t.q_rad[0]).fold(f64::MIN, f64::max);
@@ -581,7 +609,8 @@ fn over_limit_commands_are_rejected_and_steps_are_ramped_at_the_accel_limit() {
     let mut arm = ready_arm(h.addr());
     arm.command_joint_velocity(&[1.5, 0.0, 0.0, 0.0, 0.0, 0.0], Duration::from_secs(30)).unwrap();
     // At least 50 cycles (100 ms) of over-limit commands, however slow the host.
-    let s = h.wait_for(Duration::from_secs(5), |s| s.state.counters.over_velocity_limit >= 50).expect("over-limit commands not counted").state;
+    let s =
+        h.wait_for(Duration::from_secs(5), |s| s.state.counters.over_velocity_limit >= 50).expect("over-limit commands not counted").state;
     assert_eq!(s.q_rad, vec![0.0; 6], "followed a command over the velocity limit");
     assert!(h.trace().iter().all(|t| t.qd_out_rad_s.iter().all(|v| *v == 0.0)));
     // A step within the limits is followed, ramped at 4 rad/s^2.
@@ -592,7 +621,10 @@ fn over_limit_commands_are_rejected_and_steps_are_ramped_at_the_accel_limit() {
     let peak = trace.windows(2).map(|w| (w[1].qd_out_rad_s[0] - w[0].qd_out_rad_s[0]).abs() / dt).fold(0.0, f64::max);
     let limit = safety().joints[0].max_accel_rad_s2;
     let ramp_cycles = trace.iter().filter(|t| t.qd_out_rad_s[0] > 0.0 && t.qd_out_rad_s[0] < 0.8 - 1e-9).count();
-    eprintln!("limits: {} over-limit commands rejected; step to 0.8 rad/s ramped over {ramp_cycles} cycles, peak {peak:.3} rad/s^2 (limit {limit})", s.counters.over_velocity_limit);
+    eprintln!(
+        "limits: {} over-limit commands rejected; step to 0.8 rad/s ramped over {ramp_cycles} cycles, peak {peak:.3} rad/s^2 (limit {limit})",
+        s.counters.over_velocity_limit
+    );
     assert!(peak <= limit * (1.0 + 1e-9));
     assert!(ramp_cycles >= 99, "a 0.8 rad/s step at 4 rad/s^2 takes 100 cycles of 2 ms, saw {ramp_cycles}");
 }

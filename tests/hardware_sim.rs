@@ -7,8 +7,8 @@
 //! stop bound.
 #![cfg(feature = "hardware")]
 
-use moment_servo_sim::serve::{serve_sim, SimServeConfig};
 use moment_servo_core::scene::Scene;
+use moment_servo_sim::serve::{SimServeConfig, serve_sim};
 use nalgebra::{Quaternion, UnitQuaternion, Vector3};
 use std::path::Path;
 use std::process::Command;
@@ -72,10 +72,22 @@ fn a_task_through_the_hardware_backend_converges_like_the_in_process_run() {
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
 
     let (hw, sim) = (summary(&dir_hw), summary(&dir_sim));
-    eprintln!("hardware backend: {} at {} s, pose error {:.3} mm {:.3} deg, path ratio {:.3}", hw["reason"], hw["time_s"],
-        hw["final_pose_error_mm"].as_f64().unwrap(), hw["final_pose_error_deg"].as_f64().unwrap(), hw["path_ratio"].as_f64().unwrap());
-    eprintln!("in process:       {} at {} s, pose error {:.3} mm {:.3} deg, path ratio {:.3}", sim["reason"], sim["time_s"],
-        sim["final_pose_error_mm"].as_f64().unwrap(), sim["final_pose_error_deg"].as_f64().unwrap(), sim["path_ratio"].as_f64().unwrap());
+    eprintln!(
+        "hardware backend: {} at {} s, pose error {:.3} mm {:.3} deg, path ratio {:.3}",
+        hw["reason"],
+        hw["time_s"],
+        hw["final_pose_error_mm"].as_f64().unwrap(),
+        hw["final_pose_error_deg"].as_f64().unwrap(),
+        hw["path_ratio"].as_f64().unwrap()
+    );
+    eprintln!(
+        "in process:       {} at {} s, pose error {:.3} mm {:.3} deg, path ratio {:.3}",
+        sim["reason"],
+        sim["time_s"],
+        sim["final_pose_error_mm"].as_f64().unwrap(),
+        sim["final_pose_error_deg"].as_f64().unwrap(),
+        sim["path_ratio"].as_f64().unwrap()
+    );
     eprintln!("arm server: {:?}", snap.state.counters);
     eprintln!("controller: {}", err.lines().filter(|l| l.starts_with("arm") || l.starts_with("link")).collect::<Vec<_>>().join("\n  "));
     assert_eq!(hw["reason"], "converged", "{err}");
@@ -120,11 +132,18 @@ fn a_killed_controller_stops_the_simulated_arm_within_the_stop_bound() {
     child.kill().unwrap();
     let killed = Instant::now();
     let _ = child.wait();
-    let faulted = served.arm.wait_for(Duration::from_secs(5), |s| s.state.status.fault == Some(FaultCode::Watchdog)).expect("no watchdog fault");
+    let faulted =
+        served.arm.wait_for(Duration::from_secs(5), |s| s.state.status.fault == Some(FaultCode::Watchdog)).expect("no watchdog fault");
     let t_fault = killed.elapsed();
-    let still = served.arm.wait_for(Duration::from_secs(5), |s| speed(s) < 1e-4 && s.state.qd_out_rad_s.iter().all(|v| *v == 0.0)).expect("never at rest");
+    let still = served
+        .arm
+        .wait_for(Duration::from_secs(5), |s| speed(s) < 1e-4 && s.state.qd_out_rad_s.iter().all(|v| *v == 0.0))
+        .expect("never at rest");
     let t_still = killed.elapsed();
-    eprintln!("controller killed at {:.3} rad/s: watchdog fault after {t_fault:?}, at rest after {t_still:?} (bound {bound:?})", speed(&moving));
+    eprintln!(
+        "controller killed at {:.3} rad/s: watchdog fault after {t_fault:?}, at rest after {t_still:?} (bound {bound:?})",
+        speed(&moving)
+    );
     assert!(!faulted.state.status.command_active);
     assert!(t_still <= bound + Duration::from_millis(50), "{t_still:?} > {bound:?}");
     // And it stays at rest.

@@ -4,9 +4,9 @@
 
 mod common;
 
-use common::{moved, plane_of, project, random_polygon, random_pose, Rng};
+use common::{Rng, moved, plane_of, project, random_polygon, random_pose};
 use moment_servo_core::camera::NormalizedPoint;
-use moment_servo_core::moments::interaction::{l_alpha, l_area, l_invariants, l_m, l_mu, l_xg, l_yg, Row};
+use moment_servo_core::moments::interaction::{Row, l_alpha, l_area, l_invariants, l_m, l_mu, l_xg, l_yg};
 use moment_servo_core::moments::{CentralMoments, Invariants, Moments};
 use moment_servo_core::plane::Plane;
 

@@ -15,14 +15,8 @@ const RATIOS: [(usize, usize); 10] = [(1, 2), (3, 4), (5, 6), (7, 6), (8, 6), (9
 /// A star-shaped simple polygon: sorted jittered angles, radii in [0.4, 1] r.
 fn polygon() -> impl Strategy<Value = Vec<NormalizedPoint>> {
     (5usize..14).prop_flat_map(|n| {
-        (
-            proptest::collection::vec((-0.35f64..0.35, 0.4f64..1.0), n),
-            0.01f64..0.1,
-            -0.2f64..0.2,
-            -0.2f64..0.2,
-            0.5f64..1.5,
-        )
-            .prop_map(move |(jr, r, cx, cy, stretch)| {
+        (proptest::collection::vec((-0.35f64..0.35, 0.4f64..1.0), n), 0.01f64..0.1, -0.2f64..0.2, -0.2f64..0.2, 0.5f64..1.5).prop_map(
+            move |(jr, r, cx, cy, stretch)| {
                 jr.iter()
                     .enumerate()
                     .map(|(k, &(j, rho))| {
@@ -30,7 +24,8 @@ fn polygon() -> impl Strategy<Value = Vec<NormalizedPoint>> {
                         NormalizedPoint::new(cx + r * rho * t.cos(), cy + stretch * r * rho * t.sin())
                     })
                     .collect()
-            })
+            },
+        )
     })
 }
 
@@ -95,8 +90,7 @@ fn i11_sign_is_decided_by_rotation_invariance() {
         .collect();
     let printed = |mu: &CentralMoments| {
         let m = |i, j| mu.mu(i, j);
-        3.0 * m(1, 3).powi(2) + 2.0 * m(3, 1) * m(1, 3) + (3.0 * m(4, 0) - 3.0 * m(0, 4)) * m(2, 2)
-            - 2.0 * m(4, 0) * m(0, 4)
+        3.0 * m(1, 3).powi(2) + 2.0 * m(3, 1) * m(1, 3) + (3.0 * m(4, 0) - 3.0 * m(0, 4)) * m(2, 2) - 2.0 * m(4, 0) * m(0, 4)
             + 3.0 * m(3, 1).powi(2)
     };
     let a = CentralMoments::from_polygon(&p, 5).unwrap();

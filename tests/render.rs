@@ -8,8 +8,8 @@ use common::Rng;
 use moment_servo_core::camera::Intrinsics;
 use moment_servo_core::moments::CentralMoments;
 use moment_servo_core::source::{ExactCamera, MomentSource};
-use moment_servo_sim::render::{CpuRenderer, GpuRenderer, Renderer, RendererKind};
 use moment_servo_core::target::{Target, TargetError};
+use moment_servo_sim::render::{CpuRenderer, GpuRenderer, Renderer, RendererKind};
 use nalgebra::{Isometry3, Translation3, Unit, UnitQuaternion, Vector3};
 use std::sync::OnceLock;
 
@@ -18,9 +18,7 @@ fn gpu(s: u32) -> &'static Renderer {
     static G1: OnceLock<Renderer> = OnceLock::new();
     static G4: OnceLock<Renderer> = OnceLock::new();
     let cell = if s == 1 { &G1 } else { &G4 };
-    cell.get_or_init(|| {
-        Renderer::Gpu(GpuRenderer::new(Intrinsics::default(), s).unwrap_or_else(|e| panic!("wgpu renderer: {e}")))
-    })
+    cell.get_or_init(|| Renderer::Gpu(GpuRenderer::new(Intrinsics::default(), s).unwrap_or_else(|e| panic!("wgpu renderer: {e}"))))
 }
 
 fn cpu(s: u32) -> Renderer {
@@ -164,7 +162,14 @@ fn mask_targets_render_alike_on_both_renderers() {
     let star = Target::star().unwrap();
     let (size, n) = (0.02, 400u32);
     let top = Isometry3::from_parts(Translation3::new(0.0, 0.0, 1.0), UnitQuaternion::identity());
-    let cam = Intrinsics { width: n, height: n, px: n as f64 / size, py: n as f64 / size, u0: (n as f64 - 1.0) / 2.0, v0: (n as f64 - 1.0) / 2.0 };
+    let cam = Intrinsics {
+        width: n,
+        height: n,
+        px: n as f64 / size,
+        py: n as f64 / size,
+        u0: (n as f64 - 1.0) / 2.0,
+        v0: (n as f64 - 1.0) / 2.0,
+    };
     let img = CpuRenderer::new(cam, 1).unwrap().render(&star, &top).unwrap();
     let png = dir.join("star_mask.png");
     img.save(&png).unwrap();
@@ -204,7 +209,8 @@ fn render_draws_each_tasks_views() {
             let img = image::open(&png).unwrap().to_luma8();
             let view = GrayView::new(img.width() as usize, img.height() as usize, img.as_raw()).unwrap();
             let mu = CentralMoments::from_raw(&Moments::from_image(&view, &scene.camera, Density::Grey, 2).unwrap()).unwrap();
-            let exact = CentralMoments::from_raw(&ExactCamera { cam: scene.camera }.moments(&scene.target, &pose.c_t_o, 2).unwrap()).unwrap();
+            let exact =
+                CentralMoments::from_raw(&ExactCamera { cam: scene.camera }.moments(&scene.target, &pose.c_t_o, 2).unwrap()).unwrap();
             assert!((mu.xg() - exact.xg()).abs() * scene.camera.px < 0.1, "task{t} {at} x_g");
             assert!((mu.yg() - exact.yg()).abs() * scene.camera.py < 0.1, "task{t} {at} y_g");
             assert!((mu.area() - exact.area()).abs() < 0.01 * exact.area(), "task{t} {at} area");

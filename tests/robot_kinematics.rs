@@ -1,6 +1,6 @@
 //! The f64 kinematics against rapier and against finite differences; bad URDFs.
 
-use moment_servo_core::robot::{puma260_urdf_path, se3, DiffIk, Robot, RobotError, RobotModel};
+use moment_servo_core::robot::{DiffIk, Robot, RobotError, RobotModel, puma260_urdf_path, se3};
 use moment_servo_sim::world::{Props, SimConfig, SimWorld};
 use nalgebra::{DVector, Isometry3, Vector6};
 
@@ -90,8 +90,7 @@ fn camera_jacobian_agrees_with_finite_differences_of_fk() {
             let mut qm = q.clone();
             qm[i] -= h;
             // Camera frame: the body twist log(T0^-1 T(q +- h e_i)) / h.
-            let xi: Vector6<f64> =
-                (se3::log(&(t0.inverse() * robot.fk(&qp))) - se3::log(&(t0.inverse() * robot.fk(&qm)))) / (2.0 * h);
+            let xi: Vector6<f64> = (se3::log(&(t0.inverse() * robot.fk(&qp))) - se3::log(&(t0.inverse() * robot.fk(&qm)))) / (2.0 * h);
             // Base frame: the tip origin's velocity and the angular velocity in b.
             let (tp, tm) = (robot.fk(&qp), robot.fk(&qm));
             let v_b = (tp.translation.vector - tm.translation.vector) / (2.0 * h);
@@ -172,12 +171,8 @@ fn malformed_urdf_is_a_clear_error() {
 #[test]
 fn a_kinematic_loop_is_named() {
     // base -> a -> b -> a again.
-    let text = format!(
-        "{GOOD_HEAD}{}{}{}</robot>",
-        joint("j1", "base", "a", LIMIT),
-        joint("j2", "a", "b", LIMIT),
-        joint("j3", "b", "a", LIMIT)
-    );
+    let text =
+        format!("{GOOD_HEAD}{}{}{}</robot>", joint("j1", "base", "a", LIMIT), joint("j2", "a", "b", LIMIT), joint("j3", "b", "a", LIMIT));
     let e = parse("loop.urdf", &text).unwrap_err();
     let msg = e.to_string();
     assert!(matches!(e, RobotError::Loop { .. }), "{e:?}");
@@ -239,18 +234,12 @@ fn bad_urdf_files_fail_the_sim_cleanly() {
     let dir = std::env::temp_dir().join(format!("moment-servo-bad-urdf-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
     let path = dir.join("loop.urdf");
-    let text = format!(
-        "{GOOD_HEAD}{}{}{}</robot>",
-        joint("j1", "base", "a", LIMIT),
-        joint("j2", "a", "b", LIMIT),
-        joint("j3", "b", "a", LIMIT)
-    );
+    let text =
+        format!("{GOOD_HEAD}{}{}{}</robot>", joint("j1", "base", "a", LIMIT), joint("j2", "a", "b", LIMIT), joint("j3", "b", "a", LIMIT));
     std::fs::write(&path, text).unwrap();
     let e = SimWorld::new(&path, "b", Isometry3::identity(), Props::default(), SimConfig::default()).err().unwrap();
     assert!(e.to_string().contains("loop.urdf"), "{e}");
-    let e = SimWorld::new(&dir.join("absent.urdf"), "b", Isometry3::identity(), Props::default(), SimConfig::default())
-        .err()
-        .unwrap();
+    let e = SimWorld::new(&dir.join("absent.urdf"), "b", Isometry3::identity(), Props::default(), SimConfig::default()).err().unwrap();
     assert!(e.to_string().contains("absent.urdf"), "{e}");
     // A tip that is not in the model.
     let e = Robot::from_urdf_file(&puma260_urdf_path(), "gripper").unwrap_err();

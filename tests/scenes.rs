@@ -2,9 +2,9 @@
 //! through a `MomentSource` (the exact polygon camera) at the camera pose the
 //! robot's joint angles give, against Tables 3-4; reachability; bad scenes.
 
-use moment_servo_core::source::ExactCamera;
 use moment_servo_core::robot::se3;
 use moment_servo_core::scene::{Features, FeaturesPx, Scene, SceneError};
+use moment_servo_core::source::ExactCamera;
 use moment_servo_sim::world::{SimConfig, SimWorld};
 use nalgebra::{DVector, Isometry3, Translation3};
 use std::path::{Path, PathBuf};

@@ -2,11 +2,11 @@
 //! analytic camera, from the paper's Task 1 tilt.
 
 use moment_servo_core::camera::Intrinsics;
-use moment_servo_core::control::tahri::InvariantPair;
 use moment_servo_core::control::Law;
-use moment_servo_core::source::ExactCamera;
-use moment_servo_core::servo::log::{pose_error, Summary};
+use moment_servo_core::control::tahri::InvariantPair;
+use moment_servo_core::servo::log::{Summary, pose_error};
 use moment_servo_core::servo::{FreeCamera, Method, Plant, Servo, ServoConfig, StopReason, StopRules};
+use moment_servo_core::source::ExactCamera;
 use moment_servo_core::target::Target;
 use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
 
@@ -42,8 +42,18 @@ fn run(method: Method, target: &Target, pair: InvariantPair) -> Summary {
         steps.push(s.clone());
     });
     let sum = Summary::new(method, "free", &out, &steps, &plant.c_t_o(), &cd_t_o, &norms);
-    eprintln!("{} on {}: {:?} after {:.2} s, pose error {:.4} mm {:.4} deg, path ratio {:.3}, fit {:?} R2 {:?}",
-        method.name(), target.name, out.reason, out.t_s, sum.final_pose_error_mm, sum.final_pose_error_deg, sum.path_ratio, sum.exp_fit_rate_per_s, sum.exp_fit_r2);
+    eprintln!(
+        "{} on {}: {:?} after {:.2} s, pose error {:.4} mm {:.4} deg, path ratio {:.3}, fit {:?} R2 {:?}",
+        method.name(),
+        target.name,
+        out.reason,
+        out.t_s,
+        sum.final_pose_error_mm,
+        sum.final_pose_error_deg,
+        sum.path_ratio,
+        sum.exp_fit_rate_per_s,
+        sum.exp_fit_r2
+    );
     eprintln!("  detail: {}", sum.detail);
     let _ = pose_error;
     sum
@@ -60,16 +70,24 @@ fn true_angles_converge_straight() {
 
 #[test]
 fn a_run_writes_its_files() {
+    use moment_servo::report::{FILES, run_to_dir};
     use moment_servo_sim::render::{CpuRenderer, Renderer};
-    use moment_servo::report::{run_to_dir, FILES};
     let cam = Intrinsics::default();
     let src = ExactCamera { cam };
     let star = Target::star().unwrap();
     let cd_t_o = Isometry3::from_parts(Translation3::new(0.0, 0.0, 0.1), UnitQuaternion::identity());
     let c_t_o = Isometry3::from_parts(Translation3::new(0.01, -0.01, 0.2), rzyx(0.3, 0.2, -0.25).inverse());
     let mut plant = FreeCamera { b_t_c: Isometry3::identity(), b_t_o: c_t_o };
-    let config = ServoConfig { method: Method::TrueAngles, law: Law::default(), period_s: 0.05, z_d: 0.1, cx: 1.0, cy: 1.0,
-        tahri_pair: InvariantPair::STAR, stop: StopRules::default() };
+    let config = ServoConfig {
+        method: Method::TrueAngles,
+        law: Law::default(),
+        period_s: 0.05,
+        z_d: 0.1,
+        cx: 1.0,
+        cy: 1.0,
+        tahri_pair: InvariantPair::STAR,
+        stop: StopRules::default(),
+    };
     let servo = Servo::new(config, &star, &src, None, &cd_t_o).unwrap();
     let dir = std::env::temp_dir().join(format!("moment-servo-run-{}", std::process::id()));
     let images = Renderer::Cpu(CpuRenderer::new(cam, 4).unwrap());

@@ -7,10 +7,10 @@
 //! run for another reason, or bends a converged path fails.
 
 use moment_servo_core::estimator::{NetFile, NnTilt, TiltEstimator};
-use moment_servo_sim::render::{Renderer, RendererKind, SERVO_SUPERSAMPLE};
 use moment_servo_core::scene::Scene;
 use moment_servo_core::servo::log::Summary;
 use moment_servo_core::servo::{Method, Plant, Servo};
+use moment_servo_sim::render::{Renderer, RendererKind, SERVO_SUPERSAMPLE};
 use moment_servo_sim::world::{RobotPlant, SimConfig, SimWorld};
 use rayon::prelude::*;
 use std::path::Path;
@@ -29,7 +29,8 @@ fn run(task: &str, method: Method) -> Summary {
     let scene = Scene::load(&root.join(format!("scenes/{task}.toml"))).unwrap();
     let src = Renderer::new(RendererKind::Cpu, scene.camera, SERVO_SUPERSAMPLE).unwrap();
     let net: Option<Box<dyn TiltEstimator>> = method.needs_estimator().then(|| {
-        Box::new(NnTilt::new(NetFile::read(&root.join(format!("scenes/nets/{}.json", scene.target.name))).unwrap()).unwrap()) as Box<dyn TiltEstimator>
+        Box::new(NnTilt::new(NetFile::read(&root.join(format!("scenes/nets/{}.json", scene.target.name))).unwrap()).unwrap())
+            as Box<dyn TiltEstimator>
     });
     let config = scene.servo_config(method);
     let servo = Servo::new(config, &scene.target, &src, net.as_deref(), &scene.desired.c_t_o).unwrap();
@@ -44,14 +45,24 @@ fn run(task: &str, method: Method) -> Summary {
 
 #[test]
 fn every_task_and_method_matches_its_golden_outcome() {
-    let golden: Vec<Golden> =
-        serde_json::from_str(&std::fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/golden/servo/outcomes.json")).unwrap()).unwrap();
+    let golden: Vec<Golden> = serde_json::from_str(
+        &std::fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/golden/servo/outcomes.json")).unwrap(),
+    )
+    .unwrap();
     assert_eq!(golden.len(), 4 * Method::ALL.len());
     let results: Vec<(String, Summary)> = golden.par_iter().map(|g| (g.scene.clone(), run(&g.scene, g.method))).collect();
     let mut failures = Vec::new();
     for (g, (_, s)) in golden.iter().zip(&results) {
-        eprintln!("{} {}: {:?} at {:.2} s, pose error {:.3} mm {:.3} deg, path ratio {:.3}", g.scene, g.method.name(), s.reason, s.time_s,
-            s.final_pose_error_mm, s.final_pose_error_deg, s.path_ratio);
+        eprintln!(
+            "{} {}: {:?} at {:.2} s, pose error {:.3} mm {:.3} deg, path ratio {:.3}",
+            g.scene,
+            g.method.name(),
+            s.reason,
+            s.time_s,
+            s.final_pose_error_mm,
+            s.final_pose_error_deg,
+            s.path_ratio
+        );
         if s.reason != g.reason {
             failures.push(format!("{} {}: {:?}, golden {:?}", g.scene, g.method.name(), s.reason, g.reason));
             continue;
@@ -61,7 +72,13 @@ fn every_task_and_method_matches_its_golden_outcome() {
         }
         if let Some(r) = g.path_ratio {
             if s.final_pose_error_mm > 1.0 || s.final_pose_error_deg > 0.1 {
-                failures.push(format!("{} {}: pose error {:.3} mm {:.3} deg", g.scene, g.method.name(), s.final_pose_error_mm, s.final_pose_error_deg));
+                failures.push(format!(
+                    "{} {}: pose error {:.3} mm {:.3} deg",
+                    g.scene,
+                    g.method.name(),
+                    s.final_pose_error_mm,
+                    s.final_pose_error_deg
+                ));
             }
             if (s.path_ratio - r).abs() > 0.02 {
                 failures.push(format!("{} {}: path ratio {:.3}, golden {r:.3}", g.scene, g.method.name(), s.path_ratio));

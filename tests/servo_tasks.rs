@@ -1,9 +1,9 @@
 //! CI regression: the paper's tasks run headless on the simulated PUMA 260.
 
-use moment_servo_core::source::ExactCamera;
 use moment_servo_core::scene::Scene;
 use moment_servo_core::servo::log::Summary;
 use moment_servo_core::servo::{Method, Plant, Servo, StopReason};
+use moment_servo_core::source::ExactCamera;
 use moment_servo_sim::world::{RobotPlant, SimConfig, SimWorld};
 use nalgebra::DVector;
 use std::path::Path;
@@ -24,17 +24,34 @@ fn run(task: &str, method: Method) -> (Summary, f64) {
         let sigma = j.svd(false, false).singular_values.min();
         arm_sigma_min = arm_sigma_min.min(sigma);
         if std::env::var("SERVO_DEBUG").is_ok() && steps.len() % 5 == 0 {
-            eprintln!("t {:.2} border {:.1} e {:?} u {:?} cond {:.1} | arm sigma_min {sigma:.4} theta5 {:.1} deg",
-                s.t_s, s.border_px, s.e.as_slice().iter().map(|x| format!("{x:.4}")).collect::<Vec<_>>(),
-                s.u.as_slice().iter().map(|x| format!("{x:.3}")).collect::<Vec<_>>(), s.cond, q[4].to_degrees());
+            eprintln!(
+                "t {:.2} border {:.1} e {:?} u {:?} cond {:.1} | arm sigma_min {sigma:.4} theta5 {:.1} deg",
+                s.t_s,
+                s.border_px,
+                s.e.as_slice().iter().map(|x| format!("{x:.4}")).collect::<Vec<_>>(),
+                s.u.as_slice().iter().map(|x| format!("{x:.3}")).collect::<Vec<_>>(),
+                s.cond,
+                q[4].to_degrees()
+            );
         }
         norms.push(servo.scaled(&s.e).norm());
         steps.push(s.clone());
     });
     let sum = Summary::new(method, task, &out, &steps, &plant.c_t_o(), &scene.desired.c_t_o, &norms);
-    eprintln!("{task} {}: {:?} at {:.2} s ({}), pose error {:.4} mm {:.4} deg, path ratio {:.3}, rate {:?} R2 {:?}, max cond {:.2}, arm sigma_min {:.4}",
-        method.name(), sum.reason, sum.time_s, sum.detail, sum.final_pose_error_mm, sum.final_pose_error_deg, sum.path_ratio,
-        sum.exp_fit_rate_per_s, sum.exp_fit_r2, sum.max_cond_j, arm_sigma_min);
+    eprintln!(
+        "{task} {}: {:?} at {:.2} s ({}), pose error {:.4} mm {:.4} deg, path ratio {:.3}, rate {:?} R2 {:?}, max cond {:.2}, arm sigma_min {:.4}",
+        method.name(),
+        sum.reason,
+        sum.time_s,
+        sum.detail,
+        sum.final_pose_error_mm,
+        sum.final_pose_error_deg,
+        sum.path_ratio,
+        sum.exp_fit_rate_per_s,
+        sum.exp_fit_r2,
+        sum.max_cond_j,
+        arm_sigma_min
+    );
     (sum, arm_sigma_min)
 }
 
@@ -51,7 +68,12 @@ fn true_angles_converge_on_every_task() {
     for task in tasks() {
         let (s, sigma) = run(&task, Method::TrueAngles);
         assert_eq!(s.reason, StopReason::Converged, "{task}: {}", s.detail);
-        assert!(s.final_pose_error_mm <= 1.0 && s.final_pose_error_deg <= 0.1, "{task}: pose error {} mm {} deg", s.final_pose_error_mm, s.final_pose_error_deg);
+        assert!(
+            s.final_pose_error_mm <= 1.0 && s.final_pose_error_deg <= 0.1,
+            "{task}: pose error {} mm {} deg",
+            s.final_pose_error_mm,
+            s.final_pose_error_deg
+        );
         assert!(s.path_ratio <= 1.1, "{task}: camera path ratio {}", s.path_ratio);
         // The scenes keep the servo's path out of the IK's damped region.
         assert!(sigma > 0.02, "{task}: the arm came within sigma_min {sigma} of a singularity");

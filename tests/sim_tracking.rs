@@ -2,7 +2,7 @@
 //! motors moves the simulated camera as the twist predicts; the joint state is
 //! rapier's.
 
-use moment_servo_core::robot::{puma260_urdf_path, se3, DiffIk};
+use moment_servo_core::robot::{DiffIk, puma260_urdf_path, se3};
 use moment_servo_sim::world::{Props, SimConfig, SimWorld};
 use nalgebra::{DVector, Isometry3, Vector6};
 
@@ -14,8 +14,7 @@ fn deg(v: &[f64]) -> DVector<f64> {
 /// periods from `q0`; returns the worst (m, rad) gap between rapier's camera
 /// pose and the prediction w_T_c(0) exp(t twist) at the end of each period.
 fn track(q0: &DVector<f64>, twist: &Vector6<f64>, periods: usize) -> (f64, f64, SimWorld) {
-    let mut sim =
-        SimWorld::new(&puma260_urdf_path(), "camera", Isometry3::identity(), Props::default(), SimConfig::default()).unwrap();
+    let mut sim = SimWorld::new(&puma260_urdf_path(), "camera", Isometry3::identity(), Props::default(), SimConfig::default()).unwrap();
     sim.set_configuration(q0).unwrap();
     // Let the arm settle under gravity on its servos before the clock starts.
     let zero = DVector::zeros(6);
@@ -45,12 +44,7 @@ fn a_constant_camera_twist_for_one_second_moves_the_camera_as_predicted() {
     let q0 = deg(&[-20.0, 25.0, -160.0, -180.0, 45.0, -20.0]);
     let twist = Vector6::new(0.01, -0.02, 0.05, 0.1, -0.15, 0.2);
     let (dp, dr, sim) = track(&q0, &twist, 20);
-    println!(
-        "constant twist for {:.2} s: worst gap {:.3} mm, {:.4} deg",
-        20.0 * sim.config.control_period_s,
-        dp * 1e3,
-        dr.to_degrees()
-    );
+    println!("constant twist for {:.2} s: worst gap {:.3} mm, {:.4} deg", 20.0 * sim.config.control_period_s, dp * 1e3, dr.to_degrees());
     assert!(dp < 1e-3, "{dp} m");
     assert!(dr.to_degrees() < 0.1, "{} deg", dr.to_degrees());
     // The motion really happened.
@@ -62,10 +56,7 @@ fn a_constant_camera_twist_for_one_second_moves_the_camera_as_predicted() {
 fn an_approach_from_a_task_start_moves_the_camera_as_predicted() {
     // Task 2's initial configuration (camera 0.53 m from the target, tilted):
     // 10 cm along the optical axis while turning about x and y.
-    let scene = moment_servo_core::scene::Scene::load(
-        &std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes/task2.toml"),
-    )
-    .unwrap();
+    let scene = moment_servo_core::scene::Scene::load(&std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes/task2.toml")).unwrap();
     let twist = Vector6::new(0.0, 0.0, 0.1, 0.05, 0.05, 0.0);
     let (dp, dr, _) = track(&scene.initial.q, &twist, 20);
     println!("approach from task 2's start for 1 s: worst gap {:.3} mm, {:.4} deg", dp * 1e3, dr.to_degrees());
@@ -76,8 +67,7 @@ fn an_approach_from_a_task_start_moves_the_camera_as_predicted() {
 fn the_joint_state_is_rapiers_not_the_integrated_command() {
     // Drive joint 5 toward its lower limit for longer than it can go: the
     // integrated command would pass the limit; rapier's joint stops at it.
-    let mut sim =
-        SimWorld::new(&puma260_urdf_path(), "camera", Isometry3::identity(), Props::default(), SimConfig::default()).unwrap();
+    let mut sim = SimWorld::new(&puma260_urdf_path(), "camera", Isometry3::identity(), Props::default(), SimConfig::default()).unwrap();
     let q0 = deg(&[0.0, 40.0, -150.0, -170.0, -20.0, 0.0]);
     sim.set_configuration(&q0).unwrap();
     let lower = sim.robot.limits()[4].lower;
@@ -99,8 +89,7 @@ fn the_joint_state_is_rapiers_not_the_integrated_command() {
 
 #[test]
 fn commands_over_the_velocity_limit_are_refused() {
-    let mut sim =
-        SimWorld::new(&puma260_urdf_path(), "camera", Isometry3::identity(), Props::default(), SimConfig::default()).unwrap();
+    let mut sim = SimWorld::new(&puma260_urdf_path(), "camera", Isometry3::identity(), Props::default(), SimConfig::default()).unwrap();
     let mut qd = DVector::zeros(6);
     qd[1] = 10.0;
     let e = sim.step_control_period(&qd).unwrap_err();
@@ -118,8 +107,7 @@ fn contacts_with_the_table_are_seen() {
     sim.step_control_period(&DVector::zeros(6)).unwrap();
     assert!(sim.arm_contacts() > 0);
     // At a normal height, none.
-    let mut sim =
-        SimWorld::new(&puma260_urdf_path(), "camera", Isometry3::identity(), Props::default(), SimConfig::default()).unwrap();
+    let mut sim = SimWorld::new(&puma260_urdf_path(), "camera", Isometry3::identity(), Props::default(), SimConfig::default()).unwrap();
     sim.step_control_period(&DVector::zeros(6)).unwrap();
     assert_eq!(sim.arm_contacts(), 0);
 }

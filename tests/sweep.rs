@@ -4,7 +4,7 @@
 
 use moment_servo_core::camera::Intrinsics;
 use moment_servo_core::servo::border_distance_px;
-use moment_servo_core::sweep::{initial_pose, wilson, MARGIN_PX};
+use moment_servo_core::sweep::{MARGIN_PX, initial_pose, wilson};
 use moment_servo_core::target::Target;
 use std::path::{Path, PathBuf};
 use std::process::Command;

@@ -1,13 +1,13 @@
 //! `moment-servo compare`: Tasks 1-4 x every method, in parallel, to one table.
 
 use super::run::estimator;
-use super::source::{make_source, RendererArg, SERVO_SUPERSAMPLE};
+use super::source::{RendererArg, SERVO_SUPERSAMPLE, make_source};
+use crate::report::run_to_dir;
 use anyhow::{Context, Result};
-use moment_servo_sim::render::{CpuRenderer, Renderer};
 use moment_servo_core::scene::Scene;
 use moment_servo_core::servo::log::Summary;
-use crate::report::run_to_dir;
 use moment_servo_core::servo::{Method, Servo};
+use moment_servo_sim::render::{CpuRenderer, Renderer};
 use moment_servo_sim::world::{RobotPlant, SimConfig, SimWorld};
 use rayon::prelude::*;
 use std::fmt::Write;
@@ -67,7 +67,10 @@ pub fn run(args: Args) -> Result<()> {
     let jobs: Vec<(PathBuf, Method)> = args.scenes.iter().flat_map(|s| methods.iter().map(move |m| (s.clone(), *m))).collect();
     let cells: Vec<Cell> = jobs.par_iter().map(|(s, m)| one(s, *m, args.renderer, args.supersample, &args.out)).collect();
     let mut md = String::new();
-    let _ = writeln!(md, "| scene | method | outcome | reason | time (s) | pose error (mm) | pose error (deg) | path ratio | min border (px) | max cond(J) | max beta err (deg) | max gamma err (deg) | max Z err (mm) |");
+    let _ = writeln!(
+        md,
+        "| scene | method | outcome | reason | time (s) | pose error (mm) | pose error (deg) | path ratio | min border (px) | max cond(J) | max beta err (deg) | max gamma err (deg) | max Z err (mm) |"
+    );
     let _ = writeln!(md, "|---|---|---|---|---|---|---|---|---|---|---|---|---|");
     for c in &cells {
         match &c.summary {
@@ -91,7 +94,8 @@ pub fn run(args: Args) -> Result<()> {
                 );
             }
             None => {
-                let _ = writeln!(md, "| {} | {} | error | {} | | | | | | | | | |", c.scene, c.method.name(), c.error.as_deref().unwrap_or(""));
+                let _ =
+                    writeln!(md, "| {} | {} | error | {} | | | | | | | | | |", c.scene, c.method.name(), c.error.as_deref().unwrap_or(""));
             }
         }
     }

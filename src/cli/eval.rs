@@ -1,9 +1,9 @@
 //! `moment-servo eval`: test a tilt network at views it was not trained on.
 
-use super::source::{make_source, RendererArg, SUPERSAMPLE};
+use super::source::{RendererArg, SUPERSAMPLE, make_source};
 use anyhow::{Context, Result};
 use indicatif::{ProgressBar, ProgressStyle};
-use moment_servo_core::estimator::eval::{evaluate, half_step_axis, points_csv, write_heatmap, ErrorStats, Placement};
+use moment_servo_core::estimator::eval::{ErrorStats, Placement, evaluate, half_step_axis, points_csv, write_heatmap};
 use moment_servo_core::estimator::{NetFile, NnTilt, TiltEstimator};
 use moment_servo_core::target::Target;
 use std::path::PathBuf;
@@ -43,8 +43,8 @@ pub fn run(args: Args) -> Result<()> {
     std::fs::create_dir_all(&args.out_dir).with_context(|| format!("cannot create {}", args.out_dir.display()))?;
     let axis = half_step_axis(prov.grid.range_deg, prov.grid.step_deg);
     let n = axis.len();
-    let bar = ProgressBar::new((n * n) as u64)
-        .with_style(ProgressStyle::with_template("eval {bar:40} {pos}/{len} views").expect("template"));
+    let bar =
+        ProgressBar::new((n * n) as u64).with_style(ProgressStyle::with_template("eval {bar:40} {pos}/{len} views").expect("template"));
     let at = Placement { x_px: 0.0, y_px: 0.0, depth_m: prov.grid.depth_m };
     let points = evaluate(est, &target, source.as_ref(), &axis, at, &|| bar.inc(1))?;
     bar.finish_and_clear();
@@ -109,7 +109,11 @@ fn off_manifold(
                     let s = ErrorStats::of(&inside);
                     println!(
                         "  {x:5.0}  {y:5.0}  {z:6.2}   {:7.3}  {:7.3}  {:7.3}  {:7.3}   {}",
-                        s.max_beta_deg, s.max_gamma_deg, s.rms_beta_deg, s.rms_gamma_deg, p.len() - inside.len()
+                        s.max_beta_deg,
+                        s.max_gamma_deg,
+                        s.rms_beta_deg,
+                        s.rms_gamma_deg,
+                        p.len() - inside.len()
                     );
                 }
                 Err(e) => println!("  {x:5.0}  {y:5.0}  {z:6.2}   failed: {e}"),

@@ -1,10 +1,10 @@
 //! `moment-servo grid`: render the training grid of a target and write it as CSV.
 
-use super::source::{make_source, RendererArg, SUPERSAMPLE};
+use super::source::{RendererArg, SUPERSAMPLE, make_source};
 use anyhow::{Context, Result};
 use indicatif::{ProgressBar, ProgressStyle};
 use moment_servo_core::camera::Intrinsics;
-use moment_servo_core::estimator::grid::{generate, GridSpec};
+use moment_servo_core::estimator::grid::{GridSpec, generate};
 use moment_servo_core::target::Target;
 use std::path::PathBuf;
 
@@ -68,9 +68,8 @@ pub fn run(args: Args) -> Result<()> {
         extra_range_deg: args.extra_range_deg.unwrap_or(args.range_deg),
     };
     let n = spec.points_per_axis()?;
-    let bar = ProgressBar::new(spec.n_views()? as u64).with_style(
-        ProgressStyle::with_template("grid {bar:40} {pos}/{len} views {elapsed}").expect("template"),
-    );
+    let bar = ProgressBar::new(spec.n_views()? as u64)
+        .with_style(ProgressStyle::with_template("grid {bar:40} {pos}/{len} views {elapsed}").expect("template"));
     let t0 = std::time::Instant::now();
     let grid = generate(&spec, &target, source.as_ref(), &|| bar.inc(1))?;
     bar.finish_and_clear();

@@ -1,11 +1,11 @@
 //! `moment-servo inspect`: the user's window into what the controller sees.
 
-use anyhow::{bail, Context, Result};
-use moment_servo_core::polyfile;
+use anyhow::{Context, Result, bail};
 use moment_servo_core::camera::{Intrinsics, NormalizedPoint};
-use moment_servo_core::inspect::{Report, REPORT_ORDER};
+use moment_servo_core::inspect::{REPORT_ORDER, Report};
 use moment_servo_core::moments::{Density, GrayView, Moments};
 use moment_servo_core::plane::Plane;
+use moment_servo_core::polyfile;
 use std::path::{Path, PathBuf};
 
 #[derive(clap::Args)]
@@ -76,13 +76,7 @@ pub fn run(args: Args) -> Result<()> {
             Some(c) => {
                 let cam = Intrinsics::from_toml_file(c)?;
                 if (cam.width, cam.height) != (w, h) {
-                    bail!(
-                        "image {} is {w} x {h} but camera {} is {} x {}",
-                        path.display(),
-                        c.display(),
-                        cam.width,
-                        cam.height
-                    );
+                    bail!("image {} is {w} x {h} but camera {} is {} x {}", path.display(), c.display(), cam.width, cam.height);
                 }
                 cam
             }
@@ -96,8 +90,7 @@ pub fn run(args: Args) -> Result<()> {
             DensityArg::Grey => Density::Grey,
         };
         let view = GrayView::new(w as usize, h as usize, img.as_raw())?;
-        let m = Moments::from_image(&view, &cam, density, REPORT_ORDER)
-            .with_context(|| format!("image {}", path.display()))?;
+        let m = Moments::from_image(&view, &cam, density, REPORT_ORDER).with_context(|| format!("image {}", path.display()))?;
         Report::from_moments(&m, &args.plane).with_context(|| format!("image {}", path.display()))?
     };
     if report.alpha.is_none() {

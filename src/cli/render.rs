@@ -1,9 +1,9 @@
 //! `moment-servo render`: the camera image of a target from a given pose.
 
-use anyhow::{bail, Context, Result};
+use anyhow::{Context, Result, bail};
 use moment_servo_core::camera::Intrinsics;
-use moment_servo_sim::render::{Renderer, RendererKind};
 use moment_servo_core::target::Target;
+use moment_servo_sim::render::{Renderer, RendererKind};
 use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
 use std::path::PathBuf;
 
@@ -50,10 +50,8 @@ pub struct Args {
 }
 
 fn numbers(s: &str, n: usize) -> Result<Vec<f64>, String> {
-    let v: Vec<f64> = s
-        .split(',')
-        .map(|p| p.trim().parse::<f64>().map_err(|_| format!("`{}` is not a number", p.trim())))
-        .collect::<Result<_, _>>()?;
+    let v: Vec<f64> =
+        s.split(',').map(|p| p.trim().parse::<f64>().map_err(|_| format!("`{}` is not a number", p.trim()))).collect::<Result<_, _>>()?;
     if v.len() != n {
         return Err(format!("expected {n} comma-separated numbers, got `{s}`"));
     }

@@ -3,9 +3,9 @@
 //! behind the hardware interfaces (`--backend hardware --arm udp://HOST:PORT
 //! --camera URI`: a real cell, or `moment-servo serve-sim`).
 
-use super::source::{make_source, RendererArg};
-use anyhow::{bail, Context, Result};
+use super::source::{RendererArg, make_source};
 use crate::report::run_to_dir;
+use anyhow::{Context, Result, bail};
 use moment_servo_core::estimator::{NetFile, NnTilt};
 use moment_servo_core::scene::Scene;
 use moment_servo_core::servo::{Method, Servo, TiltEstimator};
@@ -146,7 +146,8 @@ mod sim {
     /// The run on the rapier arm in this process.
     pub fn run(servo: &Servo, scene: &Scene, images: Option<&dyn ImageSource>, out: &Path) -> Result<(Summary, Vec<String>)> {
         let mut plant = RobotPlant::new(SimWorld::for_scene(scene, SimConfig::default())?);
-        run_to_dir(servo, &mut plant, &scene.name, &scene.desired.c_t_o, images, out).with_context(|| format!("writing the results to {}", out.display()))
+        run_to_dir(servo, &mut plant, &scene.name, &scene.desired.c_t_o, images, out)
+            .with_context(|| format!("writing the results to {}", out.display()))
     }
 }
 
@@ -165,7 +166,15 @@ mod hardware {
     use super::*;
     use moment_servo_core::servo::log::Summary;
 
-    pub fn run(_: Servo, _: &Scene, _: Option<&str>, _: Option<&str>, _: u64, _: Option<&dyn ImageSource>, _: &Path) -> Result<(Summary, Vec<String>)> {
+    pub fn run(
+        _: Servo,
+        _: &Scene,
+        _: Option<&str>,
+        _: Option<&str>,
+        _: u64,
+        _: Option<&dyn ImageSource>,
+        _: &Path,
+    ) -> Result<(Summary, Vec<String>)> {
         bail!("this build has no hardware backend: build with `cargo build --release --features hardware`")
     }
 }
@@ -173,11 +182,11 @@ mod hardware {
 #[cfg(feature = "hardware")]
 mod hardware {
     use super::*;
+    use moment_servo_arm::Arm;
     use moment_servo_arm::arm_plant::ArmPlant;
     use moment_servo_arm::camera_uri::open_camera;
     use moment_servo_arm::frame_source::FrameSource;
     use moment_servo_arm::udp_arm::{UdpArm, UdpArmConfig};
-    use moment_servo_arm::Arm;
     use moment_servo_core::servo::log::Summary;
     use std::net::{SocketAddr, ToSocketAddrs};
 
@@ -202,7 +211,8 @@ mod hardware {
             .with_context(|| format!("--arm `{arm}`: expected udp://HOST:PORT"))?;
         let frames = FrameSource::new(open_camera(camera).with_context(|| format!("opening the camera {camera}"))?, scene.camera);
         let link_timeout = std::time::Duration::from_millis(link_timeout_ms);
-        let mut udp = UdpArm::connect(UdpArmConfig { link_timeout, ..UdpArmConfig::new(addr, scene.robot.dof()) }).with_context(|| format!("connecting to the arm at {addr}"))?;
+        let mut udp = UdpArm::connect(UdpArmConfig { link_timeout, ..UdpArmConfig::new(addr, scene.robot.dof()) })
+            .with_context(|| format!("connecting to the arm at {addr}"))?;
         udp.enable().context("enabling the arm")?;
         let mut first = udp.wait_state(0, std::time::Duration::from_secs(2)).context("waiting for the arm's state")?;
         if !first.status.homed {
@@ -223,7 +233,12 @@ mod hardware {
         let r = run_to_dir(&servo, &mut plant, &scene.name, &scene.desired.c_t_o, images, out)
             .with_context(|| format!("writing the results to {}", out.display()))?;
         let s = plant.state();
-        eprintln!("arm: {} commands accepted, {} rejected, {} watchdog trips", s.counters.commands_accepted, s.counters.rejected(), s.counters.watchdog_trips);
+        eprintln!(
+            "arm: {} commands accepted, {} rejected, {} watchdog trips",
+            s.counters.commands_accepted,
+            s.counters.rejected(),
+            s.counters.watchdog_trips
+        );
         if let Some(link) = plant.link_report() {
             eprintln!("link: {link}");
         }

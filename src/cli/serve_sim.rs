@@ -4,8 +4,8 @@
 //! until killed or for `--duration-s`.
 
 use anyhow::{Context, Result};
-use moment_servo_sim::serve::{serve_sim, SimServeConfig};
 use moment_servo_core::scene::Scene;
+use moment_servo_sim::serve::{SimServeConfig, serve_sim};
 use std::io::Write;
 use std::net::{IpAddr, SocketAddr};
 use std::path::PathBuf;

@@ -2,12 +2,12 @@
 //! convergence over random initial poses (`moment_servo_core::sweep`), sharded for
 //! clusters.
 
-use super::source::{make_source, RendererArg, SERVO_SUPERSAMPLE};
-use anyhow::{bail, ensure, Context, Result};
+use super::source::{RendererArg, SERVO_SUPERSAMPLE, make_source};
+use anyhow::{Context, Result, bail, ensure};
 use indicatif::{ProgressBar, ProgressStyle};
 use moment_servo_core::estimator::{NetFile, NnTilt};
 use moment_servo_core::servo::{Method, TiltEstimator};
-use moment_servo_core::sweep::{initial_pose, run_one, RunRow, SweepSpec};
+use moment_servo_core::sweep::{RunRow, SweepSpec, initial_pose, run_one};
 use moment_servo_core::target::Target;
 use rayon::prelude::*;
 use std::path::{Path, PathBuf};
@@ -57,7 +57,8 @@ struct ShardInfo {
 
 fn parse_shard(s: &str) -> Result<(usize, usize)> {
     let (k, n) = s.split_once('/').with_context(|| format!("--shard `{s}`: expected K/N"))?;
-    let (k, n): (usize, usize) = (k.parse().with_context(|| format!("--shard `{s}`: K"))?, n.parse().with_context(|| format!("--shard `{s}`: N"))?);
+    let (k, n): (usize, usize) =
+        (k.parse().with_context(|| format!("--shard `{s}`: K"))?, n.parse().with_context(|| format!("--shard `{s}`: N"))?);
     ensure!(n >= 1 && (1..=n).contains(&k), "--shard `{s}`: need 1 <= K <= N");
     Ok((k, n))
 }
@@ -103,18 +104,37 @@ pub fn run(args: Args) -> Result<()> {
     } else {
         None
     };
-    let spec = SweepSpec { target: target.name.clone(), methods: args.methods.clone(), n: args.n, seed: args.seed, images: if args.renderer == RendererArg::Exact { "exact".into() } else { images.clone() }, z_d_m: 0.1, gain: 0.6, period_s: 0.05 };
+    let spec = SweepSpec {
+        target: target.name.clone(),
+        methods: args.methods.clone(),
+        n: args.n,
+        seed: args.seed,
+        images: if args.renderer == RendererArg::Exact { "exact".into() } else { images.clone() },
+        z_d_m: 0.1,
+        gain: 0.6,
+        period_s: 0.05,
+    };
     let shard = args.shard.as_deref().map(parse_shard).transpose()?;
     let indices: Vec<usize> = match shard {
         Some((k, n)) => moment_servo_core::sweep::shard_indices(args.n, k, n).collect(),
         None => (0..args.n).collect(),
     };
-    eprintln!("sweep: {} on {} poses ({} in this run), methods {}, images: {}", spec.target, spec.n, indices.len(),
-        spec.methods.iter().map(|m| m.name()).collect::<Vec<_>>().join(","), spec.images);
+    eprintln!(
+        "sweep: {} on {} poses ({} in this run), methods {}, images: {}",
+        spec.target,
+        spec.n,
+        indices.len(),
+        spec.methods.iter().map(|m| m.name()).collect::<Vec<_>>().join(","),
+        spec.images
+    );
     let bar = ProgressBar::new((indices.len() * spec.methods.len()) as u64);
-    bar.set_style(ProgressStyle::with_template("{bar:40} {pos}/{len} runs, {elapsed} elapsed, {eta} left").unwrap_or_else(|_| ProgressStyle::default_bar()));
+    bar.set_style(
+        ProgressStyle::with_template("{bar:40} {pos}/{len} runs, {elapsed} elapsed, {eta} left")
+            .unwrap_or_else(|_| ProgressStyle::default_bar()),
+    );
     let est = nn.as_ref().map(|n| n as &dyn TiltEstimator);
-    let servos: Vec<_> = spec.methods.iter().map(|&m| (m, moment_servo_core::sweep::servo_for(&spec, m, &target, source.as_ref(), est))).collect();
+    let servos: Vec<_> =
+        spec.methods.iter().map(|&m| (m, moment_servo_core::sweep::servo_for(&spec, m, &target, source.as_ref(), est))).collect();
     let t0 = std::time::Instant::now();
     let rows: Vec<RunRow> = indices
         .par_iter()
@@ -139,7 +159,8 @@ pub fn merge(args: MergeArgs) -> Result<()> {
     for dir in &args.shards {
         let read = |f: &str| std::fs::read_to_string(dir.join(f)).with_context(|| format!("reading {}", dir.join(f).display()));
         let s: SweepSpec = serde_json::from_str(&read("spec.json")?).with_context(|| format!("{}: spec.json", dir.display()))?;
-        let sh: ShardInfo = serde_json::from_str(&read("shard.json")?).with_context(|| format!("{}: shard.json (not a shard?)", dir.display()))?;
+        let sh: ShardInfo =
+            serde_json::from_str(&read("shard.json")?).with_context(|| format!("{}: shard.json (not a shard?)", dir.display()))?;
         match &spec {
             None => spec = Some(s),
             Some(first) if *first != s => bail!("{}: another sweep (its spec.json differs from the first shard's)", dir.display()),
@@ -149,7 +170,10 @@ pub fn merge(args: MergeArgs) -> Result<()> {
             bail!("{}: shard {}/{} given twice", dir.display(), sh.k, sh.n);
         }
         seen_shards.push((sh.k, sh.n));
-        rows.extend(moment_servo_core::sweep::parse_runs_csv(&read("runs.csv")?).map_err(|e| anyhow::anyhow!("{}: runs.csv: {e}", dir.display()))?);
+        rows.extend(
+            moment_servo_core::sweep::parse_runs_csv(&read("runs.csv")?)
+                .map_err(|e| anyhow::anyhow!("{}: runs.csv: {e}", dir.display()))?,
+        );
     }
     let spec = spec.context("no shards")?;
     // Every pose of the sweep, every method, exactly once.

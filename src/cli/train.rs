@@ -1,9 +1,9 @@
 //! `moment-servo train`: fit a tilt network to a grid CSV.
 
-use anyhow::{bail, Context, Result};
+use anyhow::{Context, Result, bail};
 use moment_servo_core::estimator::grid::Grid;
 use moment_servo_core::estimator::netfile::{NetFile, Provenance, Training};
-use moment_servo_core::estimator::train::{train, TrainConfig};
+use moment_servo_core::estimator::train::{TrainConfig, train};
 use moment_servo_core::estimator::{Feature, NnTilt};
 use std::path::{Path, PathBuf};
 
@@ -84,7 +84,7 @@ pub fn run(args: Args) -> Result<()> {
         );
         println!(
             "  closest views >= {} deg apart: {:.3e} between ({}, {}) and ({}, {}) deg",
-            s.min_apart_deg, s.confusion_distance, s.confusion_pair.0 .0, s.confusion_pair.0 .1, s.confusion_pair.1 .0, s.confusion_pair.1 .1
+            s.min_apart_deg, s.confusion_distance, s.confusion_pair.0.0, s.confusion_pair.0.1, s.confusion_pair.1.0, s.confusion_pair.1.1
         );
         return Ok(());
     }

@@ -2,9 +2,9 @@
 //! run a dot at its initial (tilt, depth), (tilt, roll) and image position,
 //! green where it succeeded (converged at the desired pose), red where not.
 
-use moment_servo_core::sweep::RunRow;
-use super::plots::{register_font, FAMILY};
+use super::plots::{FAMILY, register_font};
 use moment_servo_core::servo::Method;
+use moment_servo_core::sweep::RunRow;
 use plotters::prelude::*;
 use std::path::Path;
 

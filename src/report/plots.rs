@@ -4,10 +4,10 @@
 //! in the base frame (Figs. 17, 21, 25), estimates against truth (Figs. 11, 15,
 //! 19, 23), and the initial, desired and final camera images.
 
-use moment_servo_core::servo::Step;
-use moment_servo_core::camera::Intrinsics;
-use moment_servo_core::target::{project_polygon, Target};
 use image::{GrayImage, Rgb, RgbImage};
+use moment_servo_core::camera::Intrinsics;
+use moment_servo_core::servo::Step;
+use moment_servo_core::target::{Target, project_polygon};
 use nalgebra::Isometry3;
 use plotters::prelude::*;
 use std::path::Path;
@@ -52,13 +52,7 @@ fn panel(
         .y_label_area_size(60)
         .build_cartesian_2d(0.0..t_end, (lo - pad)..(hi + pad))
         .map_err(err)?;
-    chart
-        .configure_mesh()
-        .x_desc("t (s)")
-        .label_style((FAMILY, 11))
-        .axis_desc_style((FAMILY, 12))
-        .draw()
-        .map_err(err)?;
+    chart.configure_mesh().x_desc("t (s)").label_style((FAMILY, 11)).axis_desc_style((FAMILY, 12)).draw().map_err(err)?;
     for (name, v, color) in series {
         let pts: Vec<(f64, f64)> = t.iter().copied().zip(v.iter().copied()).filter(|p| p.1.is_finite()).collect();
         chart
@@ -157,14 +151,7 @@ pub fn camera_path(path: &Path, steps: &[Step], b_t_cd: &Isometry3<f64>) -> Plot
         p.scale = 0.85;
         p.into_matrix()
     });
-    chart
-        .configure_axes()
-        .label_style((FAMILY, 11))
-        .x_labels(5)
-        .y_labels(5)
-        .z_labels(5)
-        .draw()
-        .map_err(err)?;
+    chart.configure_axes().label_style((FAMILY, 11)).x_labels(5).y_labels(5).z_labels(5).draw().map_err(err)?;
     // Axes of the 3D chart are (x, z, y) so that z is up.
     let to = |p: &(f64, f64, f64)| (p.0, p.2, p.1);
     chart
@@ -181,13 +168,7 @@ pub fn camera_path(path: &Path, steps: &[Step], b_t_cd: &Isometry3<f64>) -> Plot
         chart.draw_series([Circle::new(to(first), 5, GREEN.filled())]).map_err(err)?;
     }
     chart.draw_series([Circle::new((goal.x, goal.z, goal.y), 5, RED.filled())]).map_err(err)?;
-    chart
-        .configure_series_labels()
-        .label_font((FAMILY, 12))
-        .background_style(WHITE.mix(0.8))
-        .border_style(BLACK)
-        .draw()
-        .map_err(err)?;
+    chart.configure_series_labels().label_font((FAMILY, 12)).background_style(WHITE.mix(0.8)).border_style(BLACK).draw().map_err(err)?;
     root.present().map_err(err)
 }
 
@@ -226,7 +207,8 @@ pub fn annotate(img: &GrayImage, target: &Target, cam: &Intrinsics, c_t_o: &Isom
 
 /// `images.png`: initial, desired and final views side by side.
 pub fn side_by_side(path: &Path, views: &[RgbImage]) -> PlotResult {
-    let (w, h) = (views.iter().map(|v| v.width()).sum::<u32>() + 8 * views.len() as u32, views.iter().map(|v| v.height()).max().unwrap_or(1));
+    let (w, h) =
+        (views.iter().map(|v| v.width()).sum::<u32>() + 8 * views.len() as u32, views.iter().map(|v| v.height()).max().unwrap_or(1));
     let mut out = RgbImage::from_pixel(w.max(1), h, Rgb([255, 255, 255]));
     let mut x0 = 0;
     for v in views {

@@ -12,9 +12,7 @@ pub use moment_servo_core::rng::SplitMix64 as Rng;
 /// A star-shaped, non-symmetric simple polygon in the object plane z = 0,
 /// `n` vertices, radius about `r` metres.
 pub fn random_polygon(rng: &mut Rng, n: usize, r: f64) -> Vec<Point3<f64>> {
-    let mut angles: Vec<f64> = (0..n)
-        .map(|k| (k as f64 + rng.uniform(-0.35, 0.35)) / n as f64 * std::f64::consts::TAU)
-        .collect();
+    let mut angles: Vec<f64> = (0..n).map(|k| (k as f64 + rng.uniform(-0.35, 0.35)) / n as f64 * std::f64::consts::TAU).collect();
     angles.sort_by(f64::total_cmp);
     angles
         .into_iter()
@@ -32,8 +30,7 @@ pub fn random_pose(rng: &mut Rng, z: f64, tilt_deg: f64, view: f64) -> Isometry3
     let tilt = rng.uniform(0.0, tilt_deg).to_radians();
     let dir = rng.uniform(0.0, std::f64::consts::TAU);
     let axis = Unit::new_normalize(Vector3::new(dir.cos(), dir.sin(), 0.0));
-    let rot = UnitQuaternion::from_axis_angle(&axis, tilt)
-        * UnitQuaternion::from_axis_angle(&Vector3::z_axis(), rng.uniform(-3.1, 3.1));
+    let rot = UnitQuaternion::from_axis_angle(&axis, tilt) * UnitQuaternion::from_axis_angle(&Vector3::z_axis(), rng.uniform(-3.1, 3.1));
     let t = Vector3::new(rng.uniform(-view, view) * z, rng.uniform(-view, view) * z, z);
     Isometry3::from_parts(Translation3::from(t), rot)
 }
@@ -62,9 +59,6 @@ pub fn project(c_t_o: &Isometry3<f64>, poly: &[Point3<f64>]) -> Vec<NormalizedPo
 /// h, so central differences still give the derivative to O(h^2).
 pub fn moved(c_t_o: &Isometry3<f64>, xi: &[f64; 6], h: f64) -> Isometry3<f64> {
     let rot = Rotation3::new(Vector3::new(xi[3], xi[4], xi[5]) * h);
-    let motion = Isometry3::from_parts(
-        Translation3::new(xi[0] * h, xi[1] * h, xi[2] * h),
-        UnitQuaternion::from_rotation_matrix(&rot),
-    );
+    let motion = Isometry3::from_parts(Translation3::new(xi[0] * h, xi[1] * h, xi[2] * h), UnitQuaternion::from_rotation_matrix(&rot));
     motion.inverse() * c_t_o
 }

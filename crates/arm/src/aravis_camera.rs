@@ -109,7 +109,10 @@ impl AravisCamera {
             } else if format == PixelFormat::MONO_12 {
                 12
             } else {
-                return Err(BackendError::Camera(format!("unsupported pixel format 0x{:08x} (want Mono8, Mono10, Mono12 or Mono16)", format.raw())));
+                return Err(BackendError::Camera(format!(
+                    "unsupported pixel format 0x{:08x} (want Mono8, Mono10, Mono12 or Mono16)",
+                    format.raw()
+                )));
             };
             let bytes = data.get(..2 * n).ok_or(BackendError::FrameSize { width, height, pixels: data.len() / 2 })?;
             // GigE Vision pixel data is little-endian unless the device says otherwise.

@@ -9,8 +9,8 @@
 
 use crate::{Arm, ArmState, BackendError};
 use moment_servo_core::robot::{IkOptions, Robot};
-use moment_servo_core::servo::{Plant, PlantError};
 use moment_servo_core::servo::joint_velocity_for;
+use moment_servo_core::servo::{Plant, PlantError};
 use nalgebra::{DVector, Isometry3, Vector6};
 use std::time::{Duration, Instant};
 

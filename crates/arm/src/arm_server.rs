@@ -20,7 +20,7 @@
 
 use crate::driver::{JointDriver, JointReading};
 use crate::protocol::{self, Message, RequestAction, RequestMsg, RequestResult, StateMsg};
-use crate::safety::{bump, ConfigError, SafetyConfig, Supervisor};
+use crate::safety::{ConfigError, SafetyConfig, Supervisor, bump};
 use crate::{ArmState, ArmStatus};
 use std::collections::VecDeque;
 use std::io::ErrorKind;
@@ -65,7 +65,13 @@ pub enum ArmClock {
 impl ArmServerConfig {
     /// On a free loopback port, remote requests on, a 10 s trace at 500 Hz.
     pub fn loopback(safety: SafetyConfig) -> Self {
-        ArmServerConfig { bind: SocketAddr::from(([127, 0, 0, 1], 0)), safety, remote_requests: true, trace_len: 5000, clock: ArmClock::Wall }
+        ArmServerConfig {
+            bind: SocketAddr::from(([127, 0, 0, 1], 0)),
+            safety,
+            remote_requests: true,
+            trace_len: 5000,
+            clock: ArmClock::Wall,
+        }
     }
 }
 
@@ -209,7 +215,13 @@ impl<D: JointDriver + 'static> ArmServer<D> {
         Ok(ArmServerHandle { addr, start, requests: tx, shared, stop, join: Some(join) })
     }
 
-    fn run(mut self, requests: mpsc::Receiver<LocalRequest>, datagrams: mpsc::Receiver<Datagram>, shared: Arc<Mutex<Shared>>, stop: Arc<AtomicBool>) {
+    fn run(
+        mut self,
+        requests: mpsc::Receiver<LocalRequest>,
+        datagrams: mpsc::Receiver<Datagram>,
+        shared: Arc<Mutex<Shared>>,
+        stop: Arc<AtomicBool>,
+    ) {
         let period = self.cfg.safety.period;
         let mut next = Instant::now();
         while !stop.load(Ordering::Relaxed) {
@@ -278,7 +290,12 @@ impl<D: JointDriver + 'static> ArmServer<D> {
         }
         self.closing = None;
         if let Some((to, id)) = self.refusal.take() {
-            let refused = StateMsg { request_id: id, request_result: RequestResult::RefusedSession, status: ArmStatus { connected: false, ..msg.status }, ..msg.clone() };
+            let refused = StateMsg {
+                request_id: id,
+                request_result: RequestResult::RefusedSession,
+                status: ArmStatus { connected: false, ..msg.status },
+                ..msg.clone()
+            };
             if protocol::encode_state_into(&refused, &mut self.out).is_ok() {
                 let _ = self.socket.send_to(&self.out, to);
             }

@@ -21,10 +21,17 @@ pub enum UriFormat {
 /// A parsed camera URI.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub enum CameraUri {
-    Aravis { device: Option<String>, format: UriFormat },
-    V4l2 { path: String },
+    Aravis {
+        device: Option<String>,
+        format: UriFormat,
+    },
+    V4l2 {
+        path: String,
+    },
     /// The simulator's camera (`serve-sim`) over TCP.
-    Sim { addr: std::net::SocketAddr },
+    Sim {
+        addr: std::net::SocketAddr,
+    },
 }
 
 fn bad(uri: &str, reason: impl Into<String>) -> BackendError {

@@ -3,8 +3,8 @@
 //! controller, amplifiers, quadrature encoders), the rapier simulation
 //! (`serve-sim`), or the [`KinematicDriver`] of the tests.
 
-use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Duration;
 use thiserror::Error;
 

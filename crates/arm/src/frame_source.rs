@@ -47,7 +47,10 @@ impl FrameSource {
     /// border distance (-inf when it has no region).
     pub fn to_gray(&self, f: &Frame) -> Result<(Vec<u8>, f64), BackendError> {
         if (f.width, f.height) != (self.cam.width, self.cam.height) {
-            return Err(BackendError::Camera(format!("a {} x {} frame from a camera calibrated at {} x {}", f.width, f.height, self.cam.width, self.cam.height)));
+            return Err(BackendError::Camera(format!(
+                "a {} x {} frame from a camera calibrated at {} x {}",
+                f.width, f.height, self.cam.width, self.cam.height
+            )));
         }
         let full = f64::from((1u32 << f.significant_bits) - 1);
         let black = self.black_level;

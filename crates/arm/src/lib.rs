@@ -426,7 +426,14 @@ mod tests {
 
     #[test]
     fn rejected_sums_exactly_the_rejection_kinds() {
-        let c = ArmCounters { states_sent: 100, commands_accepted: 50, truncated: 1, not_ready: 2, accel_limited_cycles: 9, ..Default::default() };
+        let c = ArmCounters {
+            states_sent: 100,
+            commands_accepted: 50,
+            truncated: 1,
+            not_ready: 2,
+            accel_limited_cycles: 9,
+            ..Default::default()
+        };
         assert_eq!(c.rejected(), 3);
     }
 

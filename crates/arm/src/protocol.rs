@@ -545,8 +545,8 @@ fn decode_state(r: &mut Reader<'_>, n: usize) -> Result<StateMsg, ProtocolError>
         return Err(ProtocolError::Malformed { field: "fault flag vs code", value: fault_code.into() });
     }
     let result_code = r.u16()?;
-    let request_result = RequestResult::from_code(result_code)
-        .ok_or(ProtocolError::Malformed { field: "request result", value: result_code.into() })?;
+    let request_result =
+        RequestResult::from_code(result_code).ok_or(ProtocolError::Malformed { field: "request result", value: result_code.into() })?;
     let request_id = r.u32()?;
     let latency = r.u32()?;
     let last_command_sequence = r.u64()?;
@@ -616,7 +616,15 @@ mod tests {
             sequence: 42,
             arm_time_ns: 123_456_789,
             period_us: 2000,
-            status: ArmStatus { enabled: true, homed: true, fault: Some(FaultCode::Watchdog), estop: false, command_active: false, soft_limited: true, connected: true },
+            status: ArmStatus {
+                enabled: true,
+                homed: true,
+                fault: Some(FaultCode::Watchdog),
+                estop: false,
+                command_active: false,
+                soft_limited: true,
+                connected: true,
+            },
             request_id: 7,
             request_result: RequestResult::RefusedEStop,
             last_command_latency_us: Some(85),
@@ -646,7 +654,14 @@ mod tests {
         }
         assert_eq!(state_len(6), 304);
         assert_eq!(command_len(6), 80);
-        for action in [RequestAction::Connect, RequestAction::Disconnect, RequestAction::Enable, RequestAction::Disable, RequestAction::Home, RequestAction::Reset] {
+        for action in [
+            RequestAction::Connect,
+            RequestAction::Disconnect,
+            RequestAction::Enable,
+            RequestAction::Disable,
+            RequestAction::Home,
+            RequestAction::Reset,
+        ] {
             let r = Message::Request(RequestMsg { id: 9, action });
             let b = encode(&r).unwrap();
             assert_eq!(b.len(), REQUEST_LEN);

@@ -15,8 +15,8 @@
 //! The RNG is advanced the same number of times for every datagram, so the
 //! faults of datagram k depend only on the seed and k.
 
-use std::collections::BinaryHeap;
 use std::cmp::Reverse;
+use std::collections::BinaryHeap;
 use std::io::ErrorKind;
 use std::net::{SocketAddr, UdpSocket};
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
@@ -38,7 +38,15 @@ pub struct LinkFaults {
 
 impl LinkFaults {
     /// A perfect link.
-    pub const NONE: LinkFaults = LinkFaults { drop: 0.0, duplicate: 0.0, reorder: 0.0, corrupt: 0.0, delay: Duration::ZERO, jitter: Duration::ZERO, reorder_delay: Duration::ZERO };
+    pub const NONE: LinkFaults = LinkFaults {
+        drop: 0.0,
+        duplicate: 0.0,
+        reorder: 0.0,
+        corrupt: 0.0,
+        delay: Duration::ZERO,
+        jitter: Duration::ZERO,
+        reorder_delay: Duration::ZERO,
+    };
 
     /// Only losses, with probability `p`.
     pub fn lossy(p: f64) -> Self {
@@ -88,7 +96,14 @@ pub struct LinkCounts {
 impl LinkCounters {
     fn snapshot(&self) -> LinkCounts {
         let g = |a: &AtomicU64| a.load(Ordering::Relaxed);
-        LinkCounts { received: g(&self.received), forwarded: g(&self.forwarded), dropped: g(&self.dropped), duplicated: g(&self.duplicated), reordered: g(&self.reordered), corrupted: g(&self.corrupted) }
+        LinkCounts {
+            received: g(&self.received),
+            forwarded: g(&self.forwarded),
+            dropped: g(&self.dropped),
+            duplicated: g(&self.duplicated),
+            reordered: g(&self.reordered),
+            corrupted: g(&self.corrupted),
+        }
     }
 }
 
@@ -331,7 +346,15 @@ mod tests {
 
     #[test]
     fn fates_follow_the_probabilities_and_the_seed() {
-        let f = LinkFaults { drop: 0.2, duplicate: 0.1, reorder: 0.05, corrupt: 0.01, delay: Duration::from_millis(1), jitter: Duration::from_millis(1), reorder_delay: Duration::from_millis(5) };
+        let f = LinkFaults {
+            drop: 0.2,
+            duplicate: 0.1,
+            reorder: 0.05,
+            corrupt: 0.01,
+            delay: Duration::from_millis(1),
+            jitter: Duration::from_millis(1),
+            reorder_delay: Duration::from_millis(5),
+        };
         let mut rng = SplitMix64::new(7);
         let fates: Vec<Fate> = (0..20_000).map(|_| fate(&mut rng, &f)).collect();
         let frac = |p: &dyn Fn(&Fate) -> bool| fates.iter().filter(|x| p(x)).count() as f64 / fates.len() as f64;

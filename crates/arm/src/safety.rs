@@ -90,7 +90,13 @@ impl SafetyConfig {
     /// (about +-150 deg on joints 1-3, +-166 deg on 4-6; 1 and 2 rad/s) until the
     /// URDF in `robots/` is their source; the watchdog is UR's 20 ms.
     pub fn puma260(period: Duration) -> Self {
-        let j = |lim: f64, v: f64| JointLimits { soft_min_rad: -lim, soft_max_rad: lim, max_velocity_rad_s: v, max_accel_rad_s2: 4.0, stop_decel_rad_s2: 10.0 };
+        let j = |lim: f64, v: f64| JointLimits {
+            soft_min_rad: -lim,
+            soft_max_rad: lim,
+            max_velocity_rad_s: v,
+            max_accel_rad_s2: 4.0,
+            stop_decel_rad_s2: 10.0,
+        };
         SafetyConfig {
             period,
             watchdog: Duration::from_millis(20),
@@ -141,7 +147,11 @@ impl SafetyConfig {
             return Err(ConfigError::Limit { joint: 0, field: "soft_limit_margin_rad", value: self.soft_limit_margin_rad });
         }
         for (joint, l) in self.joints.iter().enumerate() {
-            for (field, value) in [("max_velocity_rad_s", l.max_velocity_rad_s), ("max_accel_rad_s2", l.max_accel_rad_s2), ("stop_decel_rad_s2", l.stop_decel_rad_s2)] {
+            for (field, value) in [
+                ("max_velocity_rad_s", l.max_velocity_rad_s),
+                ("max_accel_rad_s2", l.max_accel_rad_s2),
+                ("stop_decel_rad_s2", l.stop_decel_rad_s2),
+            ] {
                 if !(value.is_finite() && value > 0.0) {
                     return Err(ConfigError::Limit { joint, field, value });
                 }
@@ -149,7 +159,10 @@ impl SafetyConfig {
             if l.stop_decel_rad_s2 < l.max_accel_rad_s2 {
                 return Err(ConfigError::Limit { joint, field: "stop_decel_rad_s2 (below max_accel_rad_s2)", value: l.stop_decel_rad_s2 });
             }
-            if !(l.soft_min_rad.is_finite() && l.soft_max_rad.is_finite() && l.soft_min_rad + 2.0 * self.soft_limit_margin_rad < l.soft_max_rad) {
+            if !(l.soft_min_rad.is_finite()
+                && l.soft_max_rad.is_finite()
+                && l.soft_min_rad + 2.0 * self.soft_limit_margin_rad < l.soft_max_rad)
+            {
                 return Err(ConfigError::Limit { joint, field: "soft_min_rad .. soft_max_rad", value: l.soft_max_rad - l.soft_min_rad });
             }
         }
@@ -445,7 +458,11 @@ impl Supervisor {
             stop_rate = true;
         }
 
-        let limited = ramp_toward(&mut self.qd_out, &target, self.cfg.joints.iter().map(|l| if stop_rate { l.stop_decel_rad_s2 } else { l.max_accel_rad_s2 } * dt));
+        let limited = ramp_toward(
+            &mut self.qd_out,
+            &target,
+            self.cfg.joints.iter().map(|l| if stop_rate { l.stop_decel_rad_s2 } else { l.max_accel_rad_s2 } * dt),
+        );
         if limited && !stop_rate {
             bump(&mut self.counters.accel_limited_cycles);
         }
@@ -581,7 +598,19 @@ mod tests {
         short.qd_rad_s.pop();
         assert_eq!(s.on_command(&short, t), Err(Reject::WrongJointCount));
         let c = s.counters();
-        assert_eq!((c.future_sequence, c.stale, c.commands_accepted, c.duplicate, c.out_of_order, c.expired, c.over_velocity_limit, c.wrong_joint_count), (2, 1, 1, 1, 1, 1, 1, 1));
+        assert_eq!(
+            (
+                c.future_sequence,
+                c.stale,
+                c.commands_accepted,
+                c.duplicate,
+                c.out_of_order,
+                c.expired,
+                c.over_velocity_limit,
+                c.wrong_joint_count
+            ),
+            (2, 1, 1, 1, 1, 1, 1, 1)
+        );
         assert_eq!(s.last_latency(), Some(Duration::from_millis(2)));
     }
 
@@ -700,7 +729,8 @@ mod tests {
             let t = P * k;
             seq += 1;
             s.record_sent(seq, t);
-            s.on_command(&CommandMsg { state_sequence: seq, validity_us: 20_000, qd_rad_s: vec![0.9, 0.0, 0.0, 0.0, 0.0, 0.0] }, t).unwrap();
+            s.on_command(&CommandMsg { state_sequence: seq, validity_us: 20_000, qd_rad_s: vec![0.9, 0.0, 0.0, 0.0, 0.0, 0.0] }, t)
+                .unwrap();
             let out = s.tick(t, &JointReading { q_rad: q.clone(), qd_rad_s: qd.clone(), homed: true, estop: false }).to_vec();
             qd.copy_from_slice(&out);
             q.iter_mut().zip(&out).for_each(|(q, v)| *q += v * dt);
@@ -712,7 +742,8 @@ mod tests {
         assert!(s.status(true).soft_limited);
         // Moving away is free.
         s.record_sent(seq + 1, P * 2001);
-        s.on_command(&CommandMsg { state_sequence: seq + 1, validity_us: 20_000, qd_rad_s: vec![-0.5, 0.0, 0.0, 0.0, 0.0, 0.0] }, P * 2001).unwrap();
+        s.on_command(&CommandMsg { state_sequence: seq + 1, validity_us: 20_000, qd_rad_s: vec![-0.5, 0.0, 0.0, 0.0, 0.0, 0.0] }, P * 2001)
+            .unwrap();
         let out = s.tick(P * 2002, &JointReading { q_rad: q, qd_rad_s: qd, homed: true, estop: false }).to_vec();
         assert!(out[0] < 0.0);
     }

@@ -90,7 +90,11 @@ pub fn read_frame(r: &mut impl Read, captured_at: Instant) -> Result<(Frame, u64
         return Err(bad("bad checksum"));
     }
     body.truncate(n);
-    let pixels = if container == 8 { Pixels::Mono8(body) } else { Pixels::Mono16(body.chunks_exact(2).map(|c| u16::from_le_bytes([c[0], c[1]])).collect()) };
+    let pixels = if container == 8 {
+        Pixels::Mono8(body)
+    } else {
+        Pixels::Mono16(body.chunks_exact(2).map(|c| u16::from_le_bytes([c[0], c[1]])).collect())
+    };
     let mut f = Frame::new(w, h, pixels, bits, captured_at, u64_at(&head, 16))?;
     let ns = u64_at(&head, 24);
     f.device_timestamp_ns = Some(ns);
@@ -105,7 +109,8 @@ pub struct SimCamera {
 impl SimCamera {
     /// Connects, with `timeout` on the connection and on each frame.
     pub fn connect(addr: SocketAddr, timeout: Duration) -> Result<Self, BackendError> {
-        let stream = TcpStream::connect_timeout(&addr, timeout).map_err(|source| BackendError::Io { context: "connecting to the sim camera", source })?;
+        let stream = TcpStream::connect_timeout(&addr, timeout)
+            .map_err(|source| BackendError::Io { context: "connecting to the sim camera", source })?;
         let set = |e| BackendError::Io { context: "configuring the sim camera socket", source: e };
         stream.set_read_timeout(Some(timeout)).map_err(set)?;
         stream.set_write_timeout(Some(timeout)).map_err(set)?;
@@ -135,7 +140,10 @@ mod tests {
         ] {
             let bytes = encode_frame(&f, 42);
             let (back, ns) = read_frame(&mut bytes.as_slice(), t).unwrap();
-            assert_eq!((back.pixels.clone(), back.width, back.height, back.sequence, back.significant_bits, ns), (f.pixels.clone(), f.width, f.height, f.sequence, f.significant_bits, 42));
+            assert_eq!(
+                (back.pixels.clone(), back.width, back.height, back.sequence, back.significant_bits, ns),
+                (f.pixels.clone(), f.width, f.height, f.sequence, f.significant_bits, 42)
+            );
             let mut bad = bytes.clone();
             bad[HEADER] ^= 1;
             assert!(read_frame(&mut bad.as_slice(), t).is_err());

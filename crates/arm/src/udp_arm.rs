@@ -12,7 +12,7 @@
 //! gaps), late (older than the newest), and the round trip the arm measured.
 
 use crate::protocol::{self, CommandMsg, Message, RequestAction, RequestMsg, RequestResult};
-use crate::{check_joint_velocity, Arm, ArmState, BackendError};
+use crate::{Arm, ArmState, BackendError, check_joint_velocity};
 use std::collections::VecDeque;
 use std::io::ErrorKind;
 use std::net::{SocketAddr, UdpSocket};
@@ -135,7 +135,13 @@ impl UdpArm {
             return Err(BackendError::JointCount { expected: protocol::MAX_JOINTS, found: cfg.joints });
         }
         let bind = cfg.bind.unwrap_or_else(|| {
-            let ip = if cfg.server.ip().is_loopback() { cfg.server.ip() } else if cfg.server.is_ipv4() { [0, 0, 0, 0].into() } else { std::net::Ipv6Addr::UNSPECIFIED.into() };
+            let ip = if cfg.server.ip().is_loopback() {
+                cfg.server.ip()
+            } else if cfg.server.is_ipv4() {
+                [0, 0, 0, 0].into()
+            } else {
+                std::net::Ipv6Addr::UNSPECIFIED.into()
+            };
             SocketAddr::new(ip, 0)
         });
         let socket = UdpSocket::bind(bind).map_err(|source| BackendError::Io { context: "binding the controller socket", source })?;
@@ -192,7 +198,10 @@ impl UdpArm {
                 return if result == RequestResult::Ok { Ok(()) } else { Err(BackendError::Refused { action, result }) };
             }
             if g.wrong_joint_count {
-                return Err(BackendError::JointCount { expected: self.cfg.joints, found: g.latest.as_ref().map_or(0, ArmState::joint_count) });
+                return Err(BackendError::JointCount {
+                    expected: self.cfg.joints,
+                    found: g.latest.as_ref().map_or(0, ArmState::joint_count),
+                });
             }
             let now = Instant::now();
             if now >= deadline {
@@ -372,7 +381,11 @@ fn io_loop(socket: UdpSocket, cfg: UdpArmConfig, inner: Arc<(Mutex<Inner>, Condv
             g.stats.commands_expired_setpoint += 1;
             (vec![0.0; cfg.joints], cfg.max_wire_validity)
         };
-        let cmd = CommandMsg { state_sequence: state.sequence, validity_us: u32::try_from(validity.as_micros()).unwrap_or(u32::MAX).max(1), qd_rad_s: qd };
+        let cmd = CommandMsg {
+            state_sequence: state.sequence,
+            validity_us: u32::try_from(validity.as_micros()).unwrap_or(u32::MAX).max(1),
+            qd_rad_s: qd,
+        };
         if protocol::encode_command_into(&cmd, &mut out).is_ok() && socket.send_to(&out, cfg.server).is_ok() {
             g.stats.commands_sent += 1;
             let t = u32::try_from(rx_at.elapsed().as_micros()).unwrap_or(u32::MAX);

@@ -117,10 +117,9 @@ impl Intrinsics {
     /// `px`, `py`, `u0`, `v0`, and validates them.
     pub fn from_toml_file(path: &Path) -> Result<Self, CameraError> {
         let shown = path.display().to_string();
-        let text = std::fs::read_to_string(path)
-            .map_err(|source| CameraError::Io { path: shown.clone(), source })?;
-        let cam: Intrinsics = toml::from_str(&text)
-            .map_err(|e| CameraError::Parse { path: shown.clone(), message: e.message().to_string() })?;
+        let text = std::fs::read_to_string(path).map_err(|source| CameraError::Io { path: shown.clone(), source })?;
+        let cam: Intrinsics =
+            toml::from_str(&text).map_err(|e| CameraError::Parse { path: shown.clone(), message: e.message().to_string() })?;
         cam.validate().map_err(|e| CameraError::Parse { path: shown, message: e.to_string() })?;
         Ok(cam)
     }

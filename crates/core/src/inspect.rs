@@ -2,7 +2,7 @@
 //! interaction matrix, gathered in one serializable report.
 
 use crate::camera::NormalizedPoint;
-use crate::moments::interaction::{l_alpha, l_area, l_invariants, l_xg, l_yg, Row};
+use crate::moments::interaction::{Row, l_alpha, l_area, l_invariants, l_xg, l_yg};
 use crate::moments::{CentralMoments, Invariants, MomentError, Moments};
 use crate::plane::Plane;
 use serde::Serialize;
@@ -115,11 +115,7 @@ impl Report {
         for (k, v) in self.c.iter().enumerate() {
             let _ = writeln!(s, "  c{:<3} {:>22.12e}", k + 1, v);
         }
-        let _ = writeln!(
-            s,
-            "\ninteraction rows {:>13} {:>13} {:>13} {:>13} {:>13} {:>13}",
-            "vx", "vy", "vz", "wx", "wy", "wz"
-        );
+        let _ = writeln!(s, "\ninteraction rows {:>13} {:>13} {:>13} {:>13} {:>13} {:>13}", "vx", "vy", "vz", "wx", "wy", "wz");
         let mut line = |name: &str, r: &[f64; 6]| {
             let _ = write!(s, "  L_{name:<13}");
             for v in r {

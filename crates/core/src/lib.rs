@@ -21,8 +21,8 @@ pub mod polyfile;
 pub mod rng;
 pub mod robot;
 pub mod scene;
-pub mod source;
 pub mod servo;
+pub mod source;
 pub mod sweep;
 pub mod target;
 

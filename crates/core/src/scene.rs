@@ -49,8 +49,8 @@
 
 use crate::camera::{Intrinsics, NormalizedPoint};
 use crate::moments::{CentralMoments, Moments};
-use crate::robot::{se3, PoseIkOptions, Robot, RobotError};
-use crate::target::{project_polygon, Target, TargetError};
+use crate::robot::{PoseIkOptions, Robot, RobotError, se3};
+use crate::target::{Target, TargetError, project_polygon};
 use nalgebra::{DVector, Isometry3, Matrix4, Rotation3, Translation3, UnitQuaternion, Vector3, Vector4};
 use std::path::{Path, PathBuf};
 use thiserror::Error;
@@ -201,9 +201,7 @@ pub fn view_margin_px(target: &Target, cam: &Intrinsics, c_t_o: &Isometry3<f64>)
 /// unit direction, n the target's normal), and psi from a sweep.
 pub fn solve_initial_pose(target: &Target, want: &Features, z_d_m: f64) -> Result<Isometry3<f64>, String> {
     let cd_t_o = desired_c_t_o(z_d_m);
-    let rot = |psi: f64| {
-        UnitQuaternion::from_rotation_matrix(&Rotation3::from_euler_angles(want.m_x, want.m_y, psi))
-    };
+    let rot = |psi: f64| UnitQuaternion::from_rotation_matrix(&Rotation3::from_euler_angles(want.m_x, want.m_y, psi));
     // c_T_o for unknowns x = (psi, P): c_R_o = cd_R_c^T cd_R_o, c_t_o = P.
     let pose = |x: &Vector4<f64>| {
         let c_r_o = rot(x[0]).inverse() * cd_t_o.rotation;
@@ -279,11 +277,7 @@ pub fn solve_initial_pose(target: &Target, want: &Features, z_d_m: f64) -> Resul
             }
         }
         let r = residual(&x)?;
-        if r.amax() < 1e-9 {
-            Ok(x)
-        } else {
-            Err(format!("Newton's method stopped with residual {:.3e} (alpha, x_g, y_g, ln a)", r.amax()))
-        }
+        if r.amax() < 1e-9 { Ok(x) } else { Err(format!("Newton's method stopped with residual {:.3e} (alpha, x_g, y_g, ln a)", r.amax())) }
     };
     let wrap = |a: f64| (a + std::f64::consts::PI).rem_euclid(std::f64::consts::TAU) - std::f64::consts::PI;
     let mut best: Option<Vector4<f64>> = None;
@@ -490,8 +484,7 @@ impl Scene {
     pub fn from_str(text: &str, path: &Path) -> Result<Self, SceneError> {
         let shown = path.display().to_string();
         let p = shown.as_str();
-        let doc: toml::Table =
-            toml::from_str(text).map_err(|e| SceneError::Syntax { path: shown.clone(), message: e.to_string() })?;
+        let doc: toml::Table = toml::from_str(text).map_err(|e| SceneError::Syntax { path: shown.clone(), message: e.to_string() })?;
         let dir = path.parent().unwrap_or(Path::new("."));
         let top = Fields::new(p, "", &doc);
         let name = top.str("name", "a string")?.to_string();
@@ -543,8 +536,11 @@ impl Scene {
         let r = top.sub("robot")?;
         let urdf = dir.join(r.str("urdf", "the robot's URDF file, relative to the scene")?);
         let camera_link = r.str("camera_link", "the URDF link of the camera frame")?;
-        let robot = Robot::from_urdf_file(&urdf, camera_link)
-            .map_err(|source| SceneError::Robot { path: p.into(), field: "robot.urdf".into(), source: Box::new(source) })?;
+        let robot = Robot::from_urdf_file(&urdf, camera_link).map_err(|source| SceneError::Robot {
+            path: p.into(),
+            field: "robot.urdf".into(),
+            source: Box::new(source),
+        })?;
         let w_t_b = pose_deg(r.vec3("base_xyz_m", "the base's position, m")?, r.vec3("base_rpy_deg", "roll, pitch, yaw, degrees")?);
         r.finish()?;
 
@@ -557,18 +553,22 @@ impl Scene {
                 .inverse_kinematics(&(w_t_b.inverse() * w_t_c), seed, &PoseIkOptions::default())
                 .map_err(|source| SceneError::Unreachable { path: p.into(), pose, field, source: Box::new(source) })
         };
-        let in_view = |c_t_o: &Isometry3<f64>, pose: &'static str, field: &dyn Fn(&str) -> String| {
-            match view_margin_px(&target, &camera, c_t_o) {
+        let in_view =
+            |c_t_o: &Isometry3<f64>, pose: &'static str, field: &dyn Fn(&str) -> String| match view_margin_px(&target, &camera, c_t_o) {
                 Ok((m, _)) if m >= VIEW_MARGIN_PX => Ok(()),
                 Ok((m, axis)) => Err(SceneError::OutOfView {
                     path: p.into(),
                     pose,
                     field: field(axis),
-                    detail: format!("the outline comes {:.1} px {} the image border ({} axis)", m.abs(), if m < 0.0 { "outside" } else { "inside" }, axis),
+                    detail: format!(
+                        "the outline comes {:.1} px {} the image border ({} axis)",
+                        m.abs(),
+                        if m < 0.0 { "outside" } else { "inside" },
+                        axis
+                    ),
                 }),
                 Err(detail) => Err(SceneError::OutOfView { path: p.into(), pose, field: field("u"), detail }),
-            }
-        };
+            };
 
         // Desired pose.
         let d = top.sub("desired")?;
@@ -578,8 +578,12 @@ impl Scene {
         let w_t_cd = w_t_o * cd_t_o.inverse();
         let q_d = reach(&w_t_cd, &seed(&d, "q_seed_deg")?, "desired", "desired.q_seed_deg".into())?;
         d.finish()?;
-        let mu_d = image_moments(&target, &cd_t_o)
-            .map_err(|detail| SceneError::OutOfView { path: p.into(), pose: "desired", field: "desired.depth_m".into(), detail })?;
+        let mu_d = image_moments(&target, &cd_t_o).map_err(|detail| SceneError::OutOfView {
+            path: p.into(),
+            pose: "desired",
+            field: "desired.depth_m".into(),
+            detail,
+        })?;
         let features_d = Features::new(&mu_d, &UnitQuaternion::identity())
             .ok_or_else(|| d.invalid("depth_m", "a depth where the target's orientation alpha is defined"))?;
         let desired = TaskPose { c_t_o: cd_t_o, w_t_c: w_t_cd, q: q_d, features: features_d };
@@ -618,17 +622,23 @@ impl Scene {
             });
         }
         let want = asked.to_normalized(&camera);
-        let c_t_o = solve_initial_pose(&target, &want, depth_m)
-            .map_err(|detail| SceneError::NoPose { path: p.into(), field: "initial".into(), detail })?;
+        let c_t_o = solve_initial_pose(&target, &want, depth_m).map_err(|detail| SceneError::NoPose {
+            path: p.into(),
+            field: "initial".into(),
+            detail,
+        })?;
         in_view(&c_t_o, "initial", &|axis| if axis == "u" { "initial.x_g_px".into() } else { "initial.y_g_px".into() })?;
         let w_t_c = w_t_o * c_t_o.inverse();
         let q_i = reach(&w_t_c, &seed(&i, "q_seed_deg")?, "initial", "initial.q_seed_deg".into())?;
         i.finish()?;
-        let mu_i = image_moments(&target, &c_t_o)
-            .map_err(|detail| SceneError::NoPose { path: p.into(), field: "initial".into(), detail })?;
+        let mu_i =
+            image_moments(&target, &c_t_o).map_err(|detail| SceneError::NoPose { path: p.into(), field: "initial".into(), detail })?;
         let cd_r_c = (w_t_cd.inverse() * w_t_c).rotation;
-        let features_i = Features::new(&mu_i, &cd_r_c)
-            .ok_or_else(|| SceneError::NoPose { path: p.into(), field: "initial.alpha_deg".into(), detail: "alpha undefined".into() })?;
+        let features_i = Features::new(&mu_i, &cd_r_c).ok_or_else(|| SceneError::NoPose {
+            path: p.into(),
+            field: "initial.alpha_deg".into(),
+            detail: "alpha undefined".into(),
+        })?;
         let initial = TaskPose { c_t_o, w_t_c, q: q_i, features: features_i };
 
         // Control.
@@ -658,17 +668,15 @@ impl Scene {
 
     /// The features seen at camera pose w_T_c through `source` (image
     /// moments) and the true rotation relative to the desired pose (beta, gamma).
-    pub fn features_at(
-        &self,
-        source: &dyn crate::source::MomentSource,
-        w_t_c: &Isometry3<f64>,
-    ) -> Result<Features, SceneError> {
+    pub fn features_at(&self, source: &dyn crate::source::MomentSource, w_t_c: &Isometry3<f64>) -> Result<Features, SceneError> {
         let path = self.path.display().to_string();
         let c_t_o = w_t_c.inverse() * self.w_t_o;
-        let m = source.moments(&self.target, &c_t_o, 2).map_err(|source| SceneError::Image { path: path.clone(), source: Box::new(source) })?;
+        let m =
+            source.moments(&self.target, &c_t_o, 2).map_err(|source| SceneError::Image { path: path.clone(), source: Box::new(source) })?;
         let mu = CentralMoments::from_raw(&m)
             .map_err(|e| SceneError::Image { path: path.clone(), source: Box::new(crate::source::SourceError::Moments(e)) })?;
         let cd_r_c = (self.desired.w_t_c.inverse() * w_t_c).rotation;
-        Features::new(&mu, &cd_r_c).ok_or_else(|| SceneError::AlphaUndefined { path, detail: format!("eccentricity {:.2e}", mu.eccentricity()) })
+        Features::new(&mu, &cd_r_c)
+            .ok_or_else(|| SceneError::AlphaUndefined { path, detail: format!("eccentricity {:.2e}", mu.eccentricity()) })
     }
 }

@@ -4,7 +4,7 @@
 
 use crate::camera::{CameraError, Intrinsics};
 use crate::moments::{MomentError, Moments};
-use crate::target::{image_polygon, Target, TargetError};
+use crate::target::{Target, TargetError, image_polygon};
 use image::GrayImage;
 use nalgebra::Isometry3;
 use thiserror::Error;

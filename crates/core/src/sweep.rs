@@ -28,13 +28,12 @@
 //! (rayon) and written sorted by index, so a sweep and the merge of its
 //! shards give the same bytes.
 
-
 use crate::camera::Intrinsics;
 use crate::rng::SplitMix64;
-use crate::source::MomentSource;
 use crate::scene::desired_c_t_o;
-use crate::servo::log::{pose_error, Summary};
-use crate::servo::{border_distance_px, FreeCamera, Method, Plant, Servo, ServoConfig, StopReason, TiltEstimator};
+use crate::servo::log::{Summary, pose_error};
+use crate::servo::{FreeCamera, Method, Plant, Servo, ServoConfig, StopReason, TiltEstimator, border_distance_px};
+use crate::source::MomentSource;
 use crate::target::Target;
 use nalgebra::{Isometry3, Translation3, Unit, UnitQuaternion, Vector3};
 use serde::{Deserialize, Serialize};
@@ -84,7 +83,8 @@ pub fn initial_pose(seed: u64, index: usize, target: &Target, cam: &Intrinsics) 
         let roll_deg = rng.uniform(-90.0, 90.0);
         let (u_px, v_px) = (rng.uniform(0.0, cam.width as f64), rng.uniform(0.0, cam.height as f64));
         let axis = Unit::new_normalize(Vector3::new(tilt_dir_deg.to_radians().cos(), tilt_dir_deg.to_radians().sin(), 0.0));
-        let cd_r_c = UnitQuaternion::from_axis_angle(&Vector3::z_axis(), roll_deg.to_radians()) * UnitQuaternion::from_axis_angle(&axis, tilt_deg.to_radians());
+        let cd_r_c = UnitQuaternion::from_axis_angle(&Vector3::z_axis(), roll_deg.to_radians())
+            * UnitQuaternion::from_axis_angle(&axis, tilt_deg.to_radians());
         let (x, y) = ((u_px - cam.u0) / cam.px, (v_px - cam.v0) / cam.py);
         let c_t_o = Isometry3::from_parts(Translation3::new(depth_m * x, depth_m * y, depth_m), cd_r_c.inverse());
         if border_distance_px(target, cam, &c_t_o) >= MARGIN_PX {
@@ -108,7 +108,8 @@ pub struct RunRow {
 }
 
 /// The CSV header of [`RunRow`].
-pub const CSV_HEADER: &str = "index,method,depth_m,tilt_deg,tilt_dir_deg,roll_deg,u_px,v_px,reason,time_s,pose_error_mm,pose_error_deg,path_ratio,success";
+pub const CSV_HEADER: &str =
+    "index,method,depth_m,tilt_deg,tilt_dir_deg,roll_deg,u_px,v_px,reason,time_s,pose_error_mm,pose_error_deg,path_ratio,success";
 
 impl RunRow {
     /// The outcome's name: the loop's reason, or `false_convergence`.
@@ -125,8 +126,20 @@ impl RunRow {
         let reason = self.reason.name();
         format!(
             "{},{},{:.6},{:.6},{:.6},{:.6},{:.3},{:.3},{},{:.2},{:.6},{:.6},{:.6},{}",
-            p.index, self.method.name(), p.depth_m, p.tilt_deg, p.tilt_dir_deg, p.roll_deg, p.u_px, p.v_px, reason, self.time_s,
-            self.pose_error_mm, self.pose_error_deg, self.path_ratio, self.success
+            p.index,
+            self.method.name(),
+            p.depth_m,
+            p.tilt_deg,
+            p.tilt_dir_deg,
+            p.roll_deg,
+            p.u_px,
+            p.v_px,
+            reason,
+            self.time_s,
+            self.pose_error_mm,
+            self.pose_error_deg,
+            self.path_ratio,
+            self.success
         )
     }
 
@@ -137,9 +150,12 @@ impl RunRow {
         if f.len() != 14 {
             return Err(format!("expected 14 fields, got {}", f.len()));
         }
-        let num = |i: usize| -> Result<f64, String> { f[i].parse::<f64>().map_err(|_| format!("field {} `{}` is not a number", i + 1, f[i])) };
-        let method: Method = serde_json::from_value(serde_json::Value::String(f[1].into())).map_err(|_| format!("unknown method `{}`", f[1]))?;
-        let reason: StopReason = serde_json::from_value(serde_json::Value::String(f[8].into())).map_err(|_| format!("unknown reason `{}`", f[8]))?;
+        let num =
+            |i: usize| -> Result<f64, String> { f[i].parse::<f64>().map_err(|_| format!("field {} `{}` is not a number", i + 1, f[i])) };
+        let method: Method =
+            serde_json::from_value(serde_json::Value::String(f[1].into())).map_err(|_| format!("unknown method `{}`", f[1]))?;
+        let reason: StopReason =
+            serde_json::from_value(serde_json::Value::String(f[8].into())).map_err(|_| format!("unknown reason `{}`", f[8]))?;
         let index = f[0].parse::<usize>().map_err(|_| format!("bad index `{}`", f[0]))?;
         Ok(RunRow {
             pose: InitialPose {
@@ -180,7 +196,16 @@ pub fn servo_for<'a>(
 /// Runs `method`'s loop ([`servo_for`]) from one initial pose on the free camera.
 pub fn run_one(spec: &SweepSpec, method: Method, servo: Option<&Servo>, pose: &InitialPose) -> RunRow {
     let cd_t_o = desired_c_t_o(spec.z_d_m);
-    let failed = |reason| RunRow { pose: *pose, method, reason, time_s: 0.0, pose_error_mm: f64::NAN, pose_error_deg: f64::NAN, path_ratio: f64::NAN, success: false };
+    let failed = |reason| RunRow {
+        pose: *pose,
+        method,
+        reason,
+        time_s: 0.0,
+        pose_error_mm: f64::NAN,
+        pose_error_deg: f64::NAN,
+        path_ratio: f64::NAN,
+        success: false,
+    };
     let Some(servo) = servo else { return failed(StopReason::EstimatorFailure) };
     let target = servo.target;
     let mut plant = FreeCamera { b_t_c: Isometry3::identity(), b_t_o: pose.c_t_o };
@@ -190,14 +215,24 @@ pub fn run_one(spec: &SweepSpec, method: Method, servo: Option<&Servo>, pose: &I
     // Modulo the target's symmetry: the pose turned by pi about its normal.
     let (mut mm, mut deg) = (s.final_pose_error_mm, s.final_pose_error_deg);
     if target.is_centrally_symmetric() {
-        let half_turn = Isometry3::from_parts(Translation3::identity(), UnitQuaternion::from_axis_angle(&Vector3::z_axis(), std::f64::consts::PI));
+        let half_turn =
+            Isometry3::from_parts(Translation3::identity(), UnitQuaternion::from_axis_angle(&Vector3::z_axis(), std::f64::consts::PI));
         let (m2, d2) = pose_error(&(plant.c_t_o() * half_turn), &cd_t_o);
         if d2 < deg {
             (mm, deg) = (m2, d2);
         }
     }
     let success = out.reason == StopReason::Converged && mm <= SUCCESS_MM && deg <= SUCCESS_DEG;
-    RunRow { pose: *pose, method, reason: out.reason, time_s: out.t_s, pose_error_mm: mm, pose_error_deg: deg, path_ratio: s.path_ratio, success }
+    RunRow {
+        pose: *pose,
+        method,
+        reason: out.reason,
+        time_s: out.t_s,
+        pose_error_mm: mm,
+        pose_error_deg: deg,
+        path_ratio: s.path_ratio,
+        success,
+    }
 }
 
 /// The indices shard `k` of `n` (1-based) runs: i with i mod n = k - 1.
@@ -273,9 +308,19 @@ pub fn summary_md(spec: &SweepSpec, stats: &[MethodStats]) -> String {
     let _ = writeln!(s, "| method | succeeded | success rate (95 % CI) | time to converge, s: min / p10 / median / p90 / max | failures |");
     let _ = writeln!(s, "|---|---|---|---|---|");
     for m in stats {
-        let times = m.time_quantiles_s.map_or("".into(), |t| format!("{:.2} / {:.2} / {:.2} / {:.2} / {:.2}", t[0], t[1], t[2], t[3], t[4]));
+        let times =
+            m.time_quantiles_s.map_or("".into(), |t| format!("{:.2} / {:.2} / {:.2} / {:.2} / {:.2}", t[0], t[1], t[2], t[3], t[4]));
         let fails = m.failures.iter().map(|(r, c)| format!("{r} {c}")).collect::<Vec<_>>().join(", ");
-        let _ = writeln!(s, "| {} | {}/{} | {:.1} % ({:.1}-{:.1}) | {times} | {fails} |", m.method.name(), m.converged, m.runs, 100.0 * m.success_rate, 100.0 * m.success_ci95.0, 100.0 * m.success_ci95.1);
+        let _ = writeln!(
+            s,
+            "| {} | {}/{} | {:.1} % ({:.1}-{:.1}) | {times} | {fails} |",
+            m.method.name(),
+            m.converged,
+            m.runs,
+            100.0 * m.success_rate,
+            100.0 * m.success_ci95.0,
+            100.0 * m.success_ci95.1
+        );
     }
     s
 }

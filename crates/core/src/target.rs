@@ -102,8 +102,7 @@ impl Target {
     /// An outline in metres, re-centred on its centroid.
     pub fn from_polygon(name: &str, pts: Vec<Point2<f64>>) -> Result<Self, TargetError> {
         let as_norm: Vec<NormalizedPoint> = pts.iter().map(|p| NormalizedPoint::new(p.x, p.y)).collect();
-        let mu = CentralMoments::from_polygon(&as_norm, 1)
-            .map_err(|source| TargetError::Shape { name: name.into(), source })?;
+        let mu = CentralMoments::from_polygon(&as_norm, 1).map_err(|source| TargetError::Shape { name: name.into(), source })?;
         let (gx, gy) = (mu.xg(), mu.yg());
         let mut outline: Vec<Point2<f64>> = pts.into_iter().map(|p| Point2::new(p.x - gx, p.y - gy)).collect();
         if signed_area(&outline) < 0.0 {
@@ -120,9 +119,7 @@ impl Target {
         if !(width_m.is_finite() && width_m > 0.0 && height_m.is_finite() && height_m > 0.0) {
             return Err(TargetError::MaskSize { path: shown, width_m, height_m });
         }
-        let image = image::open(path)
-            .map_err(|e| TargetError::MaskRead { path: shown.clone(), message: e.to_string() })?
-            .to_luma8();
+        let image = image::open(path).map_err(|e| TargetError::MaskRead { path: shown.clone(), message: e.to_string() })?.to_luma8();
         if !image.pixels().any(|p| p.0[0] > 127) {
             return Err(TargetError::EmptyMask { path: shown });
         }
@@ -262,8 +259,7 @@ pub fn clip_to_box(poly: &[NormalizedPoint], x0: f64, x1: f64, y0: f64, y1: f64)
     let mut out: Vec<NormalizedPoint> = poly.to_vec();
     // Each edge of the window: inside test and intersection.
     type SignedDistance = fn(&NormalizedPoint, f64) -> f64;
-    let edges: [(SignedDistance, f64); 4] =
-        [(|p, c| p.x - c, x0), (|p, c| c - p.x, x1), (|p, c| p.y - c, y0), (|p, c| c - p.y, y1)];
+    let edges: [(SignedDistance, f64); 4] = [(|p, c| p.x - c, x0), (|p, c| c - p.x, x1), (|p, c| p.y - c, y0), (|p, c| c - p.y, y1)];
     for (dist, c) in edges {
         if out.is_empty() {
             break;
@@ -343,10 +339,7 @@ mod tests {
         for t in [Target::star().unwrap(), Target::whale().unwrap()] {
             let Shape::Polygon { outline, triangles } = &t.shape else { unreachable!() };
             assert_eq!(triangles.len(), outline.len() - 2);
-            let sum: f64 = triangles
-                .iter()
-                .map(|tri| signed_area(&tri.map(|i| outline[i as usize])))
-                .sum();
+            let sum: f64 = triangles.iter().map(|tri| signed_area(&tri.map(|i| outline[i as usize]))).sum();
             assert!((sum - signed_area(outline)).abs() < 1e-12 * signed_area(outline), "{}", t.name);
         }
         let bowtie = vec![Point2::new(0.0, 0.0), Point2::new(1.0, 1.0), Point2::new(1.0, 0.0), Point2::new(0.0, 1.0)];

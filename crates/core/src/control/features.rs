@@ -2,9 +2,9 @@
 //! interaction matrix (the paper's eq. 18, with the m_x, m_y rows replaced by
 //! the exact ones: see [`interaction_tilt_rows`]).
 
-use crate::moments::interaction::{l_alpha, l_area, l_xg, l_yg, Row};
 use super::ControlError;
 use crate::moments::CentralMoments;
+use crate::moments::interaction::{Row, l_alpha, l_area, l_xg, l_yg};
 use crate::plane::Plane;
 use nalgebra::{Matrix3, Matrix6, Rotation3, Vector6};
 
@@ -36,10 +36,7 @@ pub fn euler_zyx(r: &Rotation3<f64>) -> (f64, f64, f64) {
 /// These rows are checked against finite differences in the tests.
 pub fn interaction_tilt_rows(beta: f64, gamma: f64, cx: f64, cy: f64) -> (Row, Row) {
     let (sb, cb, tg) = (beta.sin(), beta.cos(), gamma.tan());
-    (
-        Row::from_row_slice(&[0.0, 0.0, 0.0, cx, cx * sb * tg, cx * cb * tg]),
-        Row::from_row_slice(&[0.0, 0.0, 0.0, 0.0, cy * cb, -cy * sb]),
-    )
+    (Row::from_row_slice(&[0.0, 0.0, 0.0, cx, cx * sb * tg, cx * cb * tg]), Row::from_row_slice(&[0.0, 0.0, 0.0, 0.0, cy * cb, -cy * sb]))
 }
 
 /// The plane from the tilt and the distance d of the plane from the camera

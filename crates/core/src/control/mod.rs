@@ -7,4 +7,4 @@ pub mod law;
 pub mod tahri;
 
 pub use features::{euler_zyx, interaction_tilt_rows, paper_features, paper_interaction, plane_from_tilt};
-pub use law::{condition_number, ControlError, Law};
+pub use law::{ControlError, Law, condition_number};

@@ -2,11 +2,11 @@
 //! half-degree grid (beta, gamma = k + 1/2, the paper's Table 2 and Fig. 9),
 //! and views off the training manifold (target off-centre, other depths).
 
-use super::pose::{view_pose, Tilt};
+use super::pose::{Tilt, view_pose};
 use super::{EstimateError, TiltEstimator, View};
 use crate::moments::CentralMoments;
 use crate::source::{MomentSource, SourceError};
-use crate::target::{project_polygon, Target};
+use crate::target::{Target, project_polygon};
 use rayon::prelude::*;
 use serde::Serialize;
 use std::fmt::Write as _;
@@ -115,9 +115,11 @@ pub fn evaluate(
             };
             let m = source.moments(target, &pose, est.moment_order()).map_err(render)?;
             let mu = CentralMoments::from_raw(&m).map_err(|e| render(SourceError::Moments(e)))?;
-            let t = est
-                .estimate(&View { mu: &mu, c_t_o: Some(&pose) })
-                .map_err(|source| EvalError::Estimate { beta_deg: b, gamma_deg: g, source })?;
+            let t = est.estimate(&View { mu: &mu, c_t_o: Some(&pose) }).map_err(|source| EvalError::Estimate {
+                beta_deg: b,
+                gamma_deg: g,
+                source,
+            })?;
             tick();
             let clipped = match project_polygon(&pose, target.polygon().unwrap_or(&[])) {
                 Ok(img) => img.iter().any(|q| {
@@ -126,13 +128,7 @@ pub fn evaluate(
                 }),
                 Err(_) => true,
             };
-            Ok(EvalPoint {
-                beta_deg: b,
-                gamma_deg: g,
-                beta_hat_deg: t.beta.to_degrees(),
-                gamma_hat_deg: t.gamma.to_degrees(),
-                clipped,
-            })
+            Ok(EvalPoint { beta_deg: b, gamma_deg: g, beta_hat_deg: t.beta.to_degrees(), gamma_hat_deg: t.gamma.to_degrees(), clipped })
         })
         .collect()
 }

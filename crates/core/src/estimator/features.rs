@@ -30,7 +30,7 @@
 //!   about (Z_d / Z) (a_βγ / a_00)^(1/2), the cue that lets a network trained
 //!   on several depths tell how strong the perspective is.
 
-use crate::moments::{CentralMoments, Invariants, ALPHA_MIN_ECCENTRICITY};
+use crate::moments::{ALPHA_MIN_ECCENTRICITY, CentralMoments, Invariants};
 use serde::{Deserialize, Serialize};
 use std::fmt;
 use std::str::FromStr;
@@ -255,9 +255,7 @@ pub fn compute(mu: &CentralMoments, which: &[Feature], ctx: &Context) -> Result<
                 let cs = match c {
                     Some(cs) => cs,
                     None => {
-                        let cs = Invariants::from_central(mu)
-                            .map_err(|_| FeatureError::OrderTooLow { needed: 5, have: mu.order() })?
-                            .c();
+                        let cs = Invariants::from_central(mu).map_err(|_| FeatureError::OrderTooLow { needed: 5, have: mu.order() })?.c();
                         c = Some(cs);
                         cs
                     }
@@ -272,12 +270,8 @@ pub fn compute(mu: &CentralMoments, which: &[Feature], ctx: &Context) -> Result<
             }
             Feature::Pa(i, j) | Feature::Pd(i, j) => {
                 if pa.is_none() {
-                    let pa_order = which
-                        .iter()
-                        .filter(|f| matches!(f, Feature::Pa(..) | Feature::Pd(..)))
-                        .map(Feature::order)
-                        .max()
-                        .unwrap_or(2);
+                    let pa_order =
+                        which.iter().filter(|f| matches!(f, Feature::Pa(..) | Feature::Pd(..))).map(Feature::order).max().unwrap_or(2);
                     pa = Some(PrincipalMoments::new(mu, pa_order)?);
                 }
                 let eta = pa.as_ref().expect("set above").eta(i as usize, j as usize);

@@ -37,7 +37,7 @@
 //! The SHA-256 of the file's bytes identifies the grid in a network's provenance.
 
 use super::features::{self, Feature};
-use super::pose::{grid_pose, yx_part, Tilt};
+use super::pose::{Tilt, grid_pose, yx_part};
 use super::recentre;
 use crate::camera::Intrinsics;
 use crate::moments::CentralMoments;
@@ -53,8 +53,7 @@ use thiserror::Error;
 pub const GRID_MAGIC: &str = "# moment-servo grid v1";
 
 /// Columns before the features.
-pub const BASE_COLUMNS: [&str; 8] =
-    ["beta_deg", "gamma_deg", "depth_m", "beta_v_deg", "gamma_v_deg", "area_px", "area_ratio", "alpha_deg"];
+pub const BASE_COLUMNS: [&str; 8] = ["beta_deg", "gamma_deg", "depth_m", "beta_v_deg", "gamma_v_deg", "area_px", "area_ratio", "alpha_deg"];
 
 /// Errors of making, writing and reading grids. File errors name the file,
 /// the line (1-based) and the column.
@@ -181,8 +180,7 @@ impl GridSpec {
     /// Every view of the grid, in row order: (beta_deg, gamma_deg, depth_m).
     pub fn views(&self) -> Result<Vec<(f64, f64, f64)>, GridError> {
         let axis = self.axis_deg()?;
-        let mut v: Vec<(f64, f64, f64)> =
-            axis.iter().flat_map(|&b| axis.iter().map(move |&g| (b, g, self.depth_m))).collect();
+        let mut v: Vec<(f64, f64, f64)> = axis.iter().flat_map(|&b| axis.iter().map(move |&g| (b, g, self.depth_m))).collect();
         if !self.extra_depths_m.is_empty() {
             let m = (self.extra_range_deg / self.extra_step_deg).round() as i64;
             let ax: Vec<f64> = (-m..=m).map(|k| k as f64 * self.extra_step_deg).collect();
@@ -231,12 +229,7 @@ fn view_values(mu: &CentralMoments, mu_v: &CentralMoments, cam: &Intrinsics, are
 /// Renders the grid with `source`, in parallel over the views (rayon).
 /// `tick` is called once per view (a progress bar). Deterministic: the rows
 /// come out in grid order whatever the thread schedule.
-pub fn generate(
-    spec: &GridSpec,
-    target: &Target,
-    source: &dyn MomentSource,
-    tick: &(dyn Fn() + Sync),
-) -> Result<Grid, GridError> {
+pub fn generate(spec: &GridSpec, target: &Target, source: &dyn MomentSource, tick: &(dyn Fn() + Sync)) -> Result<Grid, GridError> {
     let views = spec.views()?;
     let cam = *source.intrinsics();
     let order = if spec.recentred { GRID_ORDER + recentre::EXTRA_ORDERS } else { GRID_ORDER };
@@ -340,10 +333,7 @@ impl Grid {
             break;
         }
         let get = |key: &'static str| -> Result<(usize, &str), GridError> {
-            meta.iter()
-                .find(|(_, k, _)| k == key)
-                .map(|(n, _, v)| (*n, v.as_str()))
-                .ok_or(GridError::MissingMeta { path: p(), key })
+            meta.iter().find(|(_, k, _)| k == key).map(|(n, _, v)| (*n, v.as_str())).ok_or(GridError::MissingMeta { path: p(), key })
         };
         let num = |key: &'static str| -> Result<f64, GridError> {
             let (line, v) = get(key)?;
@@ -356,13 +346,7 @@ impl Grid {
             })
         };
         let (cam_line, cam_text) = get("camera")?;
-        let bad_camera = |why: String| GridError::BadMeta {
-            path: p(),
-            line: cam_line,
-            key: "camera".into(),
-            value: cam_text.into(),
-            why,
-        };
+        let bad_camera = |why: String| GridError::BadMeta { path: p(), line: cam_line, key: "camera".into(), value: cam_text.into(), why };
         let camera: Intrinsics = serde_json::from_str(cam_text).map_err(|e| bad_camera(e.to_string()))?;
         camera.validate().map_err(|e| bad_camera(e.to_string()))?;
         let (view_line, view) = get("view")?;
@@ -376,24 +360,20 @@ impl Grid {
                     key: "view".into(),
                     value: other.into(),
                     why: "expected raw or recentred".into(),
-                })
+                });
             }
         };
         let (z_line, z_text) = get("extra_depths_m")?;
         let extra_depths_m = if z_text.is_empty() {
             Vec::new()
         } else {
-            z_text
-                .split(',')
-                .map(|t| t.trim().parse::<f64>())
-                .collect::<Result<Vec<_>, _>>()
-                .map_err(|_| GridError::BadMeta {
-                    path: p(),
-                    line: z_line,
-                    key: "extra_depths_m".into(),
-                    value: z_text.into(),
-                    why: "expected comma-separated depths in metres".into(),
-                })?
+            z_text.split(',').map(|t| t.trim().parse::<f64>()).collect::<Result<Vec<_>, _>>().map_err(|_| GridError::BadMeta {
+                path: p(),
+                line: z_line,
+                key: "extra_depths_m".into(),
+                value: z_text.into(),
+                why: "expected comma-separated depths in metres".into(),
+            })?
         };
         let spec = GridSpec {
             target: get("target")?.1.to_string(),
@@ -414,11 +394,8 @@ impl Grid {
             value: format!("{}/{}/{}", spec.range_deg, spec.step_deg, spec.depth_m),
             why: e.to_string(),
         })?;
-        let (_, header) = header.ok_or_else(|| GridError::MissingColumn {
-            path: p(),
-            column: "beta_deg".into(),
-            have: "no header line".into(),
-        })?;
+        let (_, header) =
+            header.ok_or_else(|| GridError::MissingColumn { path: p(), column: "beta_deg".into(), have: "no header line".into() })?;
         let columns: Vec<String> = header.split(',').map(|c| c.trim().to_string()).collect();
         for need in ["beta_deg", "gamma_deg"] {
             if !columns.iter().any(|c| c == need) {
@@ -437,12 +414,8 @@ impl Grid {
             }
             let mut row = Vec::with_capacity(fields.len());
             for (f, c) in fields.iter().zip(&columns) {
-                let v: f64 = f.trim().parse().map_err(|_| GridError::BadNumber {
-                    path: p(),
-                    line: n,
-                    column: c.clone(),
-                    text: f.trim().into(),
-                })?;
+                let v: f64 =
+                    f.trim().parse().map_err(|_| GridError::BadNumber { path: p(), line: n, column: c.clone(), text: f.trim().into() })?;
                 row.push(v);
             }
             rows.push(row);

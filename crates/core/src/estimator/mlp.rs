@@ -94,7 +94,16 @@ impl Mlp {
                 return Err(format!("`{name}` has {got} numbers, a {n}-{h}-{k} network needs {want}"));
             }
         }
-        let all = [&self.w1, &self.b1, &self.w2, &self.b2, &self.input_norm.min, &self.input_norm.max, &self.output_norm.min, &self.output_norm.max];
+        let all = [
+            &self.w1,
+            &self.b1,
+            &self.w2,
+            &self.b2,
+            &self.input_norm.min,
+            &self.input_norm.max,
+            &self.output_norm.min,
+            &self.output_norm.max,
+        ];
         if all.iter().any(|v| v.iter().any(|x| !x.is_finite())) {
             return Err("a weight or a normalization bound is not finite".into());
         }

@@ -108,8 +108,7 @@ impl NetFile {
     /// architecture against the arrays, the inputs and outputs.
     pub fn from_json(text: &str, path: &str) -> Result<Self, NetError> {
         let p = || path.to_string();
-        let v: serde_json::Value =
-            serde_json::from_str(text).map_err(|e| NetError::Json { path: p(), message: e.to_string() })?;
+        let v: serde_json::Value = serde_json::from_str(text).map_err(|e| NetError::Json { path: p(), message: e.to_string() })?;
         let format = v.get("format");
         if format.and_then(|f| f.as_str()) != Some(NET_FORMAT) {
             return Err(NetError::Format { path: p(), found: format.map_or("missing".into(), |f| f.to_string()) });
@@ -118,8 +117,7 @@ impl NetFile {
         if version.and_then(|x| x.as_u64()) != Some(NET_VERSION as u64) {
             return Err(NetError::Version { path: p(), found: version.map_or("missing".into(), |x| x.to_string()) });
         }
-        let net: NetFile =
-            serde_json::from_value(v).map_err(|e| NetError::Invalid { path: p(), message: e.to_string() })?;
+        let net: NetFile = serde_json::from_value(v).map_err(|e| NetError::Invalid { path: p(), message: e.to_string() })?;
         net.network.check().map_err(|message| NetError::Invalid { path: p(), message })?;
         if net.inputs.len() != net.network.n_in {
             return Err(NetError::Invalid {
@@ -131,10 +129,7 @@ impl NetFile {
             table.check(net.inputs.len()).map_err(|e| NetError::Invalid { path: p(), message: e.to_string() })?;
         }
         if net.outputs != NET_OUTPUTS || net.network.n_out != 2 {
-            return Err(NetError::Invalid {
-                path: p(),
-                message: format!("outputs must be {NET_OUTPUTS:?}, got {:?}", net.outputs),
-            });
+            return Err(NetError::Invalid { path: p(), message: format!("outputs must be {NET_OUTPUTS:?}, got {:?}", net.outputs) });
         }
         Ok(net)
     }

@@ -46,7 +46,7 @@
 //! 47.1)).
 
 use super::features::{self, Context, Feature};
-use super::pose::{euler_of, grid_pose, yx_part, Tilt};
+use super::pose::{Tilt, euler_of, grid_pose, yx_part};
 use super::recentre;
 use super::reference::{ReferenceTable, TableError};
 use super::{EstimateError, NetFile, TiltEstimator, View};
@@ -158,7 +158,8 @@ impl NnTilt {
         let source = ExactCamera { cam: spec.camera };
         let mut p = t;
         for k in 0.. {
-            let m = source.moments(&self.target, &grid_pose(p, spec.depth_m), order).map_err(|e| EstimateError::Reference(e.to_string()))?;
+            let m =
+                source.moments(&self.target, &grid_pose(p, spec.depth_m), order).map_err(|e| EstimateError::Reference(e.to_string()))?;
             let mu = CentralMoments::from_raw(&m)?;
             let (c_r_v, mu_v) = self.as_grid_sees(&mu)?;
             let cd_r_v = p.cd_r_c() * c_r_v;
@@ -283,8 +284,7 @@ impl TiltEstimator for NnTilt {
         let alpha_v = mu_v.alpha()?;
         let x = features::compute(&mu_v, &self.net.inputs, &self.context())?;
         let flipped = self.net.inputs.iter().any(flips_under_half_turn).then(|| {
-            let flipped: Vec<f64> =
-                self.net.inputs.iter().zip(&x).map(|(f, v)| if flips_under_half_turn(f) { -v } else { *v }).collect();
+            let flipped: Vec<f64> = self.net.inputs.iter().zip(&x).map(|(f, v)| if flips_under_half_turn(f) { -v } else { *v }).collect();
             (self.from_inputs(&flipped), flipped, alpha_v + PI)
         });
         let mut readings: Vec<(Tilt, Vec<f64>, f64)> = std::iter::once((self.from_inputs(&x), x, alpha_v)).chain(flipped).collect();

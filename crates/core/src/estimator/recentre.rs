@@ -132,7 +132,7 @@ pub fn rotate_view(mu: &CentralMoments, c_r_v: &Rotation3<f64>, order: usize) ->
 mod tests {
     use super::*;
     use crate::camera::Intrinsics;
-    use crate::estimator::pose::{view_pose, Tilt};
+    use crate::estimator::pose::{Tilt, view_pose};
     use crate::source::{ExactCamera, MomentSource};
     use crate::target::Target;
 

@@ -32,12 +32,10 @@ pub struct Separability {
 /// `angles[k]` = (beta_deg, gamma_deg) of row k, `inputs[k]` its inputs.
 pub fn measure(angles: &[(f64, f64)], inputs: &[Vec<f64>], min_apart_deg: f64) -> Separability {
     let norm = MinMax::fit(inputs);
-    let u: Vec<Vec<f64>> =
-        inputs.iter().map(|x| x.iter().enumerate().map(|(k, v)| norm.forward(k, *v)).collect()).collect();
+    let u: Vec<Vec<f64>> = inputs.iter().map(|x| x.iter().enumerate().map(|(k, v)| norm.forward(k, *v)).collect()).collect();
     let dist = |a: &[f64], b: &[f64]| a.iter().zip(b).map(|(x, y)| (x - y) * (x - y)).sum::<f64>().sqrt();
     let key = |b: f64, g: f64| ((b * 1e6).round() as i64, (g * 1e6).round() as i64);
-    let index: std::collections::HashMap<(i64, i64), usize> =
-        angles.iter().enumerate().map(|(k, &(b, g))| (key(b, g), k)).collect();
+    let index: std::collections::HashMap<(i64, i64), usize> = angles.iter().enumerate().map(|(k, &(b, g))| (key(b, g), k)).collect();
     let mut gaps: Vec<(f64, (f64, f64))> = angles
         .iter()
         .enumerate()

@@ -172,10 +172,7 @@ fn normal_equations(m: &Mlp, d: &Data) -> (DMatrix<f64>, DVector<f64>, f64) {
             let g = &jt * &e;
             (h, g, e.norm_squared())
         })
-        .reduce(
-            || (DMatrix::zeros(p, p), DVector::zeros(p), 0.0),
-            |(h1, g1, s1), (h2, g2, s2)| (h1 + h2, g1 + g2, s1 + s2),
-        )
+        .reduce(|| (DMatrix::zeros(p, p), DVector::zeros(p), 0.0), |(h1, g1, s1), (h2, g2, s2)| (h1 + h2, g1 + g2, s1 + s2))
 }
 
 /// The fewest samples [`train`] accepts: enough for the weights after the

@@ -1,7 +1,7 @@
 //! Central moments mu_ij = ∬_R (x - x_g)^i (y - y_g)^j dx dy.
 
 use super::raw::{binomials, polygon_moments, validate_polygon};
-use super::{triangle_index, triangle_len, MomentError, Moments};
+use super::{MomentError, Moments, triangle_index, triangle_len};
 use crate::camera::NormalizedPoint;
 
 /// Central moments mu_ij for i + j <= `order`, with the centre of gravity
@@ -55,8 +55,7 @@ impl CentralMoments {
         let m1 = Moments::from_polygon(vertices, 1)?;
         let g = m1.centroid()?;
         validate_polygon(vertices)?;
-        let shifted: Vec<NormalizedPoint> =
-            vertices.iter().map(|p| NormalizedPoint::new(p.x - g.x, p.y - g.y)).collect();
+        let shifted: Vec<NormalizedPoint> = vertices.iter().map(|p| NormalizedPoint::new(p.x - g.x, p.y - g.y)).collect();
         let sign = polygon_moments(&shifted, 0)[0].signum();
         let mut data: Vec<f64> = polygon_moments(&shifted, order).into_iter().map(|m| sign * m).collect();
         let a = data[0];

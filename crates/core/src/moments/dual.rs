@@ -11,13 +11,7 @@ use std::ops::{Add, Div, Mul, Neg, Sub};
 
 /// The arithmetic an invariant formula needs; implemented by `f64` and [`Dual6`].
 pub trait Scalar:
-    Copy
-    + Add<Output = Self>
-    + Sub<Output = Self>
-    + Mul<Output = Self>
-    + Div<Output = Self>
-    + Neg<Output = Self>
-    + Mul<f64, Output = Self>
+    Copy + Add<Output = Self> + Sub<Output = Self> + Mul<Output = Self> + Div<Output = Self> + Neg<Output = Self> + Mul<f64, Output = Self>
 {
     /// The plain value.
     fn value(self) -> f64;

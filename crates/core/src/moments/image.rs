@@ -14,7 +14,7 @@
 //! image is read once, 32 bytes at a time, and full or empty stretches are
 //! skipped without per-pixel work.
 
-use super::{triangle_index, triangle_len, MomentError, Moments};
+use super::{MomentError, Moments, triangle_index, triangle_len};
 use crate::camera::Intrinsics;
 
 /// How pixel values become the density of the region.
@@ -220,24 +220,8 @@ impl Moments {
             r.iter_mut().for_each(|x| *x = 0.0);
             let row = img.row(v);
             match density {
-                Density::Binary { threshold: th } => scan_row(
-                    &t,
-                    row,
-                    &mut r,
-                    |p| p > th,
-                    |mx| mx <= th,
-                    |mn| mn > th,
-                    |_| 0.0,
-                ),
-                Density::Grey => scan_row(
-                    &t,
-                    row,
-                    &mut r,
-                    |p| p == u8::MAX,
-                    |mx| mx == 0,
-                    |mn| mn == u8::MAX,
-                    |p| p as f64 / 255.0,
-                ),
+                Density::Binary { threshold: th } => scan_row(&t, row, &mut r, |p| p > th, |mx| mx <= th, |mn| mn > th, |_| 0.0),
+                Density::Grey => scan_row(&t, row, &mut r, |p| p == u8::MAX, |mx| mx == 0, |mn| mn == u8::MAX, |p| p as f64 / 255.0),
             }
             if r[0] == 0.0 {
                 continue;

@@ -100,14 +100,7 @@ pub fn l_xg(mu: &CentralMoments, plane: &Plane) -> Result<Row, MomentError> {
     mu.require_order(2)?;
     let (xg, yg, iz) = (mu.xg(), mu.yg(), inverse_depth_g(mu, plane));
     let (n20, n11) = (mu.n(2, 0), mu.n(1, 1));
-    Ok(row([
-        -iz,
-        0.0,
-        xg * iz + 4.0 * (plane.a * n20 + plane.b * n11),
-        xg * yg + 4.0 * n11,
-        -(1.0 + xg * xg + 4.0 * n20),
-        yg,
-    ]))
+    Ok(row([-iz, 0.0, xg * iz + 4.0 * (plane.a * n20 + plane.b * n11), xg * yg + 4.0 * n11, -(1.0 + xg * xg + 4.0 * n20), yg]))
 }
 
 /// L of y_g (Chaumette 2004, eq. 18):
@@ -117,14 +110,7 @@ pub fn l_yg(mu: &CentralMoments, plane: &Plane) -> Result<Row, MomentError> {
     mu.require_order(2)?;
     let (xg, yg, iz) = (mu.xg(), mu.yg(), inverse_depth_g(mu, plane));
     let (n11, n02) = (mu.n(1, 1), mu.n(0, 2));
-    Ok(row([
-        0.0,
-        -iz,
-        yg * iz + 4.0 * (plane.a * n11 + plane.b * n02),
-        1.0 + yg * yg + 4.0 * n02,
-        -xg * yg - 4.0 * n11,
-        -xg,
-    ]))
+    Ok(row([0.0, -iz, yg * iz + 4.0 * (plane.a * n11 + plane.b * n02), 1.0 + yg * yg + 4.0 * n02, -xg * yg - 4.0 * n11, -xg]))
 }
 
 /// L of the area a = m00 (Chaumette 2004, eq. 19):

@@ -25,7 +25,7 @@ pub mod interaction;
 mod invariants;
 mod raw;
 
-pub use alpha::{Alpha, ALPHA_MIN_ECCENTRICITY};
+pub use alpha::{ALPHA_MIN_ECCENTRICITY, Alpha};
 pub use central::CentralMoments;
 pub use image::{Density, GrayView};
 pub use invariants::Invariants;

@@ -1,6 +1,6 @@
 //! Raw moments m_ij = ∬_R x^i y^j dx dy of a dense planar region R.
 
-use super::{triangle_index, triangle_len, MomentError};
+use super::{MomentError, triangle_index, triangle_len};
 use crate::camera::NormalizedPoint;
 
 /// Raw moments m_ij of a region, for every i + j <= `order`.
@@ -242,8 +242,7 @@ mod tests {
             let m = Moments::from_polygon(&poly, 7).unwrap();
             for i in 0..=7usize {
                 for j in 0..=7 - i {
-                    let exact = (xb.powi(i as i32 + 1) - xa.powi(i as i32 + 1))
-                        * (yb.powi(j as i32 + 1) - ya.powi(j as i32 + 1))
+                    let exact = (xb.powi(i as i32 + 1) - xa.powi(i as i32 + 1)) * (yb.powi(j as i32 + 1) - ya.powi(j as i32 + 1))
                         / ((i + 1) * (j + 1)) as f64;
                     assert!(rel(m.m(i, j), exact) < 1e-12, "m{i}{j}: {} vs {exact}", m.m(i, j));
                 }
@@ -267,22 +266,13 @@ mod tests {
 
     #[test]
     fn bad_polygons_are_errors() {
-        assert_eq!(
-            Moments::from_polygon(&pts(&[(0.0, 0.0), (1.0, 0.0)]), 3),
-            Err(MomentError::TooFewVertices { got: 2 })
-        );
+        assert_eq!(Moments::from_polygon(&pts(&[(0.0, 0.0), (1.0, 0.0)]), 3), Err(MomentError::TooFewVertices { got: 2 }));
         assert!(matches!(
             Moments::from_polygon(&pts(&[(0.0, 0.0), (1.0, f64::NAN), (0.0, 1.0)]), 3),
             Err(MomentError::NonFiniteVertex { index: 1, .. })
         ));
-        assert!(matches!(
-            Moments::from_polygon(&pts(&[(0.0, 0.0), (1.0, 1.0), (2.0, 2.0)]), 3),
-            Err(MomentError::ZeroArea { .. })
-        ));
-        assert!(matches!(
-            Moments::from_polygon(&pts(&[(0.5, 0.5), (0.5, 0.5), (0.5, 0.5)]), 3),
-            Err(MomentError::ZeroArea { .. })
-        ));
+        assert!(matches!(Moments::from_polygon(&pts(&[(0.0, 0.0), (1.0, 1.0), (2.0, 2.0)]), 3), Err(MomentError::ZeroArea { .. })));
+        assert!(matches!(Moments::from_polygon(&pts(&[(0.5, 0.5), (0.5, 0.5), (0.5, 0.5)]), 3), Err(MomentError::ZeroArea { .. })));
     }
 
     #[test]

@@ -4,9 +4,9 @@
 //! The task is always a body twist of the tip (the camera): [c_v; c_w] in the
 //! tip frame, as the visual servoing law produces it.
 
+use super::RobotError;
 use super::kinematics::Robot;
 use super::se3;
-use super::RobotError;
 use nalgebra::{DMatrix, DVector, Isometry3, Matrix6, Vector6};
 
 /// Settings of the damped least squares solver.
@@ -96,13 +96,7 @@ fn dls(j: &DMatrix<f64>, e: &Vector6<f64>, fixed: &[Option<f64>], opts: &IkOptio
 /// Damped least squares with box bounds lo <= x <= hi, by clamping: solve,
 /// hold the joint that overshoots its bound the most at that bound, solve for
 /// the others, until none overshoots (at most n rounds).
-fn dls_bounded(
-    j: &DMatrix<f64>,
-    e: &Vector6<f64>,
-    lo: &DVector<f64>,
-    hi: &DVector<f64>,
-    opts: &IkOptions,
-) -> (DVector<f64>, Vec<usize>) {
+fn dls_bounded(j: &DMatrix<f64>, e: &Vector6<f64>, lo: &DVector<f64>, hi: &DVector<f64>, opts: &IkOptions) -> (DVector<f64>, Vec<usize>) {
     let n = j.ncols();
     let mut fixed: Vec<Option<f64>> = vec![None; n];
     let mut clamped = Vec::new();
@@ -161,13 +155,7 @@ impl<'a> DiffIk<'a> {
     /// least squares solve of c_J(q + dq) delta = e. The first increment alone is
     /// the classic q_dot = J^+ twist; the refinements remove the O(dt^2) error
     /// of holding q_dot constant while J changes.
-    fn step(
-        &self,
-        q: &DVector<f64>,
-        target: &Isometry3<f64>,
-        lo: &DVector<f64>,
-        hi: &DVector<f64>,
-    ) -> (DVector<f64>, Vec<usize>, f64) {
+    fn step(&self, q: &DVector<f64>, target: &Isometry3<f64>, lo: &DVector<f64>, hi: &DVector<f64>) -> (DVector<f64>, Vec<usize>, f64) {
         let n = q.len();
         let mut dq = DVector::zeros(n);
         let mut clamped = Vec::new();
@@ -310,10 +298,7 @@ impl Robot {
         if err.norm() < opts.tolerance * 10.0 {
             return Ok(q);
         }
-        Err(RobotError::Unreachable {
-            position_error_m: err.fixed_rows::<3>(0).norm(),
-            rotation_error_rad: err.fixed_rows::<3>(3).norm(),
-        })
+        Err(RobotError::Unreachable { position_error_m: err.fixed_rows::<3>(0).norm(), rotation_error_rad: err.fixed_rows::<3>(3).norm() })
     }
 }
 
@@ -388,10 +373,7 @@ mod tests {
     fn unreachable_pose_is_an_error() {
         let r = puma();
         let far = r.fk(&q0()) * nalgebra::Translation3::new(0.0, 0.0, 2.0);
-        assert!(matches!(
-            r.inverse_kinematics(&far, &q0(), &PoseIkOptions::default()),
-            Err(RobotError::Unreachable { .. })
-        ));
+        assert!(matches!(r.inverse_kinematics(&far, &q0(), &PoseIkOptions::default()), Err(RobotError::Unreachable { .. })));
     }
 
     #[test]

@@ -1,8 +1,8 @@
 //! f64 forward kinematics and geometric Jacobians of the serial chain from the
 //! root link (base frame b) to a tip link (the camera frame c).
 
-use super::model::{JointKind, JointLimits, RobotModel};
 use super::RobotError;
+use super::model::{JointKind, JointLimits, RobotModel};
 use nalgebra::{DMatrix, DVector, Isometry3, Unit, UnitQuaternion, Vector3};
 use std::path::Path;
 
@@ -39,17 +39,11 @@ impl Robot {
     /// there is no such link, or if a movable joint lies off that chain (it
     /// would be a degree of freedom the controller cannot see).
     pub fn new(model: RobotModel, tip: &str) -> Result<Self, RobotError> {
-        let tip_i = model
-            .link_index(tip)
-            .ok_or_else(|| RobotError::MissingTipLink { path: model.source.clone(), link: tip.into() })?;
+        let tip_i = model.link_index(tip).ok_or_else(|| RobotError::MissingTipLink { path: model.source.clone(), link: tip.into() })?;
         let path = model.path_to(tip_i);
         for (ji, j) in model.joints.iter().enumerate() {
             if matches!(j.kind, JointKind::Revolute { .. }) && !path.contains(&ji) {
-                return Err(RobotError::OffChainJoint {
-                    path: model.source.clone(),
-                    joint: j.name.clone(),
-                    tip: tip.into(),
-                });
+                return Err(RobotError::OffChainJoint { path: model.source.clone(), joint: j.name.clone(), tip: tip.into() });
             }
         }
         let mut chain = Vec::with_capacity(path.len());
@@ -106,12 +100,7 @@ impl Robot {
         self.check_configuration(q)?;
         for (i, l) in self.limits.iter().enumerate() {
             if !l.contains(q[i]) {
-                return Err(RobotError::PositionLimit {
-                    joint: self.joint_names()[i].into(),
-                    value: q[i],
-                    lower: l.lower,
-                    upper: l.upper,
-                });
+                return Err(RobotError::PositionLimit { joint: self.joint_names()[i].into(), value: q[i], lower: l.lower, upper: l.upper });
             }
         }
         Ok(())

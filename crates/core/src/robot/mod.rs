@@ -53,9 +53,7 @@ pub enum RobotError {
     MissingLink { path: String, joint: String, field: &'static str, link: String },
     #[error("URDF {path}: joint `{joint}` closes a kinematic loop at link `{link}` (a URDF must be a tree)")]
     Loop { path: String, joint: String, link: String },
-    #[error(
-        "URDF {path}: links {links:?} have no parent joint; a tree has exactly one root, so a joint is missing"
-    )]
+    #[error("URDF {path}: links {links:?} have no parent joint; a tree has exactly one root, so a joint is missing")]
     Disconnected { path: String, links: Vec<String> },
     #[error("URDF {path}: {element} field `{field}` must be {expected}, got {value}")]
     BadValue { path: String, element: String, field: &'static str, value: f64, expected: &'static str },
@@ -77,8 +75,6 @@ pub enum RobotError {
     PositionLimit { joint: String, value: f64, lower: f64, upper: f64 },
     #[error("joint `{joint}` would move at {value:.4} rad/s, over its limit {limit:.4} rad/s")]
     VelocityLimit { joint: String, value: f64, limit: f64 },
-    #[error(
-        "pose unreachable within the joint limits: {position_error_m:.3e} m and {rotation_error_rad:.3e} rad remain"
-    )]
+    #[error("pose unreachable within the joint limits: {position_error_m:.3e} m and {rotation_error_rad:.3e} rad remain")]
     Unreachable { position_error_m: f64, rotation_error_rad: f64 },
 }

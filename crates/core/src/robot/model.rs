@@ -96,8 +96,7 @@ impl RobotModel {
 
     /// Parses and validates URDF text; `source` names it in errors.
     pub fn from_urdf_str(text: &str, source: &str) -> Result<Self, RobotError> {
-        let robot = urdf_rs::read_from_string(text)
-            .map_err(|e| RobotError::Malformed { path: source.into(), message: e.to_string() })?;
+        let robot = urdf_rs::read_from_string(text).map_err(|e| RobotError::Malformed { path: source.into(), message: e.to_string() })?;
         Self::from_urdf(&robot, source)
     }
 
@@ -133,13 +132,7 @@ impl RobotModel {
                 ("inertial.inertia.izz", ine.izz),
             ] {
                 if !v.is_finite() {
-                    return Err(RobotError::BadValue {
-                        path,
-                        element: format!("link `{}`", l.name),
-                        field,
-                        value: v,
-                        expected: "finite",
-                    });
+                    return Err(RobotError::BadValue { path, element: format!("link `{}`", l.name), field, value: v, expected: "finite" });
                 }
             }
             links.push(Link { name: l.name.clone(), parent_joint: None, mass_kg: m });
@@ -223,11 +216,7 @@ impl RobotModel {
                     }
                 }
                 ref other => {
-                    return Err(RobotError::UnsupportedJoint {
-                        path,
-                        joint: j.name.clone(),
-                        joint_type: joint_kind_name(other),
-                    });
+                    return Err(RobotError::UnsupportedJoint { path, joint: j.name.clone(), joint_type: joint_kind_name(other) });
                 }
             };
             if let Some(prev) = links[child].parent_joint {
@@ -248,10 +237,7 @@ impl RobotModel {
             return Err(RobotError::Loop { path, joint: j.name.clone(), link: links[j.child].name.clone() });
         }
         if roots.len() > 1 {
-            return Err(RobotError::Disconnected {
-                path,
-                links: roots.iter().map(|&i| links[i].name.clone()).collect(),
-            });
+            return Err(RobotError::Disconnected { path, links: roots.iter().map(|&i| links[i].name.clone()).collect() });
         }
         let root = roots[0];
 

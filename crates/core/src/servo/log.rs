@@ -93,7 +93,8 @@ impl CsvLog {
 
     /// Appends one step as one complete line and flushes it.
     pub fn write(&mut self, s: &Step) -> std::io::Result<()> {
-        let line: Vec<String> = row(s, self.n_joints).iter().map(|v| if v.is_nan() { String::new() } else { format!("{v:.10e}") }).collect();
+        let line: Vec<String> =
+            row(s, self.n_joints).iter().map(|v| if v.is_nan() { String::new() } else { format!("{v:.10e}") }).collect();
         writeln!(self.out, "{}", line.join(","))?;
         self.out.flush()
     }
@@ -119,9 +120,8 @@ pub fn exponential_fit(t: &[f64], norm: &[f64]) -> Option<(f64, f64)> {
     let m = pts.len() as f64;
     let (sx, sy) = pts.iter().fold((0.0, 0.0), |(a, b), p| (a + p.0, b + p.1));
     let (mx, my) = (sx / m, sy / m);
-    let (sxx, sxy, syy) = pts.iter().fold((0.0, 0.0, 0.0), |(a, b, c), p| {
-        (a + (p.0 - mx).powi(2), b + (p.0 - mx) * (p.1 - my), c + (p.1 - my).powi(2))
-    });
+    let (sxx, sxy, syy) =
+        pts.iter().fold((0.0, 0.0, 0.0), |(a, b, c), p| (a + (p.0 - mx).powi(2), b + (p.0 - mx) * (p.1 - my), c + (p.1 - my).powi(2)));
     if sxx == 0.0 || syy == 0.0 {
         return None;
     }

@@ -5,17 +5,17 @@
 pub mod log;
 pub mod plant;
 
-pub use plant::{joint_velocity_for, se3_exp, FreeCamera, Plant, PlantError};
+pub use plant::{FreeCamera, Plant, PlantError, joint_velocity_for, se3_exp};
 
 use crate::camera::Intrinsics;
 use crate::control::tahri::{self, InvariantPair};
+use crate::control::{ControlError, Law, euler_zyx, paper_features, paper_interaction, plane_from_tilt};
 pub use crate::estimator::TiltEstimator;
 use crate::estimator::View;
-use crate::control::{euler_zyx, paper_features, paper_interaction, plane_from_tilt, ControlError, Law};
 use crate::moments::CentralMoments;
 use crate::plane::Plane;
 use crate::source::{MomentSource, SourceError};
-use crate::target::{project_polygon, Target};
+use crate::target::{Target, project_polygon};
 use nalgebra::{Isometry3, Vector3, Vector6};
 use serde::{Deserialize, Serialize};
 
@@ -39,7 +39,8 @@ pub enum Method {
 }
 
 impl Method {
-    pub const ALL: [Method; 6] = [Method::Nn, Method::NnTiltDepth, Method::NnConstantDepth, Method::Tahri2005, Method::NnTrueDepth, Method::TrueAngles];
+    pub const ALL: [Method; 6] =
+        [Method::Nn, Method::NnTiltDepth, Method::NnConstantDepth, Method::Tahri2005, Method::NnTrueDepth, Method::TrueAngles];
 
     /// Whether the method needs a tilt estimator.
     pub fn needs_estimator(self) -> bool {
@@ -239,11 +240,7 @@ pub fn border_distance_px(target: &Target, cam: &Intrinsics, c_t_o: &Isometry3<f
             Ok(p) => p,
             Err(_) => return f64::NEG_INFINITY,
         },
-        None => target
-            .vertices_in_camera(c_t_o)
-            .iter()
-            .map(|p| crate::camera::NormalizedPoint::new(p.x / p.z, p.y / p.z))
-            .collect(),
+        None => target.vertices_in_camera(c_t_o).iter().map(|p| crate::camera::NormalizedPoint::new(p.x / p.z, p.y / p.z)).collect(),
     };
     let (w, h) = (cam.width as f64, cam.height as f64);
     pts.iter()

@@ -9,11 +9,11 @@
 //! value is round(255 n / S^2), n the number of samples inside. S = 1 gives a
 //! binary image, S = 4 a 16-level anti-aliased one.
 
-use super::{homography, RenderError};
-use moment_servo_core::source::SourceError;
-use moment_servo_core::camera::Intrinsics;
-use moment_servo_core::target::{Shape, Target, TargetError, MIN_DEPTH_M};
+use super::{RenderError, homography};
 use image::GrayImage;
+use moment_servo_core::camera::Intrinsics;
+use moment_servo_core::source::SourceError;
+use moment_servo_core::target::{MIN_DEPTH_M, Shape, Target, TargetError};
 use nalgebra::{Isometry3, Matrix3, Point2, Vector3};
 
 /// Scanline rasterizer of targets, f64 throughout.

@@ -13,10 +13,10 @@
 //! `WGPU_ADAPTER_NAME`, `WGPU_POWER_PREF`); on a machine without a GPU, Mesa's
 //! llvmpipe (GL) or lavapipe (Vulkan) serve.
 
-use super::{homography, RenderError};
-use moment_servo_core::camera::Intrinsics;
-use moment_servo_core::target::{Shape, Target, TargetError, MIN_DEPTH_M};
+use super::{RenderError, homography};
 use image::GrayImage;
+use moment_servo_core::camera::Intrinsics;
+use moment_servo_core::target::{MIN_DEPTH_M, Shape, Target, TargetError};
 use nalgebra::{Isometry3, Matrix3};
 use std::sync::Mutex;
 
@@ -75,10 +75,7 @@ impl std::fmt::Debug for GpuRenderer {
 }
 
 fn shader(device: &wgpu::Device, label: &str, source: &str) -> wgpu::ShaderModule {
-    device.create_shader_module(wgpu::ShaderModuleDescriptor {
-        label: Some(label),
-        source: wgpu::ShaderSource::Wgsl(source.into()),
-    })
+    device.create_shader_module(wgpu::ShaderModuleDescriptor { label: Some(label), source: wgpu::ShaderSource::Wgsl(source.into()) })
 }
 
 impl GpuRenderer {
@@ -306,10 +303,9 @@ impl GpuRenderer {
         // it guards is rewritten below.
         let mut frame = self.frame.lock().unwrap_or_else(|e| e.into_inner());
         let (verts, mask_bind): (Vec<[f32; 2]>, bool) = match &target.shape {
-            Shape::Polygon { outline, triangles } => (
-                triangles.iter().flat_map(|t| t.map(|i| [outline[i as usize].x as f32, outline[i as usize].y as f32])).collect(),
-                false,
-            ),
+            Shape::Polygon { outline, triangles } => {
+                (triangles.iter().flat_map(|t| t.map(|i| [outline[i as usize].x as f32, outline[i as usize].y as f32])).collect(), false)
+            }
             Shape::Mask(mk) => {
                 let (w, h) = (mk.width_m as f32 / 2.0, mk.height_m as f32 / 2.0);
                 u.mask = [mk.width_m as f32, mk.height_m as f32, mk.image.width() as f32, mk.image.height() as f32];
@@ -398,8 +394,7 @@ impl GpuRenderer {
         }
         self.staging.unmap();
         drop(frame);
-        GrayImage::from_raw(self.cam.width, self.cam.height, pixels)
-            .ok_or_else(|| RenderError::Gpu("readback has the wrong size".into()))
+        GrayImage::from_raw(self.cam.width, self.cam.height, pixels).ok_or_else(|| RenderError::Gpu("readback has the wrong size".into()))
     }
 
     fn upload_mask(&self, img: &GrayImage) -> wgpu::BindGroup {

@@ -5,13 +5,13 @@ mod cpu;
 mod gpu;
 
 pub use cpu::CpuRenderer;
-pub use gpu::{GpuRenderer, ADAPTER_PACKAGES};
+pub use gpu::{ADAPTER_PACKAGES, GpuRenderer};
 
+use image::GrayImage;
 use moment_servo_core::camera::{CameraError, Intrinsics};
 use moment_servo_core::moments::{Density, GrayView, MomentError, Moments};
 use moment_servo_core::source::{ImageSource, MomentSource, SourceError};
 use moment_servo_core::target::{Target, TargetError};
-use image::GrayImage;
 use nalgebra::{Isometry3, Matrix3};
 use thiserror::Error;
 
@@ -118,9 +118,7 @@ impl Renderer {
             RendererKind::Auto => match GpuRenderer::new(cam, supersample) {
                 Ok(g) if !g.is_software() => Ok(Self::Gpu(g)),
                 Ok(_) => Ok(Self::Cpu(CpuRenderer::new(cam, supersample)?)),
-                Err(RenderError::NoAdapter(_)) | Err(RenderError::Gpu(_)) => {
-                    Ok(Self::Cpu(CpuRenderer::new(cam, supersample)?))
-                }
+                Err(RenderError::NoAdapter(_)) | Err(RenderError::Gpu(_)) => Ok(Self::Cpu(CpuRenderer::new(cam, supersample)?)),
                 Err(e) => Err(e),
             },
         }

@@ -4,7 +4,7 @@
 
 use crate::render::{RenderError, Renderer, RendererKind};
 use crate::world::SimWorld;
-use moment_servo_arm::sim_camera::{encode_frame, REQUEST};
+use moment_servo_arm::sim_camera::{REQUEST, encode_frame};
 use moment_servo_arm::{BackendError, Frame, Pixels};
 use moment_servo_core::camera::Intrinsics;
 use moment_servo_core::source::MomentSource;
@@ -109,4 +109,3 @@ fn serve_client(
         }
     }
 }
-

@@ -3,8 +3,8 @@
 //! simulated motors for one cycle of physics, so the simulated arm moves in
 //! step with the server's clock, as a real one would.
 
-use moment_servo_arm::driver::{DriverError, JointDriver, JointReading};
 use crate::world::SimWorld;
+use moment_servo_arm::driver::{DriverError, JointDriver, JointReading};
 use nalgebra::DVector;
 use std::sync::{Arc, Mutex};
 use std::time::Duration;

@@ -7,12 +7,12 @@ pub mod camera;
 pub mod driver;
 
 use crate::world::{SimConfig, SimError, SimWorld};
-use camera::{sim_camera_renderer, spawn_sim_camera, SimCameraHandle};
+use camera::{SimCameraHandle, sim_camera_renderer, spawn_sim_camera};
 use driver::SimDriver;
+use moment_servo_arm::BackendError;
 use moment_servo_arm::arm_server::{ArmClock, ArmServer, ArmServerConfig, ArmServerHandle, ServerError};
 use moment_servo_arm::driver::DriverError;
 use moment_servo_arm::safety::SafetyConfig;
-use moment_servo_arm::BackendError;
 use moment_servo_core::scene::Scene;
 use std::net::SocketAddr;
 use std::sync::{Arc, Mutex};
@@ -38,7 +38,13 @@ pub struct SimServeConfig {
 impl Default for SimServeConfig {
     fn default() -> Self {
         let lo = |port| SocketAddr::from(([127, 0, 0, 1], port));
-        Self { arm_bind: lo(0), camera_bind: lo(0), period: Duration::from_millis(2), supersample: crate::render::SERVO_SUPERSAMPLE, watchdog: Duration::from_millis(100) }
+        Self {
+            arm_bind: lo(0),
+            camera_bind: lo(0),
+            period: Duration::from_millis(2),
+            supersample: crate::render::SERVO_SUPERSAMPLE,
+            watchdog: Duration::from_millis(100),
+        }
     }
 }
 
@@ -46,7 +52,11 @@ impl SimServeConfig {
     /// The arm server's safety rules for `robot`: the URDF's limits
     /// ([`SafetyConfig::from_robot`]) at this period, with this watchdog.
     pub fn safety(&self, robot: &moment_servo_core::robot::Robot) -> SafetyConfig {
-        SafetyConfig { watchdog: self.watchdog, max_validity: self.watchdog.max(Duration::from_millis(100)), ..SafetyConfig::from_robot(robot, self.period) }
+        SafetyConfig {
+            watchdog: self.watchdog,
+            max_validity: self.watchdog.max(Duration::from_millis(100)),
+            ..SafetyConfig::from_robot(robot, self.period)
+        }
     }
 }
 
@@ -79,7 +89,9 @@ pub fn serve_sim(scene: &Scene, cfg: &SimServeConfig) -> Result<SimServe, ServeS
     let safety = cfg.safety(&world.robot);
     let world = Arc::new(Mutex::new(world));
     let driver = SimDriver::new(world.clone(), cfg.period)?;
-    let arm = ArmServer::new(driver, ArmServerConfig { bind: cfg.arm_bind, clock: ArmClock::Cycles, ..ArmServerConfig::loopback(safety) })?.spawn()?;
-    let camera = spawn_sim_camera(world.clone(), scene.target.clone(), sim_camera_renderer(scene.camera, cfg.supersample)?, cfg.camera_bind)?;
+    let arm = ArmServer::new(driver, ArmServerConfig { bind: cfg.arm_bind, clock: ArmClock::Cycles, ..ArmServerConfig::loopback(safety) })?
+        .spawn()?;
+    let camera =
+        spawn_sim_camera(world.clone(), scene.target.clone(), sim_camera_renderer(scene.camera, cfg.supersample)?, cfg.camera_bind)?;
     Ok(SimServe { arm, camera, world })
 }

@@ -96,13 +96,7 @@ pub struct SimConfig {
 
 impl Default for SimConfig {
     fn default() -> Self {
-        Self {
-            physics_dt_s: 1e-3,
-            control_period_s: 0.05,
-            gravity: [0.0, 0.0, -9.81],
-            servo: ServoGains::default(),
-            solver_iterations: 1,
-        }
+        Self { physics_dt_s: 1e-3, control_period_s: 0.05, gravity: [0.0, 0.0, -9.81], servo: ServoGains::default(), solver_iterations: 1 }
     }
 }
 
@@ -114,11 +108,7 @@ impl SimConfig {
 
     fn validate(&self) -> Result<(), SimError> {
         let pos = |field, value: f64| {
-            if value.is_finite() && value > 0.0 {
-                Ok(())
-            } else {
-                Err(SimError::BadSetting { field, expected: "finite and > 0", value })
-            }
+            if value.is_finite() && value > 0.0 { Ok(()) } else { Err(SimError::BadSetting { field, expected: "finite and > 0", value }) }
         };
         pos("physics_dt_s", self.physics_dt_s)?;
         pos("control_period_s", self.control_period_s)?;
@@ -134,11 +124,7 @@ impl SimConfig {
         }
         for (i, g) in self.gravity.iter().enumerate() {
             if !g.is_finite() {
-                return Err(SimError::BadSetting {
-                    field: ["gravity[0]", "gravity[1]", "gravity[2]"][i],
-                    expected: "finite",
-                    value: *g,
-                });
+                return Err(SimError::BadSetting { field: ["gravity[0]", "gravity[1]", "gravity[2]"][i], expected: "finite", value: *g });
             }
         }
         Ok(())
@@ -160,11 +146,7 @@ pub struct Props {
 
 impl Default for Props {
     fn default() -> Self {
-        Self {
-            w_t_o: Isometry3::identity(),
-            card_half_extents_m: [0.05, 0.05, 0.001],
-            table_half_extents_m: [0.6, 0.6, 0.02],
-        }
+        Self { w_t_o: Isometry3::identity(), card_half_extents_m: [0.05, 0.05, 0.001], table_half_extents_m: [0.6, 0.6, 0.02] }
     }
 }
 
@@ -230,13 +212,8 @@ impl SimWorld {
         let m = &robot.model;
         for &ji in &robot.actuated {
             let j = &m.joints[ji];
-            let beyond: f64 = m
-                .links
-                .iter()
-                .enumerate()
-                .filter(|&(l, _)| l == j.child || m.path_to(l).contains(&ji))
-                .map(|(_, link)| link.mass_kg)
-                .sum();
+            let beyond: f64 =
+                m.links.iter().enumerate().filter(|&(l, _)| l == j.child || m.path_to(l).contains(&ji)).map(|(_, link)| link.mass_kg).sum();
             if !(beyond > 0.0) {
                 return Err(SimError::Massless { path: source.clone(), joint: j.name.clone(), link: m.links[j.child].name.clone() });
             }
@@ -290,8 +267,7 @@ impl SimWorld {
         for &ji in &robot.actuated {
             let j = &robot.model.joints[ji];
             let child = &robot.model.links[j.child];
-            let body = link_bodies[j.child]
-                .ok_or_else(|| SimError::MissingBody { path: source.clone(), link: child.name.clone() })?;
+            let body = link_bodies[j.child].ok_or_else(|| SimError::MissingBody { path: source.clone(), link: child.name.clone() })?;
             let link = world
                 .multibody_joints
                 .rigid_body_link(body)
@@ -307,10 +283,9 @@ impl SimWorld {
                 .get_multibody_mut(multibody)
                 .ok_or_else(|| SimError::BadJoint { path: source.clone(), joint: "(multibody)".into() })?;
             for (slot, &ji) in slots.iter().zip(&robot.actuated) {
-                let link = mb.link(slot.link_id).ok_or_else(|| SimError::BadJoint {
-                    path: source.clone(),
-                    joint: robot.model.joints[ji].name.clone(),
-                })?;
+                let link = mb
+                    .link(slot.link_id)
+                    .ok_or_else(|| SimError::BadJoint { path: source.clone(), joint: robot.model.joints[ji].name.clone() })?;
                 if link.joint().ndofs() != 1 {
                     return Err(SimError::BadJoint { path: source.clone(), joint: robot.model.joints[ji].name.clone() });
                 }
@@ -408,9 +383,8 @@ impl SimWorld {
             for (i, s) in slots.iter().enumerate() {
                 let l = &limits[i];
                 // Keep the reference within reach of the joint and inside the range.
-                let r = self.q_ref[i]
-                    .clamp(state.q[i] - MAX_FOLLOWING_ERROR_RAD, state.q[i] + MAX_FOLLOWING_ERROR_RAD)
-                    .clamp(l.lower, l.upper);
+                let r =
+                    self.q_ref[i].clamp(state.q[i] - MAX_FOLLOWING_ERROR_RAD, state.q[i] + MAX_FOLLOWING_ERROR_RAD).clamp(l.lower, l.upper);
                 self.q_ref[i] = r;
                 if let Some(link) = mb.link_mut(s.link_id) {
                     let data = &mut link.joint.data;
@@ -442,12 +416,9 @@ impl SimWorld {
         self.robot.check_configuration(qd_cmd)?;
         for (i, l) in self.robot.limits().iter().enumerate() {
             if qd_cmd[i].abs() > l.velocity * (1.0 + 1e-9) {
-                return Err(RobotError::VelocityLimit {
-                    joint: self.robot.joint_names()[i].into(),
-                    value: qd_cmd[i],
-                    limit: l.velocity,
-                }
-                .into());
+                return Err(
+                    RobotError::VelocityLimit { joint: self.robot.joint_names()[i].into(), value: qd_cmd[i], limit: l.velocity }.into()
+                );
             }
         }
         self.qd_cmd.copy_from(qd_cmd);

@@ -5,7 +5,7 @@
 
 use super::SimWorld;
 use moment_servo_core::robot::IkOptions;
-use moment_servo_core::servo::{joint_velocity_for, Plant, PlantError};
+use moment_servo_core::servo::{Plant, PlantError, joint_velocity_for};
 use nalgebra::{DVector, Isometry3, Vector6};
 
 /// The arm in the loop. Camera path and pose are in the world frame.
