@@ -99,7 +99,7 @@ pub struct TraceSample {
     pub qd_rad_s: Vec<f64>,
     pub qd_out_rad_s: Vec<f64>,
     pub status: ArmStatus,
-    /// Commands accepted so far ([`ArmCounters::commands_accepted`]): when it
+    /// Commands accepted so far ([`crate::ArmCounters::commands_accepted`]): when it
     /// last grew is when the controller last spoke, on the arm's clock.
     pub commands_accepted: u32,
 }

@@ -28,9 +28,9 @@ pub struct ReportL {
 /// (centrally symmetric shapes, NOTES.md trap 5) is NaN, written `null`.
 #[derive(Debug, Clone, Serialize)]
 pub struct Report {
-    /// m[i][j] = m_ij for i + j <= 5.
+    /// m\[i\]\[j\] = m_ij for i + j <= 5.
     pub m: Vec<Vec<f64>>,
-    /// mu[i][j] = mu_ij for i + j <= 5.
+    /// mu\[i\]\[j\] = mu_ij for i + j <= 5.
     pub mu: Vec<Vec<f64>>,
     pub xg: f64,
     pub yg: f64,

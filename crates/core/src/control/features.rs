@@ -23,7 +23,7 @@ pub fn euler_zyx(r: &Rotation3<f64>) -> (f64, f64, f64) {
 /// Ry(gamma) Rx(beta) is the camera's rotation relative to the desired camera.
 ///
 /// With the camera's angular velocity w in its own frame, d(cd_R_c)/dt =
-/// cd_R_c [w]x, and the ZYX Euler rates are (body-rate kinematics):
+/// cd_R_c \[w\]x, and the ZYX Euler rates are (body-rate kinematics):
 ///
 /// ```text
 /// beta'  = w_x + (w_y sin(beta) + w_z cos(beta)) tan(gamma)

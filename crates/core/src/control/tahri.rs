@@ -1,4 +1,4 @@
-//! The baseline of the paper's ref. [5] (Tahri-Chaumette 2005): features
+//! The baseline of the paper's ref. \[5\] (Tahri-Chaumette 2005): features
 //! s = [x_n, y_n, a_n, c_i, c_j, alpha] with the normalized area and centroid
 //! a_n = Z* sqrt(a* / a), x_n = a_n x_g, y_n = a_n y_g, two invariants c_i, c_j
 //! (c4, c6 for the star and c9, c10 for the whale, as the paper's Tables 3-4).
@@ -20,7 +20,7 @@ use nalgebra::{Matrix6, Vector6};
 pub struct InvariantPair(pub usize, pub usize);
 
 impl InvariantPair {
-    /// c4, c6: the pair the paper's Table 3 gives for [5] on the star.
+    /// c4, c6: the pair the paper's Table 3 gives for \[5\] on the star.
     pub const STAR: Self = Self(4, 6);
     /// c9, c10: the pair of Table 4 for the whale.
     pub const WHALE: Self = Self(9, 10);
@@ -45,7 +45,7 @@ pub fn features(mu: &CentralMoments, pair: InvariantPair, a_star: f64, z_star: f
 }
 
 /// The stacked interaction matrix of [`features`] for the given plane (the
-/// baseline uses the desired plane A = B = 0, C = 1/Z*, as [5] does).
+/// baseline uses the desired plane A = B = 0, C = 1/Z*, as \[5\] does).
 pub fn interaction(
     mu: &CentralMoments,
     plane: &Plane,

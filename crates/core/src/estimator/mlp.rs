@@ -110,8 +110,8 @@ impl Mlp {
         Ok(())
     }
 
-    /// The flat parameter vector: for each hidden unit j, [w1[j, ..], b1[j]];
-    /// then for each output k, [w2[k, ..], b2[k]].
+    /// The flat parameter vector: for each hidden unit j, [w1[j, ..], b1\[j\]];
+    /// then for each output k, [w2[k, ..], b2\[k\]].
     pub fn params(&self) -> Vec<f64> {
         let (n, h, k) = (self.n_in, self.n_hidden, self.n_out);
         let mut p = Vec::with_capacity(Self::n_params(n, h, k));
@@ -185,8 +185,8 @@ impl Mlp {
     /// d(normalized output o)/d(params) at normalized input `u`, with the
     /// hidden activations `hidden` from [`Mlp::forward_normalized`], written
     /// into `grad` (length [`Mlp::n_params`]):
-    /// dy_o/dw2[o, j] = h_j, dy_o/db2[o] = 1,
-    /// dy_o/dw1[j, i] = w2[o, j] (1 - h_j^2) u_i, dy_o/db1[j] = w2[o, j] (1 - h_j^2).
+    /// dy_o/dw2[o, j] = h_j, dy_o/db2\[o\] = 1,
+    /// dy_o/dw1[j, i] = w2[o, j] (1 - h_j^2) u_i, dy_o/db1\[j\] = w2[o, j] (1 - h_j^2).
     pub fn param_gradient(&self, u: &[f64], hidden: &[f64], o: usize, grad: &mut [f64]) {
         let (n, h) = (self.n_in, self.n_hidden);
         grad.iter_mut().for_each(|g| *g = 0.0);

@@ -5,7 +5,7 @@
 //! up to its rotation: its inputs are rotation invariant (c_k) or taken in the
 //! principal-axis frame (pa, pd). What it returns is the part T = Ry(gamma')
 //! Rx(beta') of cd_R_v = T Rz(theta) (every rotation has this form,
-//! [`pose::yx_part`]), v the camera the inputs were read in: the real one, or
+//! [`super::pose::yx_part`]), v the camera the inputs were read in: the real one, or
 //! the virtual one that sees the view re-centred ([`recentre`]). The roll
 //! theta follows from the image orientation, and the tilt from the whole
 //! rotation:
@@ -22,7 +22,7 @@
 //!    theta - theta_ref, which turns the image by theta_ref - theta:
 //!    theta = theta_ref + alpha_ref - alpha_v.
 //! 5. cd_R_c = T Rz(theta) c_R_v^T; (beta, gamma) are its ZYX angles
-//!    ([`pose::euler_of`], the paper's Section 2.3 order).
+//!    ([`super::pose::euler_of`], the paper's Section 2.3 order).
 //!
 //! The principal frame is fixed only modulo a half turn. A view whose roll
 //! carries its principal axis across +-90 degrees, relative to the grid view

@@ -118,7 +118,7 @@ impl CentralMoments {
         if self.order < needed { Err(MomentError::OrderTooLow { needed, have: self.order }) } else { Ok(()) }
     }
 
-    /// Rows mu[i][j] for i + j <= `max_order`.
+    /// Rows mu\[i\]\[j\] for i + j <= `max_order`.
     pub fn rows(&self, max_order: usize) -> Vec<Vec<f64>> {
         let n = max_order.min(self.order);
         (0..=n).map(|i| (0..=n - i).map(|j| self.mu(i, j)).collect()).collect()

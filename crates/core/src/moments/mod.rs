@@ -12,8 +12,8 @@
 //! interaction::*  L of m_ij, mu_ij, x_g, y_g, a, alpha, c_k for a Plane
 //! ```
 //!
-//! References: [2] F. Chaumette, "Image moments: a general and useful set of
-//! features for visual servoing", IEEE T-RO 20(4), 2004. [5] O. Tahri,
+//! References: \[2\] F. Chaumette, "Image moments: a general and useful set of
+//! features for visual servoing", IEEE T-RO 20(4), 2004. \[5\] O. Tahri,
 //! F. Chaumette, "Point-based and region-based image moments for visual
 //! servoing of planar objects", IEEE T-RO 21(6), 2005.
 

@@ -100,7 +100,7 @@ impl Moments {
         Ok(NormalizedPoint::new(self.m(1, 0) / m00, self.m(0, 1) / m00))
     }
 
-    /// Rows m[i][j] for i + j <= `max_order`, row i of length `max_order + 1 - i`.
+    /// Rows m\[i\]\[j\] for i + j <= `max_order`, row i of length `max_order + 1 - i`.
     pub fn rows(&self, max_order: usize) -> Vec<Vec<f64>> {
         let n = max_order.min(self.order);
         (0..=n).map(|i| (0..=n - i).map(|j| self.m(i, j)).collect()).collect()

@@ -120,7 +120,7 @@ impl Robot {
     }
 
     /// Forward kinematics b_T_tip(q): the tip's pose in the base (root) frame,
-    /// the product of each joint's origin and rotation exp(q_i [axis]x) along
+    /// the product of each joint's origin and rotation exp(q_i \[axis\]x) along
     /// the chain (URDF semantics). `q` must have n entries (not checked here:
     /// see [`Robot::fk_checked`]).
     pub fn fk(&self, q: &DVector<f64>) -> Isometry3<f64> {

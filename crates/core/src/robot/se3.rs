@@ -13,15 +13,15 @@ use nalgebra::{Isometry3, Matrix3, Rotation3, Translation3, UnitQuaternion, Vect
 /// their closed forms divide differences that cancel to O(t^2) by t^2.
 const SMALL_ANGLE: f64 = 1e-2;
 
-/// The skew-symmetric matrix [w]x, with [w]x p = w x p.
+/// The skew-symmetric matrix \[w\]x, with \[w\]x p = w x p.
 pub fn skew(w: &Vector3<f64>) -> Matrix3<f64> {
     Matrix3::new(0.0, -w.z, w.y, w.z, 0.0, -w.x, -w.y, w.x, 0.0)
 }
 
 /// The SE(3) exponential of the body twist `xi` = [v; w] applied for unit
 /// time: the pose reached from the identity by moving with constant body
-/// twist xi for 1 s (a screw motion). R = exp([w]x) (Rodrigues), p = V v with
-/// V = I + (1 - cos t)/t^2 K + (t - sin t)/t^3 K^2, K = [w]x, t = |w|
+/// twist xi for 1 s (a screw motion). R = exp(\[w\]x) (Rodrigues), p = V v with
+/// V = I + (1 - cos t)/t^2 K + (t - sin t)/t^3 K^2, K = \[w\]x, t = |w|
 /// (Murray, Li, Sastry, "A Mathematical Introduction to Robotic
 /// Manipulation", 1994, Prop. 2.9). Moving for `dt` seconds is `exp(xi * dt)`.
 pub fn exp(xi: &Vector6<f64>) -> Isometry3<f64> {

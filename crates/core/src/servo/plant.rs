@@ -36,7 +36,7 @@ pub trait Plant {
 
 /// exp of the twist xi = [v; w] in SE(3): the motion of a frame moving with
 /// constant body twist xi for unit time (Murray-Li-Sastry, eq. 2.36):
-/// R = exp([w]x), t = (I + (1 - cos t)/t^2 [w]x + (t - sin t)/t^3 [w]x^2) v, t = |w|.
+/// R = exp(\[w\]x), t = (I + (1 - cos t)/t^2 \[w\]x + (t - sin t)/t^3 \[w\]x^2) v, t = |w|.
 pub fn se3_exp(xi: &Vector6<f64>) -> Isometry3<f64> {
     let v = Vector3::new(xi[0], xi[1], xi[2]);
     let w = Vector3::new(xi[3], xi[4], xi[5]);

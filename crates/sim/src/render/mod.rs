@@ -124,7 +124,7 @@ impl Renderer {
         }
     }
 
-    /// "wgpu on <adapter>" or "cpu".
+    /// "wgpu on ADAPTER, S x S samples/pixel" or "cpu, S x S samples/pixel".
     pub fn describe(&self) -> String {
         match self {
             Self::Gpu(g) => format!("wgpu on {}, {}x{} samples/pixel", g.adapter_name(), g.supersample(), g.supersample()),

@@ -435,7 +435,7 @@ impl SimWorld {
     }
 
     /// The target's pose in the camera frame, c_T_o = w_T_c^-1 w_T_o: what a
-    /// [`MomentSource`] takes to image the target.
+    /// [`moment_servo_core::source::MomentSource`] takes to image the target.
     pub fn c_t_o(&self) -> Isometry3<f64> {
         self.w_t_c().inverse() * self.props.w_t_o
     }
