@@ -5,8 +5,9 @@
 //! (examples/alpha_range.rs).
 use moment_servo_core::camera::Intrinsics;
 use moment_servo_core::robot::se3;
-use moment_servo_core::scene::{FeaturesPx, desired_c_t_o, solve_initial_pose, view_margin_px};
+use moment_servo_core::scene::{FeaturesPx, desired_c_t_o, solve_initial_pose};
 use moment_servo_core::target::Target;
+use moment_servo_core::target::view_margin_px;
 fn main() {
     let cam = Intrinsics::default();
     let tasks = [
@@ -39,7 +40,7 @@ fn main() {
         }
         let c_t_o = solve(&f).unwrap();
         let cd_t_c = desired_c_t_o(0.1) * c_t_o.inverse();
-        let rpy = se3::rpy(&cd_t_c.rotation);
+        let rpy = se3::Zyx::of_quaternion(&cd_t_c.rotation).rpy();
         println!(
             "  cd_T_c xyz {:?} rpy_deg {:?} depth {:.4}",
             cd_t_c.translation.vector.as_slice(),

@@ -17,7 +17,7 @@ use moment_servo_core::control::Law;
 use moment_servo_core::control::tahri::InvariantPair;
 use moment_servo_core::robot::{PoseIkOptions, Robot, puma260_urdf_path, se3};
 use moment_servo_core::scene::{FeaturesPx, solve_initial_pose};
-use moment_servo_core::servo::{FreeCamera, Method, Servo, ServoConfig, StopRules, se3_exp};
+use moment_servo_core::servo::{FreeCamera, Method, Servo, ServoConfig, StopRules};
 use moment_servo_core::source::ExactCamera;
 use moment_servo_core::target::Target;
 use nalgebra::{DVector, Isometry3, Translation3, UnitQuaternion, Vector3};
@@ -58,7 +58,7 @@ fn servo_path(target: &Target, c_t_o0: &Isometry3<f64>) -> (Vec<Isometry3<f64>>,
     let mut path = Vec::new();
     for (b_t_c, u) in &steps {
         for j in 0..SUB {
-            path.push(o_t_b * b_t_c * se3_exp(&(u * (PERIOD * j as f64 / SUB as f64))));
+            path.push(o_t_b * b_t_c * se3::exp(&(u * (PERIOD * j as f64 / SUB as f64))));
         }
     }
     let len: f64 = path.windows(2).map(|w| (w[1].translation.vector - w[0].translation.vector).norm()).sum();
@@ -228,7 +228,7 @@ fn main() {
                     * UnitQuaternion::from_axis_angle(&Vector3::x_axis(), std::f64::consts::PI),
             );
             let w_t_b = w_t_o * b_t_o.inverse();
-            let rpy = se3::rpy(&w_t_b.rotation);
+            let rpy = se3::Zyx::of_quaternion(&w_t_b.rotation).rpy();
             println!(
                 "  score {:.2} (sigma_min {:.4}, margin {:.1} deg, speed {:.2} of limit, lowest link {:.3} m, min |sin th5| {:.2}): r {r_m} phi {phi} yaw {yaw}",
                 t.score,

@@ -7,8 +7,11 @@ mod common;
 
 use common::{Rng, moved, plane_of, project, random_polygon, random_pose};
 use moment_servo_core::control::tahri::{self, InvariantPair};
-use moment_servo_core::control::{euler_zyx, paper_features, paper_interaction, plane_from_tilt};
+use moment_servo_core::control::{paper_features, paper_interaction};
+use moment_servo_core::estimator::Tilt;
+use moment_servo_core::estimator::depth::plane_paper;
 use moment_servo_core::moments::CentralMoments;
+use moment_servo_core::robot::se3::Zyx;
 use nalgebra::{Isometry3, Matrix6, Point3, Vector6};
 
 fn mu_of(c_t_o: &Isometry3<f64>, obj: &[Point3<f64>]) -> CentralMoments {
@@ -17,7 +20,7 @@ fn mu_of(c_t_o: &Isometry3<f64>, obj: &[Point3<f64>]) -> CentralMoments {
 
 fn tilt(c_t_o: &Isometry3<f64>) -> (f64, f64) {
     let cd_r_c = c_t_o.rotation.to_rotation_matrix().transpose();
-    let (_, gamma, beta) = euler_zyx(&cd_r_c);
+    let Zyx { gamma, beta, .. } = Zyx::of(&cd_r_c);
     (beta, gamma)
 }
 
@@ -57,7 +60,7 @@ fn stacked_matrices_match_finite_differences() {
         // The plane from the tilt and the distance is the true plane.
         let n_c = c_t_o.rotation * nalgebra::Vector3::z();
         let d = n_c.dot(&c_t_o.translation.vector);
-        let p2 = plane_from_tilt(beta, gamma, d);
+        let p2 = plane_paper(Tilt::new(beta, gamma), d);
         assert!((p2.a - plane.a).abs() < 1e-9 && (p2.b - plane.b).abs() < 1e-9 && (p2.c - plane.c).abs() < 1e-9);
 
         let l = paper_interaction(&mu, &plane, beta, gamma, 1.0, 1.0).unwrap();

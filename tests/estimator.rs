@@ -133,7 +133,7 @@ fn the_analytic_twin_returns_the_true_angles() {
 #[test]
 fn depth_and_plane_from_area_and_tilt() {
     use moment_servo_core::estimator::GridSpec;
-    use moment_servo_core::estimator::depth::{RatioTable, depth_from_area, depth_from_area_tilted, plane_from_tilt, ratio_cosine};
+    use moment_servo_core::estimator::depth::{RatioTable, depth_from_area, depth_from_area_tilted, plane_through_centre, ratio_cosine};
     let whale = Target::whale().unwrap();
     let spec = GridSpec::paper("whale", Intrinsics::default());
     let grid = generate(&spec, &whale, &source(), &|| {}).unwrap();
@@ -151,7 +151,7 @@ fn depth_and_plane_from_area_and_tilt() {
             let zg = depth_from_area_tilted(mu.area(), a_d, 0.1, table.ratio(t));
             e_table = e_table.max(rel(zg));
             // The plane from the tilt and the estimated depth, at the target's centre.
-            let p = plane_from_tilt(t, zg, mu.xg(), mu.yg());
+            let p = plane_through_centre(t, zg, mu.xg(), mu.yg());
             let c = pose.translation.vector;
             e_plane = e_plane.max((1.0 / p.inverse_depth(c.x / c.z, c.y / c.z) - c.z).abs() / c.z);
         }

@@ -47,10 +47,10 @@
 //! period_s = 0.05
 //! ```
 
-use crate::camera::{Intrinsics, NormalizedPoint};
+use crate::camera::Intrinsics;
 use crate::moments::{CentralMoments, Moments};
 use crate::robot::{PoseIkOptions, Robot, RobotError, se3};
-use crate::target::{Target, TargetError, project_polygon};
+use crate::target::{Target, TargetError, project_polygon, view_margin_px};
 use nalgebra::{DVector, Isometry3, Matrix4, Rotation3, Translation3, UnitQuaternion, Vector3, Vector4};
 use std::path::{Path, PathBuf};
 use thiserror::Error;
@@ -117,7 +117,7 @@ impl Features {
     /// From the image's central moments and the camera's rotation relative to
     /// the desired camera, cd_R_c. `None` when alpha is undefined.
     pub fn new(mu: &CentralMoments, cd_r_c: &UnitQuaternion<f64>) -> Option<Self> {
-        let [beta, gamma, _psi] = se3::rpy(cd_r_c);
+        let se3::Zyx { beta, gamma, .. } = se3::Zyx::of_quaternion(cd_r_c);
         Some(Self { x_g: mu.xg(), y_g: mu.yg(), a: mu.area(), m_x: beta, m_y: gamma, alpha: mu.alpha().ok()? })
     }
 
@@ -159,36 +159,6 @@ fn image_moments(target: &Target, c_t_o: &Isometry3<f64>) -> Result<CentralMomen
     let img = project_polygon(c_t_o, outline).map_err(|e| e.to_string())?;
     let m = Moments::from_polygon(&img, 2).map_err(|e| e.to_string())?;
     CentralMoments::from_raw(&m).map_err(|e| e.to_string())
-}
-
-/// The image of the target's outline in pixels at c_T_o, or the reason there is none.
-pub fn image_outline_px(target: &Target, cam: &Intrinsics, c_t_o: &Isometry3<f64>) -> Result<Vec<(f64, f64)>, String> {
-    let outline = target.polygon().ok_or("a mask target has no outline")?;
-    let img = project_polygon(c_t_o, outline).map_err(|e| e.to_string())?;
-    Ok(img
-        .iter()
-        .map(|p| {
-            let q = cam.to_pixel(NormalizedPoint::new(p.x, p.y));
-            (q.u, q.v)
-        })
-        .collect())
-}
-
-/// How far the target's outline stays inside the image at c_T_o: the
-/// smallest distance, in pixels, from a vertex to the image border (negative
-/// when a vertex is outside), and which axis ("u" or "v") is tightest.
-pub fn view_margin_px(target: &Target, cam: &Intrinsics, c_t_o: &Isometry3<f64>) -> Result<(f64, &'static str), String> {
-    let px = image_outline_px(target, cam, c_t_o)?;
-    let (w, h) = (cam.width as f64 - 0.5, cam.height as f64 - 0.5);
-    let mut best = (f64::INFINITY, "u");
-    for (u, v) in px {
-        for (m, axis) in [(u + 0.5, "u"), (w - u, "u"), (v + 0.5, "v"), (h - v, "v")] {
-            if m < best.0 {
-                best = (m, axis);
-            }
-        }
-    }
-    Ok(best)
 }
 
 /// The camera pose relative to the target, c_T_o, whose image features are
@@ -554,7 +524,9 @@ impl Scene {
                 .map_err(|source| SceneError::Unreachable { path: p.into(), pose, field, source: Box::new(source) })
         };
         let in_view =
-            |c_t_o: &Isometry3<f64>, pose: &'static str, field: &dyn Fn(&str) -> String| match view_margin_px(&target, &camera, c_t_o) {
+            |c_t_o: &Isometry3<f64>, pose: &'static str, field: &dyn Fn(&str) -> String| match view_margin_px(&target, &camera, c_t_o)
+                .map_err(|e| e.to_string())
+            {
                 Ok((m, _)) if m >= VIEW_MARGIN_PX => Ok(()),
                 Ok((m, axis)) => Err(SceneError::OutOfView {
                     path: p.into(),

@@ -5,7 +5,7 @@
 //! target's centroid, x_o and y_o along the image's x and y when the camera
 //! looks at it fronto-parallel (c_T_o = identity rotation, translation (0, 0, Z)).
 
-use crate::camera::NormalizedPoint;
+use crate::camera::{Intrinsics, NormalizedPoint};
 use crate::moments::{CentralMoments, MomentError};
 use crate::polyfile::{self, PolyFileError};
 use nalgebra::{Isometry3, Point2, Point3};
@@ -234,6 +234,29 @@ pub fn triangulate(poly: &[Point2<f64>]) -> Option<Vec<[u32; 3]>> {
 
 /// Smallest depth a projected vertex may have, metres.
 pub const MIN_DEPTH_M: f64 = 1e-4;
+
+/// How far the target's image stays inside the image rectangle at c_T_o:
+/// the smallest distance, in pixels, from a projected vertex (of the outline,
+/// or of a mask's rectangle) to the border, negative once a vertex is outside,
+/// and the axis ("u" or "v") of that distance. The border is the outer edge
+/// of the outermost pixels: u = -1/2 and u = width - 1/2 (likewise v).
+pub fn view_margin_px(target: &Target, cam: &Intrinsics, c_t_o: &Isometry3<f64>) -> Result<(f64, &'static str), TargetError> {
+    let pts: Vec<NormalizedPoint> = match target.polygon() {
+        Some(outline) => project_polygon(c_t_o, outline)?,
+        None => target.vertices_in_camera(c_t_o).iter().map(|p| NormalizedPoint::new(p.x / p.z, p.y / p.z)).collect(),
+    };
+    let (w, h) = (cam.width as f64, cam.height as f64);
+    let mut best = (f64::INFINITY, "u");
+    for p in pts {
+        let q = cam.to_pixel(p);
+        for (m, axis) in [(q.u + 0.5, "u"), (w - 0.5 - q.u, "u"), (q.v + 0.5, "v"), (h - 0.5 - q.v, "v")] {
+            if m < best.0 {
+                best = (m, axis);
+            }
+        }
+    }
+    Ok(best)
+}
 
 /// Exact perspective projection of a polygon outline: straight edges stay
 /// straight, so the image of the polygon is the polygon of the projected

@@ -6,18 +6,7 @@ use super::ControlError;
 use crate::moments::CentralMoments;
 use crate::moments::interaction::{Row, l_alpha, l_area, l_xg, l_yg};
 use crate::plane::Plane;
-use nalgebra::{Matrix3, Matrix6, Rotation3, Vector6};
-
-/// (alpha, gamma, beta) of R = Rz(alpha) Ry(gamma) Rx(beta) (the paper's
-/// R_xyz before eq. 27), for |gamma| < 90 degrees:
-/// gamma = -asin(R31), beta = atan2(R32, R33), alpha = atan2(R21, R11).
-pub fn euler_zyx(r: &Rotation3<f64>) -> (f64, f64, f64) {
-    let m: &Matrix3<f64> = r.matrix();
-    let gamma = -m[(2, 0)].clamp(-1.0, 1.0).asin();
-    let beta = m[(2, 1)].atan2(m[(2, 2)]);
-    let alpha = m[(1, 0)].atan2(m[(0, 0)]);
-    (alpha, gamma, beta)
-}
+use nalgebra::{Matrix6, Vector6};
 
 /// The rows of m_x = c_x beta and m_y = c_y gamma, where cd_R_c = Rz(alpha)
 /// Ry(gamma) Rx(beta) is the camera's rotation relative to the desired camera.
@@ -37,18 +26,6 @@ pub fn euler_zyx(r: &Rotation3<f64>) -> (f64, f64, f64) {
 pub fn interaction_tilt_rows(beta: f64, gamma: f64, cx: f64, cy: f64) -> (Row, Row) {
     let (sb, cb, tg) = (beta.sin(), beta.cos(), gamma.tan());
     (Row::from_row_slice(&[0.0, 0.0, 0.0, cx, cx * sb * tg, cx * cb * tg]), Row::from_row_slice(&[0.0, 0.0, 0.0, 0.0, cy * cb, -cy * sb]))
-}
-
-/// The plane from the tilt and the distance d of the plane from the camera
-/// (Section 4 of the paper, after eq. 28): the object is fronto-parallel in the
-/// desired frame, so its normal in the current frame is the third row of
-/// cd_R_c, (-sin gamma, sin beta cos gamma, cos beta cos gamma), and
-/// 1/Z = n . (x, y, 1) / d:
-///
-/// A = -sin(gamma)/d, B = sin(beta) cos(gamma)/d, C = cos(beta) cos(gamma)/d.
-pub fn plane_from_tilt(beta: f64, gamma: f64, d_m: f64) -> Plane {
-    let (sb, cb, sg, cg) = (beta.sin(), beta.cos(), gamma.sin(), gamma.cos());
-    Plane::new(-sg / d_m, sb * cg / d_m, cb * cg / d_m)
 }
 
 /// s = [x_g, y_g, a, c_x beta, c_y gamma, alpha].
@@ -73,7 +50,8 @@ pub fn paper_interaction(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use nalgebra::Vector3;
+    use crate::robot::se3::Zyx;
+    use nalgebra::{Rotation3, Vector3};
 
     fn rzyx(alpha: f64, gamma: f64, beta: f64) -> Rotation3<f64> {
         Rotation3::from_axis_angle(&Vector3::z_axis(), alpha)
@@ -83,7 +61,7 @@ mod tests {
 
     #[test]
     fn euler_round_trip() {
-        let (a, g, b) = euler_zyx(&rzyx(0.7, -0.5, 0.3));
+        let Zyx { alpha: a, gamma: g, beta: b } = Zyx::of(&rzyx(0.7, -0.5, 0.3));
         assert!((a - 0.7).abs() < 1e-14 && (g + 0.5).abs() < 1e-14 && (b - 0.3).abs() < 1e-14);
     }
 
@@ -97,8 +75,8 @@ mod tests {
             for k in 0..3 {
                 let mut w = Vector3::zeros();
                 w[k] = h;
-                let (_, gp, bp) = euler_zyx(&(r * Rotation3::new(w)));
-                let (_, gm, bm) = euler_zyx(&(r * Rotation3::new(-w)));
+                let Zyx { gamma: gp, beta: bp, .. } = Zyx::of(&(r * Rotation3::new(w)));
+                let Zyx { gamma: gm, beta: bm, .. } = Zyx::of(&(r * Rotation3::new(-w)));
                 assert!(((bp - bm) / (2.0 * h) - lb[3 + k]).abs() < 1e-8, "beta row, w{k}");
                 assert!(((gp - gm) / (2.0 * h) - lg[3 + k]).abs() < 1e-8, "gamma row, w{k}");
             }

@@ -14,7 +14,7 @@
 //!   the camera. The paper's A = -sin(gamma)/Z_i, B = sin(beta) cos(gamma)/Z_i,
 //!   C = cos(beta) cos(gamma)/Z_i has the right signs, but Z_i must be that
 //!   perpendicular distance d = Z_g n·(x_g, y_g, 1), not the depth of the
-//!   centre: on the grid d = Z_d cos(beta) cos(gamma). [`plane_from_tilt`] uses
+//!   centre: on the grid d = Z_d cos(beta) cos(gamma). [`plane_through_centre`] uses
 //!   d; [`plane_paper`] keeps the paper's form for comparison.
 
 use super::pose::Tilt;
@@ -99,14 +99,17 @@ pub fn normal_in_camera(t: Tilt) -> Vector3<f64> {
 
 /// The plane from the tilt, the depth Z_g of the target's centre and its
 /// image (x_g, y_g): d = Z_g n·(x_g, y_g, 1), (A, B, C) = n / d.
-pub fn plane_from_tilt(t: Tilt, z_g_m: f64, x_g: f64, y_g: f64) -> Plane {
+pub fn plane_through_centre(t: Tilt, z_g_m: f64, x_g: f64, y_g: f64) -> Plane {
     let n = normal_in_camera(t);
     let d = z_g_m * n.dot(&Vector3::new(x_g, y_g, 1.0));
     Plane::from_normal_distance(Unit::new_unchecked(n), d)
 }
 
-/// The paper's Section 4 plane: A = -sin(g)/Z_i, B = sin(b) cos(g)/Z_i,
-/// C = cos(b) cos(g)/Z_i.
+/// The plane the loop uses, from the tilt and a distance d (the paper's
+/// Section 4, after eq. 28, with d = Z_i): the object is fronto-parallel in
+/// the desired frame, so its normal in the current frame is
+/// n = (-sin g, sin b cos g, cos b cos g) and 1/Z = n . (x, y, 1) / d:
+/// A = -sin(g)/d, B = sin(b) cos(g)/d, C = cos(b) cos(g)/d.
 pub fn plane_paper(t: Tilt, z_i_m: f64) -> Plane {
     let n = normal_in_camera(t);
     Plane::new(n.x / z_i_m, n.y / z_i_m, n.z / z_i_m)
@@ -131,11 +134,11 @@ mod tests {
     }
 
     #[test]
-    fn plane_from_tilt_is_the_exact_plane() {
+    fn plane_through_centre_is_the_exact_plane() {
         for &(b, g, x, y, z) in &[(20.0, -30.0, 0.0, 0.0, 0.1), (-35.0, 10.0, 0.12, -0.09, 0.45), (5.0, 38.0, -0.14, 0.1, 0.3)] {
             let t = Tilt::from_deg(b, g);
             let pose = view_pose(t, x, y, z);
-            let p = plane_from_tilt(t, z, x, y);
+            let p = plane_through_centre(t, z, x, y);
             assert!(check_plane(&p, &pose) < 1e-12, "({b}, {g})");
         }
     }

@@ -15,6 +15,7 @@
 //! orientation relative to the target and moves: the target's centre is seen
 //! at the normalized point (x, y) at depth Z.
 
+use crate::robot::se3::Zyx;
 use nalgebra::{Isometry3, Rotation3, Translation3, UnitQuaternion, Vector3};
 use serde::{Deserialize, Serialize};
 
@@ -55,10 +56,7 @@ impl Tilt {
 /// 2.3 order): (beta, gamma, alpha). From the matrix r = cd_R_c:
 /// gamma = asin(-r20), beta = atan2(r21, r22), alpha = atan2(r10, r00).
 pub fn euler_of(cd_r_c: &Rotation3<f64>) -> (Tilt, f64) {
-    let r = cd_r_c.matrix();
-    let gamma = (-r[(2, 0)]).clamp(-1.0, 1.0).asin();
-    let beta = r[(2, 1)].atan2(r[(2, 2)]);
-    let alpha = r[(1, 0)].atan2(r[(0, 0)]);
+    let Zyx { beta, gamma, alpha } = Zyx::of(cd_r_c);
     (Tilt { beta, gamma }, alpha)
 }
 

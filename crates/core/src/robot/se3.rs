@@ -87,11 +87,36 @@ pub fn pose_from_xyz_rpy(xyz: [f64; 3], rpy: [f64; 3]) -> Isometry3<f64> {
     Isometry3::from_parts(Translation3::new(xyz[0], xyz[1], xyz[2]), UnitQuaternion::from_rotation_matrix(&r))
 }
 
-/// The inverse of [`pose_from_xyz_rpy`]'s rotation: (roll, pitch, yaw) with
-/// R = Rz(yaw) Ry(pitch) Rx(roll), pitch in [-pi/2, pi/2].
-pub fn rpy(r: &UnitQuaternion<f64>) -> [f64; 3] {
-    let (roll, pitch, yaw) = r.euler_angles();
-    [roll, pitch, yaw]
+/// The angles of R = Rz(alpha) Ry(gamma) Rx(beta): the paper's order
+/// (Section 2.3, and R_xyz before eq. 27), which is also URDF's fixed-axis
+/// roll, pitch, yaw with roll = beta, pitch = gamma, yaw = alpha.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Zyx {
+    /// About x (roll), radians.
+    pub beta: f64,
+    /// About y (pitch), radians, in [-pi/2, pi/2].
+    pub gamma: f64,
+    /// About z (yaw), radians.
+    pub alpha: f64,
+}
+
+impl Zyx {
+    /// From the matrix r of R: gamma = asin(-r20), beta = atan2(r21, r22),
+    /// alpha = atan2(r10, r00) (for |gamma| < 90 degrees).
+    pub fn of(r: &Rotation3<f64>) -> Self {
+        let m = r.matrix();
+        Self { beta: m[(2, 1)].atan2(m[(2, 2)]), gamma: (-m[(2, 0)]).clamp(-1.0, 1.0).asin(), alpha: m[(1, 0)].atan2(m[(0, 0)]) }
+    }
+
+    /// [`Zyx::of`] a unit quaternion.
+    pub fn of_quaternion(q: &UnitQuaternion<f64>) -> Self {
+        Self::of(&q.to_rotation_matrix())
+    }
+
+    /// URDF's (roll, pitch, yaw), the inverse of [`pose_from_xyz_rpy`]'s rotation.
+    pub fn rpy(self) -> [f64; 3] {
+        [self.beta, self.gamma, self.alpha]
+    }
 }
 
 /// Distance between two poses: (translation error in m, rotation angle in rad).
@@ -153,9 +178,18 @@ mod tests {
             * Rotation3::from_axis_angle(&Vector3::y_axis(), -0.4)
             * Rotation3::from_axis_angle(&Vector3::x_axis(), 0.3);
         assert_relative_eq!(p.rotation.to_rotation_matrix().matrix(), r.matrix(), epsilon = 1e-14);
-        let back = rpy(&p.rotation);
+        let back = Zyx::of_quaternion(&p.rotation).rpy();
         assert_relative_eq!(back[0], 0.3, epsilon = 1e-12);
         assert_relative_eq!(back[1], -0.4, epsilon = 1e-12);
         assert_relative_eq!(back[2], 1.2, epsilon = 1e-12);
+    }
+
+    #[test]
+    fn exp_of_pure_motions() {
+        let t = exp(&Vector6::new(0.1, 0.0, 0.0, 0.0, 0.0, 0.0));
+        assert!((t.translation.vector - Vector3::new(0.1, 0.0, 0.0)).norm() < 1e-15);
+        // A screw: rotation about z with velocity along x moves on a circle.
+        let t = exp(&Vector6::new(1.0, 0.0, 0.0, 0.0, 0.0, std::f64::consts::PI));
+        assert!((t.translation.vector - Vector3::new(0.0, 2.0 / std::f64::consts::PI, 0.0)).norm() < 1e-12);
     }
 }

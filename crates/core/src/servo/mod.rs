@@ -5,17 +5,20 @@
 pub mod log;
 pub mod plant;
 
-pub use plant::{FreeCamera, Plant, PlantError, joint_velocity_for, se3_exp};
+pub use plant::{FreeCamera, Plant, PlantError, joint_velocity_for};
 
 use crate::camera::Intrinsics;
 use crate::control::tahri::{self, InvariantPair};
-use crate::control::{ControlError, Law, euler_zyx, paper_features, paper_interaction, plane_from_tilt};
+use crate::control::{ControlError, Law, paper_features, paper_interaction, slot};
+use crate::estimator::Tilt;
 pub use crate::estimator::TiltEstimator;
 use crate::estimator::View;
+use crate::estimator::depth::{depth_from_area, plane_paper};
 use crate::moments::CentralMoments;
 use crate::plane::Plane;
+use crate::robot::se3::Zyx;
 use crate::source::{MomentSource, SourceError};
-use crate::target::{Target, project_polygon};
+use crate::target::{Target, view_margin_px};
 use nalgebra::{Isometry3, Vector3, Vector6};
 use serde::{Deserialize, Serialize};
 
@@ -224,7 +227,7 @@ pub struct Truth {
 
 impl Truth {
     pub fn of(c_t_o: &Isometry3<f64>) -> Self {
-        let (_, gamma, beta) = euler_zyx(&c_t_o.rotation.to_rotation_matrix().transpose());
+        let Zyx { gamma, beta, .. } = Zyx::of(&c_t_o.rotation.to_rotation_matrix().transpose());
         let n = c_t_o.rotation * Vector3::z();
         let d = n.dot(&c_t_o.translation.vector);
         let (n, d) = if d < 0.0 { (-n, -d) } else { (n, d) };
@@ -235,20 +238,7 @@ impl Truth {
 /// Smallest distance, in pixels, from the projected outline to the image
 /// border (negative once a vertex is outside); -inf when behind the camera.
 pub fn border_distance_px(target: &Target, cam: &Intrinsics, c_t_o: &Isometry3<f64>) -> f64 {
-    let pts: Vec<_> = match target.polygon() {
-        Some(outline) => match project_polygon(c_t_o, outline) {
-            Ok(p) => p,
-            Err(_) => return f64::NEG_INFINITY,
-        },
-        None => target.vertices_in_camera(c_t_o).iter().map(|p| crate::camera::NormalizedPoint::new(p.x / p.z, p.y / p.z)).collect(),
-    };
-    let (w, h) = (cam.width as f64, cam.height as f64);
-    pts.iter()
-        .map(|p| {
-            let q = cam.to_pixel(*p);
-            (q.u + 0.5).min(w - 0.5 - q.u).min(q.v + 0.5).min(h - 0.5 - q.v)
-        })
-        .fold(f64::INFINITY, f64::min)
+    view_margin_px(target, cam, c_t_o).map_or(f64::NEG_INFINITY, |(m, _)| m)
 }
 
 /// Depth of the target's centre and distance of its plane from the area and
@@ -330,8 +320,8 @@ impl<'a> Servo<'a> {
         // At the desired pose m_x* = m_y* = 0 by definition, whatever the estimator says.
         me.s_star = m.s;
         if me.config.method != Method::Tahri2005 {
-            me.s_star[3] = 0.0;
-            me.s_star[4] = 0.0;
+            me.s_star[slot::M_X] = 0.0;
+            me.s_star[slot::M_Y] = 0.0;
         }
         Ok(me)
     }
@@ -345,7 +335,7 @@ impl<'a> Servo<'a> {
         let cfg = &self.config;
         // Depth from the area, the paper's eq. 23 corrected (NOTES.md trap 1):
         // area scales as 1/Z^2, so Z_i = Z_d sqrt(a* / a).
-        let z_area = cfg.z_d * (self.a_star / mu.area()).sqrt();
+        let z_area = depth_from_area(mu.area(), self.a_star, cfg.z_d);
         let est = |mu: &CentralMoments| -> Result<(f64, f64), StepFailure> {
             let e = self.estimator.ok_or(StepFailure::Estimator("no estimator".into()))?;
             let view = View { mu, c_t_o: Some(c_t_o) };
@@ -360,14 +350,14 @@ impl<'a> Servo<'a> {
         let (beta, gamma, plane, z_est) = match cfg.method {
             Method::Nn => {
                 let (b, g) = est(mu)?;
-                (b, g, plane_from_tilt(b, g, z_area), z_area)
+                (b, g, plane_paper(Tilt::new(b, g), z_area), z_area)
             }
             Method::NnTiltDepth => {
                 let (b, g) = est(mu)?;
                 let (z, d) = tilt_corrected_depth(b, g, mu, self.a_star, cfg.z_d);
-                (b, g, plane_from_tilt(b, g, d), z)
+                (b, g, plane_paper(Tilt::new(b, g), d), z)
             }
-            Method::TrueAngles => (truth.beta, truth.gamma, plane_from_tilt(truth.beta, truth.gamma, z_area), z_area),
+            Method::TrueAngles => (truth.beta, truth.gamma, plane_paper(Tilt::new(truth.beta, truth.gamma), z_area), z_area),
             Method::NnConstantDepth => {
                 let (b, g) = est(mu)?;
                 (b, g, Plane::fronto_parallel(cfg.z_d), cfg.z_d)
@@ -392,7 +382,7 @@ impl<'a> Servo<'a> {
     /// e = s - s*, with the orientation wrapped (alpha is defined modulo pi).
     fn error(&self, s: &Vector6<f64>) -> Vector6<f64> {
         let mut e = s - self.s_star;
-        e[5] = wrap_half_pi(e[5]);
+        e[slot::ALPHA] = wrap_half_pi(e[slot::ALPHA]);
         e
     }
 

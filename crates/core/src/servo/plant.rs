@@ -3,8 +3,8 @@
 //! here; the simulated PUMA 260 in the sim crate, a real arm in the arm crate,
 //! both turning twists into joint velocities by [`joint_velocity_for`].
 
-use crate::robot::{DiffIk, IkOptions, Robot, RobotError};
-use nalgebra::{DVector, Isometry3, Matrix3, Translation3, UnitQuaternion, Vector3, Vector6};
+use crate::robot::{DiffIk, IkOptions, Robot, RobotError, se3};
+use nalgebra::{DVector, Isometry3, Vector6};
 use thiserror::Error;
 
 /// Why a plant refused or stopped a motion.
@@ -34,22 +34,6 @@ pub trait Plant {
     fn stop(&mut self);
 }
 
-/// exp of the twist xi = [v; w] in SE(3): the motion of a frame moving with
-/// constant body twist xi for unit time (Murray-Li-Sastry, eq. 2.36):
-/// R = exp(\[w\]x), t = (I + (1 - cos t)/t^2 \[w\]x + (t - sin t)/t^3 \[w\]x^2) v, t = |w|.
-pub fn se3_exp(xi: &Vector6<f64>) -> Isometry3<f64> {
-    let v = Vector3::new(xi[0], xi[1], xi[2]);
-    let w = Vector3::new(xi[3], xi[4], xi[5]);
-    let th = w.norm();
-    let wx = w.cross_matrix();
-    let vmat = if th < 1e-9 {
-        Matrix3::identity() + wx * 0.5 + wx * wx / 6.0
-    } else {
-        Matrix3::identity() + wx * ((1.0 - th.cos()) / (th * th)) + wx * wx * ((th - th.sin()) / (th * th * th))
-    };
-    Isometry3::from_parts(Translation3::from(vmat * v), UnitQuaternion::from_scaled_axis(w))
-}
-
 /// A camera that moves exactly as commanded (ViSP's free-flying camera): the
 /// reference plant for testing the control law alone.
 #[derive(Debug, Clone)]
@@ -69,7 +53,7 @@ impl Plant for FreeCamera {
         if !u.iter().all(|x| x.is_finite()) {
             return Err(PlantError::Other("non-finite twist".into()));
         }
-        self.b_t_c *= se3_exp(&(u * dt_s));
+        self.b_t_c *= se3::exp(&(u * dt_s));
         Ok(())
     }
     fn stop(&mut self) {}
@@ -92,18 +76,4 @@ pub fn joint_velocity_for(robot: &Robot, ik: IkOptions, q: &DVector<f64>, u: &Ve
         Err(e) => return Err(PlantError::Other(e.to_string())),
     };
     Ok(sol.qd)
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn exp_of_pure_motions() {
-        let t = se3_exp(&Vector6::new(0.1, 0.0, 0.0, 0.0, 0.0, 0.0));
-        assert!((t.translation.vector - Vector3::new(0.1, 0.0, 0.0)).norm() < 1e-15);
-        // A screw: rotation about z with velocity along x moves on a circle.
-        let t = se3_exp(&Vector6::new(1.0, 0.0, 0.0, 0.0, 0.0, std::f64::consts::PI));
-        assert!((t.translation.vector - Vector3::new(0.0, 2.0 / std::f64::consts::PI, 0.0)).norm() < 1e-12);
-    }
 }
