@@ -16,13 +16,20 @@ fn rzyx(alpha: f64, gamma: f64, beta: f64) -> UnitQuaternion<f64> {
         * UnitQuaternion::from_axis_angle(&Vector3::x_axis(), beta)
 }
 
+/// Initial: cd_R_c = Rz(-43.6) Ry(36) Rx(-30) degrees, target off-centre at 0.3 m.
+fn task1_like() -> Isometry3<f64> {
+    let cd_r_c = rzyx((-43.6f64).to_radians(), 36f64.to_radians(), (-30f64).to_radians());
+    Isometry3::from_parts(Translation3::new(-0.03, 0.04, 0.3), cd_r_c.inverse())
+}
+
 fn run(method: Method, target: &Target, pair: InvariantPair) -> Summary {
+    run_from(method, target, pair, task1_like())
+}
+
+fn run_from(method: Method, target: &Target, pair: InvariantPair, c_t_o: Isometry3<f64>) -> Summary {
     let cam = Intrinsics::default();
     let src = ExactCamera { cam };
     let cd_t_o = Isometry3::from_parts(Translation3::new(0.0, 0.0, 0.1), UnitQuaternion::identity());
-    // Initial: cd_R_c = Rz(-43.6) Ry(36) Rx(-30) degrees, target off-centre at 0.3 m.
-    let cd_r_c = rzyx((-43.6f64).to_radians(), 36f64.to_radians(), (-30f64).to_radians());
-    let c_t_o = Isometry3::from_parts(Translation3::new(-0.03, 0.04, 0.3), cd_r_c.inverse());
     let mut plant = FreeCamera { b_t_c: Isometry3::identity(), b_t_o: c_t_o };
     let config = ServoConfig {
         method,
@@ -101,8 +108,19 @@ fn a_run_writes_its_files() {
     assert_eq!(log.lines().count(), sum.steps + 2, "header + one row per step");
 }
 
+/// Tahri-Chaumette 2005 is a local method: near the goal (10 deg of tilt,
+/// 15 deg of roll, 1 cm off-centre, 20 % farther) it converges to the desired
+/// pose on the whale with the paper's invariants c9, c10.
 #[test]
-fn tahri_baseline_runs() {
-    let s = run(Method::Tahri2005, &Target::whale().unwrap(), InvariantPair::WHALE);
-    eprintln!("{:?}", s.reason);
+fn tahri_baseline_converges_near_the_goal() {
+    let cd_r_c = rzyx(15f64.to_radians(), 6f64.to_radians(), (-8f64).to_radians());
+    let c_t_o = Isometry3::from_parts(Translation3::new(0.01, -0.005, 0.12), cd_r_c.inverse());
+    let s = run_from(Method::Tahri2005, &Target::whale().unwrap(), InvariantPair::WHALE, c_t_o);
+    assert_eq!(s.reason, StopReason::Converged, "{}", s.detail);
+    assert!(
+        s.final_pose_error_mm < 1.0 && s.final_pose_error_deg < 1.0,
+        "pose error {} mm {} deg",
+        s.final_pose_error_mm,
+        s.final_pose_error_deg
+    );
 }

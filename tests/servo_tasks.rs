@@ -79,10 +79,3 @@ fn true_angles_converge_on_every_task() {
         assert!(sigma > 0.02, "{task}: the arm came within sigma_min {sigma} of a singularity");
     }
 }
-
-#[test]
-fn tahri_baseline() {
-    for task in ["task1", "task2", "task3", "task4"] {
-        run(task, Method::Tahri2005);
-    }
-}
