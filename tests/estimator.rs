@@ -1,6 +1,6 @@
 //! The tilt estimator against fresh renders: the shipped networks on a coarse
 //! grid they were not trained on, the star's sign ambiguity under rotation
-//! invariants (NOTES.md, trap 5), the whale's double point of c1..c4, and the
+//! invariants (docs/paper.md, "Rotation invariants cannot read the star"), the whale's double point of c1..c4, and the
 //! estimator's analytic twin.
 
 use moment_servo_core::camera::Intrinsics;

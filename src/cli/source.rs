@@ -28,7 +28,7 @@ impl RendererArg {
 }
 
 /// Samples per pixel side of the rasterizers: 4 x 4 anti-aliasing, read as
-/// grey-level (coverage) moments (NOTES.md: several times cleaner than binary).
+/// grey-level (coverage) moments (several times cleaner than binary: docs/paper.md, "Anti-aliased images").
 pub const SUPERSAMPLE: u32 = 4;
 
 pub use moment_servo_core::source::SERVO_SUPERSAMPLE;

@@ -1,78 +1,10 @@
-//! The arm wire protocol: fixed-size, versioned, little-endian UDP datagrams.
+//! The arm wire protocol: fixed-size, versioned, little-endian UDP datagrams;
+//! encoding and decoding are pure functions, and decoding never panics on any
+//! input: it returns a typed [`ProtocolError`] that the arm counts under one kind.
 //!
-//! The shape real arm interfaces share (UR RTDE, KUKA RSI, ABB EGM, Franka FCI):
-//! the arm owns the clock and sends a [`StateMsg`] every cycle (250-500 Hz); the
-//! controller answers with a [`CommandMsg`] that names the state it answers and
-//! how long its velocity may be followed. [`RequestMsg`]s (connect, enable,
-//! home, reset, ...) are acknowledged in the next states.
+//! The specification below is `docs/protocol.md`, the one copy of it.
 //!
-//! Encoding and decoding are pure functions; decoding never panics on any input
-//! and returns a typed [`ProtocolError`] that the arm counts under one kind.
-//!
-//! # Byte layout (version 1)
-//!
-//! All integers and floats are little-endian; floats are IEEE 754 binary64.
-//! `n` is the joint count (1..=16 for state and command, 0 for request). A
-//! message of a given type and `n` always has the same size; `C` = 25 counters.
-//!
-//! Header, 12 bytes, every message:
-//!
-//! | offset | size | field |
-//! |---|---|---|
-//! | 0  | 4 | magic `MSRV` (4D 53 52 56) |
-//! | 4  | 2 | version, u16 = 1 |
-//! | 6  | 1 | type, u8: 1 state (arm to controller), 2 command, 3 request (controller to arm) |
-//! | 7  | 1 | `n`, u8 |
-//! | 8  | 2 | total length in bytes, u16, header and CRC included |
-//! | 10 | 2 | reserved, 0 |
-//!
-//! Trailer, every message: the last 4 bytes are the CRC-32 (IEEE 802.3, as zlib
-//! and Ethernet) of all bytes before it.
-//!
-//! State (type 1), length 60 + 24 n + 4 C (304 bytes for 6 joints):
-//!
-//! | offset | size | field |
-//! |---|---|---|
-//! | 12 | 8 | sequence, u64, +1 per cycle, from 1 |
-//! | 20 | 8 | arm time, u64 ns, the arm's monotonic clock when the joints were read |
-//! | 28 | 4 | cycle period, u32 µs |
-//! | 32 | 4 | status flags, u32: bit 0 enabled, 1 homed, 2 fault latched, 3 e-stop open, 4 command active, 5 soft limit braking, 6 session open; other bits 0 |
-//! | 36 | 2 | fault code, u16: 0 none, 1 watchdog, 2 e-stop, 3 driver (non-zero iff bit 2) |
-//! | 38 | 2 | result of the last request, u16: 0 none, 1 ok, 2 refused: fault latched, 3 refused: e-stop, 4 refused: another session, 5 refused: remote requests off, 6 refused: not enabled, 7 driver error |
-//! | 40 | 4 | id of the last request, u32 (0 none) |
-//! | 44 | 4 | last command round trip, u32 µs: its state's send to its receipt, arm clock (u32::MAX none) |
-//! | 48 | 8 | state sequence of the last accepted command, u64 (0 none) |
-//! | 56 | 8 n | q, f64 rad |
-//! | 56 + 8 n | 8 n | measured qd, f64 rad/s |
-//! | 56 + 16 n | 8 n | output qd sent to the drives this cycle, f64 rad/s |
-//! | 56 + 24 n | 4 C | counters, u32 each, in the order of [`ArmCounters::to_array`] |
-//! | 56 + 24 n + 4 C | 4 | CRC-32 |
-//!
-//! Command (type 2), length 32 + 8 n (80 bytes for 6 joints):
-//!
-//! | offset | size | field |
-//! |---|---|---|
-//! | 12 | 8 | sequence of the state this command answers, u64 |
-//! | 20 | 4 | validity, u32 µs, counted from the arm's send time of that state |
-//! | 24 | 4 | mode, u32: 1 joint velocity (the only mode of version 1) |
-//! | 28 | 8 n | qd, f64 rad/s |
-//! | 28 + 8 n | 4 | CRC-32 |
-//!
-//! Request (type 3), `n` = 0, length 24:
-//!
-//! | offset | size | field |
-//! |---|---|---|
-//! | 12 | 4 | request id, u32, non-zero; a repeated id is acknowledged again, not re-run |
-//! | 16 | 2 | action, u16: 1 connect, 2 disconnect, 3 enable, 4 disable, 5 home, 6 reset fault |
-//! | 18 | 2 | reserved, 0 |
-//! | 20 | 4 | CRC-32 |
-//!
-//! Decoding checks, in this order (the first failure is the error): at least 16
-//! bytes, magic, version, declared length against the datagram (shorter:
-//! truncated; longer: bad length), CRC, reserved bytes, type and `n`, length for
-//! type and `n`, then the fields (flags, codes, mode, action) and finiteness of
-//! every float. Version is checked before the CRC so that a future version with
-//! another layout is reported as such, not as corruption.
+#![doc = include_str!("../../../docs/protocol.md")]
 
 use crate::{ArmCounters, ArmStatus, FaultCode};
 use thiserror::Error;

@@ -25,7 +25,7 @@ pub struct ReportL {
 }
 
 /// The `inspect` report. Field names are the JSON keys. A c_k that is 0/0
-/// (centrally symmetric shapes, NOTES.md trap 5) is NaN, written `null`.
+/// (centrally symmetric shapes, docs/paper.md, "Rotation invariants cannot read the star") is NaN, written `null`.
 #[derive(Debug, Clone, Serialize)]
 pub struct Report {
     /// m\[i\]\[j\] = m_ij for i + j <= 5.

@@ -68,7 +68,7 @@ pub fn targets_dir() -> PathBuf {
 
 impl Target {
     /// The paper's star: scenes/targets/star.poly (centrally symmetric,
-    /// elongated so alpha is defined: NOTES.md traps 5-6).
+    /// elongated so alpha is defined: docs/paper.md, "Rotation invariants cannot read the star" and "The star is stretched").
     pub fn star() -> Result<Self, TargetError> {
         Self::from_polygon_file(&targets_dir().join("star.poly"), "star")
     }

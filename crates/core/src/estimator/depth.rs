@@ -1,7 +1,7 @@
 //! Depth and object plane from the area and the tilt (the paper's Section 4,
 //! corrected).
 //!
-//! - Eq. 23 corrected (NOTES.md, trap 1): area falls as 1/Z^2, so the depth
+//! - Eq. 23 corrected (docs/paper.md, "Eq. 23 is inverted"): area falls as 1/Z^2, so the depth
 //!   of the target's centre is Z_g = Z_d sqrt(a_d / a_c), not sqrt(a_c / a_d).
 //! - Tilt-corrected (trap 2): the tilted view's area is a_d r(beta, gamma)
 //!   (Z_d / Z_g)^2, with r the area ratio to the fronto-parallel view that the

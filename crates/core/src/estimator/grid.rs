@@ -33,7 +33,7 @@
 //! same bytes and reading gives the same f64. A value that is undefined for a
 //! view (a 0/0 ratio) is written `NaN`; `train` refuses rows whose used inputs
 //! are not finite. `area_ratio` is a(beta, gamma) / a(0, 0), the tilt factor of
-//! the area that the depth estimate divides out (NOTES.md, trap 2).
+//! the area that the depth estimate divides out (docs/paper.md, "Eq. 23 takes the tilted area for the parallel one").
 //! The SHA-256 of the file's bytes identifies the grid in a network's provenance.
 
 use super::features::{self, Feature};

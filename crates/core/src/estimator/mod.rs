@@ -58,7 +58,7 @@ pub enum EstimateError {
     Reference(String),
 }
 
-/// beta, gamma from one view (STYLE.md: the estimator behind a trait with an
+/// beta, gamma from one view (the estimator behind a trait with an
 /// analytic twin).
 pub trait TiltEstimator: Send + Sync {
     /// A short name for reports (`nn:c1,c2,c3,c4`, `true`).
