@@ -1,11 +1,13 @@
 //! The loop on a free-flying camera (no arm): the control law alone, with the
 //! analytic camera, from the paper's Task 1 tilt.
 
+mod common;
+
 use moment_servo_core::camera::Intrinsics;
 use moment_servo_core::control::Law;
 use moment_servo_core::control::tahri::InvariantPair;
-use moment_servo_core::servo::log::{Summary, pose_error};
-use moment_servo_core::servo::{FreeCamera, Method, Plant, Servo, ServoConfig, StopReason, StopRules};
+use moment_servo_core::servo::log::Summary;
+use moment_servo_core::servo::{FreeCamera, Method, Servo, ServoConfig, StopReason, StopRules};
 use moment_servo_core::source::ExactCamera;
 use moment_servo_core::target::Target;
 use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
@@ -42,19 +44,13 @@ fn run_from(method: Method, target: &Target, pair: InvariantPair, c_t_o: Isometr
         stop: StopRules::default(),
     };
     let servo = Servo::new(config, target, &src, None, &cd_t_o).unwrap();
-    let mut steps = Vec::new();
-    let mut norms = Vec::new();
-    let out = servo.run(&mut plant, |s| {
-        norms.push(servo.scaled(&s.e).norm());
-        steps.push(s.clone());
-    });
-    let sum = Summary::new(method, "free", &out, &steps, &plant.c_t_o(), &cd_t_o, &norms);
+    let (sum, _) = common::run_summarised(&servo, &mut plant, "free", &cd_t_o, |_| {});
     eprintln!(
         "{} on {}: {:?} after {:.2} s, pose error {:.4} mm {:.4} deg, path ratio {:.3}, fit {:?} R2 {:?}",
         method.name(),
         target.name,
-        out.reason,
-        out.t_s,
+        sum.reason,
+        sum.time_s,
         sum.final_pose_error_mm,
         sum.final_pose_error_deg,
         sum.path_ratio,
@@ -62,7 +58,6 @@ fn run_from(method: Method, target: &Target, pair: InvariantPair, c_t_o: Isometr
         sum.exp_fit_r2
     );
     eprintln!("  detail: {}", sum.detail);
-    let _ = pose_error;
     sum
 }
 

@@ -6,6 +6,8 @@
 //! runs, path_ratio). A change that breaks or newly wins convergence, ends a
 //! run for another reason, or bends a converged path fails.
 
+mod common;
+
 use moment_servo_core::estimator::{NetFile, NnTilt, TiltEstimator};
 use moment_servo_core::scene::Scene;
 use moment_servo_core::servo::log::Summary;
@@ -35,12 +37,7 @@ fn run(task: &str, method: Method) -> Summary {
     let config = scene.servo_config(method);
     let servo = Servo::new(config, &scene.target, &src, net.as_deref(), &scene.desired.c_t_o).unwrap();
     let mut plant = RobotPlant::new(SimWorld::for_scene(&scene, SimConfig::default()).unwrap());
-    let (mut steps, mut norms) = (Vec::new(), Vec::new());
-    let out = servo.run(&mut plant, |s| {
-        norms.push(servo.scaled(&s.e).norm());
-        steps.push(s.clone());
-    });
-    Summary::new(method, task, &out, &steps, &plant.c_t_o(), &scene.desired.c_t_o, &norms)
+    common::run_summarised(&servo, &mut plant, task, &scene.desired.c_t_o, |_| {}).0
 }
 
 #[test]

@@ -1,5 +1,7 @@
 //! CI regression: the paper's tasks run headless on the simulated PUMA 260.
 
+mod common;
+
 use moment_servo_core::scene::Scene;
 use moment_servo_core::servo::log::Summary;
 use moment_servo_core::servo::{Method, Plant, Servo, StopReason};
@@ -16,14 +18,15 @@ fn run(task: &str, method: Method) -> (Summary, f64) {
     let config = scene.servo_config(method);
     let servo = Servo::new(config, &scene.target, &src, None, &scene.desired.c_t_o).unwrap();
     let mut plant = RobotPlant::new(SimWorld::for_scene(&scene, SimConfig::default()).unwrap());
-    let (mut steps, mut norms) = (Vec::new(), Vec::new());
     let mut arm_sigma_min = f64::INFINITY;
-    let out = servo.run(&mut plant, |s| {
+    let mut k = 0;
+    let (sum, _) = common::run_summarised(&servo, &mut plant, task, &scene.desired.c_t_o, |s| {
         let (q, _) = s.joints.clone().expect("the arm reports its joints");
         let (_, j) = scene.robot.jacobian_tip(&DVector::from_vec(q.clone()));
         let sigma = j.svd(false, false).singular_values.min();
         arm_sigma_min = arm_sigma_min.min(sigma);
-        if std::env::var("SERVO_DEBUG").is_ok() && steps.len() % 5 == 0 {
+        k += 1;
+        if std::env::var("SERVO_DEBUG").is_ok() && (k - 1) % 5 == 0 {
             eprintln!(
                 "t {:.2} border {:.1} e {:?} u {:?} cond {:.1} | arm sigma_min {sigma:.4} theta5 {:.1} deg",
                 s.t_s,
@@ -34,10 +37,7 @@ fn run(task: &str, method: Method) -> (Summary, f64) {
                 q[4].to_degrees()
             );
         }
-        norms.push(servo.scaled(&s.e).norm());
-        steps.push(s.clone());
     });
-    let sum = Summary::new(method, task, &out, &steps, &plant.c_t_o(), &scene.desired.c_t_o, &norms);
     eprintln!(
         "{task} {}: {:?} at {:.2} s ({}), pose error {:.4} mm {:.4} deg, path ratio {:.3}, rate {:?} R2 {:?}, max cond {:.2}, arm sigma_min {:.4}",
         method.name(),

@@ -4,6 +4,8 @@
 
 use moment_servo_core::camera::NormalizedPoint;
 use moment_servo_core::plane::Plane;
+use moment_servo_core::servo::log::Summary;
+use moment_servo_core::servo::{Plant, Servo, Step};
 use nalgebra::{Isometry3, Point3, Rotation3, Translation3, Unit, UnitQuaternion, Vector3};
 
 /// The library's seedable generator, so tests need no seed plumbing.
@@ -61,4 +63,24 @@ pub fn moved(c_t_o: &Isometry3<f64>, xi: &[f64; 6], h: f64) -> Isometry3<f64> {
     let rot = Rotation3::new(Vector3::new(xi[3], xi[4], xi[5]) * h);
     let motion = Isometry3::from_parts(Translation3::new(xi[0] * h, xi[1] * h, xi[2] * h), UnitQuaternion::from_rotation_matrix(&rot));
     motion.inverse() * c_t_o
+}
+
+/// The tests' one run harness: runs `servo` on `plant` to its end, calling
+/// `on_step` after every step, and summarises it as `run` does (the scene
+/// named `scene`, the desired pose `cd_t_o`). Returns the summary and the steps.
+pub fn run_summarised(
+    servo: &Servo,
+    plant: &mut dyn Plant,
+    scene: &str,
+    cd_t_o: &Isometry3<f64>,
+    mut on_step: impl FnMut(&Step),
+) -> (Summary, Vec<Step>) {
+    let (mut steps, mut norms) = (Vec::new(), Vec::new());
+    let out = servo.run(plant, |s| {
+        on_step(s);
+        norms.push(servo.scaled(&s.e).norm());
+        steps.push(s.clone());
+    });
+    let summary = Summary::new(servo.config.method, scene, &out, &steps, &plant.c_t_o(), cd_t_o, &norms);
+    (summary, steps)
 }
