@@ -11,7 +11,7 @@ mod common;
 use moment_servo_core::estimator::{NetFile, NnTilt, TiltEstimator};
 use moment_servo_core::scene::Scene;
 use moment_servo_core::servo::log::Summary;
-use moment_servo_core::servo::{Method, Plant, Servo};
+use moment_servo_core::servo::{Method, Servo};
 use moment_servo_sim::render::{Renderer, RendererKind, SERVO_SUPERSAMPLE};
 use moment_servo_sim::world::{RobotPlant, SimConfig, SimWorld};
 use rayon::prelude::*;
