@@ -4,7 +4,7 @@ mod common;
 
 use moment_servo_core::scene::Scene;
 use moment_servo_core::servo::log::Summary;
-use moment_servo_core::servo::{Method, Plant, Servo, StopReason};
+use moment_servo_core::servo::{Method, Servo, StopReason};
 use moment_servo_core::source::ExactCamera;
 use moment_servo_sim::world::{RobotPlant, SimConfig, SimWorld};
 use nalgebra::DVector;
