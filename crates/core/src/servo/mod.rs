@@ -14,9 +14,9 @@ use crate::estimator::Tilt;
 pub use crate::estimator::TiltEstimator;
 use crate::estimator::View;
 use crate::estimator::depth::{depth_from_area, plane_paper};
+use crate::estimator::pose::tilt_of_pose;
 use crate::moments::CentralMoments;
 use crate::plane::Plane;
-use crate::robot::se3::Zyx;
 use crate::source::{MomentSource, SourceError};
 use crate::target::{Target, view_margin_px};
 use nalgebra::{Isometry3, Vector3, Vector6};
@@ -227,7 +227,7 @@ pub struct Truth {
 
 impl Truth {
     pub fn of(c_t_o: &Isometry3<f64>) -> Self {
-        let Zyx { gamma, beta, .. } = Zyx::of(&c_t_o.rotation.to_rotation_matrix().transpose());
+        let Tilt { beta, gamma } = tilt_of_pose(c_t_o).0;
         let n = c_t_o.rotation * Vector3::z();
         let d = n.dot(&c_t_o.translation.vector);
         let (n, d) = if d < 0.0 { (-n, -d) } else { (n, d) };
