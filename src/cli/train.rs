@@ -15,7 +15,7 @@ pub struct Args {
     #[arg(long, value_name = "NET.json", required_unless_present = "check")]
     out: Option<PathBuf>,
     /// Inputs, comma-separated: `paper` (c1,c2,c3,c4), `principal`
-    /// (pa20,pa02,pa30,pa21,pa12,pa03), `depth` (pd20,pd02,pd30,pd21,pd12,pd03),
+    /// (pa20,pa02,pa30,pa21,pa12,pa03), `depth` (pa20,pa02,pd30,pd21,pd12,pd03),
     /// or names from c1..c10, paIJ, pdIJ.
     #[arg(long, default_value = "paper")]
     inputs: String,
