@@ -8,46 +8,66 @@ use std::fs::File;
 use std::io::{BufWriter, Write};
 use std::path::Path;
 
-const FEATURES: [&str; 6] = ["s1", "s2", "s3", "s4", "s5", "s6"];
+/// A step's value read for the log.
+type Read<T> = fn(&Step) -> T;
 
-/// The CSV header: one column per logged number.
+/// A six-vector's columns: prefix, the columns' suffixes, and how the
+/// vector is read from a step.
+type VectorColumns = (&'static str, [&'static str; 6], Read<Vector6<f64>>);
+
+/// The six-vector columns before the joints.
+const VECTORS: [VectorColumns; 4] = [
+    ("s", FEATURES, |s| s.s),
+    ("s_star", FEATURES, |s| s.s_star),
+    ("e", FEATURES, |s| s.e),
+    ("u", ["vx", "vy", "vz", "wx", "wy", "wz"], |s| s.u),
+];
+
+const FEATURES: [&str; 6] = ["1", "2", "3", "4", "5", "6"];
+
+/// The scalar columns after the joints, each with how it is read from a step.
+const SCALARS: [(&str, Read<f64>); 21] = [
+    ("cam_x_m", |s| s.b_t_c.translation.vector.x),
+    ("cam_y_m", |s| s.b_t_c.translation.vector.y),
+    ("cam_z_m", |s| s.b_t_c.translation.vector.z),
+    ("cam_qw", |s| s.b_t_c.rotation.w),
+    ("cam_qx", |s| s.b_t_c.rotation.i),
+    ("cam_qy", |s| s.b_t_c.rotation.j),
+    ("cam_qz", |s| s.b_t_c.rotation.k),
+    ("beta_true_deg", |s| s.beta_true.to_degrees()),
+    ("gamma_true_deg", |s| s.gamma_true.to_degrees()),
+    ("beta_est_deg", |s| s.beta_est.to_degrees()),
+    ("gamma_est_deg", |s| s.gamma_est.to_degrees()),
+    ("z_true_m", |s| s.z_true),
+    ("z_est_m", |s| s.z_est),
+    ("a_true", |s| s.plane_true.a),
+    ("b_true", |s| s.plane_true.b),
+    ("c_true", |s| s.plane_true.c),
+    ("a_est", |s| s.plane_est.a),
+    ("b_est", |s| s.plane_est.b),
+    ("c_est", |s| s.plane_est.c),
+    ("cond_j", |s| s.cond),
+    ("border_px", |s| s.border_px),
+];
+
+/// The CSV header: one column per logged number, in the order of [`VECTORS`],
+/// the joints and [`SCALARS`], as [`row`] writes them.
 pub fn header(n_joints: usize) -> Vec<String> {
     let mut h = vec!["t_s".to_string()];
-    for p in ["s", "s_star", "e"] {
-        h.extend(FEATURES.iter().map(|f| format!("{p}_{}", &f[1..])));
+    for (prefix, suffixes, _) in VECTORS {
+        h.extend(suffixes.iter().map(|x| format!("{prefix}_{x}")));
     }
-    h.extend(["u_vx", "u_vy", "u_vz", "u_wx", "u_wy", "u_wz"].map(String::from));
     h.extend((1..=n_joints).map(|k| format!("q{k}_rad")));
     h.extend((1..=n_joints).map(|k| format!("qd{k}_rad_s")));
-    h.extend(["cam_x_m", "cam_y_m", "cam_z_m", "cam_qw", "cam_qx", "cam_qy", "cam_qz"].map(String::from));
-    h.extend(
-        [
-            "beta_true_deg",
-            "gamma_true_deg",
-            "beta_est_deg",
-            "gamma_est_deg",
-            "z_true_m",
-            "z_est_m",
-            "a_true",
-            "b_true",
-            "c_true",
-            "a_est",
-            "b_est",
-            "c_est",
-            "cond_j",
-            "border_px",
-        ]
-        .map(String::from),
-    );
+    h.extend(SCALARS.iter().map(|(name, _)| name.to_string()));
     h
 }
 
 fn row(s: &Step, n_joints: usize) -> Vec<f64> {
     let mut r = vec![s.t_s];
-    r.extend(s.s.iter());
-    r.extend(s.s_star.iter());
-    r.extend(s.e.iter());
-    r.extend(s.u.iter());
+    for (_, _, read) in VECTORS {
+        r.extend(read(s).iter());
+    }
     match &s.joints {
         Some((q, qd)) => {
             r.extend(q.iter().take(n_joints));
@@ -55,25 +75,7 @@ fn row(s: &Step, n_joints: usize) -> Vec<f64> {
         }
         None => r.extend(std::iter::repeat_n(f64::NAN, 2 * n_joints)),
     }
-    let t = s.b_t_c.translation.vector;
-    let q = s.b_t_c.rotation;
-    r.extend([t.x, t.y, t.z, q.w, q.i, q.j, q.k]);
-    r.extend([
-        s.beta_true.to_degrees(),
-        s.gamma_true.to_degrees(),
-        s.beta_est.to_degrees(),
-        s.gamma_est.to_degrees(),
-        s.z_true,
-        s.z_est,
-        s.plane_true.a,
-        s.plane_true.b,
-        s.plane_true.c,
-        s.plane_est.a,
-        s.plane_est.b,
-        s.plane_est.c,
-        s.cond,
-        s.border_px,
-    ]);
+    r.extend(SCALARS.iter().map(|(_, read)| read(s)));
     r
 }
 
