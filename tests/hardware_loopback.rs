@@ -496,19 +496,22 @@ fn malformed_truncated_nan_and_wrong_version_packets_are_counted_and_rejected() 
     std::thread::sleep(Duration::from_millis(50));
     let c = h.snapshot().unwrap().state.counters;
     let count = |name: &str| cases.iter().filter(|(n, _)| *n == name).count() as u32 * REPEAT;
-    let got = [
-        ("truncated", c.truncated),
-        ("bad_magic", c.bad_magic),
-        ("bad_version", c.bad_version),
-        ("bad_checksum", c.bad_checksum),
-        ("non_finite", c.non_finite),
-        ("bad_length", c.bad_length),
-        ("malformed", c.malformed),
-        ("wrong_direction", c.wrong_direction),
-        ("wrong_joint_count", c.wrong_joint_count),
-        ("over_velocity_limit", c.over_velocity_limit),
-        ("future_sequence", c.future_sequence),
-    ];
+    let got: Vec<(&str, u32)> = [
+        "truncated",
+        "bad_magic",
+        "bad_version",
+        "bad_checksum",
+        "non_finite",
+        "bad_length",
+        "malformed",
+        "wrong_direction",
+        "wrong_joint_count",
+        "over_velocity_limit",
+        "future_sequence",
+    ]
+    .into_iter()
+    .map(|name| (name, c.get(name).expect("a counter of that name")))
+    .collect();
     eprintln!("malformed packets: sent {total}, counters {got:?}, accepted {}", c.commands_accepted);
     for (name, n) in got {
         assert_eq!(n, count(name), "counter {name}");

@@ -114,126 +114,97 @@ impl ArmStatus {
     }
 }
 
-/// Arm-side counters: every rejected packet is counted under exactly one kind,
-/// checked in the order the fields are listed (decode errors first, then
-/// session, then sequence, then limits, then readiness). Counts saturate.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
-pub struct ArmCounters {
-    /// Cycles run (a state is produced each cycle and sent while a session is open).
-    pub states_sent: u32,
-    pub commands_accepted: u32,
-    /// Shorter than its header or its declared length.
-    pub truncated: u32,
-    pub bad_magic: u32,
-    pub bad_version: u32,
-    /// Longer than declared, or a length that does not fit its type and joint count.
-    pub bad_length: u32,
-    pub bad_checksum: u32,
-    /// Unknown type, mode or action, non-zero reserved bytes, joint count out of range.
-    pub malformed: u32,
-    /// A NaN or infinite number in the payload.
-    pub non_finite: u32,
-    /// From an address other than the open session's.
-    pub wrong_peer: u32,
-    /// A state message sent to the arm.
-    pub wrong_direction: u32,
-    /// A command for another number of joints than the arm has.
-    pub wrong_joint_count: u32,
-    /// Tagged with a sequence the arm has not sent yet.
-    pub future_sequence: u32,
-    /// A second command for the state sequence of an accepted one.
-    pub duplicate: u32,
-    /// Tagged with a sequence older than the last accepted command's.
-    pub out_of_order: u32,
-    /// Tagged with a state too many cycles old.
-    pub stale: u32,
-    /// Arrived after its validity ran out.
-    pub expired: u32,
-    /// A joint velocity above the arm's limit: rejected whole, never clamped.
-    pub over_velocity_limit: u32,
-    /// Valid, but the arm is not enabled, not homed, faulted or e-stopped.
-    pub not_ready: u32,
-    /// Cycles in which the acceleration limit shaped the output (not a rejection).
-    pub accel_limited_cycles: u32,
-    /// Cycles in which a soft limit braked the arm (not a rejection).
-    pub soft_limit_cycles: u32,
-    pub watchdog_trips: u32,
-    /// Cycles that started more than one period late.
-    pub overrun_cycles: u32,
-    pub requests_accepted: u32,
-    pub requests_refused: u32,
+/// Declares [`ArmCounters`] from one list: the struct's fields, their names
+/// and their wire order come from the same lines.
+macro_rules! arm_counters {
+    ($($(#[$doc:meta])* $name:ident,)*) => {
+        /// Arm-side counters: every rejected packet is counted under exactly one kind,
+        /// checked in the order the fields are listed (decode errors first, then
+        /// session, then sequence, then limits, then readiness). Counts saturate.
+        #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+        pub struct ArmCounters {
+            $($(#[$doc])* pub $name: u32,)*
+        }
+
+        impl ArmCounters {
+            /// Number of counters on the wire (25 in protocol version 1).
+            pub const COUNT: usize = [$(stringify!($name)),*].len();
+
+            /// The counters' names, in wire order.
+            pub const NAMES: [&'static str; Self::COUNT] = [$(stringify!($name)),*];
+
+            /// The counters in wire order.
+            pub fn to_array(&self) -> [u32; Self::COUNT] {
+                [$(self.$name),*]
+            }
+
+            /// The counters from wire order.
+            pub fn from_array(a: &[u32; Self::COUNT]) -> Self {
+                let mut it = a.iter().copied();
+                ArmCounters { $($name: it.next().expect("COUNT values")),* }
+            }
+        }
+    };
 }
 
+arm_counters! {
+    /// Cycles run (a state is produced each cycle and sent while a session is open).
+    states_sent,
+    commands_accepted,
+    /// Shorter than its header or its declared length.
+    truncated,
+    bad_magic,
+    bad_version,
+    /// Longer than declared, or a length that does not fit its type and joint count.
+    bad_length,
+    bad_checksum,
+    /// Unknown type, mode or action, non-zero reserved bytes, joint count out of range.
+    malformed,
+    /// A NaN or infinite number in the payload.
+    non_finite,
+    /// From an address other than the open session's.
+    wrong_peer,
+    /// A state message sent to the arm.
+    wrong_direction,
+    /// A command for another number of joints than the arm has.
+    wrong_joint_count,
+    /// Tagged with a sequence the arm has not sent yet.
+    future_sequence,
+    /// A second command for the state sequence of an accepted one.
+    duplicate,
+    /// Tagged with a sequence older than the last accepted command's.
+    out_of_order,
+    /// Tagged with a state too many cycles old.
+    stale,
+    /// Arrived after its validity ran out.
+    expired,
+    /// A joint velocity above the arm's limit: rejected whole, never clamped.
+    over_velocity_limit,
+    /// Valid, but the arm is not enabled, not homed, faulted or e-stopped.
+    not_ready,
+    /// Cycles in which the acceleration limit shaped the output (not a rejection).
+    accel_limited_cycles,
+    /// Cycles in which a soft limit braked the arm (not a rejection).
+    soft_limit_cycles,
+    watchdog_trips,
+    /// Cycles that started more than one period late.
+    overrun_cycles,
+    requests_accepted,
+    requests_refused,
+}
+
+const _: () = assert!(ArmCounters::COUNT == 25, "protocol version 1 carries 25 counters");
+
 impl ArmCounters {
-    /// Number of counters on the wire (protocol version 1).
-    pub const COUNT: usize = 25;
-
-    /// The counters in wire order.
-    pub fn to_array(&self) -> [u32; Self::COUNT] {
-        [
-            self.states_sent,
-            self.commands_accepted,
-            self.truncated,
-            self.bad_magic,
-            self.bad_version,
-            self.bad_length,
-            self.bad_checksum,
-            self.malformed,
-            self.non_finite,
-            self.wrong_peer,
-            self.wrong_direction,
-            self.wrong_joint_count,
-            self.future_sequence,
-            self.duplicate,
-            self.out_of_order,
-            self.stale,
-            self.expired,
-            self.over_velocity_limit,
-            self.not_ready,
-            self.accel_limited_cycles,
-            self.soft_limit_cycles,
-            self.watchdog_trips,
-            self.overrun_cycles,
-            self.requests_accepted,
-            self.requests_refused,
-        ]
-    }
-
-    /// The counters from wire order.
-    pub fn from_array(a: &[u32; Self::COUNT]) -> Self {
-        ArmCounters {
-            states_sent: a[0],
-            commands_accepted: a[1],
-            truncated: a[2],
-            bad_magic: a[3],
-            bad_version: a[4],
-            bad_length: a[5],
-            bad_checksum: a[6],
-            malformed: a[7],
-            non_finite: a[8],
-            wrong_peer: a[9],
-            wrong_direction: a[10],
-            wrong_joint_count: a[11],
-            future_sequence: a[12],
-            duplicate: a[13],
-            out_of_order: a[14],
-            stale: a[15],
-            expired: a[16],
-            over_velocity_limit: a[17],
-            not_ready: a[18],
-            accel_limited_cycles: a[19],
-            soft_limit_cycles: a[20],
-            watchdog_trips: a[21],
-            overrun_cycles: a[22],
-            requests_accepted: a[23],
-            requests_refused: a[24],
-        }
+    /// The counter named `name` (one of [`ArmCounters::NAMES`]).
+    pub fn get(&self, name: &str) -> Option<u32> {
+        Self::NAMES.iter().position(|n| *n == name).map(|k| self.to_array()[k])
     }
 
     /// All rejected packets and commands, of every kind.
     pub fn rejected(&self) -> u64 {
         let a = self.to_array();
-        // truncated ..= not_ready
+        // truncated ..= not_ready (pinned by a test)
         a[2..=18].iter().map(|&c| u64::from(c)).sum()
     }
 }
@@ -422,6 +393,10 @@ mod tests {
         assert_eq!(c.to_array(), a);
         assert_eq!(c.bad_checksum, 6 * 7 + 1);
         assert_eq!(c.requests_refused, 24 * 7 + 1);
+        assert_eq!(c.get("bad_checksum"), Some(c.bad_checksum));
+        assert_eq!(c.get("no_such_counter"), None);
+        // The slice that rejected() sums.
+        assert_eq!((ArmCounters::NAMES[2], ArmCounters::NAMES[18]), ("truncated", "not_ready"));
     }
 
     #[test]
