@@ -8,6 +8,10 @@
 //! The two star images are written to target/bench-data/ so that other
 //! implementations (tools/visp-golden) can be timed on the very same pixels.
 
+#[path = "../tests/common/mod.rs"]
+mod common;
+
+use common::rasterize;
 use criterion::{Criterion, black_box, criterion_group, criterion_main};
 use moment_servo_core::camera::{Intrinsics, NormalizedPoint};
 use moment_servo_core::moments::{Density, GrayView, Moments};
@@ -21,31 +25,6 @@ fn star(r: f64) -> Vec<NormalizedPoint> {
             NormalizedPoint::new(0.01 + rho * t.cos(), -0.02 + rho * t.sin())
         })
         .collect()
-}
-
-/// Even-odd scanline fill at pixel centres.
-fn rasterize(poly: &[NormalizedPoint], cam: &Intrinsics) -> Vec<u8> {
-    let (w, h) = (cam.width as usize, cam.height as usize);
-    let mut img = vec![0u8; w * h];
-    for v in 0..h {
-        let y = (v as f64 - cam.v0) / cam.py;
-        let mut xs: Vec<f64> = Vec::new();
-        for k in 0..poly.len() {
-            let (a, b) = (poly[k], poly[(k + 1) % poly.len()]);
-            if (a.y <= y) != (b.y <= y) {
-                xs.push(a.x + (y - a.y) / (b.y - a.y) * (b.x - a.x));
-            }
-        }
-        xs.sort_by(f64::total_cmp);
-        for p in xs.chunks(2) {
-            let u0 = (cam.u0 + p[0] * cam.px).ceil().max(0.0) as usize;
-            let u1 = ((cam.u0 + p[1] * cam.px).ceil().max(0.0) as usize).min(w);
-            for u in u0..u1 {
-                img[v * w + u] = 255;
-            }
-        }
-    }
-    img
 }
 
 /// A star image with about `pixels` object pixels.

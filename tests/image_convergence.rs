@@ -1,6 +1,9 @@
 //! Image moments of a finely rasterized polygon converge to the polygon's
 //! exact moments as the pixels shrink.
 
+mod common;
+
+use common::rasterize;
 use moment_servo_core::camera::{Intrinsics, NormalizedPoint};
 use moment_servo_core::moments::{CentralMoments, Density, GrayView, Moments};
 
@@ -13,32 +16,6 @@ fn shape() -> Vec<NormalizedPoint> {
             NormalizedPoint::new(0.03 + r * t.cos(), -0.02 + 0.8 * r * t.sin())
         })
         .collect()
-}
-
-/// Even-odd point-in-polygon test at each pixel centre: a binary mask.
-fn rasterize(poly: &[NormalizedPoint], cam: &Intrinsics) -> Vec<u8> {
-    let (w, h) = (cam.width as usize, cam.height as usize);
-    let mut img = vec![0u8; w * h];
-    for v in 0..h {
-        let y = (v as f64 - cam.v0) / cam.py;
-        let mut xs: Vec<f64> = Vec::new();
-        for k in 0..poly.len() {
-            let (a, b) = (poly[k], poly[(k + 1) % poly.len()]);
-            if (a.y <= y) != (b.y <= y) {
-                xs.push(a.x + (y - a.y) / (b.y - a.y) * (b.x - a.x));
-            }
-        }
-        xs.sort_by(f64::total_cmp);
-        for pair in xs.chunks(2) {
-            for u in 0..w {
-                let x = (u as f64 - cam.u0) / cam.px;
-                if x >= pair[0] && x < pair[1] {
-                    img[v * w + u] = 255;
-                }
-            }
-        }
-    }
-    img
 }
 
 /// RMS over sub-pixel shifts of the sampling grid of the relative errors of

@@ -2,7 +2,7 @@
 //! 3D in front of a camera, and their exact perspective projection.
 #![allow(dead_code)]
 
-use moment_servo_core::camera::NormalizedPoint;
+use moment_servo_core::camera::{Intrinsics, NormalizedPoint};
 use moment_servo_core::plane::Plane;
 use moment_servo_core::servo::log::Summary;
 use moment_servo_core::servo::{Plant, Servo, Step};
@@ -83,4 +83,30 @@ pub fn run_summarised(
     });
     let summary = Summary::new(servo.config.method, scene, &out, &steps, &plant.c_t_o(), cd_t_o, &norms);
     (summary, steps)
+}
+
+/// A binary image (0 or 255) of a polygon in normalized coordinates: the
+/// pixels whose centre lies inside it (even-odd scanline fill), row-major.
+pub fn rasterize(poly: &[NormalizedPoint], cam: &Intrinsics) -> Vec<u8> {
+    let (w, h) = (cam.width as usize, cam.height as usize);
+    let mut img = vec![0u8; w * h];
+    for v in 0..h {
+        let y = (v as f64 - cam.v0) / cam.py;
+        let mut xs: Vec<f64> = Vec::new();
+        for k in 0..poly.len() {
+            let (a, b) = (poly[k], poly[(k + 1) % poly.len()]);
+            if (a.y <= y) != (b.y <= y) {
+                xs.push(a.x + (y - a.y) / (b.y - a.y) * (b.x - a.x));
+            }
+        }
+        xs.sort_by(f64::total_cmp);
+        for p in xs.chunks(2) {
+            let u0 = (cam.u0 + p[0] * cam.px).ceil().max(0.0) as usize;
+            let u1 = ((cam.u0 + p[1] * cam.px).ceil().max(0.0) as usize).min(w);
+            for u in u0..u1 {
+                img[v * w + u] = 255;
+            }
+        }
+    }
+    img
 }
