@@ -8,7 +8,7 @@
 //! The two star images are written to target/bench-data/ so that other
 //! implementations (tools/visp-golden) can be timed on the very same pixels.
 
-#[path = "../tests/common/mod.rs"]
+#[path = "../crates/core/tests/common/mod.rs"]
 mod common;
 
 use common::rasterize;

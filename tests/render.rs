@@ -2,6 +2,7 @@
 //! The wgpu tests need an adapter and fail without one (CI installs Mesa's
 //! lavapipe): they never skip.
 
+#[path = "../crates/core/tests/common/mod.rs"]
 mod common;
 
 use common::Rng;

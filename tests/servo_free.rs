@@ -1,6 +1,7 @@
 //! The loop on a free-flying camera (no arm): the control law alone, with the
 //! analytic camera, from the paper's Task 1 tilt.
 
+#[path = "../crates/core/tests/common/mod.rs"]
 mod common;
 
 use moment_servo_core::camera::Intrinsics;

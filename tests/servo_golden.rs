@@ -6,6 +6,7 @@
 //! runs, path_ratio). A change that breaks or newly wins convergence, ends a
 //! run for another reason, or bends a converged path fails.
 
+#[path = "../crates/core/tests/common/mod.rs"]
 mod common;
 
 use moment_servo_core::estimator::{NetFile, NnTilt, TiltEstimator};

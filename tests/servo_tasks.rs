@@ -1,5 +1,6 @@
 //! CI regression: the paper's tasks run headless on the simulated PUMA 260.
 
+#[path = "../crates/core/tests/common/mod.rs"]
 mod common;
 
 use moment_servo_core::scene::Scene;

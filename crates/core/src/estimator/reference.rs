@@ -22,7 +22,7 @@
 //! error is O(h^4): at h = 1 deg phi is within 4.4e-7 rad of the exact value
 //! for the whale and 4.7e-5 rad for the star, whose orientation turns fast
 //! where a tilt of ~50 deg about its long axis makes its image nearly
-//! isotropic (tests/estimator.rs, `shipped_tables_match_the_exact_reference`).
+//! isotropic (crates/core/tests/core/estimator.rs, `shipped_tables_match_the_exact_reference`).
 //! phi is defined modulo 2 pi: the 16 values are unwrapped about the cell's
 //! first node. Where they still
 //! spread by more than [`MAX_SPREAD`] (the image orientation turning through

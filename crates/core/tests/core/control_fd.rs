@@ -3,7 +3,7 @@
 //! paper's set, beta and gamma are the true angles of cd_R_c = c_R_o^T (the
 //! target is fronto-parallel in the desired frame).
 
-mod common;
+use crate::common;
 
 use common::{Rng, moved, plane_of, project, random_polygon, random_pose};
 use moment_servo_core::control::tahri::{self, InvariantPair};

@@ -1,7 +1,7 @@
 //! Image moments of a finely rasterized polygon converge to the polygon's
 //! exact moments as the pixels shrink.
 
-mod common;
+use crate::common;
 
 use common::rasterize;
 use moment_servo_core::camera::{Intrinsics, NormalizedPoint};

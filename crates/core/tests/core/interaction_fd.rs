@@ -2,7 +2,7 @@
 //! five-point finite differences of the exact features of a re-projected polygon,
 //! for random polygons, planes and poses.
 
-mod common;
+use crate::common;
 
 use common::{Rng, moved, plane_of, project, random_polygon, random_pose};
 use moment_servo_core::camera::NormalizedPoint;

@@ -11,7 +11,6 @@ use moment_servo_core::inspect::Report;
 use moment_servo_core::plane::Plane;
 use moment_servo_core::polyfile::read_xy;
 use serde_json::Value;
-use std::path::Path;
 
 fn nums(v: &Value) -> Vec<f64> {
     v.as_array().expect("array").iter().map(|x| x.as_f64().expect("number")).collect()
@@ -28,7 +27,7 @@ fn close(name: &str, ours: &[f64], theirs: &[f64], tol: f64) -> f64 {
 
 #[test]
 fn inspect_matches_visp_3_5() {
-    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/golden/visp");
+    let dir = moment_servo_core::data_dir().join("tests/golden/visp");
     let mut worst = 0.0f64;
     for k in 1..=6 {
         let poly: Vec<NormalizedPoint> =

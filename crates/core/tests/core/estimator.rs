@@ -11,10 +11,9 @@ use moment_servo_core::estimator::{Feature, NetFile, NnTilt, Tilt, TiltEstimator
 use moment_servo_core::moments::CentralMoments;
 use moment_servo_core::source::{ExactCamera, MomentSource};
 use moment_servo_core::target::Target;
-use std::path::Path;
 
 fn net(name: &str) -> NetFile {
-    NetFile::read(&Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes/nets").join(format!("{name}.json"))).unwrap()
+    NetFile::read(&moment_servo_core::data_dir().join("scenes/nets").join(format!("{name}.json"))).unwrap()
 }
 
 fn source() -> ExactCamera {
