@@ -4,7 +4,7 @@
 //! Every test prints what it measured (run with `--nocapture` to see it). The
 //! tests of one file run one at a time (a lock), so that their timings do not
 //! disturb each other on a small machine.
-#![cfg(feature = "hardware")]
+#![cfg(feature = "client")]
 
 use moment_servo_arm::arm_server::{ArmServer, ArmServerConfig, ArmServerHandle, ServerSnapshot, TraceSample};
 use moment_servo_arm::driver::{EStopInput, KinematicDriver};
