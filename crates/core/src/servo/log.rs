@@ -50,8 +50,8 @@ const SCALARS: [(&str, Read<f64>); 21] = [
     ("border_px", |s| s.border_px),
 ];
 
-/// The CSV header: one column per logged number, in the order of [`VECTORS`],
-/// the joints and [`SCALARS`], as [`row`] writes them.
+/// The CSV header: one column per logged number, in the order of `VECTORS`,
+/// the joints and `SCALARS`, as `row` writes them.
 pub fn header(n_joints: usize) -> Vec<String> {
     let mut h = vec!["t_s".to_string()];
     for (prefix, suffixes, _) in VECTORS {
