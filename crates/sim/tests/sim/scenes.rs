@@ -7,10 +7,10 @@ use moment_servo_core::scene::{Features, FeaturesPx, Scene, SceneError};
 use moment_servo_core::source::ExactCamera;
 use moment_servo_sim::world::{SimConfig, SimWorld};
 use nalgebra::{DVector, Isometry3, Translation3};
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 
 fn scene_path(name: &str) -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes").join(name)
+    moment_servo_core::data_dir().join("scenes").join(name)
 }
 
 /// Tables 3-4 of the paper: initial features (x_g px, y_g px, a px^2, m_x deg,

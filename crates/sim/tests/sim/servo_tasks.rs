@@ -1,7 +1,6 @@
 //! CI regression: the paper's tasks run headless on the simulated PUMA 260.
 
-#[path = "../crates/core/tests/common/mod.rs"]
-mod common;
+use crate::common;
 
 use moment_servo_core::scene::Scene;
 use moment_servo_core::servo::log::Summary;
@@ -9,12 +8,11 @@ use moment_servo_core::servo::{Method, Servo, StopReason};
 use moment_servo_core::source::ExactCamera;
 use moment_servo_sim::world::{RobotPlant, SimConfig, SimWorld};
 use nalgebra::DVector;
-use std::path::Path;
 
 /// A run's summary and the smallest singular value of the arm's camera
 /// Jacobian along it (the IK damps below 0.02).
 fn run(task: &str, method: Method) -> (Summary, f64) {
-    let scene = Scene::load(&Path::new(env!("CARGO_MANIFEST_DIR")).join(format!("scenes/{task}.toml"))).unwrap();
+    let scene = Scene::load(&moment_servo_core::data_dir().join(format!("scenes/{task}.toml"))).unwrap();
     let src = ExactCamera { cam: scene.camera };
     let config = scene.servo_config(method);
     let servo = Servo::new(config, &scene.target, &src, None, &scene.desired.c_t_o).unwrap();

@@ -6,8 +6,7 @@
 //! runs, path_ratio). A change that breaks or newly wins convergence, ends a
 //! run for another reason, or bends a converged path fails.
 
-#[path = "../crates/core/tests/common/mod.rs"]
-mod common;
+use crate::common;
 
 use moment_servo_core::estimator::{NetFile, NnTilt, TiltEstimator};
 use moment_servo_core::scene::Scene;
@@ -16,7 +15,6 @@ use moment_servo_core::servo::{Method, Servo};
 use moment_servo_sim::render::{Renderer, RendererKind, SERVO_SUPERSAMPLE};
 use moment_servo_sim::world::{RobotPlant, SimConfig, SimWorld};
 use rayon::prelude::*;
-use std::path::Path;
 
 #[derive(serde::Deserialize)]
 struct Golden {
@@ -28,7 +26,7 @@ struct Golden {
 }
 
 fn run(task: &str, method: Method) -> Summary {
-    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let root = moment_servo_core::data_dir();
     let scene = Scene::load(&root.join(format!("scenes/{task}.toml"))).unwrap();
     let src = Renderer::new(RendererKind::Cpu, scene.camera, SERVO_SUPERSAMPLE).unwrap();
     let net: Option<Box<dyn TiltEstimator>> = method.needs_estimator().then(|| {
@@ -43,10 +41,9 @@ fn run(task: &str, method: Method) -> Summary {
 
 #[test]
 fn every_task_and_method_matches_its_golden_outcome() {
-    let golden: Vec<Golden> = serde_json::from_str(
-        &std::fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/golden/servo/outcomes.json")).unwrap(),
-    )
-    .unwrap();
+    let golden: Vec<Golden> =
+        serde_json::from_str(&std::fs::read_to_string(moment_servo_core::data_dir().join("tests/golden/servo/outcomes.json")).unwrap())
+            .unwrap();
     assert_eq!(golden.len(), 4 * Method::ALL.len());
     let results: Vec<(String, Summary)> = golden.par_iter().map(|g| (g.scene.clone(), run(&g.scene, g.method))).collect();
     let mut failures = Vec::new();

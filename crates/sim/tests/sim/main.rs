@@ -1,0 +1,12 @@
+//! The sim crate's integration tests, one binary: the arm's kinematics
+//! against rapier, joint tracking, the scenes, and the closed loop on the
+//! simulated PUMA 260 (every task and method against its golden outcome).
+
+#[path = "../../../core/tests/common/mod.rs"]
+mod common;
+
+mod robot_kinematics;
+mod scenes;
+mod servo_golden;
+mod servo_tasks;
+mod sim_tracking;
