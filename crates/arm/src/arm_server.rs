@@ -7,10 +7,16 @@
 //! the next deadline, so a command is judged (and its round trip measured) the
 //! moment it arrives, and followed from the next cycle on.
 //!
-//! Sessions: a controller opens one with a `Connect` request and receives the
-//! state stream from then on. Only that address may command; a second
-//! controller can take over only while the arm is disabled (as after a
-//! watchdog fault), so two controllers can never command one moving arm.
+//! Sessions: a controller proves that it holds the arm's key in a handshake
+//! (hello, challenge with the arm's fresh nonce, connect under the new
+//! session's key) and receives the state stream from then on. Only that
+//! session, from that address, with a counter above the last one, may command;
+//! a second controller can take over only while the arm is disabled (as after
+//! a watchdog fault), so two controllers can never command one moving arm.
+//!
+//! An arm without a key ([`ArmKey::UNKEYED`]) binds loopback only and drops
+//! datagrams from beyond it, unless `insecure` is set; every state it sends says
+//! so in its flags.
 //!
 //! The local handle ([`ArmServerHandle`]) is the pendant: it can always enable,
 //! home, reset and disable, also when `remote_requests` is off.
@@ -19,7 +25,8 @@
 //! simulation as a [`JointDriver`]) and for a real motion controller.
 
 use crate::driver::{JointDriver, JointReading};
-use crate::protocol::{self, Message, RequestAction, RequestMsg, RequestResult, StateMsg};
+use crate::key::{self, ArmKey, KeyError};
+use crate::protocol::{self, ChallengeMsg, Envelope, Kind, LinkFlags, MacKey, Message, RequestAction, RequestMsg, RequestResult, StateMsg};
 use crate::safety::{ConfigError, SafetyConfig, Supervisor, bump};
 use crate::{ArmState, ArmStatus};
 use std::collections::VecDeque;
@@ -45,6 +52,11 @@ pub struct ArmServerConfig {
     pub trace_len: usize,
     /// The clock the safety rules run on.
     pub clock: ArmClock,
+    /// The pre-shared key; [`ArmKey::UNKEYED`] for none.
+    pub key: ArmKey,
+    /// Without a key, take datagrams from beyond loopback all the same (and
+    /// bind any address). Flagged in every state.
+    pub insecure: bool,
 }
 
 /// The arm's clock: what "now" is for the watchdog, validities and latencies.
@@ -71,6 +83,8 @@ impl ArmServerConfig {
             remote_requests: true,
             trace_len: 5000,
             clock: ArmClock::Wall,
+            key: ArmKey::UNKEYED,
+            insecure: false,
         }
     }
 }
@@ -84,6 +98,12 @@ pub enum ServerError {
     PeriodMismatch { config: Duration, driver: Duration },
     #[error("{context}: {source}")]
     Io { context: &'static str, source: std::io::Error },
+    #[error(
+        "an arm without a key binds loopback only, not {0}: give it a key (moment-servo keygen FILE, then --key FILE on both sides) or, on a network you trust, --insecure"
+    )]
+    UnkeyedBeyondLoopback(SocketAddr),
+    #[error(transparent)]
+    Key(#[from] KeyError),
     #[error("the server thread has stopped")]
     Stopped,
     #[error("the server thread panicked")]
@@ -127,11 +147,20 @@ pub struct ArmServer<D: JointDriver> {
     sup: Supervisor,
     socket: UdpSocket,
     cfg: ArmServerConfig,
-    peer: Option<SocketAddr>,
-    /// The old peer after a disconnect: it gets one last state (with its ack).
-    closing: Option<SocketAddr>,
+    handshake_key: MacKey,
+    link: LinkFlags,
+    peer: Option<Session>,
+    /// Handshakes answered but not yet connected, newest last.
+    pending: VecDeque<Session>,
+    /// The controller nonces of the last hellos answered: a replayed hello is
+    /// refused, so recorded hellos cannot crowd out a controller's handshake.
+    seen_hellos: VecDeque<[u8; protocol::NONCE_LEN]>,
+    /// The old session after a disconnect: it gets one last state (with its ack).
+    closing: Option<Session>,
     /// A controller refused a session: it gets one state answering its request.
-    refusal: Option<(SocketAddr, u32)>,
+    refusal: Option<(Session, u32)>,
+    /// The counter of the datagrams the arm sends (all of them, every session).
+    tx_counter: u64,
     start: Instant,
     sequence: u64,
     ack: (u32, RequestResult),
@@ -140,6 +169,27 @@ pub struct ArmServer<D: JointDriver> {
     cycle_time: Duration,
     out: Vec<u8>,
 }
+
+/// A session of the link: who, its id and key, and the last counter accepted
+/// from it.
+#[derive(Debug, Clone)]
+struct Session {
+    addr: SocketAddr,
+    id: u64,
+    key: MacKey,
+    rx_counter: u64,
+    /// Arm time of the handshake (pending sessions expire).
+    opened: Duration,
+    /// The challenge that opened it, sent again to a resent hello.
+    challenge: ChallengeMsg,
+}
+
+/// Handshakes kept pending at once; a newer one evicts the oldest.
+const PENDING_MAX: usize = 8;
+/// Hello nonces remembered against replay.
+const HELLOS_REMEMBERED: usize = 4096;
+/// A pending handshake not connected within this is forgotten.
+const PENDING_TTL: Duration = Duration::from_secs(5);
 
 /// A datagram as the receiver thread took it off the socket.
 struct Datagram {
@@ -166,14 +216,23 @@ impl<D: JointDriver + 'static> ArmServer<D> {
             return Err(ServerError::PeriodMismatch { config: cfg.safety.period, driver: driver.period() });
         }
         let sup = Supervisor::new(cfg.safety.clone())?;
+        let unkeyed = cfg.key.is_unkeyed();
+        if unkeyed && !cfg.insecure && !cfg.bind.ip().is_loopback() {
+            return Err(ServerError::UnkeyedBeyondLoopback(cfg.bind));
+        }
         let socket = UdpSocket::bind(cfg.bind).map_err(|source| ServerError::Io { context: "binding the arm socket", source })?;
         Ok(ArmServer {
             driver,
             sup,
             socket,
+            handshake_key: MacKey::handshake(&cfg.key),
+            link: LinkFlags { unkeyed, insecure: unkeyed && cfg.insecure },
             peer: None,
+            pending: VecDeque::with_capacity(PENDING_MAX),
+            seen_hellos: VecDeque::with_capacity(HELLOS_REMEMBERED),
             closing: None,
             refusal: None,
+            tx_counter: 0,
             start: Instant::now(),
             sequence: 0,
             ack: (0, RequestResult::None),
@@ -272,6 +331,7 @@ impl<D: JointDriver + 'static> ArmServer<D> {
             arm_time_ns: u64::try_from(now.as_nanos()).unwrap_or(u64::MAX),
             period_us: u32::try_from(self.cfg.safety.period.as_micros()).unwrap_or(u32::MAX),
             status: self.sup.status(self.peer.is_some()),
+            link: self.link,
             request_id: self.ack.0,
             request_result: self.ack.1,
             last_command_latency_us: self.sup.last_latency().map(|d| u32::try_from(d.as_micros()).unwrap_or(u32::MAX - 1)),
@@ -281,12 +341,11 @@ impl<D: JointDriver + 'static> ArmServer<D> {
             qd_out_rad_s: out,
             counters: *self.sup.counters(),
         };
-        if protocol::encode_state_into(&msg, &mut self.out).is_ok() {
-            for to in self.peer.iter().chain(self.closing.iter()) {
-                // A send error (no route, buffer full) is a lost state: the
-                // controller's silence then trips the watchdog if it lasts.
-                let _ = self.socket.send_to(&self.out, to);
-            }
+        let sessions: Vec<Session> = self.peer.iter().chain(self.closing.iter()).cloned().collect();
+        for to in &sessions {
+            // A send error (no route, buffer full) is a lost state: the
+            // controller's silence then trips the watchdog if it lasts.
+            self.send(to, Message::State(msg.clone()));
         }
         self.closing = None;
         if let Some((to, id)) = self.refusal.take() {
@@ -296,9 +355,7 @@ impl<D: JointDriver + 'static> ArmServer<D> {
                 status: ArmStatus { connected: false, ..msg.status },
                 ..msg.clone()
             };
-            if protocol::encode_state_into(&refused, &mut self.out).is_ok() {
-                let _ = self.socket.send_to(&self.out, to);
-            }
+            self.send(&to, Message::State(refused));
         }
         if let Ok(mut sh) = shared.lock() {
             if self.cfg.trace_len > 0 {
@@ -315,7 +372,7 @@ impl<D: JointDriver + 'static> ArmServer<D> {
                     commands_accepted: msg.counters.commands_accepted,
                 });
             }
-            sh.snapshot = Some(ServerSnapshot { state: msg.to_arm_state(Instant::now()), peer: self.peer });
+            sh.snapshot = Some(ServerSnapshot { state: msg.to_arm_state(Instant::now()), peer: self.peer.as_ref().map(|p| p.addr) });
         }
     }
 
@@ -332,6 +389,18 @@ impl<D: JointDriver + 'static> ArmServer<D> {
         }
     }
 
+    /// Seals `message` in `to`'s session with the next counter and sends it.
+    fn send(&mut self, to: &Session, message: Message) {
+        self.tx_counter += 1;
+        let env = Envelope { session: to.id, counter: self.tx_counter, message };
+        let key = if env.message.kind().is_handshake() { &self.handshake_key } else { &to.key };
+        if protocol::encode_into(&env, key, &mut self.out).is_ok() {
+            let _ = self.socket.send_to(&self.out, to.addr);
+        }
+    }
+
+    /// Judges one datagram: its structure, its source, its session and key, its
+    /// MAC, its counter, then its message. Every rejection is counted once.
     fn handle(&mut self, d: &Datagram) {
         let at = match self.cfg.clock {
             ArmClock::Wall => d.at,
@@ -339,43 +408,120 @@ impl<D: JointDriver + 'static> ArmServer<D> {
             ArmClock::Cycles => self.cycle_time,
         };
         let from = d.from;
-        match protocol::decode(&d.bytes) {
-            Err(e) => self.sup.count_decode_error(&e),
-            Ok(Message::State(_)) => bump(&mut self.sup.counters_mut().wrong_direction),
-            Ok(Message::Request(r)) => self.remote(r, from),
-            Ok(Message::Command(c)) => {
-                if self.peer == Some(from) {
-                    let _ = self.sup.on_command(&c, at);
-                } else {
-                    bump(&mut self.sup.counters_mut().wrong_peer);
+        let header = match protocol::peek(&d.bytes) {
+            Ok(h) => h,
+            Err(e) => return self.sup.count_decode_error(&e),
+        };
+        if self.link.unkeyed && !self.link.insecure && !from.ip().is_loopback() {
+            return bump(&mut self.sup.counters_mut().not_loopback);
+        }
+        match header.kind {
+            Kind::State | Kind::Challenge => bump(&mut self.sup.counters_mut().wrong_direction),
+            Kind::Hello => match protocol::decode(&d.bytes, &self.handshake_key) {
+                Ok(Envelope { message: Message::Hello(h), .. }) => self.challenge(from, h.controller_nonce, at),
+                Ok(_) => bump(&mut self.sup.counters_mut().malformed),
+                Err(e) => self.sup.count_decode_error(&e),
+            },
+            Kind::Command | Kind::Request => {
+                let open = self.peer.as_ref().is_some_and(|p| p.id == header.session);
+                let pending = self.pending.iter().position(|p| p.id == header.session && p.addr == from);
+                let session = match (open, pending) {
+                    (true, _) if self.peer.as_ref().is_some_and(|p| p.addr != from) => {
+                        return bump(&mut self.sup.counters_mut().wrong_peer);
+                    }
+                    (true, _) => self.peer.as_ref(),
+                    (false, Some(k)) => self.pending.get(k),
+                    (false, None) => return bump(&mut self.sup.counters_mut().wrong_session),
+                };
+                let Some(session) = session else { return };
+                let env = match protocol::decode(&d.bytes, &session.key) {
+                    Ok(env) => env,
+                    Err(e) => return self.sup.count_decode_error(&e),
+                };
+                if env.counter <= session.rx_counter {
+                    return bump(&mut self.sup.counters_mut().replayed);
+                }
+                match (open, pending, env.message) {
+                    (true, _, Message::Command(c)) => {
+                        self.note_counter(env.counter);
+                        let _ = self.sup.on_command(&c, at);
+                    }
+                    (true, _, Message::Request(r)) => {
+                        self.note_counter(env.counter);
+                        self.remote(r);
+                    }
+                    (false, Some(k), Message::Request(r)) if r.action == RequestAction::Connect => {
+                        if let Some(mut s) = self.pending.remove(k) {
+                            s.rx_counter = env.counter;
+                            self.connect(s, r.id);
+                        }
+                    }
+                    // Anything but a connect in a session not yet open.
+                    _ => bump(&mut self.sup.counters_mut().wrong_session),
                 }
             }
         }
     }
 
-    fn remote(&mut self, r: RequestMsg, from: SocketAddr) {
-        if r.action == RequestAction::Connect {
-            if matches!(self.peer, Some(p) if p != from && self.sup.status(true).enabled) {
-                // Tell the refused controller once, in a state of its own; the
-                // session's acknowledgements are not touched.
-                self.refusal = Some((from, r.id));
-                bump(&mut self.sup.counters_mut().requests_refused);
-                return;
-            }
-            if self.peer != Some(from) {
-                // A new session: nothing of the old one carries over, and its
-                // acknowledgement (the connect's id) starts the new id sequence.
-                self.sup.disarm();
-                self.peer = Some(from);
-            }
-            self.finish_request(r.id, RequestResult::Ok);
+    fn note_counter(&mut self, counter: u64) {
+        if let Some(p) = self.peer.as_mut() {
+            p.rx_counter = counter;
+        }
+    }
+
+    /// Answers a hello: a new pending session with a fresh arm nonce and id,
+    /// its key derived from both nonces, and a challenge to the sender.
+    fn challenge(&mut self, from: SocketAddr, controller_nonce: [u8; protocol::NONCE_LEN], at: Duration) {
+        let (Ok(arm_nonce), Ok(id)) = (key::nonce(), key::session_id()) else {
+            // No randomness, no session: the controller's handshake times out.
+            return bump(&mut self.sup.counters_mut().requests_refused);
+        };
+        if self.seen_hellos.contains(&controller_nonce) {
+            // The controller resending its hello (our challenge was lost) gets
+            // the same challenge again; anyone else replaying it gets nothing.
+            let again = self.pending.iter().find(|p| p.addr == from && p.challenge.controller_nonce == controller_nonce).cloned();
+            return match again {
+                Some(p) => self.send(&p, Message::Challenge(p.challenge)),
+                None => bump(&mut self.sup.counters_mut().replayed),
+            };
+        }
+        if self.seen_hellos.len() == HELLOS_REMEMBERED {
+            self.seen_hellos.pop_front();
+        }
+        self.seen_hellos.push_back(controller_nonce);
+        self.pending.retain(|p| at.saturating_sub(p.opened) < PENDING_TTL && p.addr != from);
+        if self.pending.len() == PENDING_MAX {
+            self.pending.pop_front();
+        }
+        let challenge = ChallengeMsg { controller_nonce, arm_nonce };
+        let key = MacKey::session(&self.cfg.key, id, &arm_nonce, &controller_nonce);
+        let session = Session { addr: from, id, key, rx_counter: 0, opened: at, challenge };
+        bump(&mut self.sup.counters_mut().handshakes);
+        self.send(&session, Message::Challenge(challenge));
+        self.pending.push_back(session);
+    }
+
+    /// A connect in a pending session that proved the key: it becomes the
+    /// session, unless another controller holds the arm enabled.
+    fn connect(&mut self, new: Session, id: u32) {
+        if matches!(&self.peer, Some(p) if p.addr != new.addr && self.sup.status(true).enabled) {
+            // Tell the refused controller once, in a state of its own; the
+            // session's acknowledgements are not touched.
+            self.refusal = Some((new, id));
+            bump(&mut self.sup.counters_mut().requests_refused);
             return;
         }
-        if self.peer != Some(from) {
-            bump(&mut self.sup.counters_mut().wrong_peer);
-            return;
+        if self.peer.as_ref().is_none_or(|p| p.addr != new.addr) {
+            // Another controller: nothing of the old session carries over.
+            self.sup.disarm();
         }
-        if r.id == self.ack.0 {
+        // The connect's id starts the new session's id sequence.
+        self.peer = Some(new);
+        self.finish_request(id, RequestResult::Ok);
+    }
+
+    fn remote(&mut self, r: RequestMsg) {
+        if r.action == RequestAction::Connect || r.id == self.ack.0 {
             return; // a retransmission: acknowledged in every state already
         }
         let result = if !self.cfg.remote_requests && r.action != RequestAction::Disconnect && r.action != RequestAction::Disable {
@@ -528,6 +674,7 @@ mod tests {
     use super::*;
     use crate::driver::KinematicDriver;
     use crate::protocol::{CommandMsg, RequestMsg};
+    use proptest::prelude::*;
 
     const P: Duration = Duration::from_millis(2);
 
@@ -537,19 +684,43 @@ mod tests {
         ArmServer::new(d, ArmServerConfig::loopback(SafetyConfig::puma260(P))).unwrap().spawn().unwrap()
     }
 
-    fn recv_state(sock: &UdpSocket) -> StateMsg {
-        let mut buf = [0u8; 1024];
-        for _ in 0..100 {
-            let (n, _) = sock.recv_from(&mut buf).unwrap();
-            if let Ok(Message::State(s)) = protocol::decode(&buf[..n]) {
-                return s;
-            }
-        }
-        panic!("no state");
+    /// A controller by hand: a socket and its session.
+    struct Raw {
+        sock: UdpSocket,
+        to: SocketAddr,
+        link: protocol::SessionLink,
     }
 
-    fn send(sock: &UdpSocket, to: SocketAddr, m: &Message) {
-        sock.send_to(&protocol::encode(m).unwrap(), to).unwrap();
+    impl Raw {
+        /// Handshakes with the arm at `to` holding `key`.
+        fn connect(to: SocketAddr, key: &ArmKey) -> Raw {
+            let sock = UdpSocket::bind("127.0.0.1:0").unwrap();
+            sock.set_read_timeout(Some(Duration::from_secs(1))).unwrap();
+            let hs = protocol::Handshake::new(key).unwrap();
+            sock.send_to(&hs.hello(), to).unwrap();
+            let mut buf = [0u8; 1024];
+            let (n, _) = sock.recv_from(&mut buf).unwrap();
+            let link = hs.accept(&buf[..n]).unwrap();
+            let mut raw = Raw { sock, to, link };
+            raw.send(Message::Request(RequestMsg { id: 1, action: RequestAction::Connect }));
+            raw
+        }
+
+        fn send(&mut self, m: Message) {
+            let b = self.link.seal(m).unwrap();
+            self.sock.send_to(&b, self.to).unwrap();
+        }
+
+        fn recv_state(&mut self) -> StateMsg {
+            let mut buf = [0u8; 1024];
+            for _ in 0..100 {
+                let (n, _) = self.sock.recv_from(&mut buf).unwrap();
+                if let Ok(Message::State(s)) = self.link.open(&buf[..n]) {
+                    return s;
+                }
+            }
+            panic!("no state");
+        }
     }
 
     #[test]
@@ -563,29 +734,47 @@ mod tests {
     #[test]
     fn session_streams_states_and_only_the_peer_commands() {
         let h = server(true);
-        let a = UdpSocket::bind("127.0.0.1:0").unwrap();
-        let b = UdpSocket::bind("127.0.0.1:0").unwrap();
-        a.set_read_timeout(Some(Duration::from_secs(1))).unwrap();
-        b.set_read_timeout(Some(Duration::from_secs(1))).unwrap();
-        send(&a, h.addr(), &Message::Request(RequestMsg { id: 1, action: RequestAction::Connect }));
-        let s = recv_state(&a);
-        assert!(s.status.connected);
-        send(&a, h.addr(), &Message::Request(RequestMsg { id: 2, action: RequestAction::Enable }));
-        let mut s = recv_state(&a);
+        let mut a = Raw::connect(h.addr(), &ArmKey::UNKEYED);
+        let s = a.recv_state();
+        assert!(s.status.connected && s.link.unkeyed && !s.link.insecure);
+        a.send(Message::Request(RequestMsg { id: 2, action: RequestAction::Enable }));
+        let mut s = a.recv_state();
         while s.request_id != 2 {
-            s = recv_state(&a);
+            s = a.recv_state();
         }
         assert_eq!(s.request_result, RequestResult::Ok);
         assert!(s.status.enabled && s.status.homed);
-        // b may neither command nor take over an enabled arm.
-        send(&b, h.addr(), &Message::Command(CommandMsg { state_sequence: s.sequence, validity_us: 20_000, qd_rad_s: vec![0.1; 6] }));
-        send(&b, h.addr(), &Message::Request(RequestMsg { id: 1, action: RequestAction::Connect }));
-        let refusal = recv_state(&b);
+        // b may neither command in a's session nor take over an enabled arm.
+        let b_sock = UdpSocket::bind("127.0.0.1:0").unwrap();
+        let cmd =
+            a.link.seal(Message::Command(CommandMsg { state_sequence: s.sequence, validity_us: 20_000, qd_rad_s: vec![0.1; 6] })).unwrap();
+        b_sock.send_to(&cmd, h.addr()).unwrap();
+        let mut b = Raw::connect(h.addr(), &ArmKey::UNKEYED);
+        let refusal = b.recv_state();
         assert_eq!((refusal.request_id, refusal.request_result), (1, RequestResult::RefusedSession));
         let s = h.wait_for(Duration::from_secs(1), |s| s.state.counters.wrong_peer >= 1).unwrap();
-        assert_eq!(s.peer, Some(a.local_addr().unwrap()));
+        assert_eq!(s.peer, Some(a.sock.local_addr().unwrap()));
         assert_eq!(s.state.counters.requests_refused, 1);
+        assert_eq!(s.state.counters.handshakes, 2);
         h.shutdown().unwrap();
+    }
+
+    #[test]
+    fn an_unkeyed_arm_binds_loopback_only_unless_insecure() {
+        let d = || KinematicDriver::new(vec![0.0; 6], P, 0.0);
+        let any = ArmServerConfig { bind: SocketAddr::from(([0, 0, 0, 0], 0)), ..ArmServerConfig::loopback(SafetyConfig::puma260(P)) };
+        let e = ArmServer::new(d(), any.clone()).err().expect("bound beyond loopback without a key");
+        assert!(matches!(e, ServerError::UnkeyedBeyondLoopback(_)), "{e}");
+        assert!(e.to_string().contains("--insecure"), "{e}");
+        let h = ArmServer::new(d(), ArmServerConfig { insecure: true, ..any.clone() }).unwrap().spawn().unwrap();
+        let s = h.wait_for(Duration::from_secs(1), |_| true).unwrap();
+        drop(s);
+        let port = h.addr().port();
+        let mut a = Raw::connect(SocketAddr::from(([127, 0, 0, 1], port)), &ArmKey::UNKEYED);
+        let s = a.recv_state();
+        assert!(s.link.unkeyed && s.link.insecure, "every state flags an insecure arm");
+        let keyed = ArmServerConfig { key: ArmKey::from_bytes([5; 32]), ..any };
+        assert!(ArmServer::new(d(), keyed).is_ok());
     }
 
     #[test]
@@ -597,5 +786,168 @@ mod tests {
         let s = h.wait_for(Duration::from_secs(1), |s| s.state.status.homed && s.state.sequence > 3).unwrap();
         assert!(s.state.status.enabled && !s.state.status.connected);
         assert!(h.trace().len() >= 3);
+    }
+
+    /// A keyed server, not spawned, stepped by hand: a controller's session
+    /// opened through `handle`, the arm enabled and homed, one command accepted.
+    struct Bench {
+        srv: ArmServer<KinematicDriver>,
+        shared: Mutex<Shared>,
+        legit: Raw,
+        /// The legitimate controller's hello, as an eavesdropper recorded it.
+        hello: Vec<u8>,
+        at: Duration,
+    }
+
+    const KEY: ArmKey = ArmKey::from_bytes([0x5a; 32]);
+
+    impl Bench {
+        fn new() -> Bench {
+            let d = KinematicDriver::new(vec![0.0; 6], P, 0.0).homed();
+            let cfg = ArmServerConfig { key: KEY, trace_len: 0, ..ArmServerConfig::loopback(SafetyConfig::puma260(P)) };
+            let mut srv = ArmServer::new(d, cfg).unwrap();
+            let to = srv.local_addr().unwrap();
+            let sock = UdpSocket::bind("127.0.0.1:0").unwrap();
+            sock.set_read_timeout(Some(Duration::from_secs(1))).unwrap();
+            let from = sock.local_addr().unwrap();
+            let hs = protocol::Handshake::new(&KEY).unwrap();
+            srv.handle(&Datagram { bytes: hs.hello(), from, at: Duration::ZERO });
+            let mut buf = [0u8; 1024];
+            let (n, _) = sock.recv_from(&mut buf).unwrap();
+            let link = hs.accept(&buf[..n]).unwrap();
+            let mut legit = Raw { sock, to, link };
+            let connect = legit.link.seal(Message::Request(RequestMsg { id: 1, action: RequestAction::Connect })).unwrap();
+            srv.handle(&Datagram { bytes: connect, from, at: Duration::ZERO });
+            assert_eq!(srv.peer.as_ref().map(|p| p.addr), Some(from));
+            assert_eq!(srv.sup.enable(), RequestResult::Ok);
+            let shared = Mutex::new(Shared { snapshot: None, trace: VecDeque::new() });
+            let mut b = Bench { srv, shared, legit, hello: hs.hello(), at: Duration::ZERO };
+            b.cycle();
+            let ok = b.command();
+            b.deliver(ok, from);
+            assert_eq!(b.srv.sup.counters().commands_accepted, 1, "{:?}", b.srv.sup.counters());
+            b
+        }
+
+        fn cycle(&mut self) {
+            self.at += P;
+            self.srv.start = Instant::now() - self.at;
+            self.srv.cycle(&self.shared);
+        }
+
+        /// A valid command in the legitimate session for the last state.
+        fn command(&mut self) -> Vec<u8> {
+            let c = CommandMsg { state_sequence: self.srv.sequence, validity_us: 20_000, qd_rad_s: vec![0.05; 6] };
+            self.legit.link.seal(Message::Command(c)).unwrap()
+        }
+
+        fn deliver(&mut self, bytes: Vec<u8>, from: SocketAddr) {
+            self.srv.handle(&Datagram { bytes, from, at: self.at + Duration::from_micros(100) });
+        }
+    }
+
+    /// How an attacker without the key, or the network, turns datagrams.
+    #[derive(Debug, Clone)]
+    enum Attack {
+        /// A valid command with bits flipped (at least one).
+        Flip(Vec<(usize, u8)>),
+        /// A valid command cut short.
+        Truncate(usize),
+        /// Random bytes.
+        Noise(Vec<u8>),
+        /// A valid header and body with a made-up MAC.
+        ForgeMac([u8; protocol::MAC_LEN]),
+        /// A command sealed under another key, in the session's id.
+        WrongKey,
+        /// The command accepted first, again.
+        Replay,
+        /// A valid command sent from another address.
+        OtherAddress,
+        /// A hello recorded earlier, replayed from another address.
+        ReplayHello,
+        /// A connect for a session the attacker made up.
+        ForgeConnect(u64),
+    }
+
+    fn attack() -> impl Strategy<Value = Attack> {
+        prop_oneof![
+            proptest::collection::vec((0usize..200, 1u8..=255), 1..4).prop_map(Attack::Flip),
+            (0usize..108).prop_map(Attack::Truncate),
+            proptest::collection::vec(any::<u8>(), 0..400).prop_map(Attack::Noise),
+            any::<[u8; protocol::MAC_LEN]>().prop_map(Attack::ForgeMac),
+            Just(Attack::WrongKey),
+            Just(Attack::Replay),
+            Just(Attack::OtherAddress),
+            Just(Attack::ReplayHello),
+            any::<u64>().prop_map(Attack::ForgeConnect),
+        ]
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig { cases: 1024, ..ProptestConfig::default() })]
+
+        /// The server's handling of every datagram: no panic, nothing accepted
+        /// without the session's key, each rejection counted once, and the
+        /// session intact afterwards.
+        #[test]
+        fn no_datagram_without_the_session_key_is_accepted(attacks in proptest::collection::vec(attack(), 1..40)) {
+            let mut b = Bench::new();
+            let first = b.srv.sup.counters().commands_accepted;
+            b.cycle();
+            let recorded = b.command(); // delivered once, then replayed below
+            let replay = { let c = recorded.clone(); b.deliver(c, b.legit.sock.local_addr().unwrap()); recorded };
+            let accepted = b.srv.sup.counters().commands_accepted;
+            prop_assert_eq!(accepted, first + 1);
+            let from = b.legit.sock.local_addr().unwrap();
+            let stranger = SocketAddr::from(([127, 0, 0, 1], 9));
+            let mut accepted = accepted;
+            for a in &attacks {
+                // The controller keeps commanding through the attack.
+                b.cycle();
+                let ok = b.command();
+                b.deliver(ok, from);
+                accepted += 1;
+                let (bytes, src) = match a {
+                    Attack::Flip(flips) => {
+                        let mut c = b.command();
+                        let mut changed = false;
+                        for &(i, x) in flips {
+                            let i = i % c.len();
+                            c[i] ^= x;
+                            changed = true;
+                        }
+                        prop_assume!(changed);
+                        (c, from)
+                    }
+                    Attack::Truncate(n) => { let c = b.command(); (c[..(*n).min(c.len() - 1)].to_vec(), from) }
+                    Attack::Noise(v) => (v.clone(), stranger),
+                    Attack::ForgeMac(tag) => {
+                        let mut c = b.command();
+                        let body = c.len() - protocol::MAC_LEN;
+                        c[body..].copy_from_slice(tag);
+                        (c, from)
+                    }
+                    Attack::WrongKey => {
+                        let mut other = protocol::SessionLink::new(b.legit.link.session(), MacKey::session(&ArmKey::from_bytes([1; 32]), b.legit.link.session(), &[0; 16], &[0; 16]), 0);
+                        let c = CommandMsg { state_sequence: b.srv.sequence, validity_us: 20_000, qd_rad_s: vec![0.5; 6] };
+                        (other.seal(Message::Command(c)).unwrap(), from)
+                    }
+                    Attack::Replay => (replay.clone(), from),
+                    Attack::OtherAddress => (b.command(), stranger),
+                    Attack::ReplayHello => (b.hello.clone(), stranger),
+                    Attack::ForgeConnect(session) => {
+                        let mut l = protocol::SessionLink::new(*session | 1, MacKey::handshake(&ArmKey::UNKEYED), 0);
+                        (l.seal(Message::Request(RequestMsg { id: 1, action: RequestAction::Connect })).unwrap(), stranger)
+                    }
+                };
+                let before = b.srv.sup.counters().rejected();
+                b.deliver(bytes, src);
+                let counted = b.srv.sup.counters().rejected() - before;
+                prop_assert_eq!(counted, 1, "{:?} not counted once", a);
+                prop_assert_eq!(b.srv.sup.counters().commands_accepted, accepted, "accepted after {:?}", a);
+                prop_assert_eq!(b.srv.peer.as_ref().map(|p| p.addr), Some(from));
+            }
+            prop_assert_eq!(b.srv.sup.counters().watchdog_trips, 0);
+        }
     }
 }

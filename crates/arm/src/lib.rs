@@ -9,7 +9,8 @@
 //! [`arm_server`], so a dead or confused controller cannot move the arm.
 //!
 //! - [`protocol`]: the wire format (fixed-size, versioned, little-endian UDP
-//!   datagrams with a CRC32), pure encode/decode.
+//!   datagrams, each with a MAC under a per-session key), pure encode/decode.
+//! - [`key`]: the link's pre-shared key, its file, nonces.
 //! - [`driver`]: the [`driver::JointDriver`] seam under the arm server (a real
 //!   motion controller, the rapier simulation of the sim crate, or the
 //!   [`driver::KinematicDriver`]).
@@ -33,6 +34,7 @@ pub mod arm_plant;
 pub mod arm_server;
 pub mod driver;
 pub mod frame_source;
+pub mod key;
 pub mod protocol;
 pub mod proxy;
 pub mod safety;
@@ -127,7 +129,7 @@ macro_rules! arm_counters {
         }
 
         impl ArmCounters {
-            /// Number of counters on the wire (25 in protocol version 1).
+            /// Number of counters on the wire (29 in protocol version 2).
             pub const COUNT: usize = [$(stringify!($name)),*].len();
 
             /// The counters' names, in wire order.
@@ -157,11 +159,21 @@ arm_counters! {
     bad_version,
     /// Longer than declared, or a length that does not fit its type and joint count.
     bad_length,
-    bad_checksum,
+    /// A MAC that does not match: forged, corrupted, another session's, or
+    /// sent with another key.
+    bad_mac,
     /// Unknown type, mode or action, non-zero reserved bytes, joint count out of range.
     malformed,
     /// A NaN or infinite number in the payload.
     non_finite,
+    /// A session id that is neither the open session's nor a pending
+    /// handshake's, or a pending handshake's datagram other than its connect.
+    wrong_session,
+    /// A valid MAC on a counter not above the last accepted one: a replayed,
+    /// duplicated or reordered datagram.
+    replayed,
+    /// From beyond loopback to an arm without a key (and without `--insecure`).
+    not_loopback,
     /// From an address other than the open session's.
     wrong_peer,
     /// A state message sent to the arm.
@@ -191,9 +203,11 @@ arm_counters! {
     overrun_cycles,
     requests_accepted,
     requests_refused,
+    /// Hellos answered with a challenge (not a rejection).
+    handshakes,
 }
 
-const _: () = assert!(ArmCounters::COUNT == 25, "protocol version 1 carries 25 counters");
+const _: () = assert!(ArmCounters::COUNT == 29, "protocol version 2 carries 29 counters");
 
 impl ArmCounters {
     /// The counter named `name` (one of [`ArmCounters::NAMES`]).
@@ -205,7 +219,7 @@ impl ArmCounters {
     pub fn rejected(&self) -> u64 {
         let a = self.to_array();
         // truncated ..= not_ready (pinned by a test)
-        a[2..=18].iter().map(|&c| u64::from(c)).sum()
+        a[2..=21].iter().map(|&c| u64::from(c)).sum()
     }
 }
 
@@ -324,6 +338,12 @@ pub enum BackendError {
     Refused { action: protocol::RequestAction, result: protocol::RequestResult },
     #[error("timed out after {after:?} waiting for {what}")]
     Timeout { what: &'static str, after: Duration },
+    #[error("no answer to the handshake from {server} within {after:?}: the arm holds another key (or none), or no arm listens there")]
+    Handshake { server: std::net::SocketAddr, after: Duration },
+    #[error("refusing to talk to {0} without a key: beyond loopback give --key FILE (the arm's key), or --insecure on a network you trust")]
+    UnkeyedBeyondLoopback(std::net::SocketAddr),
+    #[error(transparent)]
+    Key(#[from] key::KeyError),
     #[error("the backend's I/O thread has stopped")]
     Disconnected,
     #[error("frame of {width} x {height} pixels has {pixels} pixel values")]
@@ -391,12 +411,12 @@ mod tests {
         }
         let c = ArmCounters::from_array(&a);
         assert_eq!(c.to_array(), a);
-        assert_eq!(c.bad_checksum, 6 * 7 + 1);
-        assert_eq!(c.requests_refused, 24 * 7 + 1);
-        assert_eq!(c.get("bad_checksum"), Some(c.bad_checksum));
+        assert_eq!(c.bad_mac, 6 * 7 + 1);
+        assert_eq!(c.handshakes, 28 * 7 + 1);
+        assert_eq!(c.get("bad_mac"), Some(c.bad_mac));
         assert_eq!(c.get("no_such_counter"), None);
         // The slice that rejected() sums.
-        assert_eq!((ArmCounters::NAMES[2], ArmCounters::NAMES[18]), ("truncated", "not_ready"));
+        assert_eq!((ArmCounters::NAMES[2], ArmCounters::NAMES[21]), ("truncated", "not_ready"));
     }
 
     #[test]
@@ -407,9 +427,11 @@ mod tests {
             truncated: 1,
             not_ready: 2,
             accel_limited_cycles: 9,
+            handshakes: 4,
+            replayed: 5,
             ..Default::default()
         };
-        assert_eq!(c.rejected(), 3);
+        assert_eq!(c.rejected(), 8);
     }
 
     #[test]

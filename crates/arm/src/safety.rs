@@ -335,7 +335,7 @@ impl Supervisor {
             ProtocolError::BadMagic { .. } => &mut c.bad_magic,
             ProtocolError::UnsupportedVersion { .. } => &mut c.bad_version,
             ProtocolError::BadLength { .. } => &mut c.bad_length,
-            ProtocolError::BadChecksum { .. } => &mut c.bad_checksum,
+            ProtocolError::BadMac => &mut c.bad_mac,
             ProtocolError::Malformed { .. } => &mut c.malformed,
             ProtocolError::NonFinite { .. } => &mut c.non_finite,
         });

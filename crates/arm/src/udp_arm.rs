@@ -9,9 +9,16 @@
 //! arm's watchdog.
 //!
 //! The thread also keeps link statistics: states received, lost (sequence
-//! gaps), late (older than the newest), and the round trip the arm measured.
+//! gaps), late (older than the newest), rejected (bad MAC, replayed), and the
+//! round trip the arm measured.
+//!
+//! `connect` first runs the handshake (see [`crate::protocol`]): a hello with
+//! a fresh nonce, the arm's challenge checked under the pre-shared key (so the
+//! controller talks only to an arm holding it), then every datagram of the
+//! session sealed with the session's key and a counter.
 
-use crate::protocol::{self, CommandMsg, Message, RequestAction, RequestMsg, RequestResult};
+use crate::key::ArmKey;
+use crate::protocol::{self, CommandMsg, Handshake, LinkError, Message, RequestAction, RequestMsg, RequestResult, SessionLink};
 use crate::{Arm, ArmState, BackendError, check_joint_velocity};
 use std::collections::VecDeque;
 use std::io::ErrorKind;
@@ -38,6 +45,10 @@ pub struct UdpArmConfig {
     pub request_timeout: Duration,
     /// How often an unacknowledged request is sent again.
     pub request_retry: Duration,
+    /// The arm's pre-shared key; [`ArmKey::UNKEYED`] for an arm without one.
+    pub key: ArmKey,
+    /// Talk to an arm without a key beyond loopback all the same.
+    pub insecure: bool,
 }
 
 impl UdpArmConfig {
@@ -50,6 +61,8 @@ impl UdpArmConfig {
             max_wire_validity: Duration::from_millis(50),
             request_timeout: Duration::from_secs(2),
             request_retry: Duration::from_millis(20),
+            key: ArmKey::UNKEYED,
+            insecure: false,
         }
     }
 }
@@ -84,6 +97,12 @@ pub struct LinkStats {
     pub decode_errors: u64,
     /// Datagrams from an address other than the server's.
     pub foreign: u64,
+    /// Datagrams from the server's address whose MAC failed (forged,
+    /// corrupted, another session's) or of another session.
+    pub unauthenticated: u64,
+    /// Authentic datagrams with a counter not above the last one: duplicated,
+    /// reordered or replayed.
+    pub replayed: u64,
     pub commands_sent: u64,
     /// Commands sent with zero velocity because the loop's setpoint had expired.
     pub commands_expired_setpoint: u64,
@@ -112,6 +131,19 @@ struct Inner {
     /// The arm's last request acknowledgement: (id, result).
     ack: Option<(u32, RequestResult)>,
     wrong_joint_count: bool,
+    /// The handshake awaiting the arm's challenge.
+    hello: Option<Handshake>,
+    /// The session, once the arm's challenge checked out.
+    link: Option<SessionLink>,
+}
+
+impl Inner {
+    /// Seals `message` in the session with the next counter.
+    fn seal(&mut self, message: Message, out: &mut Vec<u8>) -> Result<(), BackendError> {
+        let link = self.link.as_mut().ok_or(BackendError::NoState)?;
+        link.seal_into(message, out)?;
+        Ok(())
+    }
 }
 
 const WINDOW: usize = 4096;
@@ -128,11 +160,14 @@ pub struct UdpArm {
 }
 
 impl UdpArm {
-    /// Binds, starts the I/O thread, opens a session and waits for its
-    /// acknowledgement.
+    /// Binds, starts the I/O thread, runs the handshake, opens the session
+    /// and waits for its acknowledgement.
     pub fn connect(cfg: UdpArmConfig) -> Result<Self, BackendError> {
         if cfg.joints == 0 || cfg.joints > protocol::MAX_JOINTS {
             return Err(BackendError::JointCount { expected: protocol::MAX_JOINTS, found: cfg.joints });
+        }
+        if cfg.key.is_unkeyed() && !cfg.insecure && !cfg.server.ip().is_loopback() {
+            return Err(BackendError::UnkeyedBeyondLoopback(cfg.server));
         }
         let bind = cfg.bind.unwrap_or_else(|| {
             let ip = if cfg.server.ip().is_loopback() {
@@ -162,6 +197,8 @@ impl UdpArm {
                 last_rtt_seq: 0,
                 ack: None,
                 wrong_joint_count: false,
+                hello: Some(Handshake::new(&cfg.key)?),
+                link: None,
             }),
             Condvar::new(),
         ));
@@ -174,8 +211,29 @@ impl UdpArm {
                 .map_err(|source| BackendError::Io { context: "spawning the controller I/O thread", source })?
         };
         let mut arm = UdpArm { cfg, socket, inner, stop, io: Some(io), next_id: 1 };
+        arm.handshake()?;
         arm.request(RequestAction::Connect)?;
         Ok(arm)
+    }
+
+    /// Sends the hello (again every `request_retry`) until the I/O thread has
+    /// checked the arm's challenge, at most `request_timeout`.
+    fn handshake(&mut self) -> Result<(), BackendError> {
+        let (lock, cv) = &*self.inner;
+        let deadline = Instant::now() + self.cfg.request_timeout;
+        let mut g = lock.lock().map_err(|_| BackendError::Disconnected)?;
+        loop {
+            if g.link.is_some() {
+                return Ok(());
+            }
+            let Some(hello) = g.hello.as_ref().map(Handshake::hello) else { return Err(BackendError::Disconnected) };
+            let _ = self.socket.send_to(&hello, self.cfg.server);
+            let now = Instant::now();
+            if now >= deadline {
+                return Err(BackendError::Handshake { server: self.cfg.server, after: self.cfg.request_timeout });
+            }
+            g = cv.wait_timeout(g, (deadline - now).min(self.cfg.request_retry)).map_err(|_| BackendError::Disconnected)?.0;
+        }
     }
 
     /// Sends a request and waits for the arm's answer; an error if refused.
@@ -183,15 +241,14 @@ impl UdpArm {
         let id = self.next_id;
         self.next_id = self.next_id.wrapping_add(1).max(1);
         let msg = RequestMsg { id, action };
-        let bytes = protocol::encode(&Message::Request(msg))?;
         let (lock, cv) = &*self.inner;
-        {
-            let mut g = lock.lock().map_err(|_| BackendError::Disconnected)?;
-            g.pending = Some(msg);
-        }
-        let _ = self.socket.send_to(&bytes, self.cfg.server);
+        let mut out = Vec::with_capacity(protocol::REQUEST_LEN);
         let deadline = Instant::now() + self.cfg.request_timeout;
         let mut g = lock.lock().map_err(|_| BackendError::Disconnected)?;
+        g.pending = Some(msg);
+        // Sent under the lock, so no command overtakes it with a later counter.
+        g.seal(Message::Request(msg), &mut out)?;
+        let _ = self.socket.send_to(&out, self.cfg.server);
         loop {
             if let Some(result) = g.ack.filter(|(i, _)| *i == id).map(|(_, r)| r) {
                 g.pending = None;
@@ -272,10 +329,13 @@ impl UdpArm {
 
 impl Drop for UdpArm {
     fn drop(&mut self) {
-        if self.io.is_some() {
+        if self.io.is_some()
+            && let Ok(mut g) = self.inner.0.lock()
+        {
             let id = self.next_id;
-            if let Ok(b) = protocol::encode(&Message::Request(RequestMsg { id, action: RequestAction::Disconnect })) {
-                let _ = self.socket.send_to(&b, self.cfg.server);
+            let mut out = Vec::with_capacity(protocol::REQUEST_LEN);
+            if g.seal(Message::Request(RequestMsg { id, action: RequestAction::Disconnect }), &mut out).is_ok() {
+                let _ = self.socket.send_to(&out, self.cfg.server);
             }
         }
         self.stop_io();
@@ -338,8 +398,8 @@ fn io_loop(socket: UdpSocket, cfg: UdpArmConfig, inner: Arc<(Mutex<Inner>, Condv
         if let Some(req) = g.pending
             && last_request_send.elapsed() >= cfg.request_retry
         {
-            if let Ok(b) = protocol::encode(&Message::Request(req)) {
-                let _ = socket.send_to(&b, cfg.server);
+            if g.seal(Message::Request(req), &mut out).is_ok() {
+                let _ = socket.send_to(&out, cfg.server);
             }
             last_request_send = Instant::now();
         }
@@ -352,12 +412,14 @@ fn io_loop(socket: UdpSocket, cfg: UdpArmConfig, inner: Arc<(Mutex<Inner>, Condv
             g.stats.foreign += 1;
             continue;
         }
-        let state = match protocol::decode(&buf[..len]) {
-            Ok(Message::State(s)) => s,
-            _ => {
-                g.stats.decode_errors += 1;
+        let state = match receive(&mut g, &buf[..len]) {
+            Received::State(s) => s,
+            Received::Challenge => {
+                drop(g);
+                cv.notify_all();
                 continue;
             }
+            Received::Nothing => continue,
         };
         g.stats.states_received += 1;
         if state.q_rad.len() != cfg.joints {
@@ -386,7 +448,7 @@ fn io_loop(socket: UdpSocket, cfg: UdpArmConfig, inner: Arc<(Mutex<Inner>, Condv
             validity_us: u32::try_from(validity.as_micros()).unwrap_or(u32::MAX).max(1),
             qd_rad_s: qd,
         };
-        if protocol::encode_command_into(&cmd, &mut out).is_ok() && socket.send_to(&out, cfg.server).is_ok() {
+        if g.seal(Message::Command(cmd), &mut out).is_ok() && socket.send_to(&out, cfg.server).is_ok() {
             g.stats.commands_sent += 1;
             let t = u32::try_from(rx_at.elapsed().as_micros()).unwrap_or(u32::MAX);
             push(&mut g.turnaround_us, t);
@@ -402,5 +464,61 @@ fn io_loop(socket: UdpSocket, cfg: UdpArmConfig, inner: Arc<(Mutex<Inner>, Condv
         g.last_rx = Some(rx_at);
         drop(g);
         cv.notify_all();
+    }
+}
+
+enum Received {
+    State(protocol::StateMsg),
+    /// The handshake's answer: the session is open.
+    Challenge,
+    Nothing,
+}
+
+/// Checks a datagram from the arm: during the handshake its challenge, then
+/// the session's states (MAC, session, counter). Counts and drops the rest.
+fn receive(g: &mut Inner, bytes: &[u8]) -> Received {
+    if let Some(hs) = &g.hello {
+        return match hs.accept(bytes) {
+            Ok(link) => {
+                g.link = Some(link);
+                g.hello = None;
+                Received::Challenge
+            }
+            Err(protocol::HandshakeError::Protocol(protocol::ProtocolError::BadMac)) => {
+                g.stats.unauthenticated += 1;
+                Received::Nothing
+            }
+            Err(protocol::HandshakeError::Stale) => {
+                g.stats.replayed += 1;
+                Received::Nothing
+            }
+            Err(_) => {
+                g.stats.decode_errors += 1;
+                Received::Nothing
+            }
+        };
+    }
+    let Some(link) = g.link.as_mut() else { return Received::Nothing };
+    if protocol::peek(bytes).is_ok_and(|h| h.kind == protocol::Kind::Challenge) {
+        return Received::Nothing; // the arm answering a resent hello again
+    }
+    match link.open(bytes) {
+        Ok(Message::State(s)) => Received::State(s),
+        Ok(_) => {
+            g.stats.decode_errors += 1;
+            Received::Nothing
+        }
+        Err(LinkError::Replayed { .. }) => {
+            g.stats.replayed += 1;
+            Received::Nothing
+        }
+        Err(LinkError::WrongSession { .. } | LinkError::Protocol(protocol::ProtocolError::BadMac)) => {
+            g.stats.unauthenticated += 1;
+            Received::Nothing
+        }
+        Err(LinkError::Protocol(_)) => {
+            g.stats.decode_errors += 1;
+            Received::Nothing
+        }
     }
 }

@@ -8,7 +8,8 @@
 
 use moment_servo_arm::arm_server::{ArmServer, ArmServerConfig, ArmServerHandle, ServerSnapshot, TraceSample};
 use moment_servo_arm::driver::{EStopInput, KinematicDriver};
-use moment_servo_arm::protocol::{self, CommandMsg, Message, RequestAction, RequestMsg, RequestResult, StateMsg};
+use moment_servo_arm::key::ArmKey;
+use moment_servo_arm::protocol::{self, CommandMsg, Handshake, Message, RequestAction, RequestMsg, RequestResult, SessionLink, StateMsg};
 use moment_servo_arm::proxy::{FaultProxy, LinkFaults, ProxyConfig};
 use moment_servo_arm::safety::SafetyConfig;
 use moment_servo_arm::udp_arm::{UdpArm, UdpArmConfig};
@@ -342,7 +343,7 @@ fn moderate_loss_delay_duplication_and_reordering_still_converge() {
     let link = arm.link_stats();
     eprintln!(
         "moderate loss: converged to 1 mrad in {:.2} s; proxy to arm {:?}, to controller {:?}; \
-         arm rejected: duplicate {}, out of order {}, stale {}, expired {}, checksum {}, other decode {}; \
+         arm rejected: duplicate {}, out of order {}, stale {}, expired {}, MAC {}, replayed {}, other decode {}; \
          client: {} states, {} lost, {} late, {} decode errors; arm round trip p50 {} us, p99 {} us",
         took.as_secs_f64(),
         proxy.to_arm(),
@@ -351,7 +352,8 @@ fn moderate_loss_delay_duplication_and_reordering_still_converge() {
         s.counters.out_of_order,
         s.counters.stale,
         s.counters.expired,
-        s.counters.bad_checksum,
+        s.counters.bad_mac,
+        s.counters.replayed,
         s.counters.truncated
             + s.counters.bad_magic
             + s.counters.bad_version
@@ -369,7 +371,7 @@ fn moderate_loss_delay_duplication_and_reordering_still_converge() {
     assert!(max_abs_diff(&s.q_rad, &TARGET) < 2e-3);
     // The faults happened and the arm caught them.
     assert!(proxy.to_arm().dropped > 0 && proxy.to_arm().duplicated > 0 && proxy.to_arm().reordered > 0);
-    assert!(s.counters.duplicate + s.counters.out_of_order > 0);
+    assert!(s.counters.replayed + s.counters.duplicate + s.counters.out_of_order > 0);
     assert!(s.counters.rejected() > 0);
     assert!(link.states_lost > 0);
 }
@@ -426,20 +428,31 @@ fn heavy_loss_stops_safely_with_a_latched_fault_and_reset_recovers() {
     }
 }
 
-fn raw_controller(h: &ArmServerHandle) -> (UdpSocket, StateMsg) {
-    let sock = UdpSocket::bind("127.0.0.1:0").unwrap();
-    sock.set_read_timeout(Some(Duration::from_secs(1))).unwrap();
-    let req = protocol::encode(&Message::Request(RequestMsg { id: 1, action: RequestAction::Connect })).unwrap();
-    sock.send_to(&req, h.addr()).unwrap();
-    let s = next_state(&sock);
-    (sock, s)
+/// A controller by hand over a raw socket: the handshake, then its session.
+struct Raw {
+    sock: UdpSocket,
+    link: SessionLink,
 }
 
-fn next_state(sock: &UdpSocket) -> StateMsg {
+fn raw_controller(h: &ArmServerHandle) -> (Raw, StateMsg) {
+    let sock = UdpSocket::bind("127.0.0.1:0").unwrap();
+    sock.set_read_timeout(Some(Duration::from_secs(1))).unwrap();
+    let hs = Handshake::new(&ArmKey::UNKEYED).unwrap();
+    sock.send_to(&hs.hello(), h.addr()).unwrap();
+    let mut buf = [0u8; 2048];
+    let (n, _) = sock.recv_from(&mut buf).unwrap();
+    let mut raw = Raw { sock, link: hs.accept(&buf[..n]).expect("a challenge") };
+    let req = raw.link.seal(Message::Request(RequestMsg { id: 1, action: RequestAction::Connect })).unwrap();
+    raw.sock.send_to(&req, h.addr()).unwrap();
+    let s = next_state(&mut raw);
+    (raw, s)
+}
+
+fn next_state(raw: &mut Raw) -> StateMsg {
     let mut buf = [0u8; 2048];
     for _ in 0..1000 {
-        let (n, _) = sock.recv_from(&mut buf).expect("no state");
-        if let Ok(Message::State(s)) = protocol::decode(&buf[..n]) {
+        let (n, _) = raw.sock.recv_from(&mut buf).expect("no state");
+        if let Ok(Message::State(s)) = raw.link.open(&buf[..n]) {
             return s;
         }
     }
@@ -451,59 +464,72 @@ fn malformed_truncated_nan_and_wrong_version_packets_are_counted_and_rejected() 
     let _g = serial();
     let (h, _) = start(true, vec![0.0; 6]);
     assert_eq!(h.request(RequestAction::Enable).unwrap(), RequestResult::Ok);
-    let (sock, s) = raw_controller(&h);
+    let (mut raw, s) = raw_controller(&h);
     assert!(s.status.enabled && s.status.homed && s.status.connected);
     let seq = s.sequence;
     let good = CommandMsg { state_sequence: seq, validity_us: 50_000, qd_rad_s: vec![0.5; 6] };
-    let base = protocol::encode(&Message::Command(good.clone())).unwrap();
-    let patched = |f: &dyn Fn(&mut Vec<u8>), seal: bool| {
-        let mut b = base.clone();
-        f(&mut b);
-        if seal {
-            protocol::seal(&mut b);
-        }
-        b
+    let key = raw.link.key().clone();
+    // Each datagram sealed afresh (its own counter), then patched; resealed
+    // where the patch is to pass the MAC and fail a later check.
+    type Make<'a> = Box<dyn Fn(&mut SessionLink) -> Vec<u8> + 'a>;
+    let patched = |f: fn(&mut Vec<u8>), reseal: bool| -> Make<'_> {
+        let (good, key) = (good.clone(), key.clone());
+        Box::new(move |l: &mut SessionLink| {
+            let mut b = l.seal(Message::Command(good.clone())).unwrap();
+            f(&mut b);
+            if reseal {
+                protocol::seal(&mut b, &key);
+            }
+            b
+        })
     };
-    let cmd = |c: CommandMsg| protocol::encode(&Message::Command(c)).unwrap();
-    let mut state_bytes = Vec::new();
-    protocol::encode_state_into(&s, &mut state_bytes).unwrap();
-    let cases: Vec<(&str, Vec<u8>)> = vec![
-        ("truncated", base[..40].to_vec()),
-        ("truncated", base[..5].to_vec()),
-        ("bad_magic", patched(&|b| b[0] = b'X', false)),
-        ("bad_version", patched(&|b| b[4] = 2, true)),
-        ("bad_version", patched(&|b| b[5] = 1, true)),
-        ("bad_checksum", patched(&|b| b[30] ^= 0x10, false)),
-        ("bad_checksum", patched(&|b| b[79] ^= 0xff, false)),
-        ("non_finite", patched(&|b| b[28..36].copy_from_slice(&f64::NAN.to_le_bytes()), true)),
-        ("non_finite", patched(&|b| b[44..52].copy_from_slice(&f64::INFINITY.to_le_bytes()), true)),
-        ("bad_length", patched(&|b| b.extend_from_slice(&[0; 8]), false)),
-        ("malformed", patched(&|b| b[6] = 9, true)),
-        ("malformed", patched(&|b| b[24] = 7, true)),
-        ("wrong_direction", state_bytes),
+    let cmd = |c: CommandMsg| -> Make<'_> { Box::new(move |l: &mut SessionLink| l.seal(Message::Command(c.clone())).unwrap()) };
+    let state_bytes = raw.link.seal(Message::State(s.clone())).unwrap();
+    let recorded = raw.link.seal(Message::Command(CommandMsg { state_sequence: seq + 100_000, ..good.clone() })).unwrap();
+    raw.sock.send_to(&recorded, h.addr()).unwrap(); // counted as a future sequence, below
+    let cases: Vec<(&str, Make<'_>)> = vec![
+        ("truncated", patched(|b| b.truncate(40), false)),
+        ("truncated", patched(|b| b.truncate(5), false)),
+        ("bad_magic", patched(|b| b[0] = b'X', false)),
+        ("bad_version", patched(|b| b[4] = 3, true)),
+        ("bad_version", patched(|b| b[5] = 1, true)),
+        ("bad_mac", patched(|b| b[46] ^= 0x10, false)),
+        ("bad_mac", patched(|b| b[107] ^= 0xff, false)),
+        ("bad_mac", patched(|b| b[20] ^= 0x01, false)), // the counter, to make a replay look new
+        ("non_finite", patched(|b| b[44..52].copy_from_slice(&f64::NAN.to_le_bytes()), true)),
+        ("non_finite", patched(|b| b[60..68].copy_from_slice(&f64::INFINITY.to_le_bytes()), true)),
+        ("bad_length", patched(|b| b.extend_from_slice(&[0; 8]), false)),
+        ("malformed", patched(|b| b[6] = 9, true)),
+        ("malformed", patched(|b| b[40] = 7, true)),
+        ("wrong_session", patched(|b| b[12] ^= 0x01, true)),
+        ("replayed", Box::new(|_: &mut SessionLink| recorded.clone())),
+        ("wrong_direction", Box::new(|_: &mut SessionLink| state_bytes.clone())),
         ("wrong_joint_count", cmd(CommandMsg { qd_rad_s: vec![0.5; 5], ..good.clone() })),
         ("over_velocity_limit", cmd(CommandMsg { qd_rad_s: vec![0.5, 0.5, 3.0, 0.5, 0.5, 0.5], ..good.clone() })),
         ("future_sequence", cmd(CommandMsg { state_sequence: seq + 100_000, ..good.clone() })),
     ];
     const REPEAT: u32 = 3;
     for _ in 0..REPEAT {
-        for (_, b) in &cases {
-            sock.send_to(b, h.addr()).unwrap();
+        for (_, make) in &cases {
+            let b = make(&mut raw.link);
+            raw.sock.send_to(&b, h.addr()).unwrap();
         }
     }
-    let total = cases.len() as u64 * u64::from(REPEAT);
+    let total = cases.len() as u64 * u64::from(REPEAT) + 1;
     let s = h.wait_for(Duration::from_secs(2), |s| s.state.counters.rejected() >= total).expect("not all rejections counted").state;
     std::thread::sleep(Duration::from_millis(50));
     let c = h.snapshot().unwrap().state.counters;
-    let count = |name: &str| cases.iter().filter(|(n, _)| *n == name).count() as u32 * REPEAT;
+    let count = |name: &str| cases.iter().filter(|(n, _)| *n == name).count() as u32 * REPEAT + u32::from(name == "future_sequence");
     let got: Vec<(&str, u32)> = [
         "truncated",
         "bad_magic",
         "bad_version",
-        "bad_checksum",
+        "bad_mac",
         "non_finite",
         "bad_length",
         "malformed",
+        "wrong_session",
+        "replayed",
         "wrong_direction",
         "wrong_joint_count",
         "over_velocity_limit",
@@ -521,12 +547,13 @@ fn malformed_truncated_nan_and_wrong_version_packets_are_counted_and_rejected() 
     assert_eq!(s.q_rad, vec![0.0; 6], "moved on a rejected packet");
     assert!(h.trace().iter().all(|t| t.qd_out_rad_s.iter().all(|v| *v == 0.0) && t.q_rad.iter().all(|q| *q == 0.0)));
     // The positive control: the same channel, one good command, and it moves.
-    sock.set_nonblocking(true).unwrap();
+    raw.sock.set_nonblocking(true).unwrap();
     let mut buf = [0u8; 2048];
-    while sock.recv_from(&mut buf).is_ok() {} // drop the queued, now stale, states
-    sock.set_nonblocking(false).unwrap();
-    let fresh = next_state(&sock);
-    sock.send_to(&cmd(CommandMsg { state_sequence: fresh.sequence, ..good }), h.addr()).unwrap();
+    while raw.sock.recv_from(&mut buf).is_ok() {} // drop the queued states
+    raw.sock.set_nonblocking(false).unwrap();
+    let fresh = next_state(&mut raw);
+    let ok = raw.link.seal(Message::Command(CommandMsg { state_sequence: fresh.sequence, ..good })).unwrap();
+    raw.sock.send_to(&ok, h.addr()).unwrap();
     h.wait_for(Duration::from_secs(1), |s| s.state.qd_out_rad_s[0] > 0.0).expect("a good command did not move the arm");
 }
 
