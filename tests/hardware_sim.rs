@@ -1,12 +1,13 @@
 //! The hardware backend end to end against the simulator: `serve-sim`'s arm
-//! server and camera (in this process, on loopback) driven by the
-//! `moment-servo run --backend hardware` process, against the same task run
-//! in-process on the simulated arm. Same outcome, and final camera poses
-//! within 1 mm and 0.1 deg of each other (the bar); and the
-//! controller process killed mid-run, the simulated arm at rest within its
-//! stop bound.
+//! server and camera (in this process, on loopback, keyed) driven by the
+//! `moment-servo run --backend hardware --key FILE` process, against the same
+//! task run in-process on the simulated arm. Same outcome, and final camera
+//! poses within 1 mm and 0.1 deg of each other; a controller with the wrong
+//! key (or none) refused without motion; and the controller process killed
+//! mid-run, the simulated arm at rest within its stop bound.
 #![cfg(feature = "hardware")]
 
+use moment_servo_arm::key::ArmKey;
 use moment_servo_core::scene::Scene;
 use moment_servo_sim::serve::{SimServeConfig, serve_sim};
 use nalgebra::{Quaternion, UnitQuaternion, Vector3};
@@ -33,6 +34,16 @@ fn serial() -> std::sync::MutexGuard<'static, ()> {
     SERIAL.lock().unwrap_or_else(|e| e.into_inner())
 }
 
+/// A fresh key in a new file of mode 0600 under `dir`.
+fn key_file(dir: &Path, name: &str) -> (ArmKey, std::path::PathBuf) {
+    std::fs::create_dir_all(dir).unwrap();
+    let path = dir.join(name);
+    let _ = std::fs::remove_file(&path);
+    let key = ArmKey::generate().unwrap();
+    key.write_new(&path).unwrap();
+    (key, path)
+}
+
 fn summary(dir: &Path) -> serde_json::Value {
     serde_json::from_str(&std::fs::read_to_string(dir.join("summary.json")).unwrap()).unwrap()
 }
@@ -44,11 +55,13 @@ fn a_task_through_the_hardware_backend_converges_like_the_in_process_run() {
     let scene = Scene::load(&root.join("scenes/task1.toml")).unwrap();
     let tmp = std::env::temp_dir().join(format!("moment-servo-hw-sim-{}", std::process::id()));
     let (dir_hw, dir_sim) = (tmp.join("hardware"), tmp.join("sim"));
+    let (key, key_path) = key_file(&tmp, "arm.key");
 
-    let served = serve_sim(&scene, &SimServeConfig::default()).unwrap();
+    let served = serve_sim(&scene, &SimServeConfig { key, ..SimServeConfig::default() }).unwrap();
     let out = Command::new(env!("CARGO_BIN_EXE_moment-servo"))
         .current_dir(root)
-        .args(["run", "scenes/task1.toml", "--method", "nn", "--backend", "hardware"])
+        .args(["run", "scenes/task1.toml", "--method", "nn", "--backend", "hardware", "--key"])
+        .arg(&key_path)
         .args(["--arm", &format!("udp://{}", served.arm.addr()), "--camera", &format!("sim://{}", served.camera.addr())])
         // This VM deschedules processes for tens of ms even when idle (35 ms
         // measured); the simulated arm runs on its cycle clock, the link
@@ -97,6 +110,48 @@ fn a_task_through_the_hardware_backend_converges_like_the_in_process_run() {
     eprintln!("final camera poses (at {t1} s and {t2} s) differ by {dp_mm:.3} mm and {dr_deg:.4} deg");
     assert!(dp_mm <= 1.0 && dr_deg <= 0.1, "{dp_mm} mm, {dr_deg} deg");
     assert_eq!(snap.state.counters.watchdog_trips, 0);
+    assert_eq!(snap.state.counters.handshakes, 1, "one controller, one handshake");
+    let _ = std::fs::remove_dir_all(&tmp);
+}
+
+/// A keyed simulated arm: a controller holding another key, and one holding
+/// none, are refused at the handshake; nothing is accepted and nothing moves.
+#[test]
+fn a_controller_without_the_arms_key_is_refused_without_motion() {
+    let _one = serial();
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let scene = Scene::load(&root.join("scenes/task1.toml")).unwrap();
+    let tmp = std::env::temp_dir().join(format!("moment-servo-hw-key-{}", std::process::id()));
+    let (key, _) = key_file(&tmp, "arm.key");
+    let (_, wrong) = key_file(&tmp, "wrong.key");
+    let served = serve_sim(&scene, &SimServeConfig { key, ..SimServeConfig::default() }).unwrap();
+    let q0 = served.arm.wait_for(std::time::Duration::from_secs(2), |_| true).unwrap().state.q_rad;
+    let attempt = |key: Option<&Path>| {
+        let mut cmd = Command::new(env!("CARGO_BIN_EXE_moment-servo"));
+        cmd.current_dir(root).args(["run", "scenes/task1.toml", "--method", "nn", "--backend", "hardware"]);
+        cmd.args(["--arm", &format!("udp://{}", served.arm.addr()), "--camera", &format!("sim://{}", served.camera.addr())]);
+        if let Some(k) = key {
+            cmd.arg("--key").arg(k);
+        }
+        let out = cmd.arg("--out").arg(tmp.join("out")).output().unwrap();
+        (out.status.code(), String::from_utf8_lossy(&out.stderr).into_owned())
+    };
+    for (name, key) in [("wrong key", Some(wrong.as_path())), ("no key", None)] {
+        let (code, err) = attempt(key);
+        eprintln!("{name}: exit {code:?}: {}", err.trim());
+        assert_eq!(code, Some(2), "{name}: {err}");
+        assert!(err.contains("no answer to the handshake"), "{name}: {err}");
+    }
+    let s = served.arm.snapshot().unwrap().state;
+    eprintln!("arm after both: {:?}", s.counters);
+    assert_eq!((s.counters.commands_accepted, s.counters.requests_accepted, s.counters.handshakes), (0, 0, 0));
+    assert!(s.counters.bad_mac >= 2, "the hellos were counted: {:?}", s.counters);
+    assert!(!s.status.enabled && !s.status.connected);
+    // The drives were never given a velocity; the rapier arm only settles
+    // under its joint motors (tens of microradians).
+    assert!(served.arm.trace().iter().all(|t| t.qd_out_rad_s.iter().all(|v| *v == 0.0)), "the drives were commanded");
+    let settled = s.q_rad.iter().zip(&q0).fold(0.0f64, |m, (a, b)| m.max((a - b).abs()));
+    assert!(settled < 1e-3, "the arm moved {settled} rad");
     let _ = std::fs::remove_dir_all(&tmp);
 }
 
@@ -110,14 +165,16 @@ fn a_killed_controller_stops_the_simulated_arm_within_the_stop_bound() {
     use std::time::{Duration, Instant};
     let root = Path::new(env!("CARGO_MANIFEST_DIR"));
     let scene = Scene::load(&root.join("scenes/task1.toml")).unwrap();
-    let cfg = SimServeConfig::default();
+    let out = std::env::temp_dir().join(format!("moment-servo-hw-kill-{}", std::process::id()));
+    let (key, key_path) = key_file(&out, "arm.key");
+    let cfg = SimServeConfig { key, ..SimServeConfig::default() };
     let served = serve_sim(&scene, &cfg).unwrap();
     let robot = served.world.lock().unwrap().robot.clone();
     let bound = cfg.safety(&robot).stop_bound();
-    let out = std::env::temp_dir().join(format!("moment-servo-hw-kill-{}", std::process::id()));
     let mut child = Command::new(env!("CARGO_BIN_EXE_moment-servo"))
         .current_dir(root)
-        .args(["run", "scenes/task1.toml", "--method", "nn", "--backend", "hardware", "--link-timeout-ms", "500"])
+        .args(["run", "scenes/task1.toml", "--method", "nn", "--backend", "hardware", "--link-timeout-ms", "500", "--key"])
+        .arg(&key_path)
         .args(["--arm", &format!("udp://{}", served.arm.addr()), "--camera", &format!("sim://{}", served.camera.addr())])
         .arg("--out")
         .arg(&out)

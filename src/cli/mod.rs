@@ -6,6 +6,7 @@ mod compare;
 mod eval;
 mod grid;
 mod inspect;
+mod keygen;
 #[cfg(feature = "sim")]
 mod render;
 mod run;
@@ -61,6 +62,8 @@ enum Command {
     Sweep(sweep::Args),
     /// Joins the outputs of `sweep --shard K/N` into the result of one sweep.
     Merge(sweep::MergeArgs),
+    /// A new 256-bit key for the arm link, to a file only its owner can read (for `--key`).
+    Keygen(keygen::Args),
 }
 
 /// Runs the command line; user errors exit with status 2.
@@ -81,6 +84,7 @@ pub fn main() -> ExitCode {
         Command::ServeSim(args) => serve_sim::run(args),
         Command::Sweep(args) => sweep::run(args),
         Command::Merge(args) => sweep::merge(args),
+        Command::Keygen(args) => keygen::run(args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -44,6 +44,14 @@ pub struct Args {
     /// With `--backend hardware`: the run stops when the arm sends no state for this long, ms.
     #[arg(long, default_value_t = 100)]
     pub link_timeout_ms: u64,
+    /// With `--backend hardware`: the arm's key file (64 hex digits, mode 0600;
+    /// `moment-servo keygen` makes one). Without it, only an arm on loopback.
+    #[arg(long, value_name = "FILE")]
+    pub key: Option<PathBuf>,
+    /// With `--backend hardware` and no key: talk to an arm beyond loopback all
+    /// the same (anyone on the network can then command it).
+    #[arg(long)]
+    pub insecure: bool,
 }
 
 #[derive(Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
@@ -84,15 +92,15 @@ pub fn run(args: Args) -> Result<()> {
     let images = report_images(&scene)?;
     let (summary, warnings) = match args.backend {
         Backend::Sim => {
-            if args.arm.is_some() || args.camera.is_some() {
-                bail!("--arm and --camera need --backend hardware");
+            if args.arm.is_some() || args.camera.is_some() || args.key.is_some() || args.insecure {
+                bail!("--arm, --camera, --key and --insecure need --backend hardware");
             }
             eprintln!("images: {images_desc}");
             sim::run(&servo, &scene, images.as_deref(), &args.out)?
         }
         Backend::Hardware => {
             eprintln!("desired view: {images_desc}");
-            hardware::run(servo, &scene, args.arm.as_deref(), args.camera.as_deref(), args.link_timeout_ms, images.as_deref(), &args.out)?
+            hardware::run(servo, &scene, &args, images.as_deref())?
         }
     };
     for w in &warnings {
@@ -166,15 +174,7 @@ mod hardware {
     use super::*;
     use moment_servo_core::servo::log::Summary;
 
-    pub fn run(
-        _: Servo,
-        _: &Scene,
-        _: Option<&str>,
-        _: Option<&str>,
-        _: u64,
-        _: Option<&dyn ImageSource>,
-        _: &Path,
-    ) -> Result<(Summary, Vec<String>)> {
+    pub fn run(_: Servo, _: &Scene, _: &Args, _: Option<&dyn ImageSource>) -> Result<(Summary, Vec<String>)> {
         bail!("this build has no hardware backend: build with `cargo build --release --features hardware`")
     }
 }
@@ -186,6 +186,7 @@ mod hardware {
     use moment_servo_arm::arm_plant::ArmPlant;
     use moment_servo_arm::camera_uri::open_camera;
     use moment_servo_arm::frame_source::FrameSource;
+    use moment_servo_arm::key::ArmKey;
     use moment_servo_arm::udp_arm::{UdpArm, UdpArmConfig};
     use moment_servo_core::servo::log::Summary;
     use std::net::{SocketAddr, ToSocketAddrs};
@@ -194,25 +195,22 @@ mod hardware {
     /// desired pose, as `servo` was built); every image of the run comes from
     /// the camera. The arm is homed and enabled by request (the server may
     /// refuse: its pendant decides), then servoed; it is left enabled at rest.
-    pub fn run(
-        servo: Servo,
-        scene: &Scene,
-        arm: Option<&str>,
-        camera: Option<&str>,
-        link_timeout_ms: u64,
-        images: Option<&dyn ImageSource>,
-        out: &Path,
-    ) -> Result<(Summary, Vec<String>)> {
-        let arm = arm.context("--backend hardware needs --arm udp://HOST:PORT")?;
-        let camera = camera.context("--backend hardware needs --camera URI")?;
+    pub fn run(servo: Servo, scene: &Scene, args: &Args, images: Option<&dyn ImageSource>) -> Result<(Summary, Vec<String>)> {
+        let out = args.out.as_path();
+        let arm = args.arm.as_deref().context("--backend hardware needs --arm udp://HOST:PORT")?;
+        let camera = args.camera.as_deref().context("--backend hardware needs --camera URI")?;
+        let key = match &args.key {
+            Some(path) => ArmKey::load(path)?,
+            None => ArmKey::UNKEYED,
+        };
         let addr: SocketAddr = arm
             .strip_prefix("udp://")
             .and_then(|a| a.to_socket_addrs().ok()?.next())
             .with_context(|| format!("--arm `{arm}`: expected udp://HOST:PORT"))?;
         let frames = FrameSource::new(open_camera(camera).with_context(|| format!("opening the camera {camera}"))?, scene.camera);
-        let link_timeout = std::time::Duration::from_millis(link_timeout_ms);
-        let mut udp = UdpArm::connect(UdpArmConfig { link_timeout, ..UdpArmConfig::new(addr, scene.robot.dof()) })
-            .with_context(|| format!("connecting to the arm at {addr}"))?;
+        let link_timeout = std::time::Duration::from_millis(args.link_timeout_ms);
+        let cfg = UdpArmConfig { link_timeout, key, insecure: args.insecure, ..UdpArmConfig::new(addr, scene.robot.dof()) };
+        let mut udp = UdpArm::connect(cfg).with_context(|| format!("connecting to the arm at {addr}"))?;
         udp.enable().context("enabling the arm")?;
         let mut first = udp.wait_state(0, std::time::Duration::from_secs(2)).context("waiting for the arm's state")?;
         if !first.status.homed {
@@ -226,6 +224,9 @@ mod hardware {
             }
         }
         eprintln!("arm at {addr}: {} joints, status {:?}; camera {camera}", first.joint_count(), first.status);
+        if args.key.is_none() {
+            eprintln!("warning: the arm link has no key: anyone who can reach the arm's port can command it");
+        }
         let arm_box: Box<dyn Arm> = Box::new(udp);
         let mut plant = ArmPlant::new(arm_box, scene.robot.clone(), scene.w_t_b, scene.w_t_o).context("the arm's first state")?;
         let mut servo = servo;

@@ -1,9 +1,10 @@
 //! `moment-servo serve-sim`: the simulated cell of a scene behind the
-//! hardware interfaces: the arm server (protocol v1, UDP) over the rapier arm,
+//! hardware interfaces: the arm server (protocol v2, UDP) over the rapier arm,
 //! and the simulator's camera (TCP). Prints the two addresses, then serves
 //! until killed or for `--duration-s`.
 
 use anyhow::{Context, Result};
+use moment_servo_arm::key::ArmKey;
 use moment_servo_core::scene::Scene;
 use moment_servo_sim::serve::{SimServeConfig, serve_sim};
 use std::io::Write;
@@ -16,9 +17,17 @@ pub struct Args {
     /// The scene (the arm starts at its initial configuration).
     #[arg(default_value = "scenes/task1.toml")]
     scene: PathBuf,
-    /// Address to listen on (loopback unless you mean it).
+    /// Address to listen on. Beyond loopback the arm needs `--key` (or `--insecure`).
     #[arg(long, default_value = "127.0.0.1")]
     bind: IpAddr,
+    /// The arm link's key file (64 hex digits, mode 0600; `moment-servo keygen`
+    /// makes one): only controllers holding it can command the arm.
+    #[arg(long, value_name = "FILE")]
+    key: Option<PathBuf>,
+    /// Without a key, serve beyond loopback all the same: anyone who reaches the
+    /// port can command the arm. Every state the arm sends says so.
+    #[arg(long)]
+    insecure: bool,
     /// UDP port of the arm server (0: any free port).
     #[arg(long, default_value_t = 0)]
     arm_port: u16,
@@ -38,7 +47,13 @@ pub struct Args {
 
 pub fn run(args: Args) -> Result<()> {
     let scene = Scene::load(&args.scene)?;
+    let key = match &args.key {
+        Some(path) => ArmKey::load(path)?,
+        None => ArmKey::UNKEYED,
+    };
     let cfg = SimServeConfig {
+        key,
+        insecure: args.insecure,
         arm_bind: SocketAddr::new(args.bind, args.arm_port),
         camera_bind: SocketAddr::new(args.bind, args.camera_port),
         supersample: args.supersample,
@@ -51,6 +66,9 @@ pub fn run(args: Args) -> Result<()> {
     writeln!(out, "camera sim://{}", served.camera.addr())?;
     out.flush()?;
     eprintln!("serving {} ({} at {:?} per servo cycle); Ctrl-C stops", scene.name, scene.robot.tip_name(), cfg.period);
+    if args.key.is_none() {
+        eprintln!("warning: the arm has no key: every process that reaches its port can command it");
+    }
     let start = Instant::now();
     loop {
         std::thread::sleep(Duration::from_millis(100));

@@ -900,13 +900,11 @@ mod tests {
             prop_assert_eq!(accepted, first + 1);
             let from = b.legit.sock.local_addr().unwrap();
             let stranger = SocketAddr::from(([127, 0, 0, 1], 9));
-            let mut accepted = accepted;
-            for a in &attacks {
+            for (accepted, a) in (accepted + 1..).zip(&attacks) {
                 // The controller keeps commanding through the attack.
                 b.cycle();
                 let ok = b.command();
                 b.deliver(ok, from);
-                accepted += 1;
                 let (bytes, src) = match a {
                     Attack::Flip(flips) => {
                         let mut c = b.command();

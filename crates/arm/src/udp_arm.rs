@@ -413,7 +413,7 @@ fn io_loop(socket: UdpSocket, cfg: UdpArmConfig, inner: Arc<(Mutex<Inner>, Condv
             continue;
         }
         let state = match receive(&mut g, &buf[..len]) {
-            Received::State(s) => s,
+            Received::State(s) => *s,
             Received::Challenge => {
                 drop(g);
                 cv.notify_all();
@@ -468,7 +468,7 @@ fn io_loop(socket: UdpSocket, cfg: UdpArmConfig, inner: Arc<(Mutex<Inner>, Condv
 }
 
 enum Received {
-    State(protocol::StateMsg),
+    State(Box<protocol::StateMsg>),
     /// The handshake's answer: the session is open.
     Challenge,
     Nothing,
@@ -503,7 +503,7 @@ fn receive(g: &mut Inner, bytes: &[u8]) -> Received {
         return Received::Nothing; // the arm answering a resent hello again
     }
     match link.open(bytes) {
-        Ok(Message::State(s)) => Received::State(s),
+        Ok(Message::State(s)) => Received::State(Box::new(s)),
         Ok(_) => {
             g.stats.decode_errors += 1;
             Received::Nothing

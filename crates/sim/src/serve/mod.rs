@@ -1,5 +1,5 @@
 //! `serve-sim`: the rapier simulation of a scene behind the same interfaces a
-//! real cell has: the arm server (protocol v1 over UDP, every safety rule on
+//! real cell has: the arm server (protocol v2 over UDP, keyed sessions, every safety rule on
 //! the arm side) over a [`SimDriver`], and the simulator's camera over TCP
 //! ([`camera`]), both sharing one world.
 
@@ -12,6 +12,7 @@ use driver::SimDriver;
 use moment_servo_arm::BackendError;
 use moment_servo_arm::arm_server::{ArmClock, ArmServer, ArmServerConfig, ArmServerHandle, ServerError};
 use moment_servo_arm::driver::DriverError;
+use moment_servo_arm::key::ArmKey;
 use moment_servo_arm::safety::SafetyConfig;
 use moment_servo_core::scene::Scene;
 use std::net::SocketAddr;
@@ -33,6 +34,10 @@ pub struct SimServeConfig {
     /// machine the controller's I/O thread was starved past 20 ms within 2 s
     /// of a run (the server itself overran its cycle 7 times in 12 s).
     pub watchdog: Duration,
+    /// The arm link's pre-shared key ([`ArmKey::UNKEYED`]: none, loopback only).
+    pub key: ArmKey,
+    /// Without a key, serve beyond loopback all the same.
+    pub insecure: bool,
 }
 
 impl Default for SimServeConfig {
@@ -44,6 +49,8 @@ impl Default for SimServeConfig {
             period: Duration::from_millis(2),
             supersample: crate::render::SERVO_SUPERSAMPLE,
             watchdog: Duration::from_millis(100),
+            key: ArmKey::UNKEYED,
+            insecure: false,
         }
     }
 }
@@ -89,8 +96,14 @@ pub fn serve_sim(scene: &Scene, cfg: &SimServeConfig) -> Result<SimServe, ServeS
     let safety = cfg.safety(&world.robot);
     let world = Arc::new(Mutex::new(world));
     let driver = SimDriver::new(world.clone(), cfg.period)?;
-    let arm = ArmServer::new(driver, ArmServerConfig { bind: cfg.arm_bind, clock: ArmClock::Cycles, ..ArmServerConfig::loopback(safety) })?
-        .spawn()?;
+    let server = ArmServerConfig {
+        bind: cfg.arm_bind,
+        clock: ArmClock::Cycles,
+        key: cfg.key.clone(),
+        insecure: cfg.insecure,
+        ..ArmServerConfig::loopback(safety)
+    };
+    let arm = ArmServer::new(driver, server)?.spawn()?;
     let camera =
         spawn_sim_camera(world.clone(), scene.target.clone(), sim_camera_renderer(scene.camera, cfg.supersample)?, cfg.camera_bind)?;
     Ok(SimServe { arm, camera, world })
