@@ -211,3 +211,87 @@ fn a_killed_controller_stops_the_simulated_arm_within_the_stop_bound() {
     assert!(moved < 1e-5, "moved {moved} rad after the stop");
     let _ = std::fs::remove_dir_all(&out);
 }
+
+/// Soak: a keyed `serve-sim` arm commanded through the fault proxy (5 %
+/// loss, 5 % duplication, 5 % reordering both ways) for 10 minutes
+/// (`MS_SOAK_S` seconds), a slow sinusoid on every joint at 50 Hz. Prints
+/// commands accepted and rejected by kind, faults (expected 0) and the arm's
+/// measured round trip p50, p99, p99.9. Run it with
+/// `cargo test --release -p moment-servo --features hardware --test hardware_sim soak -- --ignored --nocapture`.
+#[test]
+#[ignore = "10 minutes; run by hand (see its doc)"]
+fn soak_through_the_fault_proxy() {
+    use moment_servo_arm::Arm;
+    use moment_servo_arm::arm_server::ArmClock;
+    use moment_servo_arm::proxy::{FaultProxy, LinkFaults, ProxyConfig};
+    use moment_servo_arm::udp_arm::{UdpArm, UdpArmConfig};
+    use std::time::{Duration, Instant};
+    let _one = serial();
+    let secs: f64 = std::env::var("MS_SOAK_S").ok().and_then(|s| s.parse().ok()).unwrap_or(600.0);
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let scene = Scene::load(&root.join("scenes/task1.toml")).unwrap();
+    let tmp = std::env::temp_dir().join(format!("moment-servo-soak-{}", std::process::id()));
+    let (key, _) = key_file(&tmp, "arm.key");
+    // On the wall clock, so that the arm measures round trips in wall time.
+    let served = serve_sim(&scene, &SimServeConfig { key: key.clone(), clock: ArmClock::Wall, ..SimServeConfig::default() }).unwrap();
+    let faults = LinkFaults { drop: 0.05, duplicate: 0.05, reorder: 0.05, reorder_delay: Duration::from_millis(3), ..LinkFaults::NONE };
+    let proxy = FaultProxy::spawn(served.arm.addr(), ProxyConfig::symmetric(2026, faults)).unwrap();
+    let cfg = UdpArmConfig { key, link_timeout: Duration::from_millis(500), ..UdpArmConfig::new(proxy.addr(), scene.robot.dof()) };
+    let mut arm = UdpArm::connect(cfg).expect("connect through the proxy");
+    arm.enable().unwrap();
+    let first = arm.wait_state(0, Duration::from_secs(2)).unwrap();
+    if !first.status.homed {
+        arm.home().unwrap();
+    }
+    let t0 = Instant::now();
+    let mut rtt_us = Vec::new();
+    let mut last_seq = 0;
+    let mut link_errors = 0u64;
+    while t0.elapsed().as_secs_f64() < secs {
+        let t = t0.elapsed().as_secs_f64();
+        let qd: Vec<f64> = (0..first.joint_count()).map(|j| 0.05 * (2.0 * std::f64::consts::PI * t / 20.0 + j as f64).sin()).collect();
+        match arm.state() {
+            Ok(s) => {
+                if s.sequence > last_seq
+                    && let Some(l) = s.last_command_latency
+                {
+                    rtt_us.push(l.as_secs_f64() * 1e6);
+                    last_seq = s.sequence;
+                }
+                assert_eq!(s.status.fault, None, "fault at {t:.1} s: {:?}", s.counters);
+            }
+            Err(_) => link_errors += 1,
+        }
+        arm.command_joint_velocity(&qd, Duration::from_millis(100)).unwrap();
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    arm.stop().unwrap();
+    std::thread::sleep(Duration::from_millis(300));
+    let c = served.arm.snapshot().unwrap().state.counters;
+    rtt_us.sort_by(f64::total_cmp);
+    let q = |p: f64| rtt_us[((rtt_us.len() - 1) as f64 * p).round() as usize];
+    let rejected: Vec<String> = moment_servo_arm::ArmCounters::NAMES[2..=21]
+        .iter()
+        .filter_map(|n| c.get(n).filter(|v| *v > 0).map(|v| format!("{n} {v}")))
+        .collect();
+    eprintln!(
+        "soak {secs:.0} s through 5 % loss, duplication and reordering: {} commands accepted, {} rejected ({}); \
+         watchdog trips {}, fault {:?}; proxy to arm {:?}, to controller {:?}; \
+         arm round trip over {} samples: p50 {:.0} us, p99 {:.0} us, p99.9 {:.0} us, max {:.0} us; controller saw {link_errors} link timeouts; {:?}",
+        c.commands_accepted,
+        c.rejected(),
+        rejected.join(", "),
+        c.watchdog_trips,
+        served.arm.snapshot().unwrap().state.status.fault,
+        proxy.to_arm(),
+        proxy.to_controller(),
+        rtt_us.len(),
+        q(0.5),
+        q(0.99),
+        q(0.999),
+        q(1.0),
+        arm.link_stats(),
+    );
+    assert_eq!(c.watchdog_trips, 0);
+    let _ = std::fs::remove_dir_all(&tmp);
+}

@@ -38,6 +38,10 @@ pub struct SimServeConfig {
     pub key: ArmKey,
     /// Without a key, serve beyond loopback all the same.
     pub insecure: bool,
+    /// The clock of the arm's safety rules: [`ArmClock::Cycles`] by default (a
+    /// stalled simulation freezes its watchdog with it); [`ArmClock::Wall`] to
+    /// measure round trips in wall time.
+    pub clock: ArmClock,
 }
 
 impl Default for SimServeConfig {
@@ -51,6 +55,7 @@ impl Default for SimServeConfig {
             watchdog: Duration::from_millis(100),
             key: ArmKey::UNKEYED,
             insecure: false,
+            clock: ArmClock::Cycles,
         }
     }
 }
@@ -90,7 +95,7 @@ pub struct SimServe {
 
 /// Serves `scene`: the arm at the scene's initial configuration, limits from
 /// its URDF ([`SafetyConfig::from_robot`]), remote enable/home/reset allowed
-/// (a simulator has no pendant), safety on the cycle clock ([`ArmClock::Cycles`]).
+/// (a simulator has no pendant), safety on `cfg.clock` (the cycle clock by default).
 pub fn serve_sim(scene: &Scene, cfg: &SimServeConfig) -> Result<SimServe, ServeSimError> {
     let world = SimWorld::for_scene(scene, SimConfig::default())?;
     let safety = cfg.safety(&world.robot);
@@ -98,7 +103,7 @@ pub fn serve_sim(scene: &Scene, cfg: &SimServeConfig) -> Result<SimServe, ServeS
     let driver = SimDriver::new(world.clone(), cfg.period)?;
     let server = ArmServerConfig {
         bind: cfg.arm_bind,
-        clock: ArmClock::Cycles,
+        clock: cfg.clock,
         key: cfg.key.clone(),
         insecure: cfg.insecure,
         ..ArmServerConfig::loopback(safety)
