@@ -216,7 +216,10 @@ fn a_killed_controller_stops_the_simulated_arm_within_the_stop_bound() {
 /// loss, 5 % duplication, 5 % reordering both ways) for 10 minutes
 /// (`MS_SOAK_S` seconds), a slow sinusoid on every joint at 50 Hz. Prints
 /// commands accepted and rejected by kind, faults (expected 0) and the arm's
-/// measured round trip p50, p99, p99.9. Run it with
+/// measured round trip p50, p99, p99.9. The arm runs on the wall clock (to
+/// measure round trips in wall time), so on a loaded machine a starved
+/// server can trip its watchdog: such a fault is counted, reset and the soak
+/// goes on; the test fails on any at the end. Run it on an idle machine with
 /// `cargo test --release -p moment-servo --features hardware --test hardware_sim soak -- --ignored --nocapture`.
 #[test]
 #[ignore = "10 minutes; run by hand (see its doc)"]
@@ -247,6 +250,7 @@ fn soak_through_the_fault_proxy() {
     let mut rtt_us = Vec::new();
     let mut last_seq = 0;
     let mut link_errors = 0u64;
+    let mut faults = Vec::new();
     while t0.elapsed().as_secs_f64() < secs {
         let t = t0.elapsed().as_secs_f64();
         let qd: Vec<f64> = (0..first.joint_count()).map(|j| 0.05 * (2.0 * std::f64::consts::PI * t / 20.0 + j as f64).sin()).collect();
@@ -258,7 +262,13 @@ fn soak_through_the_fault_proxy() {
                     rtt_us.push(l.as_secs_f64() * 1e6);
                     last_seq = s.sequence;
                 }
-                assert_eq!(s.status.fault, None, "fault at {t:.1} s: {:?}", s.counters);
+                if let Some(f) = s.status.fault {
+                    // Counted, then recovered from, so that one fault does not end the soak.
+                    eprintln!("fault {f:?} at {t:.1} s; arm overruns so far {}", s.counters.overrun_cycles);
+                    faults.push(t);
+                    arm.reset().unwrap();
+                    arm.enable().unwrap();
+                }
             }
             Err(_) => link_errors += 1,
         }
@@ -276,13 +286,13 @@ fn soak_through_the_fault_proxy() {
         .collect();
     eprintln!(
         "soak {secs:.0} s through 5 % loss, duplication and reordering: {} commands accepted, {} rejected ({}); \
-         watchdog trips {}, fault {:?}; proxy to arm {:?}, to controller {:?}; \
+         watchdog trips {} (at {faults:.1?} s), arm cycle overruns {}; proxy to arm {:?}, to controller {:?}; \
          arm round trip over {} samples: p50 {:.0} us, p99 {:.0} us, p99.9 {:.0} us, max {:.0} us; controller saw {link_errors} link timeouts; {:?}",
         c.commands_accepted,
         c.rejected(),
         rejected.join(", "),
         c.watchdog_trips,
-        served.arm.snapshot().unwrap().state.status.fault,
+        c.overrun_cycles,
         proxy.to_arm(),
         proxy.to_controller(),
         rtt_us.len(),
