@@ -788,6 +788,20 @@ mod tests {
         assert!(h.trace().len() >= 3);
     }
 
+    #[test]
+    fn an_unkeyed_arm_drops_datagrams_from_beyond_loopback() {
+        let d = KinematicDriver::new(vec![0.0; 6], P, 0.0).homed();
+        let mut srv = ArmServer::new(d, ArmServerConfig::loopback(SafetyConfig::puma260(P))).unwrap();
+        let hello = protocol::Handshake::new(&ArmKey::UNKEYED).unwrap().hello();
+        let far = SocketAddr::from(([10, 0, 0, 7], 4000));
+        srv.handle(&Datagram { bytes: hello.clone(), from: far, at: Duration::ZERO });
+        assert_eq!((srv.sup.counters().not_loopback, srv.sup.counters().handshakes), (1, 0));
+        // The same hello from loopback is answered.
+        let near = UdpSocket::bind("127.0.0.1:0").unwrap();
+        srv.handle(&Datagram { bytes: hello, from: near.local_addr().unwrap(), at: Duration::ZERO });
+        assert_eq!(srv.sup.counters().handshakes, 1);
+    }
+
     /// A keyed server, not spawned, stepped by hand: a controller's session
     /// opened through `handle`, the arm enabled and homed, one command accepted.
     struct Bench {
