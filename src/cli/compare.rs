@@ -15,8 +15,8 @@ use std::path::{Path, PathBuf};
 
 #[derive(clap::Args)]
 pub struct Args {
-    /// Scenes to run (default: the paper's four tasks).
-    #[arg(default_values = ["scenes/task1.toml", "scenes/task2.toml", "scenes/task3.toml", "scenes/task4.toml"])]
+    /// Scenes to run: files, or shipped tasks by name (default: the paper's four tasks, shipped).
+    #[arg(default_values = ["task1", "task2", "task3", "task4"])]
     scenes: Vec<PathBuf>,
     /// Methods to run (default: all).
     #[arg(long, value_parser = super::choice::<Method>(), value_delimiter = ',')]
@@ -45,7 +45,7 @@ fn one(scene_path: &Path, method: Method, renderer: RendererArg, supersample: u3
     let name = scene_path.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default();
     let dir = out.join(format!("{name}_{}", method.name()));
     let result = (|| -> Result<Summary> {
-        let scene = Scene::load(scene_path)?;
+        let scene = Scene::open(scene_path)?;
         let (src, _) = make_source(renderer, scene.camera, supersample)?;
         let est = estimator(method, &scene, None)?;
         let servo = Servo::new(scene.servo_config(method), &scene.target, src.as_ref(), est.as_deref(), &scene.desired.c_t_o)?;
@@ -57,7 +57,7 @@ fn one(scene_path: &Path, method: Method, renderer: RendererArg, supersample: u3
     })();
     match result {
         Ok(s) => Cell { scene: name, method, dir: dir.display().to_string(), summary: Some(s), error: None },
-        Err(e) => Cell { scene: name, method, dir: dir.display().to_string(), summary: None, error: Some(format!("{e:#}")) },
+        Err(e) => Cell { scene: name, method, dir: dir.display().to_string(), summary: None, error: Some(super::error_line(&e)) },
     }
 }
 

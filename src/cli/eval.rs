@@ -4,13 +4,14 @@ use super::source::{RendererArg, SUPERSAMPLE, make_source};
 use anyhow::{Context, Result};
 use indicatif::{ProgressBar, ProgressStyle};
 use moment_servo_core::estimator::eval::{ErrorStats, Placement, evaluate, half_step_axis, points_csv, write_heatmap};
-use moment_servo_core::estimator::{NetFile, NnTilt, TiltEstimator};
+use moment_servo_core::estimator::{NnTilt, TiltEstimator};
 use moment_servo_core::target::Target;
 use std::path::PathBuf;
 
 #[derive(clap::Args)]
 pub struct Args {
-    /// Network file written by `moment-servo train`.
+    /// The network: a file written by `moment-servo train`, or a shipped
+    /// network by name (star, whale, star_paper, whale_paper).
     net: PathBuf,
     /// Target to view; default the one the network was trained on.
     #[arg(long)]
@@ -18,9 +19,10 @@ pub struct Args {
     /// Where the moments come from.
     #[arg(long, value_enum, default_value = "exact")]
     renderer: RendererArg,
-    /// Directory for the CSV and the PNG heat maps.
-    #[arg(long, value_name = "DIR", default_value = ".")]
-    out_dir: PathBuf,
+    /// Output directory: TARGET_NET_eval.csv, the heat maps TARGET_NET_dbeta.png
+    /// and TARGET_NET_dgamma.png, and with --off-manifold TARGET_NET_off_manifold.csv.
+    #[arg(long, alias = "out-dir", value_name = "DIR", default_value = "out/eval")]
+    out: PathBuf,
     /// Also sweep views off the training manifold: the target's centre at up
     /// to +-150 px from the principal point and depths 0.1..0.6 m.
     #[arg(long)]
@@ -28,8 +30,7 @@ pub struct Args {
 }
 
 pub fn run(args: Args) -> Result<()> {
-    let shown = args.net.display().to_string();
-    let net = NetFile::read(&args.net)?;
+    let (shown, net) = super::open_net(&args.net)?;
     let prov = net.provenance.clone();
     let target_name = args.target.clone().unwrap_or_else(|| prov.grid.target.clone());
     let target = Target::by_name(&target_name)?;
@@ -40,7 +41,7 @@ pub fn run(args: Args) -> Result<()> {
     eprintln!("images: {images}");
     let nn = NnTilt::new(net).with_context(|| format!("{shown}: the estimator needs its grid target"))?;
     let est: &dyn TiltEstimator = &nn;
-    std::fs::create_dir_all(&args.out_dir).with_context(|| format!("cannot create {}", args.out_dir.display()))?;
+    std::fs::create_dir_all(&args.out).with_context(|| format!("cannot create {}", args.out.display()))?;
     let axis = half_step_axis(prov.grid.range_deg, prov.grid.step_deg);
     let n = axis.len();
     let bar =
@@ -60,12 +61,12 @@ pub fn run(args: Args) -> Result<()> {
     );
     println!("  max |d beta| = {:.4} deg, max |d gamma| = {:.4} deg", s.max_beta_deg, s.max_gamma_deg);
     println!("  RMS  d beta  = {:.4} deg, RMS  d gamma  = {:.4} deg", s.rms_beta_deg, s.rms_gamma_deg);
-    let csv = args.out_dir.join(format!("{stem}_eval.csv"));
+    let csv = args.out.join(format!("{stem}_eval.csv"));
     std::fs::write(&csv, points_csv(&points)).with_context(|| format!("cannot write {}", csv.display()))?;
     let scale = s.max_beta_deg.max(s.max_gamma_deg);
     for (name, f) in [("beta", 0), ("gamma", 1)] {
         let v: Vec<f64> = points.iter().map(|p| if f == 0 { p.d_beta_deg() } else { p.d_gamma_deg() }).collect();
-        let png = args.out_dir.join(format!("{stem}_d{name}.png"));
+        let png = args.out.join(format!("{stem}_d{name}.png"));
         write_heatmap(&v, n, scale, 6, &png)?;
     }
     println!(
@@ -74,7 +75,7 @@ pub fn run(args: Args) -> Result<()> {
         last = axis[n - 1]
     );
     if args.off_manifold {
-        let csv = args.out_dir.join(format!("{stem}_off_manifold.csv"));
+        let csv = args.out.join(format!("{stem}_off_manifold.csv"));
         off_manifold(est, &target, source.as_ref(), prov.grid.range_deg, &csv)?;
         println!("  wrote {}", csv.display());
     }

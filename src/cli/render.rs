@@ -15,7 +15,7 @@ pub enum At {
 
 #[derive(clap::Args)]
 pub struct Args {
-    /// A scene file: render its target at the pose `--at` names (its camera too).
+    /// A scene file or shipped task (task1..task4): render its target at the pose `--at` names (its camera too).
     #[arg(value_name = "SCENE.toml", requires = "at")]
     scene: Option<PathBuf>,
     /// Which pose of the scene.
@@ -82,7 +82,7 @@ pub fn pose(translation: [f64; 3], rotation_deg: [f64; 3]) -> Isometry3<f64> {
 
 pub fn run(args: Args) -> Result<()> {
     let (cam, target, c_t_o) = if let Some(path) = &args.scene {
-        let scene = moment_servo_core::scene::Scene::load(path)?;
+        let scene = moment_servo_core::scene::Scene::open(path)?;
         let pose = match args.at {
             Some(At::Initial) => scene.initial.c_t_o,
             _ => scene.desired.c_t_o,

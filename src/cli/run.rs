@@ -14,8 +14,8 @@ use std::path::{Path, PathBuf};
 
 #[derive(clap::Args)]
 pub struct Args {
-    /// The scene (e.g. scenes/task1.toml).
-    #[arg(default_value = "scenes/task1.toml")]
+    /// The scene: a TOML file, or a shipped task by name (task1..task4).
+    #[arg(default_value = "task1")]
     pub scene: PathBuf,
     #[arg(long, value_parser = super::choice::<Method>(), default_value = "nn")]
     pub method: Method,
@@ -28,7 +28,8 @@ pub struct Args {
     /// Samples per pixel side of the rasterizers (1: binary image; at most 15 on wgpu).
     #[arg(long, default_value_t = super::source::SERVO_SUPERSAMPLE)]
     pub supersample: u32,
-    /// The tilt network (default: scenes/nets/<target>.json).
+    /// The tilt network: a file, or a shipped network by name (default:
+    /// nets/<target>.json beside a scene file, else the shipped <target>).
     #[arg(long, value_name = "NET.json")]
     pub net: Option<PathBuf>,
     /// `sim`: the rapier arm in this process; `hardware`: the arm server at
@@ -57,27 +58,36 @@ pub fn estimator(method: Method, scene: &Scene, net: Option<&Path>) -> Result<Op
     if !method.needs_estimator() {
         return Ok(None);
     }
-    let path = net.map(Path::to_path_buf).unwrap_or_else(|| default_net(scene));
-    let file = NetFile::read(&path).with_context(|| format!("method {} needs a tilt network", method.name()))?;
+    let (shown, file) = match net {
+        Some(p) => super::open_net(p),
+        None => default_net(scene),
+    }
+    .with_context(|| format!("method {} needs a tilt network", method.name()))?;
     if file.provenance.grid.target != scene.target.name {
         bail!(
-            "network {} was trained for target `{}`, but scene {} servos on `{}`",
-            path.display(),
+            "network {shown} was trained for target `{}`, but scene {} servos on `{}`",
             file.provenance.grid.target,
-            scene.path.display(),
+            scene.shown(),
             scene.target.name
         );
     }
     Ok(Some(Box::new(NnTilt::with_target(file, scene.target.clone())?)))
 }
 
-/// scenes/nets/<target>.json beside the scene file.
-pub fn default_net(scene: &Scene) -> PathBuf {
-    scene.path.parent().unwrap_or(Path::new(".")).join("nets").join(format!("{}.json", scene.target.name))
+/// The network of a scene's target: nets/<target>.json beside a scene file
+/// where that exists, else the shipped network of the target's name.
+pub fn default_net(scene: &Scene) -> Result<(String, NetFile)> {
+    if !scene.shipped {
+        let beside = scene.path.parent().unwrap_or(Path::new(".")).join("nets").join(format!("{}.json", scene.target.name));
+        if beside.exists() {
+            return Ok((beside.display().to_string(), NetFile::read(&beside)?));
+        }
+    }
+    super::shipped_net(&scene.target.name).with_context(|| format!("no network for target `{}`: give one with --net", scene.target.name))?
 }
 
 pub fn run(args: Args) -> Result<()> {
-    let scene = Scene::load(&args.scene)?;
+    let scene = Scene::open(&args.scene)?;
     let (src, images_desc) = make_source(args.renderer, scene.camera, args.supersample)?;
     let est = estimator(args.method, &scene, args.net.as_deref())?;
     let servo = Servo::new(scene.servo_config(args.method), &scene.target, src.as_ref(), est.as_deref(), &scene.desired.c_t_o)?;

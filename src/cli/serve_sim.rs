@@ -13,8 +13,8 @@ use std::time::{Duration, Instant};
 
 #[derive(clap::Args)]
 pub struct Args {
-    /// The scene (the arm starts at its initial configuration).
-    #[arg(default_value = "scenes/task1.toml")]
+    /// The scene: a TOML file or a shipped task (task1..task4); the arm starts at its initial configuration.
+    #[arg(default_value = "task1")]
     scene: PathBuf,
     /// Address to listen on (loopback unless you mean it).
     #[arg(long, default_value = "127.0.0.1")]
@@ -37,7 +37,7 @@ pub struct Args {
 }
 
 pub fn run(args: Args) -> Result<()> {
-    let scene = Scene::load(&args.scene)?;
+    let scene = Scene::open(&args.scene)?;
     let cfg = SimServeConfig {
         arm_bind: SocketAddr::new(args.bind, args.arm_port),
         camera_bind: SocketAddr::new(args.bind, args.camera_port),

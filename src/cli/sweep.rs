@@ -5,7 +5,7 @@
 use super::source::{RendererArg, SERVO_SUPERSAMPLE, make_source};
 use anyhow::{Context, Result, bail, ensure};
 use indicatif::{ProgressBar, ProgressStyle};
-use moment_servo_core::estimator::{NetFile, NnTilt};
+use moment_servo_core::estimator::NnTilt;
 use moment_servo_core::servo::{Method, TiltEstimator};
 use moment_servo_core::sweep::{RunRow, SweepSpec, initial_pose, run_one};
 use moment_servo_core::target::Target;
@@ -30,8 +30,9 @@ pub struct Args {
     renderer: RendererArg,
     #[arg(long, default_value_t = SERVO_SUPERSAMPLE)]
     supersample: u32,
-    /// The tilt network (default: scenes/nets/<target>.json).
-    #[arg(long)]
+    /// The tilt network: a file or a shipped network by name (default: the
+    /// shipped network of a star or whale target).
+    #[arg(long, value_name = "NET.json")]
     net: Option<PathBuf>,
     /// Run only shard K of N (1-based): the poses i with i mod N = K - 1.
     #[arg(long, value_name = "K/N")]
@@ -98,9 +99,12 @@ pub fn run(args: Args) -> Result<()> {
     let cam = moment_servo_core::camera::Intrinsics::default();
     let (source, images) = make_source(args.renderer, cam, args.supersample)?;
     let nn: Option<NnTilt> = if args.methods.iter().any(|m| m.needs_estimator()) {
-        let path = args.net.clone().unwrap_or_else(|| PathBuf::from(format!("scenes/nets/{}.json", target.name)));
-        let net = NetFile::read(&path).with_context(|| format!("the tilt network of {}", args.target))?;
-        Some(NnTilt::with_target(net, target.clone()).with_context(|| path.display().to_string())?)
+        let (shown, net) = match &args.net {
+            Some(p) => super::open_net(p)?,
+            None => super::shipped_net(&target.name)
+                .with_context(|| format!("no shipped network for target `{}`: give one with --net", target.name))??,
+        };
+        Some(NnTilt::with_target(net, target.clone()).with_context(|| shown)?)
     } else {
         None
     };

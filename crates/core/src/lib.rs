@@ -9,7 +9,8 @@
 //! object plane 1/Z = A x + B y + C; [`estimator`] reads the tilt from the
 //! moments (the paper's network); [`control`] builds the features and the
 //! law; [`robot`] the arm's kinematics and IK; [`servo`] closes the loop over
-//! a [`servo::Plant`]; [`scene`] reads a task, [`sweep`] runs many.
+//! a [`servo::Plant`]; [`scene`] reads a task, [`sweep`] runs many;
+//! [`shipped`] holds the data files compiled in.
 
 pub mod camera;
 pub mod control;
@@ -22,6 +23,7 @@ pub mod rng;
 pub mod robot;
 pub mod scene;
 pub mod servo;
+pub mod shipped;
 pub mod source;
 pub mod sweep;
 pub mod target;

@@ -60,6 +60,8 @@ use thiserror::Error;
 pub enum SceneError {
     #[error("cannot read scene {path}: {source}")]
     Io { path: String, source: std::io::Error },
+    #[error("no scene file `{path}`, and no shipped scene of that name (shipped: {names})")]
+    NotFound { path: String, names: String },
     #[error("scene {path} is not valid TOML: {message}")]
     Syntax { path: String, message: String },
     #[error("scene {path}: missing field `{field}` ({expected})")]
@@ -283,13 +285,18 @@ pub struct TaskPose {
 #[derive(Debug, Clone)]
 pub struct Scene {
     pub name: String,
-    /// The file it was read from.
+    /// The file it was read from (for a shipped scene, its name).
     pub path: PathBuf,
+    /// Compiled into the library ([`crate::shipped`]) rather than read from disk.
+    pub shipped: bool,
     pub target: Target,
     /// The target frame in the world.
     pub w_t_o: Isometry3<f64>,
     pub camera: Intrinsics,
+    /// The robot's URDF: its path (relative to the repository for a shipped
+    /// scene) and its text.
     pub urdf: PathBuf,
+    pub urdf_text: String,
     pub robot: Robot,
     /// The robot base in the world.
     pub w_t_b: Isometry3<f64>,
@@ -450,9 +457,53 @@ impl Scene {
         Self::from_str(&text, path)
     }
 
+    /// A scene file, or where no file of that name exists, the shipped scene
+    /// of that name (`task1`..`task4`, [`crate::shipped::SCENES`]): a file
+    /// always takes precedence.
+    pub fn open(spec: &Path) -> Result<Self, SceneError> {
+        // A bare word (no directory, no extension) that names no file.
+        if !spec.exists()
+            && let Some(name) = spec.to_str()
+            && spec.extension().is_none()
+            && spec.components().count() == 1
+        {
+            if crate::shipped::scene(name).is_some() {
+                return Self::shipped(name);
+            }
+            return Err(SceneError::NotFound { path: name.into(), names: crate::shipped::SCENES.join(", ") });
+        }
+        Self::load(spec)
+    }
+
+    /// The shipped scene `name` (`task1`..`task4`). Its relative references
+    /// (the URDF, a .poly target) resolve among the shipped files.
+    pub fn shipped(name: &str) -> Result<Self, SceneError> {
+        let (_, text) = crate::shipped::scene(name)
+            .ok_or_else(|| SceneError::NotFound { path: name.into(), names: crate::shipped::SCENES.join(", ") })?;
+        Self::parse(text, Path::new(name), true)
+    }
+
     /// Parses scene text; `path` names it in errors and anchors relative paths.
     pub fn from_str(text: &str, path: &Path) -> Result<Self, SceneError> {
-        let shown = path.display().to_string();
+        Self::parse(text, path, false)
+    }
+
+    /// Reads a file the scene refers to: relative to the scene's directory
+    /// on disk, or among the shipped files (relative to scenes/).
+    fn read_ref(dir: &Path, rel: &str, shipped: bool) -> Result<(PathBuf, String), std::io::Error> {
+        if !shipped {
+            let f = dir.join(rel);
+            let text = std::fs::read_to_string(&f)?;
+            return Ok((f, text));
+        }
+        let not_shipped = || std::io::Error::new(std::io::ErrorKind::NotFound, format!("`{rel}` is not a shipped file"));
+        let path = crate::shipped::resolve("scenes", rel).ok_or_else(not_shipped)?;
+        let text = crate::shipped::file(&path).ok_or_else(not_shipped)?;
+        Ok((PathBuf::from(path), text.to_string()))
+    }
+
+    fn parse(text: &str, path: &Path, shipped: bool) -> Result<Self, SceneError> {
+        let shown = if shipped { format!("{} (shipped)", path.display()) } else { path.display().to_string() };
         let p = shown.as_str();
         let doc: toml::Table = toml::from_str(text).map_err(|e| SceneError::Syntax { path: shown.clone(), message: e.to_string() })?;
         let dir = path.parent().unwrap_or(Path::new("."));
@@ -465,6 +516,15 @@ impl Scene {
         let target = match shape {
             "star" => Target::star(),
             "whale" => Target::whale(),
+            file if shipped => {
+                let stem = Path::new(file).file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default();
+                Self::read_ref(dir, file, true)
+                    .map_err(|source| TargetError::File(crate::polyfile::PolyFileError::Io { path: file.into(), source }))
+                    .and_then(|(f, text)| {
+                        let pts = crate::polyfile::parse_xy(&text, &f.display().to_string())?;
+                        Target::from_polygon(&stem, pts.into_iter().map(|[x, y]| nalgebra::Point2::new(x, y)).collect())
+                    })
+            }
             file => {
                 let f = dir.join(file);
                 let stem = f.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default();
@@ -504,13 +564,13 @@ impl Scene {
 
         // Robot.
         let r = top.sub("robot")?;
-        let urdf = dir.join(r.str("urdf", "the robot's URDF file, relative to the scene")?);
+        let urdf_rel = r.str("urdf", "the robot's URDF file, relative to the scene")?;
         let camera_link = r.str("camera_link", "the URDF link of the camera frame")?;
-        let robot = Robot::from_urdf_file(&urdf, camera_link).map_err(|source| SceneError::Robot {
-            path: p.into(),
-            field: "robot.urdf".into(),
-            source: Box::new(source),
-        })?;
+        let robot_err = |source| SceneError::Robot { path: p.into(), field: "robot.urdf".into(), source: Box::new(source) };
+        let (urdf, urdf_text) = Self::read_ref(dir, urdf_rel, shipped)
+            .map_err(|source| robot_err(RobotError::Io { path: dir.join(urdf_rel).display().to_string(), source }))?;
+        let model = crate::robot::RobotModel::from_urdf_str(&urdf_text, &urdf.display().to_string()).map_err(robot_err)?;
+        let robot = Robot::new(model, camera_link).map_err(robot_err)?;
         let w_t_b = pose_deg(r.vec3("base_xyz_m", "the base's position, m")?, r.vec3("base_rpy_deg", "roll, pitch, yaw, degrees")?);
         r.finish()?;
 
@@ -623,10 +683,12 @@ impl Scene {
         Ok(Self {
             name,
             path: path.to_path_buf(),
+            shipped,
             target,
             w_t_o,
             camera,
             urdf,
+            urdf_text,
             robot,
             w_t_b,
             depth_m,
@@ -638,10 +700,15 @@ impl Scene {
         })
     }
 
+    /// The scene's path as errors show it (a shipped scene's name, marked so).
+    pub fn shown(&self) -> String {
+        if self.shipped { format!("{} (shipped)", self.path.display()) } else { self.path.display().to_string() }
+    }
+
     /// The features seen at camera pose w_T_c through `source` (image
     /// moments) and the true rotation relative to the desired pose (beta, gamma).
     pub fn features_at(&self, source: &dyn crate::source::MomentSource, w_t_c: &Isometry3<f64>) -> Result<Features, SceneError> {
-        let path = self.path.display().to_string();
+        let path = self.shown();
         let c_t_o = w_t_c.inverse() * self.w_t_o;
         let m =
             source.moments(&self.target, &c_t_o, 2).map_err(|source| SceneError::Image { path: path.clone(), source: Box::new(source) })?;

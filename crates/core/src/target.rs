@@ -70,12 +70,21 @@ impl Target {
     /// The paper's star: scenes/targets/star.poly (centrally symmetric,
     /// elongated so alpha is defined: docs/paper.md, "Rotation invariants cannot read the star" and "The star is stretched").
     pub fn star() -> Result<Self, TargetError> {
-        Self::from_polygon_file(&targets_dir().join("star.poly"), "star")
+        Self::shipped("star")
     }
 
     /// The paper's whale: scenes/targets/whale.poly (no symmetry).
     pub fn whale() -> Result<Self, TargetError> {
-        Self::from_polygon_file(&targets_dir().join("whale.poly"), "whale")
+        Self::shipped("whale")
+    }
+
+    /// The shipped outline scenes/targets/NAME.poly, compiled into the
+    /// library ([`crate::shipped`]), so it needs no file at run time.
+    fn shipped(name: &str) -> Result<Self, TargetError> {
+        let path = format!("scenes/targets/{name}.poly");
+        let text = crate::shipped::file(&path).ok_or_else(|| TargetError::Unknown(name.into()))?;
+        let pts = polyfile::parse_xy(text, &path)?.into_iter().map(|[x, y]| Point2::new(x, y)).collect();
+        Self::from_polygon(name, pts)
     }
 
     /// `star`, `whale`, a polygon file, or `MASK.png:WIDTH_M:HEIGHT_M`... see

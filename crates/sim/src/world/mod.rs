@@ -192,10 +192,11 @@ pub struct SimWorld {
 impl SimWorld {
     /// The world of a scene with the arm at its initial pose.
     pub fn for_scene(scene: &Scene, config: SimConfig) -> Result<Self, SimError> {
-        let in_scene = |source| SimError::Scene { path: scene.path.display().to_string(), source: Box::new(source) };
+        let in_scene = |source| SimError::Scene { path: scene.shown(), source: Box::new(source) };
         let props = Props { w_t_o: scene.w_t_o, ..Props::default() };
         let config = SimConfig { control_period_s: scene.period_s, ..config };
-        let mut sim = Self::new(&scene.urdf, scene.robot.tip_name(), scene.w_t_b, props, config).map_err(in_scene)?;
+        let mut sim =
+            Self::from_urdf_text(&scene.urdf_text, &scene.urdf, scene.robot.tip_name(), scene.w_t_b, props, config).map_err(in_scene)?;
         sim.set_configuration(&scene.initial.q).map_err(in_scene)?;
         Ok(sim)
     }
@@ -204,8 +205,22 @@ impl SimWorld {
     /// the camera) with its root fixed at `w_t_b`, the table and the target
     /// card of `props`; the arm at q = 0 and at rest.
     pub fn new(urdf: &Path, tip: &str, w_t_b: Isometry3<f64>, props: Props, config: SimConfig) -> Result<Self, SimError> {
+        let text = std::fs::read_to_string(urdf).map_err(|e| RobotError::Io { path: urdf.display().to_string(), source: e })?;
+        Self::from_urdf_text(&text, urdf, tip, w_t_b, props, config)
+    }
+
+    /// [`SimWorld::new`] from the URDF's text; `urdf` names it in errors and
+    /// its directory anchors mesh paths.
+    pub fn from_urdf_text(
+        text: &str,
+        urdf: &Path,
+        tip: &str,
+        w_t_b: Isometry3<f64>,
+        props: Props,
+        config: SimConfig,
+    ) -> Result<Self, SimError> {
         config.validate()?;
-        let robot = Robot::from_urdf_file(urdf, tip)?;
+        let robot = Robot::new(moment_servo_core::robot::RobotModel::from_urdf_str(text, &urdf.display().to_string())?, tip)?;
         let source = robot.model.source.clone();
         // Every actuated joint must move some mass, or the multibody's mass
         // matrix is singular.
@@ -218,8 +233,7 @@ impl SimWorld {
                 return Err(SimError::Massless { path: source.clone(), joint: j.name.clone(), link: m.links[j.child].name.clone() });
             }
         }
-        let text = std::fs::read_to_string(urdf).map_err(|e| RobotError::Io { path: source.clone(), source: e })?;
-        let parsed = rapier3d_urdf::urdf_rs::read_from_string(&text)
+        let parsed = rapier3d_urdf::urdf_rs::read_from_string(text)
             .map_err(|e| RobotError::Malformed { path: source.clone(), message: e.to_string() })?;
 
         let options = UrdfLoaderOptions {
