@@ -21,6 +21,8 @@ pub struct Args {
     /// Methods to run (default: all).
     #[arg(long, value_parser = super::choice::<Method>(), value_delimiter = ',')]
     methods: Vec<Method>,
+    /// Output directory: compare.md, compare.json, and one run directory
+    /// SCENE_METHOD/ per cell (the files of `run`).
     #[arg(long, default_value = "out/compare")]
     out: PathBuf,
     /// How the camera images the target (`exact`: the outline's moments, no pixels).

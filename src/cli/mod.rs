@@ -81,30 +81,30 @@ struct Cli {
 
 #[derive(Subcommand)]
 enum Command {
-    /// Moments, invariants, alpha and interaction matrices of a polygon or an image.
+    /// Moments, invariants, alpha and interaction matrices of a polygon or an image, to stdout.
     Inspect(inspect::Args),
-    /// The camera image (PNG) of a target seen from a given pose.
+    /// The camera image of a target seen from a given pose, to the PNG of --out.
     #[cfg(feature = "sim")]
     Render(render::Args),
-    /// Render a target at every (beta, gamma) of a grid; write moments and invariants as CSV.
+    /// Render a target at every (beta, gamma) of a grid; the moments and invariants to the CSV of --out.
     Grid(grid::Args),
-    /// Train a tilt network (MLP, Levenberg-Marquardt) on a grid CSV.
+    /// Train a tilt network (MLP, Levenberg-Marquardt) on a grid CSV, to the JSON of --out.
     Train(train::Args),
-    /// (Re)compute the reference table of a network file (its weights untouched).
+    /// (Re)compute the reference table of a network file (its weights untouched), to --out.
     Tabulate(train::TabulateArgs),
-    /// Test a tilt network on the half-step grid (and off the training manifold).
+    /// Test a tilt network on the half-step grid (and off the training manifold); CSV and heat maps to --out (default out/eval).
     Eval(eval::Args),
-    /// One servo run of a scene (simulated PUMA 260, or --backend hardware); writes log, summary and plots.
+    /// One servo run of a scene (simulated PUMA 260, or --backend hardware); log, summary and plots to --out (default out/run).
     Run(run::Args),
-    /// Tasks x methods in parallel, to compare.md and compare.json.
+    /// Tasks x methods in parallel; compare.md, compare.json and each run to --out (default out/compare).
     #[cfg(feature = "sim")]
     Compare(compare::Args),
-    /// The simulated arm and camera of a scene behind the hardware interfaces (UDP arm server, TCP camera).
+    /// The simulated arm and camera of a scene behind the hardware interfaces (UDP arm server, TCP camera); prints their addresses.
     #[cfg(feature = "sim")]
     ServeSim(serve_sim::Args),
-    /// Servo runs from random initial poses (free camera): success rates, times, maps; shardable.
+    /// Servo runs from random initial poses (free camera): success rates, times, maps to --out (default out/sweep); shardable.
     Sweep(sweep::Args),
-    /// Joins the outputs of `sweep --shard K/N` into the result of one sweep.
+    /// Joins the outputs of `sweep --shard K/N` into the result of one sweep, in --out (default out/sweep).
     Merge(sweep::MergeArgs),
 }
 
@@ -132,6 +132,49 @@ pub fn main() -> ExitCode {
         Err(e) => {
             eprintln!("error: {}", error_line(&e));
             ExitCode::from(2)
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::Cli;
+    use clap::CommandFactory;
+
+    /// A typed error whose message shows its source, under a context: each
+    /// text once, in order.
+    #[test]
+    fn an_error_line_states_each_cause_once() {
+        let e = moment_servo_core::scene::Scene::load(std::path::Path::new("/nonexistent/x.toml")).unwrap_err();
+        let e = anyhow::Error::new(e).context("running x");
+        let line = super::error_line(&e);
+        assert_eq!(line.matches("os error").count(), 1, "{line}");
+        assert!(line.starts_with("running x: cannot read scene /nonexistent/x.toml: "), "{line}");
+    }
+
+    /// Every subcommand's help: a line saying what it does, a help line on
+    /// every argument, and no rustdoc syntax (clap shows doc comments as written).
+    #[test]
+    fn help_is_plain_and_complete() {
+        let mut cli = Cli::command();
+        cli.build();
+        for sub in cli.get_subcommands() {
+            let name = sub.get_name();
+            if name == "help" {
+                continue;
+            }
+            assert!(sub.get_about().is_some(), "{name} has no about line");
+            for arg in sub.get_arguments() {
+                let id = arg.get_id().as_str();
+                if id == "help" || id == "version" {
+                    continue;
+                }
+                assert!(arg.get_help().is_some() || arg.get_long_help().is_some(), "{name} --{id} has no help");
+            }
+            let text = sub.clone().render_long_help().to_string();
+            for bad in ["[`", "`]", "](", "[crate::", "::"] {
+                assert!(!text.contains(bad), "{name} --help shows `{bad}`:\n{text}");
+            }
         }
     }
 }

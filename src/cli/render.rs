@@ -39,6 +39,7 @@ pub struct Args {
     /// Camera intrinsics (TOML); default the JAI CM-030 GE with an 8 mm lens.
     #[arg(long, value_name = "FILE")]
     camera: Option<PathBuf>,
+    /// Which rasterizer draws the image.
     #[arg(long, value_parser = super::choice::<RendererKind>(), default_value = "auto")]
     renderer: RendererKind,
     /// Samples per pixel side: 1 binary, 4 anti-aliased (16 levels).

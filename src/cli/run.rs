@@ -17,9 +17,11 @@ pub struct Args {
     /// The scene: a TOML file, or a shipped task by name (task1..task4).
     #[arg(default_value = "task1")]
     pub scene: PathBuf,
+    /// The servo method.
     #[arg(long, value_parser = super::choice::<Method>(), default_value = "nn")]
     pub method: Method,
-    /// Output directory.
+    /// Output directory: log.csv, summary.json, feature_errors.png,
+    /// estimates.png, camera_path.png, images.png.
     #[arg(long, default_value = "out/run")]
     pub out: PathBuf,
     /// How the camera images the target.

@@ -23,11 +23,13 @@ pub struct Args {
     /// Number of initial poses.
     #[arg(long, default_value_t = 1000)]
     n: usize,
+    /// Seed of the initial poses: the same seed gives the same poses.
     #[arg(long, default_value_t = 1)]
     seed: u64,
     /// Camera images: `exact` (the analytic camera, the fast path) or a rasterizer.
     #[arg(long, value_enum, default_value = "auto")]
     renderer: RendererArg,
+    /// Samples per pixel side of the rasterizers.
     #[arg(long, default_value_t = SERVO_SUPERSAMPLE)]
     supersample: u32,
     /// The tilt network: a file or a shipped network by name (default: the
@@ -37,6 +39,8 @@ pub struct Args {
     /// Run only shard K of N (1-based): the poses i with i mod N = K - 1.
     #[arg(long, value_name = "K/N")]
     shard: Option<String>,
+    /// Output directory: spec.json, runs.csv, summary.json, summary.md and
+    /// map_METHOD.png; a shard writes spec.json, runs.csv and shard.json.
     #[arg(long, default_value = "out/sweep")]
     out: PathBuf,
 }
@@ -46,6 +50,8 @@ pub struct MergeArgs {
     /// The shards' output directories.
     #[arg(required = true)]
     shards: Vec<PathBuf>,
+    /// Output directory: the files of an unsharded sweep (spec.json,
+    /// runs.csv, summary.json, summary.md, map_METHOD.png), byte for byte.
     #[arg(long, default_value = "out/sweep")]
     out: PathBuf,
 }

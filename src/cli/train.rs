@@ -22,11 +22,13 @@ pub struct Args {
     /// Hidden units.
     #[arg(long, default_value_t = 40)]
     hidden: usize,
+    /// Seed of the initial weights and of the validation split.
     #[arg(long, default_value_t = 1)]
     seed: u64,
     /// Fraction of the grid held out for validation (early stopping).
     #[arg(long, default_value_t = 0.15)]
     validation: f64,
+    /// Most epochs of Levenberg-Marquardt.
     #[arg(long, default_value_t = 1000)]
     max_epochs: usize,
     /// Epochs without a better validation error before stopping.
@@ -36,7 +38,7 @@ pub struct Args {
     #[arg(long, default_value_t = 50.0)]
     time_limit_s: f64,
     /// Spacing of the reference table stored with the network (the
-    /// estimator's roll reference over its reading, `estimator::reference`),
+    /// estimator's roll reference over its reading: docs/estimator.md),
     /// degrees; 0 stores none (the estimator then computes it exactly, 14-58
     /// times slower).
     #[arg(long, default_value_t = 1.0)]
