@@ -3,7 +3,7 @@
 use super::source::{RendererArg, SUPERSAMPLE, make_source};
 use anyhow::{Context, Result};
 use indicatif::{ProgressBar, ProgressStyle};
-use moment_servo_core::estimator::eval::{ErrorStats, Placement, evaluate, half_step_axis, points_csv, write_heatmap};
+use moment_servo_core::estimator::eval::{ErrorStats, Placement, evaluate, half_step_axis, points_csv};
 use moment_servo_core::estimator::{NnTilt, TiltEstimator};
 use moment_servo_core::target::Target;
 use std::path::PathBuf;
@@ -67,10 +67,19 @@ pub fn run(args: Args) -> Result<()> {
     for (name, f) in [("beta", 0), ("gamma", 1)] {
         let v: Vec<f64> = points.iter().map(|p| if f == 0 { p.d_beta_deg() } else { p.d_gamma_deg() }).collect();
         let png = args.out.join(format!("{stem}_d{name}.png"));
-        write_heatmap(&v, n, scale, 6, &png)?;
+        let fig = crate::report::plots::Heatmap {
+            title: format!("{name} error of {shown} on {}, Z = {} m, centred", target.name, at.depth_m),
+            values: v,
+            axis: axis.clone(),
+            x_desc: "gamma (deg)".into(),
+            y_desc: "beta (deg)".into(),
+            scale,
+            bar_desc: format!("{name}_hat - {name} (deg)"),
+        };
+        crate::report::plots::save(&png, &fig).map_err(|e| anyhow::anyhow!("writing {}: {e}", png.display()))?;
     }
     println!(
-        "  wrote {} and {stem}_dbeta.png, {stem}_dgamma.png (rows beta -{last:.1}..{last:.1}, columns gamma; blue -{scale:.3} .. white 0 .. red +{scale:.3} deg)",
+        "  wrote {} and {stem}_dbeta.png, {stem}_dgamma.png (beta up, gamma across, +-{last:.1} deg; blue -{scale:.3} .. white 0 .. red +{scale:.3} deg)",
         csv.display(),
         last = axis[n - 1]
     );

@@ -3,6 +3,7 @@
 //! green where it succeeded (converged at the desired pose), red where not.
 
 use super::plots::{FAMILY, register_font};
+use super::text::Glyphs;
 use moment_servo_core::servo::Method;
 use moment_servo_core::sweep::RunRow;
 use plotters::prelude::*;
@@ -18,23 +19,29 @@ type Axis = (&'static str, std::ops::Range<f64>, fn(&RunRow) -> f64);
 pub fn write_map(dir: &Path, method: Method, rows: &[RunRow], width: u32, height: u32) -> Result<std::path::PathBuf, String> {
     register_font();
     let path = dir.join(format!("map_{}.png", method.name()));
-    let root = BitMapBackend::new(&path, (1500, 500)).into_drawing_area();
+    let root = Glyphs(BitMapBackend::new(&path, (1500, 540))).into_drawing_area();
     root.fill(&WHITE).map_err(err)?;
-    let panels = root.split_evenly((1, 3));
     let mine: Vec<&RunRow> = rows.iter().filter(|r| r.method == method).collect();
     let ok = mine.iter().filter(|r| r.success).count();
+    let root = root
+        .titled(
+            &format!("{}: {ok}/{} runs succeeded (green), the rest failed (red), by initial pose", method.name(), mine.len()),
+            (FAMILY, 18),
+        )
+        .map_err(err)?;
+    let panels = root.split_evenly((1, 3));
     let pairs: [(Axis, Axis); 3] = [
         (("tilt (deg)", 0.0..40.0, |r| r.pose.tilt_deg), ("depth (m)", 0.2..0.6, |r| r.pose.depth_m)),
         (("tilt (deg)", 0.0..40.0, |r| r.pose.tilt_deg), ("roll (deg)", -90.0..90.0, |r| r.pose.roll_deg)),
         (("u (px)", 0.0..width as f64, |r| r.pose.u_px), ("v (px)", height as f64..0.0, |r| r.pose.v_px)),
     ];
-    for (k, (area, (xa, ya))) in panels.iter().zip(pairs.iter()).enumerate() {
-        let caption = if k == 0 { format!("{}: {ok}/{} succeeded (green)", method.name(), mine.len()) } else { String::new() };
+    let captions = ["initial tilt and depth", "initial tilt and roll", "initial image position of the centroid"];
+    for (caption, (area, (xa, ya))) in captions.iter().zip(panels.iter().zip(pairs.iter())) {
         let mut chart = ChartBuilder::on(area)
-            .caption(caption, (FAMILY, 16))
+            .caption(*caption, (FAMILY, 15))
             .margin(10)
-            .x_label_area_size(32)
-            .y_label_area_size(48)
+            .x_label_area_size(40)
+            .y_label_area_size(60)
             .build_cartesian_2d(xa.1.clone(), ya.1.clone())
             .map_err(err)?;
         chart.configure_mesh().x_desc(xa.0).y_desc(ya.0).label_style((FAMILY, 11)).axis_desc_style((FAMILY, 12)).draw().map_err(err)?;

@@ -3,7 +3,9 @@
 //! sweep ([`maps`]).
 
 pub mod maps;
+
 pub mod plots;
+pub mod text;
 
 use moment_servo_core::moments::CentralMoments;
 use moment_servo_core::servo::log::{CsvLog, Summary};
@@ -62,21 +64,23 @@ pub fn run_to_dir(
     let cam = *servo.source.intrinsics();
     let (names, scale, units) = feature_axes(servo.config.method, cam.px, cam.py);
     let p = |f: &str| -> PathBuf { out.join(f) };
-    if let Err(e) = plots::feature_errors(&p("feature_errors.png"), &steps, names, scale, units) {
+    let m = servo.config.method.name();
+    let title = |what: &str| format!("{scene}, {m}: {what}");
+    if let Err(e) = plots::feature_errors(&p("feature_errors.png"), &title("feature errors s - s*"), &steps, names, scale, units) {
         warnings.push(format!("feature_errors.png: {e}"));
     }
-    if let Err(e) = plots::estimates(&p("estimates.png"), &steps) {
+    if let Err(e) = plots::estimates(&p("estimates.png"), &title("estimates and truth"), &steps) {
         warnings.push(format!("estimates.png: {e}"));
     }
     if let Some(last) = steps.last() {
         let b_t_cd = last.b_t_c * (c_t_o_end * cd_t_o.inverse());
-        if let Err(e) = plots::camera_path(&p("camera_path.png"), &steps, &b_t_cd) {
+        if let Err(e) = plots::camera_path(&p("camera_path.png"), &title("camera path in the base frame"), &steps, &b_t_cd) {
             warnings.push(format!("camera_path.png: {e}"));
         }
     }
     if let Some(r) = images {
         let mut views = Vec::new();
-        for pose in [c_t_o_start, *cd_t_o, c_t_o_end] {
+        for (caption, pose) in [("initial", c_t_o_start), ("desired", *cd_t_o), ("final", c_t_o_end)] {
             match r.image(servo.target, &pose) {
                 Ok(img) => {
                     let g = r
@@ -84,15 +88,16 @@ pub fn run_to_dir(
                         .ok()
                         .and_then(|m| CentralMoments::from_raw(&m).ok())
                         .map(|mu| (cam.u0 + cam.px * mu.xg(), cam.v0 + cam.py * mu.yg()));
-                    views.push(plots::annotate(&img, servo.target, &cam, &pose, g));
+                    views.push((caption.to_string(), plots::annotate(&img, servo.target, &cam, &pose, g)));
                 }
                 Err(e) => {
                     warnings.push(format!("images.png: a view could not be rendered: {e}"));
-                    views.push(image::RgbImage::new(cam.width, cam.height));
+                    views.push((caption.to_string(), image::RgbImage::new(cam.width, cam.height)));
                 }
             }
         }
-        if let Err(e) = plots::side_by_side(&p("images.png"), &views) {
+        let what = format!("camera images ({} x {} px; outline red, image centroid green)", cam.width, cam.height);
+        if let Err(e) = plots::side_by_side(&p("images.png"), &title(&what), &views) {
             warnings.push(format!("images.png: {e}"));
         }
     }

@@ -10,7 +10,6 @@ use crate::target::{Target, project_polygon};
 use rayon::prelude::*;
 use serde::Serialize;
 use std::fmt::Write as _;
-use std::path::Path;
 use thiserror::Error;
 
 /// Errors of an evaluation.
@@ -150,58 +149,6 @@ pub fn points_csv(points: &[EvalPoint]) -> String {
         );
     }
     s
-}
-
-/// A diverging colour for v in [-1, 1]: blue (-1), white (0), red (+1).
-fn diverging(v: f64) -> [u8; 3] {
-    let v = v.clamp(-1.0, 1.0);
-    let w = |t: f64| (255.0 * (1.0 - t)).round() as u8;
-    if v >= 0.0 { [255, w(v), w(v)] } else { [w(-v), w(-v), 255] }
-}
-
-/// Writes an n x n error map (row-major, `values[b * n + g]`: beta down the
-/// rows from -range at the top, gamma across) as a PNG heat map like the
-/// paper's Fig. 9: `cell` pixels per grid point, blue-white-red for
-/// -scale..+scale (values beyond saturate), a colour bar on the right,
-/// black tick marks every 10 cells on the border.
-pub fn write_heatmap(values: &[f64], n: usize, scale: f64, cell: u32, path: &Path) -> Result<(), EvalError> {
-    let bar = 3 * cell + 12;
-    let (w, h) = (n as u32 * cell + bar + 4, n as u32 * cell + 4);
-    let mut img = image::RgbImage::from_pixel(w, h, image::Rgb([255, 255, 255]));
-    let s = if scale > 0.0 { scale } else { 1.0 };
-    for (k, v) in values.iter().enumerate() {
-        let (r, c) = ((k / n) as u32, (k % n) as u32);
-        let col = diverging(v / s);
-        for dy in 0..cell {
-            for dx in 0..cell {
-                img.put_pixel(2 + c * cell + dx, 2 + r * cell + dy, image::Rgb(col));
-            }
-        }
-    }
-    // Border with ticks every 10 cells.
-    let black = image::Rgb([0, 0, 0]);
-    let side = n as u32 * cell + 3;
-    for t in 0..=side {
-        for &(x, y) in &[(t, 0), (t, side), (0, t), (side, t)] {
-            img.put_pixel(x.min(w - 1), y.min(h - 1), black);
-        }
-    }
-    for k in (0..=n as u32).step_by(10) {
-        for d in 0..4 {
-            img.put_pixel((2 + k * cell).min(side), d, black);
-            img.put_pixel(d, (2 + k * cell).min(side), black);
-        }
-    }
-    // Colour bar: +scale at the top, -scale at the bottom.
-    let x0 = n as u32 * cell + 12;
-    let hh = n as u32 * cell;
-    for y in 0..hh {
-        let v = 1.0 - 2.0 * (y as f64 + 0.5) / hh as f64;
-        for x in x0..x0 + 3 * cell {
-            img.put_pixel(x.min(w - 1), 2 + y, image::Rgb(diverging(v)));
-        }
-    }
-    img.save(path).map_err(|e| EvalError::Write { path: path.display().to_string(), message: e.to_string() })
 }
 
 #[cfg(test)]
