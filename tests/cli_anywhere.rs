@@ -75,3 +75,69 @@ fn a_file_overrides_the_shipped_scene_of_the_same_name() {
     assert!(err.contains("no shipped scene") && err.contains("task1, task2, task3, task4"), "{err}");
     std::fs::remove_dir_all(&dir).unwrap();
 }
+
+/// `run --mcap`: read back with the mcap crate, one image per step at the
+/// step's time, time never going back, and the camera the frame tree places
+/// (world -> base_link -> links -> camera) where the log has it.
+#[test]
+fn the_mcap_of_a_run_holds_each_step_and_its_frames() {
+    use nalgebra::{Isometry3, Quaternion, Translation3, UnitQuaternion};
+    use std::collections::HashMap;
+    let (dir, bin) = sandbox("mcap");
+    run(&bin, &dir, &["run", "task1", "--renderer", "exact", "--out", "r", "--mcap", "r/run.mcap"]);
+    let bytes = std::fs::read(dir.join("r/run.mcap")).unwrap();
+    let log = std::fs::read_to_string(dir.join("r/log.csv")).unwrap();
+    let head: Vec<&str> = log.lines().next().unwrap().split(',').collect();
+    let col = |name: &str| head.iter().position(|h| *h == name).unwrap();
+    let rows: Vec<Vec<f64>> = log.lines().skip(1).map(|l| l.split(',').map(|v| v.parse().unwrap()).collect()).collect();
+    let mut images = Vec::new();
+    let mut last = 0;
+    // Per step: child frame -> (parent, pose in parent).
+    let mut tf: Vec<HashMap<String, (String, Isometry3<f64>)>> = Vec::new();
+    for m in mcap::MessageStream::new(&bytes).unwrap() {
+        let m = m.unwrap();
+        assert!(m.log_time >= last, "time went back");
+        last = m.log_time;
+        let v: serde_json::Value = serde_json::from_slice(&m.data).unwrap();
+        match m.channel.topic.as_str() {
+            "/camera/image" => {
+                assert_eq!(m.channel.schema.as_ref().unwrap().name, "foxglove.RawImage");
+                assert_eq!((v["encoding"].as_str(), v["width"].as_u64(), v["height"].as_u64()), (Some("mono8"), Some(656), Some(494)));
+                images.push(m.log_time);
+                tf.push(HashMap::new());
+            }
+            "/tf" => {
+                let f = |k: &str, c: &str| v[k][c].as_f64().unwrap();
+                let pose = Isometry3::from_parts(
+                    Translation3::new(f("translation", "x"), f("translation", "y"), f("translation", "z")),
+                    UnitQuaternion::from_quaternion(Quaternion::new(
+                        f("rotation", "w"),
+                        f("rotation", "x"),
+                        f("rotation", "y"),
+                        f("rotation", "z"),
+                    )),
+                );
+                let step = tf.last_mut().expect("an image opens each step");
+                step.insert(v["child_frame_id"].as_str().unwrap().into(), (v["parent_frame_id"].as_str().unwrap().into(), pose));
+            }
+            _ => {}
+        }
+    }
+    assert_eq!(images.len(), rows.len(), "one image per step");
+    for (k, row) in rows.iter().enumerate() {
+        assert_eq!(images[k], (row[col("t_s")] * 1e9).round() as u64);
+        let (mut frame, mut w_t_c) = ("camera".to_string(), Isometry3::identity());
+        while frame != "world" {
+            let (parent, pose) = tf[k][&frame].clone();
+            w_t_c = pose * w_t_c;
+            frame = parent;
+        }
+        let p = w_t_c.translation.vector;
+        let want = [row[col("cam_x_m")], row[col("cam_y_m")], row[col("cam_z_m")]];
+        for i in 0..3 {
+            assert!((p[i] - want[i]).abs() < 1e-6, "step {k}: camera at {p:?}, log {want:?}");
+        }
+        assert!(tf[k].contains_key("target"));
+    }
+    std::fs::remove_dir_all(&dir).unwrap();
+}

@@ -4,7 +4,6 @@
 //! --camera URI`: a real cell, or `moment-servo serve-sim`).
 
 use super::source::{RendererArg, make_source};
-use crate::report::run_to_dir;
 use anyhow::{Context, Result, bail};
 use moment_servo_core::estimator::{NetFile, NnTilt};
 use moment_servo_core::scene::Scene;
@@ -44,6 +43,10 @@ pub struct Args {
     /// The camera: aravis://[DEVICE], v4l2:///dev/videoN or sim://HOST:PORT (with `--backend hardware`).
     #[arg(long, value_name = "URI")]
     pub camera: Option<String>,
+    /// Also write the run as an MCAP file (Foxglove schemas; docs/formats.md):
+    /// each step's camera image, calibration, frames, joints and the servo's numbers.
+    #[arg(long, value_name = "FILE.mcap")]
+    pub mcap: Option<PathBuf>,
     /// With `--backend hardware`: the run stops when the arm sends no state for this long, ms.
     #[arg(long, default_value_t = 100)]
     pub link_timeout_ms: u64,
@@ -100,9 +103,12 @@ pub fn run(args: Args) -> Result<()> {
                 bail!("--arm and --camera need --backend hardware");
             }
             eprintln!("images: {images_desc}");
-            sim::run(&servo, &scene, images.as_deref(), &args.out)?
+            sim::run(&servo, &scene, args.method, images.as_deref(), &args.out, args.mcap.as_deref())?
         }
         Backend::Hardware => {
+            if args.mcap.is_some() {
+                bail!("--mcap is written by --backend sim runs only");
+            }
             eprintln!("desired view: {images_desc}");
             hardware::run(servo, &scene, args.arm.as_deref(), args.camera.as_deref(), args.link_timeout_ms, images.as_deref(), &args.out)?
         }
@@ -156,9 +162,17 @@ mod sim {
     use moment_servo_sim::world::{RobotPlant, SimConfig, SimWorld};
 
     /// The run on the rapier arm in this process.
-    pub fn run(servo: &Servo, scene: &Scene, images: Option<&dyn ImageSource>, out: &Path) -> Result<(Summary, Vec<String>)> {
+    pub fn run(
+        servo: &Servo,
+        scene: &Scene,
+        method: Method,
+        images: Option<&dyn ImageSource>,
+        out: &Path,
+        mcap: Option<&Path>,
+    ) -> Result<(Summary, Vec<String>)> {
         let mut plant = RobotPlant::new(SimWorld::for_scene(scene, SimConfig::default())?);
-        run_to_dir(servo, &mut plant, &scene.name, &scene.desired.c_t_o, images, out)
+        let mcap = mcap.map(|path| crate::report::McapOut { path: path.to_path_buf(), scene: crate::report::mcap_scene(scene, method) });
+        crate::report::run_to_dir_with(servo, &mut plant, &scene.name, &scene.desired.c_t_o, images, out, mcap)
             .with_context(|| format!("writing the results to {}", out.display()))
     }
 }
@@ -168,7 +182,7 @@ mod sim {
     use super::*;
     use moment_servo_core::servo::log::Summary;
 
-    pub fn run(_: &Servo, _: &Scene, _: Option<&dyn ImageSource>, _: &Path) -> Result<(Summary, Vec<String>)> {
+    pub fn run(_: &Servo, _: &Scene, _: Method, _: Option<&dyn ImageSource>, _: &Path, _: Option<&Path>) -> Result<(Summary, Vec<String>)> {
         bail!("this build has no simulator: build with the default feature `sim`, or use `--backend hardware`")
     }
 }
@@ -194,6 +208,7 @@ mod hardware {
 #[cfg(feature = "hardware")]
 mod hardware {
     use super::*;
+    use crate::report::run_to_dir;
     use moment_servo_arm::Arm;
     use moment_servo_arm::arm_plant::ArmPlant;
     use moment_servo_arm::camera_uri::open_camera;

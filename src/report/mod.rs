@@ -3,6 +3,7 @@
 //! sweep ([`maps`]).
 
 pub mod maps;
+pub mod mcap;
 
 pub mod plots;
 pub mod text;
@@ -38,7 +39,51 @@ pub fn run_to_dir(
     images: Option<&dyn ImageSource>,
     out: &Path,
 ) -> std::io::Result<(Summary, Vec<String>)> {
+    run_to_dir_with(servo, plant, scene, cd_t_o, images, out, None)
+}
+
+/// The fixed part of a scene's MCAP: its camera, target, frames and robot,
+/// and the method's feature names.
+pub fn mcap_scene(scene: &moment_servo_core::scene::Scene, method: Method) -> mcap::McapScene<'_> {
+    let (names, scale, units) = feature_axes(method, scene.camera.px, scene.camera.py);
+    mcap::McapScene {
+        cam: scene.camera,
+        target: &scene.target,
+        w_t_b: scene.w_t_b,
+        w_t_o: scene.w_t_o,
+        robot: Some(&scene.robot),
+        feature_names: names,
+        feature_units: units,
+        feature_scale: scale,
+    }
+}
+
+/// Where a run's MCAP goes, and the frames it places ([`mcap::McapScene`]).
+pub struct McapOut<'a> {
+    pub path: PathBuf,
+    pub scene: mcap::McapScene<'a>,
+}
+
+/// [`run_to_dir`], and with `mcap` the run as an MCAP file too: each step's
+/// camera image rendered by `images` at the step's true pose.
+pub fn run_to_dir_with(
+    servo: &Servo,
+    plant: &mut dyn Plant,
+    scene: &str,
+    cd_t_o: &Isometry3<f64>,
+    images: Option<&dyn ImageSource>,
+    out: &Path,
+    mcap: Option<McapOut<'_>>,
+) -> std::io::Result<(Summary, Vec<String>)> {
     std::fs::create_dir_all(out)?;
+    let mut mcap_log = match mcap {
+        Some(m) => {
+            let w_t_o = m.scene.w_t_o;
+            Some((mcap::McapLog::create(&m.path, m.scene).map_err(std::io::Error::other)?, m.path, w_t_o))
+        }
+        None => None,
+    };
+    let mut mcap_err: Option<mcap::McapLogError> = None;
     let n_joints = plant.joints().map_or(0, |(q, _)| q.len());
     let mut log = CsvLog::create(&out.join("log.csv"), n_joints)?;
     let c_t_o_start = plant.c_t_o();
@@ -52,6 +97,16 @@ pub fn run_to_dir(
             write_err = Some(e);
         }
         norms.push(servo.scaled(&s.e).norm());
+        if let Some((m, _, w_t_o)) = &mut mcap_log
+            && mcap_err.is_none()
+        {
+            // The arm plants' b_T_c is the camera in the world.
+            let c_t_o = s.b_t_c.inverse() * *w_t_o;
+            let img = images.and_then(|r| r.image(servo.target, &c_t_o).ok());
+            if let Err(e) = m.step(s, img.as_ref()) {
+                mcap_err = Some(e);
+            }
+        }
         steps.push(s.clone());
     });
     let c_t_o_end = plant.c_t_o();
@@ -61,6 +116,14 @@ pub fn run_to_dir(
         return Err(e);
     }
     let mut warnings = Vec::new();
+    if let Some((m, path, _)) = mcap_log {
+        if let Some(e) = mcap_err {
+            return Err(std::io::Error::other(format!("{}: {e}", path.display())));
+        }
+        let stats = m.finish().map_err(|e| std::io::Error::other(format!("{}: {e}", path.display())))?;
+        let bytes = std::fs::metadata(&path).map(|m| m.len()).unwrap_or(0);
+        eprintln!("mcap: {} ({} steps, {} messages, {:.1} MB)", path.display(), stats.steps, stats.messages, bytes as f64 / 1e6);
+    }
     let cam = *servo.source.intrinsics();
     let (names, scale, units) = feature_axes(servo.config.method, cam.px, cam.py);
     let p = |f: &str| -> PathBuf { out.join(f) };
@@ -74,7 +137,7 @@ pub fn run_to_dir(
     }
     if let Some(last) = steps.last() {
         let b_t_cd = last.b_t_c * (c_t_o_end * cd_t_o.inverse());
-        if let Err(e) = plots::camera_path(&p("camera_path.png"), &title("camera path in the base frame"), &steps, &b_t_cd) {
+        if let Err(e) = plots::camera_path(&p("camera_path.png"), &title("camera path in the world frame"), &steps, &b_t_cd) {
             warnings.push(format!("camera_path.png: {e}"));
         }
     }

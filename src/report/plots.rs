@@ -1,7 +1,7 @@
 //! The plots of a run and the paper's figures, drawn with plotters in PNG
 //! (text from the font compiled into the binary, [`super::text`], so they
 //! need nothing from the system) or SVG: feature errors over time (the
-//! paper's Figs. 12, 16, 20, 24), camera paths in the base frame (Figs. 13,
+//! paper's Figs. 12, 16, 20, 24), camera paths in the world frame (Figs. 13,
 //! 17, 21, 25), estimates against truth (Figs. 11, 15, 19, 23), the camera
 //! images, and heat maps with a labelled colour bar.
 //!
@@ -214,7 +214,7 @@ pub fn estimates(path: &Path, title: &str, steps: &[Step]) -> PlotResult {
     save(path, &Panels { title: title.into(), rows: 1, cols: 3, size: (1200, 440), panels })
 }
 
-/// Camera paths in the robot's base frame, one per run, with the straight
+/// Camera paths in the world frame (the arm plants' b_T_c), one per run, with the straight
 /// line from the first path's start to the desired position.
 pub struct CameraPaths {
     pub title: String,
@@ -225,7 +225,7 @@ pub struct CameraPaths {
 }
 
 impl CameraPaths {
-    /// The positions of a run's camera in the base frame.
+    /// The positions of a run's camera, from each step's b_T_c.
     pub fn positions(steps: &[Step]) -> Vec<[f64; 3]> {
         steps
             .iter()
@@ -320,7 +320,7 @@ impl Figure for CameraPaths {
     }
 }
 
-/// `camera_path.png`: the camera's path in the base frame, start, end and
+/// `camera_path.png`: the camera's path in the world frame, start, end and
 /// desired position, with the straight line for comparison.
 pub fn camera_path(path: &Path, title: &str, steps: &[Step], b_t_cd: &Isometry3<f64>) -> PlotResult {
     let g = b_t_cd.translation.vector;

@@ -1,0 +1,94 @@
+#!/usr/bin/env python3
+"""Reads back the MCAP of a `moment-servo run --mcap` with Python's `mcap`
+package (pip install mcap) and checks it against the run's log.csv.
+
+usage: mcap_check.py RUN.mcap LOG.csv
+
+Checks: the channels and their schemas; one foxglove.RawImage per step (the
+rows of log.csv), mono8 of width x height bytes, its log time the step's t;
+log times non-decreasing in file order; the frame tree from world to the
+camera. Prints what it found; exits 1 on the first failure.
+"""
+
+import base64
+import csv
+import json
+import sys
+
+from mcap.reader import make_reader
+
+EXPECTED = {
+    "/camera/image": "foxglove.RawImage",
+    "/camera/calibration": "foxglove.CameraCalibration",
+    "/camera/annotations": "foxglove.ImageAnnotations",
+    "/tf": "foxglove.FrameTransform",
+    "/joint_states": "moment_servo.JointState",
+    "/servo/features": "moment_servo.Features",
+    "/servo/error": "moment_servo.FeatureError",
+    "/servo/twist": "moment_servo.Twist",
+    "/servo/estimate": "moment_servo.Estimate",
+    "/servo/truth": "moment_servo.Estimate",
+}
+
+
+def fail(msg):
+    print(f"FAIL: {msg}")
+    sys.exit(1)
+
+
+def main(mcap_path, log_path):
+    with open(log_path, newline="") as f:
+        times = [float(r["t_s"]) for r in csv.DictReader(f)]
+    counts = {}
+    images = []
+    last = -1
+    children = {}
+    with open(mcap_path, "rb") as f:
+        reader = make_reader(f)
+        summary = reader.get_summary()
+        channels = {c.topic: summary.schemas[c.schema_id].name for c in summary.channels.values()}
+        if channels != EXPECTED:
+            fail(f"channels {channels}")
+        for c in summary.channels.values():
+            if c.message_encoding != "json" or summary.schemas[c.schema_id].encoding != "jsonschema":
+                fail(f"{c.topic}: encoding {c.message_encoding} / {summary.schemas[c.schema_id].encoding}")
+        # File order (not sorted by time): the order a viewer streams.
+        for schema, channel, message in reader.iter_messages(log_time_order=False):
+            if message.log_time < last:
+                fail(f"log time {message.log_time} after {last} on {channel.topic}")
+            last = message.log_time
+            counts[channel.topic] = counts.get(channel.topic, 0) + 1
+            if channel.topic == "/camera/image":
+                m = json.loads(message.data)
+                data = base64.b64decode(m["data"])
+                if m["encoding"] != "mono8" or len(data) != m["width"] * m["height"] or m["step"] != m["width"]:
+                    fail(f"image {m['width']}x{m['height']} {m['encoding']} with {len(data)} bytes")
+                images.append((message.log_time, m["timestamp"], max(data)))
+            elif channel.topic == "/tf" and len(children) < 64:
+                m = json.loads(message.data)
+                children[m["child_frame_id"]] = m["parent_frame_id"]
+    if len(images) != len(times):
+        fail(f"{len(images)} images for {len(times)} steps")
+    for (log_time, stamp, _), t in zip(images, times):
+        if abs(log_time - t * 1e9) > 1.0 or stamp["sec"] * 10**9 + stamp["nsec"] != log_time:
+            fail(f"image at {log_time} ns for the step at {t} s (stamp {stamp})")
+    if not any(peak > 0 for _, _, peak in images):
+        fail("every image is black")
+    frame, chain = "camera", ["camera"]
+    while frame in children:
+        frame = children[frame]
+        chain.append(frame)
+    if chain[-1] != "world" or "target" not in children:
+        fail(f"frame tree: camera -> {' -> '.join(chain[1:])}; target {'in' if 'target' in children else 'missing'}")
+    print(f"{mcap_path}: {len(channels)} channels, {sum(counts.values())} messages")
+    for topic in sorted(counts):
+        print(f"  {topic:22} {EXPECTED[topic]:28} {counts[topic]}")
+    print(f"  {len(images)} images for {len(times)} steps, log times non-decreasing, t = {times[0]:.2f}..{times[-1]:.2f} s")
+    print(f"  frames: {' -> '.join(chain)}; world -> target")
+
+
+if __name__ == "__main__":
+    if len(sys.argv) != 3:
+        print(__doc__)
+        sys.exit(2)
+    main(sys.argv[1], sys.argv[2])
