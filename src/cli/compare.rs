@@ -2,11 +2,12 @@
 
 use super::run::estimator;
 use super::source::{RendererArg, SERVO_SUPERSAMPLE, make_source};
-use crate::report::run_to_dir;
+use crate::report::figures::{MethodRun, write_task_figures};
+use crate::report::{McapOut, mcap_scene, run_to_dir_with};
 use anyhow::{Context, Result};
 use moment_servo_core::scene::Scene;
 use moment_servo_core::servo::log::Summary;
-use moment_servo_core::servo::{Method, Servo};
+use moment_servo_core::servo::{Method, Servo, Step};
 use moment_servo_sim::render::{CpuRenderer, Renderer};
 use moment_servo_sim::world::{RobotPlant, SimConfig, SimWorld};
 use rayon::prelude::*;
@@ -21,8 +22,8 @@ pub struct Args {
     /// Methods to run (default: all).
     #[arg(long, value_parser = super::choice::<Method>(), value_delimiter = ',')]
     methods: Vec<Method>,
-    /// Output directory: compare.md, compare.json, and one run directory
-    /// SCENE_METHOD/ per cell (the files of `run`).
+    /// Output directory: compare.md, compare.json, one run directory
+    /// SCENE_METHOD/ per cell (the files of `run`), and with --figures figures/.
     #[arg(long, default_value = "out/compare")]
     out: PathBuf,
     /// How the camera images the target (`exact`: the outline's moments, no pixels).
@@ -31,6 +32,13 @@ pub struct Args {
     /// Samples per pixel side of the rasterizers.
     #[arg(long, default_value_t = SERVO_SUPERSAMPLE)]
     supersample: u32,
+    /// Also write the paper's figures of each scene, PNG and SVG, to
+    /// figures/SCENE/: views, depth, feature_errors_METHOD, camera_paths.
+    #[arg(long)]
+    figures: bool,
+    /// Also write each run as SCENE_METHOD/run.mcap (as `run --mcap`).
+    #[arg(long)]
+    mcap: bool,
 }
 
 /// One cell of the comparison.
@@ -43,23 +51,27 @@ struct Cell {
     error: Option<String>,
 }
 
-fn one(scene_path: &Path, method: Method, renderer: RendererArg, supersample: u32, out: &Path) -> Cell {
+fn one(scene_path: &Path, method: Method, args: &Args) -> (Cell, Vec<Step>) {
+    let (renderer, supersample, out) = (args.renderer, args.supersample, &args.out);
     let name = scene_path.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default();
     let dir = out.join(format!("{name}_{}", method.name()));
-    let result = (|| -> Result<Summary> {
+    let result = (|| -> Result<(Summary, Vec<Step>)> {
         let scene = Scene::open(scene_path)?;
         let (src, _) = make_source(renderer, scene.camera, supersample)?;
         let est = estimator(method, &scene, None)?;
         let servo = Servo::new(scene.servo_config(method), &scene.target, src.as_ref(), est.as_deref(), &scene.desired.c_t_o)?;
         let mut plant = RobotPlant::new(SimWorld::for_scene(&scene, SimConfig::default())?);
         let images = Renderer::Cpu(CpuRenderer::new(scene.camera, 4)?);
-        let (summary, _) = run_to_dir(&servo, &mut plant, &scene.name, &scene.desired.c_t_o, Some(&images), &dir)
+        let mcap = args.mcap.then(|| McapOut { path: dir.join("run.mcap"), scene: mcap_scene(&scene, method) });
+        let (summary, _, steps) = run_to_dir_with(&servo, &mut plant, &scene.name, &scene.desired.c_t_o, Some(&images), &dir, mcap)
             .with_context(|| format!("writing {}", dir.display()))?;
-        Ok(summary)
+        Ok((summary, steps))
     })();
     match result {
-        Ok(s) => Cell { scene: name, method, dir: dir.display().to_string(), summary: Some(s), error: None },
-        Err(e) => Cell { scene: name, method, dir: dir.display().to_string(), summary: None, error: Some(super::error_line(&e)) },
+        Ok((s, steps)) => (Cell { scene: name, method, dir: dir.display().to_string(), summary: Some(s), error: None }, steps),
+        Err(e) => {
+            (Cell { scene: name, method, dir: dir.display().to_string(), summary: None, error: Some(super::error_line(&e)) }, Vec::new())
+        }
     }
 }
 
@@ -67,7 +79,7 @@ pub fn run(args: Args) -> Result<()> {
     let methods = if args.methods.is_empty() { Method::ALL.to_vec() } else { args.methods.clone() };
     std::fs::create_dir_all(&args.out).with_context(|| format!("cannot create {}", args.out.display()))?;
     let jobs: Vec<(PathBuf, Method)> = args.scenes.iter().flat_map(|s| methods.iter().map(move |m| (s.clone(), *m))).collect();
-    let cells: Vec<Cell> = jobs.par_iter().map(|(s, m)| one(s, *m, args.renderer, args.supersample, &args.out)).collect();
+    let (cells, steps): (Vec<Cell>, Vec<Vec<Step>>) = jobs.par_iter().map(|(s, m)| one(s, *m, &args)).unzip();
     let mut md = String::new();
     let _ = writeln!(
         md,
@@ -105,5 +117,20 @@ pub fn run(args: Args) -> Result<()> {
     std::fs::write(args.out.join("compare.json"), serde_json::to_string_pretty(&cells)?)?;
     print!("{md}");
     println!("\n{}\n{}", args.out.join("compare.md").display(), args.out.join("compare.json").display());
+    if args.figures {
+        for path in &args.scenes {
+            let scene = Scene::open(path)?;
+            let runs: Vec<MethodRun> = jobs
+                .iter()
+                .zip(&steps)
+                .filter(|((s, _), st)| s == path && !st.is_empty())
+                .map(|((_, m), st)| MethodRun { method: *m, steps: st })
+                .collect();
+            let stem = path.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default();
+            let dir = args.out.join("figures").join(&stem);
+            let files = write_task_figures(&dir, &scene, &runs).map_err(|e| anyhow::anyhow!("the figures of {stem}: {e}"))?;
+            println!("{}: {} figures", dir.display(), files.len());
+        }
+    }
     Ok(())
 }

@@ -173,6 +173,7 @@ mod sim {
         let mut plant = RobotPlant::new(SimWorld::for_scene(scene, SimConfig::default())?);
         let mcap = mcap.map(|path| crate::report::McapOut { path: path.to_path_buf(), scene: crate::report::mcap_scene(scene, method) });
         crate::report::run_to_dir_with(servo, &mut plant, &scene.name, &scene.desired.c_t_o, images, out, mcap)
+            .map(|(summary, warnings, _)| (summary, warnings))
             .with_context(|| format!("writing the results to {}", out.display()))
     }
 }

@@ -5,6 +5,7 @@
 pub mod maps;
 pub mod mcap;
 
+pub mod figures;
 pub mod plots;
 pub mod text;
 
@@ -39,7 +40,7 @@ pub fn run_to_dir(
     images: Option<&dyn ImageSource>,
     out: &Path,
 ) -> std::io::Result<(Summary, Vec<String>)> {
-    run_to_dir_with(servo, plant, scene, cd_t_o, images, out, None)
+    run_to_dir_with(servo, plant, scene, cd_t_o, images, out, None).map(|(summary, warnings, _)| (summary, warnings))
 }
 
 /// The fixed part of a scene's MCAP: its camera, target, frames and robot,
@@ -65,7 +66,8 @@ pub struct McapOut<'a> {
 }
 
 /// [`run_to_dir`], and with `mcap` the run as an MCAP file too: each step's
-/// camera image rendered by `images` at the step's true pose.
+/// camera image rendered by `images` at the step's true pose. Returns the
+/// steps as well, for figures over several runs.
 pub fn run_to_dir_with(
     servo: &Servo,
     plant: &mut dyn Plant,
@@ -74,7 +76,7 @@ pub fn run_to_dir_with(
     images: Option<&dyn ImageSource>,
     out: &Path,
     mcap: Option<McapOut<'_>>,
-) -> std::io::Result<(Summary, Vec<String>)> {
+) -> std::io::Result<(Summary, Vec<String>, Vec<Step>)> {
     std::fs::create_dir_all(out)?;
     let mut mcap_log = match mcap {
         Some(m) => {
@@ -164,5 +166,5 @@ pub fn run_to_dir_with(
             warnings.push(format!("images.png: {e}"));
         }
     }
-    Ok((summary, warnings))
+    Ok((summary, warnings, steps))
 }
