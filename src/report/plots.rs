@@ -401,7 +401,7 @@ pub fn side_by_side(path: &Path, title: &str, views: &[(String, RgbImage)]) -> P
 /// -scale, white 0, red +scale) that names its quantity.
 pub struct Heatmap {
     pub title: String,
-    /// Row-major values, `n` x `n`: row i at y = axis[i], column j at x = axis[j].
+    /// Row-major values, `n` x `n`: row i at y = `axis[i]`, column j at x = `axis[j]`.
     pub values: Vec<f64>,
     pub axis: Vec<f64>,
     pub x_desc: String,
