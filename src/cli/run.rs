@@ -4,7 +4,6 @@
 //! --camera URI`: a real cell, or `moment-servo serve-sim`).
 
 use super::source::{RendererArg, make_source};
-use crate::report::run_to_dir;
 use anyhow::{Context, Result, bail};
 use moment_servo_core::estimator::{NetFile, NnTilt};
 use moment_servo_core::scene::Scene;
@@ -14,12 +13,14 @@ use std::path::{Path, PathBuf};
 
 #[derive(clap::Args)]
 pub struct Args {
-    /// The scene (e.g. scenes/task1.toml).
-    #[arg(default_value = "scenes/task1.toml")]
+    /// The scene: a TOML file, or a shipped task by name (task1..task4).
+    #[arg(default_value = "task1")]
     pub scene: PathBuf,
+    /// The servo method.
     #[arg(long, value_parser = super::choice::<Method>(), default_value = "nn")]
     pub method: Method,
-    /// Output directory.
+    /// Output directory: log.csv, summary.json, feature_errors.png,
+    /// estimates.png, camera_path.png, images.png.
     #[arg(long, default_value = "out/run")]
     pub out: PathBuf,
     /// How the camera images the target.
@@ -28,7 +29,8 @@ pub struct Args {
     /// Samples per pixel side of the rasterizers (1: binary image; at most 15 on wgpu).
     #[arg(long, default_value_t = super::source::SERVO_SUPERSAMPLE)]
     pub supersample: u32,
-    /// The tilt network (default: scenes/nets/<target>.json).
+    /// The tilt network: a file, or a shipped network by name (default:
+    /// nets/<target>.json beside a scene file, else the shipped <target>).
     #[arg(long, value_name = "NET.json")]
     pub net: Option<PathBuf>,
     /// `sim`: the rapier arm in this process; `hardware`: the arm server at
@@ -41,6 +43,10 @@ pub struct Args {
     /// The camera: aravis://[DEVICE], v4l2:///dev/videoN or sim://HOST:PORT (with `--backend hardware`).
     #[arg(long, value_name = "URI")]
     pub camera: Option<String>,
+    /// Also write the run as an MCAP file (Foxglove schemas; docs/formats.md):
+    /// each step's camera image, calibration, frames, joints and the servo's numbers.
+    #[arg(long, value_name = "FILE.mcap")]
+    pub mcap: Option<PathBuf>,
     /// With `--backend hardware`: the run stops when the arm sends no state for this long, ms.
     #[arg(long, default_value_t = 100)]
     pub link_timeout_ms: u64,
@@ -65,27 +71,36 @@ pub fn estimator(method: Method, scene: &Scene, net: Option<&Path>) -> Result<Op
     if !method.needs_estimator() {
         return Ok(None);
     }
-    let path = net.map(Path::to_path_buf).unwrap_or_else(|| default_net(scene));
-    let file = NetFile::read(&path).with_context(|| format!("method {} needs a tilt network", method.name()))?;
+    let (shown, file) = match net {
+        Some(p) => super::open_net(p),
+        None => default_net(scene),
+    }
+    .with_context(|| format!("method {} needs a tilt network", method.name()))?;
     if file.provenance.grid.target != scene.target.name {
         bail!(
-            "network {} was trained for target `{}`, but scene {} servos on `{}`",
-            path.display(),
+            "network {shown} was trained for target `{}`, but scene {} servos on `{}`",
             file.provenance.grid.target,
-            scene.path.display(),
+            scene.shown(),
             scene.target.name
         );
     }
     Ok(Some(Box::new(NnTilt::with_target(file, scene.target.clone())?)))
 }
 
-/// scenes/nets/<target>.json beside the scene file.
-pub fn default_net(scene: &Scene) -> PathBuf {
-    scene.path.parent().unwrap_or(Path::new(".")).join("nets").join(format!("{}.json", scene.target.name))
+/// The network of a scene's target: nets/<target>.json beside a scene file
+/// where that exists, else the shipped network of the target's name.
+pub fn default_net(scene: &Scene) -> Result<(String, NetFile)> {
+    if !scene.shipped {
+        let beside = scene.path.parent().unwrap_or(Path::new(".")).join("nets").join(format!("{}.json", scene.target.name));
+        if beside.exists() {
+            return Ok((beside.display().to_string(), NetFile::read(&beside)?));
+        }
+    }
+    super::shipped_net(&scene.target.name).with_context(|| format!("no network for target `{}`: give one with --net", scene.target.name))?
 }
 
 pub fn run(args: Args) -> Result<()> {
-    let scene = Scene::load(&args.scene)?;
+    let scene = Scene::open(&args.scene)?;
     let (src, images_desc) = make_source(args.renderer, scene.camera, args.supersample)?;
     let est = estimator(args.method, &scene, args.net.as_deref())?;
     let servo = Servo::new(scene.servo_config(args.method), &scene.target, src.as_ref(), est.as_deref(), &scene.desired.c_t_o)?;
@@ -96,9 +111,12 @@ pub fn run(args: Args) -> Result<()> {
                 bail!("--arm, --camera, --key and --insecure need --backend hardware");
             }
             eprintln!("images: {images_desc}");
-            sim::run(&servo, &scene, images.as_deref(), &args.out)?
+            sim::run(&servo, &scene, args.method, images.as_deref(), &args.out, args.mcap.as_deref())?
         }
         Backend::Hardware => {
+            if args.mcap.is_some() {
+                bail!("--mcap is written by --backend sim runs only");
+            }
             eprintln!("desired view: {images_desc}");
             hardware::run(servo, &scene, &args, images.as_deref())?
         }
@@ -152,9 +170,18 @@ mod sim {
     use moment_servo_sim::world::{RobotPlant, SimConfig, SimWorld};
 
     /// The run on the rapier arm in this process.
-    pub fn run(servo: &Servo, scene: &Scene, images: Option<&dyn ImageSource>, out: &Path) -> Result<(Summary, Vec<String>)> {
+    pub fn run(
+        servo: &Servo,
+        scene: &Scene,
+        method: Method,
+        images: Option<&dyn ImageSource>,
+        out: &Path,
+        mcap: Option<&Path>,
+    ) -> Result<(Summary, Vec<String>)> {
         let mut plant = RobotPlant::new(SimWorld::for_scene(scene, SimConfig::default())?);
-        run_to_dir(servo, &mut plant, &scene.name, &scene.desired.c_t_o, images, out)
+        let mcap = mcap.map(|path| crate::report::McapOut { path: path.to_path_buf(), scene: crate::report::mcap_scene(scene, method) });
+        crate::report::run_to_dir_with(servo, &mut plant, &scene.name, &scene.desired.c_t_o, images, out, mcap)
+            .map(|(summary, warnings, _)| (summary, warnings))
             .with_context(|| format!("writing the results to {}", out.display()))
     }
 }
@@ -164,7 +191,7 @@ mod sim {
     use super::*;
     use moment_servo_core::servo::log::Summary;
 
-    pub fn run(_: &Servo, _: &Scene, _: Option<&dyn ImageSource>, _: &Path) -> Result<(Summary, Vec<String>)> {
+    pub fn run(_: &Servo, _: &Scene, _: Method, _: Option<&dyn ImageSource>, _: &Path, _: Option<&Path>) -> Result<(Summary, Vec<String>)> {
         bail!("this build has no simulator: build with the default feature `sim`, or use `--backend hardware`")
     }
 }
@@ -182,6 +209,7 @@ mod hardware {
 #[cfg(feature = "hardware")]
 mod hardware {
     use super::*;
+    use crate::report::run_to_dir;
     use moment_servo_arm::Arm;
     use moment_servo_arm::arm_plant::ArmPlant;
     use moment_servo_arm::camera_uri::open_camera;

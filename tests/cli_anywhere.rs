@@ -1,0 +1,143 @@
+//! The binary copied out of the checkout, as `cargo install` leaves it, and
+//! run from an empty temporary directory: the shipped scenes, targets and
+//! networks are found by name, and nothing is written but what was asked for.
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+/// An empty directory holding a copy of the built binary.
+fn sandbox(name: &str) -> (PathBuf, PathBuf) {
+    let dir = std::env::temp_dir().join(format!("moment-servo-anywhere-{}-{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    let bin = dir.join("moment-servo");
+    std::fs::copy(env!("CARGO_BIN_EXE_moment-servo"), &bin).unwrap();
+    (dir, bin)
+}
+
+fn run(bin: &Path, dir: &Path, args: &[&str]) -> String {
+    let out = Command::new(bin).args(args).current_dir(dir).output().unwrap();
+    let err = String::from_utf8_lossy(&out.stderr).into_owned();
+    assert!(out.status.success(), "{args:?}: {err}");
+    err
+}
+
+fn entries(dir: &Path) -> Vec<String> {
+    let mut v: Vec<String> = std::fs::read_dir(dir).unwrap().map(|e| e.unwrap().file_name().to_string_lossy().into_owned()).collect();
+    v.sort();
+    v
+}
+
+#[test]
+fn run_task1_and_a_whale_sweep_work_from_an_empty_directory() {
+    let (dir, bin) = sandbox("run");
+    let err = run(&bin, &dir, &["run", "task1", "--renderer", "exact", "--out", "r"]);
+    assert!(err.contains("task1 nn converged"), "{err}");
+    let summary: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(dir.join("r/summary.json")).unwrap()).unwrap();
+    assert_eq!(summary["outcome"], "converged");
+    run(&bin, &dir, &["sweep", "--target", "whale", "--n", "3", "--renderer", "exact", "--out", "s"]);
+    let stats: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(dir.join("s/summary.json")).unwrap()).unwrap();
+    assert_eq!((stats[0]["method"].as_str(), stats[0]["runs"].as_u64()), (Some("nn"), Some(3)), "{stats}");
+    assert!(dir.join("s/map_nn.png").exists());
+    assert_eq!(entries(&dir), ["moment-servo", "r", "s"], "only the asked-for outputs");
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+#[test]
+fn eval_writes_only_under_its_out_directory() {
+    let (dir, bin) = sandbox("eval");
+    run(&bin, &dir, &["eval", "star", "--out", "e"]);
+    assert_eq!(entries(&dir.join("e")), ["star_star_dbeta.png", "star_star_dgamma.png", "star_star_eval.csv"]);
+    assert_eq!(entries(&dir), ["e", "moment-servo"]);
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+#[test]
+fn a_file_overrides_the_shipped_scene_of_the_same_name() {
+    let (dir, bin) = sandbox("override");
+    // A file called task1 (no extension) naming its task otherwise: the file is read.
+    let text = std::fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes/task1.toml")).unwrap();
+    let text = text.replace("urdf = \"../robots/puma260.urdf\"", "urdf = \"robot.urdf\"").replace("name = \"task1\"", "name = \"mine\"");
+    std::fs::write(dir.join("task1"), text).unwrap();
+    std::fs::copy(Path::new(env!("CARGO_MANIFEST_DIR")).join("robots/puma260.urdf"), dir.join("robot.urdf")).unwrap();
+    let out = Command::new(&bin)
+        .args(["run", "task1", "--method", "nn", "--renderer", "exact", "--out", "r"])
+        .current_dir(&dir)
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    // No nets/ beside the file: the shipped star network is used.
+    assert!(out.status.success(), "{err}");
+    assert!(err.contains("mine nn converged"), "{err}");
+    let out = Command::new(&bin).args(["run", "task9"]).current_dir(&dir).output().unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2));
+    assert!(err.contains("no shipped scene") && err.contains("task1, task2, task3, task4"), "{err}");
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+/// `run --mcap`: read back with the mcap crate, one image per step at the
+/// step's time, time never going back, and the camera the frame tree places
+/// (world -> base_link -> links -> camera) where the log has it.
+#[test]
+fn the_mcap_of_a_run_holds_each_step_and_its_frames() {
+    use nalgebra::{Isometry3, Quaternion, Translation3, UnitQuaternion};
+    use std::collections::HashMap;
+    let (dir, bin) = sandbox("mcap");
+    run(&bin, &dir, &["run", "task1", "--renderer", "exact", "--out", "r", "--mcap", "r/run.mcap"]);
+    let bytes = std::fs::read(dir.join("r/run.mcap")).unwrap();
+    let log = std::fs::read_to_string(dir.join("r/log.csv")).unwrap();
+    let head: Vec<&str> = log.lines().next().unwrap().split(',').collect();
+    let col = |name: &str| head.iter().position(|h| *h == name).unwrap();
+    let rows: Vec<Vec<f64>> = log.lines().skip(1).map(|l| l.split(',').map(|v| v.parse().unwrap()).collect()).collect();
+    let mut images = Vec::new();
+    let mut last = 0;
+    // Per step: child frame -> (parent, pose in parent).
+    let mut tf: Vec<HashMap<String, (String, Isometry3<f64>)>> = Vec::new();
+    for m in mcap::MessageStream::new(&bytes).unwrap() {
+        let m = m.unwrap();
+        assert!(m.log_time >= last, "time went back");
+        last = m.log_time;
+        let v: serde_json::Value = serde_json::from_slice(&m.data).unwrap();
+        match m.channel.topic.as_str() {
+            "/camera/image" => {
+                assert_eq!(m.channel.schema.as_ref().unwrap().name, "foxglove.RawImage");
+                assert_eq!((v["encoding"].as_str(), v["width"].as_u64(), v["height"].as_u64()), (Some("mono8"), Some(656), Some(494)));
+                images.push(m.log_time);
+                tf.push(HashMap::new());
+            }
+            "/tf" => {
+                let f = |k: &str, c: &str| v[k][c].as_f64().unwrap();
+                let pose = Isometry3::from_parts(
+                    Translation3::new(f("translation", "x"), f("translation", "y"), f("translation", "z")),
+                    UnitQuaternion::from_quaternion(Quaternion::new(
+                        f("rotation", "w"),
+                        f("rotation", "x"),
+                        f("rotation", "y"),
+                        f("rotation", "z"),
+                    )),
+                );
+                let step = tf.last_mut().expect("an image opens each step");
+                step.insert(v["child_frame_id"].as_str().unwrap().into(), (v["parent_frame_id"].as_str().unwrap().into(), pose));
+            }
+            _ => {}
+        }
+    }
+    assert_eq!(images.len(), rows.len(), "one image per step");
+    for (k, row) in rows.iter().enumerate() {
+        assert_eq!(images[k], (row[col("t_s")] * 1e9).round() as u64);
+        let (mut frame, mut w_t_c) = ("camera".to_string(), Isometry3::identity());
+        while frame != "world" {
+            let (parent, pose) = tf[k][&frame].clone();
+            w_t_c = pose * w_t_c;
+            frame = parent;
+        }
+        let p = w_t_c.translation.vector;
+        let want = [row[col("cam_x_m")], row[col("cam_y_m")], row[col("cam_z_m")]];
+        for i in 0..3 {
+            assert!((p[i] - want[i]).abs() < 1e-6, "step {k}: camera at {p:?}, log {want:?}");
+        }
+        assert!(tf[k].contains_key("target"));
+    }
+    std::fs::remove_dir_all(&dir).unwrap();
+}
