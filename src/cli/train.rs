@@ -1,10 +1,11 @@
 //! `moment-servo train`: fit a tilt network to a grid CSV.
 
 use anyhow::{Context, Result, bail};
+use moment_servo_core::estimator::Feature;
+use moment_servo_core::estimator::fit::{self, fit_grid};
 use moment_servo_core::estimator::grid::Grid;
-use moment_servo_core::estimator::netfile::{NetFile, Provenance, Training};
-use moment_servo_core::estimator::train::{TrainConfig, train};
-use moment_servo_core::estimator::{Feature, NnTilt};
+use moment_servo_core::estimator::netfile::NetFile;
+use moment_servo_core::estimator::train::TrainConfig;
 use std::path::{Path, PathBuf};
 
 #[derive(clap::Args)]
@@ -67,12 +68,10 @@ pub fn run(args: Args) -> Result<()> {
     let inputs = parse_inputs(&args.inputs)?;
     let shown = args.grid.display().to_string();
     let (grid, sha) = Grid::read(&args.grid)?;
-    let names: Vec<String> = inputs.iter().map(|f| f.to_string()).collect();
-    let x = grid.select(&names, &shown)?;
-    // Targets: the tilt the network must read (beta_v = beta for raw grids).
-    let t = grid.select(&["beta_v_deg".into(), "gamma_v_deg".into()], &shown)?;
-    let pose = grid.select(&["beta_deg".into(), "gamma_deg".into(), "depth_m".into()], &shown)?;
     if args.check {
+        let names: Vec<String> = inputs.iter().map(|f| f.to_string()).collect();
+        let x = grid.select(&names, &shown)?;
+        let pose = grid.select(&["beta_deg".into(), "gamma_deg".into(), "depth_m".into()], &shown)?;
         let at_zd: Vec<usize> = (0..pose.len()).filter(|&k| pose[k][2] == grid.spec.depth_m).collect();
         let angles: Vec<(f64, f64)> = at_zd.iter().map(|&k| (pose[k][0], pose[k][1])).collect();
         let x: Vec<Vec<f64>> = at_zd.iter().map(|&k| x[k].clone()).collect();
@@ -88,16 +87,6 @@ pub fn run(args: Args) -> Result<()> {
         );
         return Ok(());
     }
-    let need = moment_servo_core::estimator::train::min_samples(inputs.len(), args.hidden, 2, args.validation.clamp(0.0, 0.9));
-    if x.len() < need {
-        return Err(moment_servo_core::estimator::GridError::TooFewRows { path: shown, got: x.len(), need }.into());
-    }
-    let area = grid.select(&["area_px".into()], &shown)?;
-    let centre = pose.iter().position(|r| r[0] == 0.0 && r[1] == 0.0 && r[2] == grid.spec.depth_m);
-    let desired_area_px = match centre {
-        Some(k) => area[k][0],
-        None => bail!("{shown}: no row at beta = gamma = 0 (the desired view)"),
-    };
     let cfg = TrainConfig {
         hidden: args.hidden,
         seed: args.seed,
@@ -107,7 +96,10 @@ pub fn run(args: Args) -> Result<()> {
         time_limit_s: args.time_limit_s,
         ..TrainConfig::default()
     };
-    let (net, report) = train(&x, &t, &cfg).with_context(|| format!("training on {shown}"))?;
+    let grid_file = args.grid.file_name().map(|f| f.to_string_lossy().into_owned()).unwrap_or_default();
+    let trained_by = format!("moment-servo {}", env!("CARGO_PKG_VERSION"));
+    let mut file = fit_grid(&grid, &shown, &grid_file, &sha, inputs, &cfg, &trained_by)?;
+    let (net, report) = (&file.network, &file.training.report);
     eprintln!(
         "{}-{}-{} on {} views ({} train, {} validation): {} epochs (best {}), {}; RMS train {:.4} / {:.4} deg, validation {:.4} / {:.4} deg (beta / gamma), {:.1} s",
         net.n_in,
@@ -124,18 +116,6 @@ pub fn run(args: Args) -> Result<()> {
         report.validation_rms[0],
         report.validation_rms[1],
         report.seconds
-    );
-    let mut file = NetFile::new(
-        inputs,
-        net,
-        Provenance {
-            grid: grid.spec.clone(),
-            grid_sha256: sha,
-            grid_file: args.grid.file_name().map(|f| f.to_string_lossy().into_owned()).unwrap_or_default(),
-            desired_area_px,
-            trained_by: format!("moment-servo {}", env!("CARGO_PKG_VERSION")),
-        },
-        Training { config: cfg, report },
     );
     let out = args.out.as_ref().expect("clap requires --out without --check");
     if args.table_step_deg > 0.0 {
@@ -155,12 +135,9 @@ fn write(file: &NetFile, out: &Path) -> Result<()> {
 
 /// Tabulates the estimator's reference values at `step_deg` into the file.
 fn add_table(file: &mut NetFile, step_deg: f64) -> Result<()> {
-    if !(step_deg.is_finite() && step_deg > 0.0 && step_deg <= 10.0) {
-        bail!("the table step must lie in (0, 10] degrees, got {step_deg}");
-    }
     let t0 = std::time::Instant::now();
-    let nn = NnTilt::new(NetFile { reference: None, ..file.clone() })?;
-    let table = nn.tabulate(step_deg)?;
+    fit::add_table(file, step_deg).map_err(anyhow::Error::msg)?;
+    let table = file.reference.as_ref().expect("add_table stores a table");
     eprintln!(
         "reference table: {} x {} nodes over +-{} deg at {} deg, {:.2} s",
         table.n,
@@ -169,7 +146,6 @@ fn add_table(file: &mut NetFile, step_deg: f64) -> Result<()> {
         table.step_deg,
         t0.elapsed().as_secs_f64()
     );
-    file.reference = Some(table);
     Ok(())
 }
 

@@ -54,17 +54,19 @@ impl Report {
     /// From raw moments of order >= 6 (central moments by the binomial expansion).
     pub fn from_moments(m: &Moments, plane: &Plane) -> Result<Self, MomentError> {
         let mu = CentralMoments::from_raw(m)?;
-        Self::build(m, &mu, plane)
+        Self::from_parts(m, &mu, plane)
     }
 
     /// From a polygon, exactly (central moments from the centred polygon).
     pub fn from_polygon(vertices: &[NormalizedPoint], plane: &Plane) -> Result<Self, MomentError> {
         let m = Moments::from_polygon(vertices, REPORT_ORDER)?;
         let mu = CentralMoments::from_polygon(vertices, REPORT_ORDER)?;
-        Self::build(&m, &mu, plane)
+        Self::from_parts(&m, &mu, plane)
     }
 
-    fn build(m: &Moments, mu: &CentralMoments, plane: &Plane) -> Result<Self, MomentError> {
+    /// From raw moments and the central moments of the same region, both of
+    /// order >= 6 (the two constructors above, or a caller's own).
+    pub fn from_parts(m: &Moments, mu: &CentralMoments, plane: &Plane) -> Result<Self, MomentError> {
         mu.require_order(REPORT_ORDER)?;
         let inv = Invariants::from_central(mu)?;
         let (_, lc) = l_invariants(mu, plane)?;

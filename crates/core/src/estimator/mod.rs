@@ -13,6 +13,7 @@
 pub mod depth;
 pub mod eval;
 pub mod features;
+pub mod fit;
 pub mod grid;
 pub mod mlp;
 pub mod netfile;

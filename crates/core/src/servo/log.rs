@@ -63,7 +63,9 @@ pub fn header(n_joints: usize) -> Vec<String> {
     h
 }
 
-fn row(s: &Step, n_joints: usize) -> Vec<f64> {
+/// One step's numbers, one per column of [`header`] (the joints NaN when the
+/// plant has none): the values `log.csv` writes, unrounded.
+pub fn row(s: &Step, n_joints: usize) -> Vec<f64> {
     let mut r = vec![s.t_s];
     for (_, _, read) in VECTORS {
         r.extend(read(s).iter());
