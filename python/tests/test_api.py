@@ -74,7 +74,7 @@ def test_run_and_sweep():
     runs = out["runs"]
     assert len(runs["index"]) == 6 and runs["method"][:2] == ["nn", "tahri2005"]
     assert [s["method"] for s in out["stats"]] == ["nn", "tahri2005"]
-    assert out["spec"]["n"] == 3 and "| star |" in out["summary"]
+    assert out["spec"]["n"] == 3 and out["summary"].startswith("# Sweep: star x 3 poses")
 
 
 def test_long_calls_release_the_gil():

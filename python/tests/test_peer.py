@@ -61,7 +61,7 @@ def images():
 @pytest.mark.parametrize("name,density,img", list(images()), ids=lambda x: x if isinstance(x, str) else "")
 def test_raw_central_and_normalized_moments_agree_with_the_toolbox(name, density, img):
     weights = (img > 127).astype(float) if density == "binary" else img.astype(float) / 255.0
-    peer = mvt.Image(weights)
+    peer = mvt.Image(weights, dtype=np.float64)  # (the default keeps float images in float32)
     ours = ms.Region.from_image(img, camera=PIXELS, density=density, order=ORDER)
     m, mu = ours.m, ours.mu
     pm = {(i, j): peer.mpq(i, j) for i in range(ORDER + 1) for j in range(ORDER + 1 - i)}
@@ -98,7 +98,7 @@ def test_the_uncorrected_difference_is_the_pixel_square():
     """Its size, for the record: the relative difference of mu20 is
     m00 / (12 mu20), 1e-3 and below for these targets."""
     img = ms.render("whale", ms.pose([0.0, 0.0, 0.1], [0.0, 0.0, 20.0]), supersample=1)
-    peer = mvt.Image((img > 127).astype(float))
+    peer = mvt.Image((img > 127).astype(float), dtype=np.float64)
     ours = ms.Region.from_image(img, camera=PIXELS, order=2)
     rel = (ours.mu[2, 0] - peer.upq(2, 0)) / peer.upq(2, 0)
     assert rel == pytest.approx(ours.m[0, 0] / 12 / peer.upq(2, 0), rel=1e-6)
