@@ -18,6 +18,8 @@ fn main() {
             z_d_m: 0.1,
             gain: 0.6,
             period_s: 0.05,
+            unsaturated: false,
+            border_margin_px: 1.0,
         };
         for (tilt, z, dx, roll) in [
             (0.0, 0.11, 0.0, 0.0),

@@ -33,6 +33,12 @@ pub struct Args {
     /// The tilt network (default: scenes/nets/<target>.json).
     #[arg(long)]
     net: Option<PathBuf>,
+    /// The law without speed limits (ViSP's vpServo has none; default: 0.1 m/s, 0.8 rad/s).
+    #[arg(long)]
+    unsaturated: bool,
+    /// The field-of-view stop: the outline this close to the image border, pixels (0: a vertex leaves the image, as ViSP).
+    #[arg(long, default_value_t = moment_servo_core::servo::StopRules::default().border_margin_px)]
+    border_margin_px: f64,
     /// Run only shard K of N (1-based): the poses i with i mod N = K - 1.
     #[arg(long, value_name = "K/N")]
     shard: Option<String>,
@@ -113,7 +119,10 @@ pub fn run(args: Args) -> Result<()> {
         z_d_m: 0.1,
         gain: 0.6,
         period_s: 0.05,
+        unsaturated: args.unsaturated,
+        border_margin_px: args.border_margin_px,
     };
+    ensure!(spec.border_margin_px.is_finite(), "--border-margin-px must be a finite number of pixels");
     let shard = args.shard.as_deref().map(parse_shard).transpose()?;
     let indices: Vec<usize> = match shard {
         Some((k, n)) => moment_servo_core::sweep::shard_indices(args.n, k, n).collect(),

@@ -18,7 +18,7 @@ pub const FILES: [&str; 6] = ["log.csv", "summary.json", "feature_errors.png", "
 /// Names, display scales and units of the six features of a method.
 pub fn feature_axes(method: Method, px: f64, py: f64) -> ([&'static str; 6], [f64; 6], [&'static str; 6]) {
     let deg = 180.0 / std::f64::consts::PI;
-    if method == Method::Tahri2005 {
+    if method.tahri().is_some() {
         (["x_n", "y_n", "a_n", "c_i", "c_j", "alpha"], [1e3, 1e3, 1e3, 1.0, 1.0, deg], ["mm", "mm", "mm", "1", "1", "deg"])
     } else {
         (["x_g", "y_g", "a", "m_x", "m_y", "alpha"], [px, py, px * py, deg, deg, deg], ["px", "px", "px^2", "deg", "deg", "deg"])

@@ -14,10 +14,13 @@
 //!   redrawn (with the tilt and roll) until the whole outline is at least
 //!   [`MARGIN_PX`] inside the border.
 //!
-//! **Success** is convergence (the loop's stop rule, on the features) at the
-//! desired pose: within [`SUCCESS_MM`] and [`SUCCESS_DEG`] of it, modulo the
-//! target's symmetry (a centrally symmetric star seen from the desired pose
-//! turned by pi about its normal is the desired view). The paper's features
+//! **Success** is ending at the desired pose: within [`SUCCESS_MM`] and
+//! [`SUCCESS_DEG`] of it, modulo the target's symmetry (a centrally symmetric
+//! star seen from the desired pose turned by pi about its normal is the
+//! desired view), whatever stopped the loop. A run that stops within that
+//! bound, as `ill_conditioned` or `timeout` say, is never a failure: the stop
+//! rules must not decide a comparison of methods. runs.csv keeps the loop's
+//! reason beside `success`. The paper's features
 //! cannot tell a camera turned by pi about its axis (alpha is defined modulo
 //! pi; measured: starts rolled near +-90 deg converge there), so a whale run
 //! can converge at the turned pose: a `false_convergence`, counted as a failure.
@@ -58,6 +61,16 @@ pub struct SweepSpec {
     pub z_d_m: f64,
     pub gain: f64,
     pub period_s: f64,
+    /// The law without speed limits (ViSP's vpServo has none).
+    #[serde(default)]
+    pub unsaturated: bool,
+    /// The loop's field-of-view margin, pixels ([`crate::servo::StopRules::border_margin_px`]).
+    #[serde(default = "default_border_margin")]
+    pub border_margin_px: f64,
+}
+
+fn default_border_margin() -> f64 {
+    crate::servo::StopRules::default().border_margin_px
 }
 
 /// One initial pose.
@@ -103,7 +116,7 @@ pub struct RunRow {
     pub pose_error_mm: f64,
     pub pose_error_deg: f64,
     pub path_ratio: f64,
-    /// Converged at the desired pose (module doc).
+    /// Ended at the desired pose (module doc).
     pub success: bool,
 }
 
@@ -189,7 +202,11 @@ pub fn servo_for<'a>(
     source: &'a dyn MomentSource,
     estimator: Option<&'a dyn TiltEstimator>,
 ) -> Option<Servo<'a>> {
-    let config = ServoConfig::new(method, spec.gain, spec.period_s, spec.z_d_m, &spec.target);
+    let mut config = ServoConfig::new(method, spec.gain, spec.period_s, spec.z_d_m, &spec.target);
+    if spec.unsaturated {
+        config.law = config.law.unsaturated();
+    }
+    config.stop.border_margin_px = spec.border_margin_px;
     Servo::new(config, target, source, estimator, &desired_c_t_o(spec.z_d_m)).ok()
 }
 
@@ -222,7 +239,7 @@ pub fn run_one(spec: &SweepSpec, method: Method, servo: Option<&Servo>, pose: &I
             (mm, deg) = (m2, d2);
         }
     }
-    let success = out.reason == StopReason::Converged && mm <= SUCCESS_MM && deg <= SUCCESS_DEG;
+    let success = within_success_bound(mm, deg);
     RunRow {
         pose: *pose,
         method,
@@ -233,6 +250,12 @@ pub fn run_one(spec: &SweepSpec, method: Method, servo: Option<&Servo>, pose: &I
         path_ratio: s.path_ratio,
         success,
     }
+}
+
+/// Whether a run's final pose error counts as success: at most
+/// [`SUCCESS_MM`] and [`SUCCESS_DEG`] (NaN is not).
+pub fn within_success_bound(mm: f64, deg: f64) -> bool {
+    mm <= SUCCESS_MM && deg <= SUCCESS_DEG
 }
 
 /// The indices shard `k` of `n` (1-based) runs: i with i mod n = k - 1.

@@ -12,10 +12,12 @@ pub enum ControlError {
     Moments(#[from] MomentError),
     #[error(transparent)]
     Alpha(#[from] Alpha),
-    #[error("the interaction matrix is singular or ill-conditioned (cond = {cond:.3e} > {max:.1e})")]
+    #[error("the interaction matrix is singular or ill-conditioned (cond of J scaled by the tolerances = {cond:.3e} > {max:.1e})")]
     IllConditioned { cond: f64, max: f64 },
     #[error("a feature or the interaction matrix is not finite")]
     NotFinite,
+    #[error("no invariant number {0}: the pair's indices run from 1 to 14 (c1..c10, S_x, S_y, P_x, P_y)")]
+    NoSuchInvariant(usize),
 }
 
 /// cond(J) = sigma_max / sigma_min (infinite when singular).
@@ -23,6 +25,28 @@ pub fn condition_number(j: &Matrix6<f64>) -> f64 {
     let sv = j.singular_values();
     let (mx, mn) = sv.iter().fold((0.0f64, f64::INFINITY), |(a, b), &s| (a.max(s), b.min(s)));
     if mn > 0.0 { mx / mn } else { f64::INFINITY }
+}
+
+/// cond(T^-1 J), T = diag(tol): the condition number of J with each row
+/// divided by its feature's convergence tolerance, so that it no longer
+/// depends on the units of the features. A row in raw units (x_n in metres,
+/// an invariant without a unit, alpha in radians) can be orders of magnitude
+/// apart from another, which makes cond(J) large where the law is perfectly
+/// well posed; scaled, every row counts in tolerances per unit twist.
+pub fn scaled_condition_number(j: &Matrix6<f64>, tol: &Vector6<f64>) -> f64 {
+    let mut js = *j;
+    for r in 0..6 {
+        js.row_mut(r).scale_mut(1.0 / tol[r]);
+    }
+    condition_number(&js)
+}
+
+/// The conditioning of one step: cond(J) in raw units (logged, as in
+/// docs/paper.md) and of J scaled by the tolerances (the stop rule).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Conditioning {
+    pub raw: f64,
+    pub scaled: f64,
 }
 
 /// Gains and limits of the law.
@@ -38,13 +62,14 @@ pub struct Law {
     pub max_linear_m_s: f64,
     /// Largest angular speed of the camera, rad/s.
     pub max_angular_rad_s: f64,
-    /// Largest cond(J) accepted.
+    /// Largest condition number accepted, of J scaled by the feature
+    /// tolerances ([`scaled_condition_number`]).
     pub max_condition: f64,
 }
 
 impl Default for Law {
     fn default() -> Self {
-        Self { gain: 0.6, derivative_gain: 0.0, max_linear_m_s: 0.1, max_angular_rad_s: 0.8, max_condition: 1e6 }
+        Self { gain: 0.6, derivative_gain: 0.0, max_linear_m_s: 0.1, max_angular_rad_s: 0.8, max_condition: 1e10 }
     }
 }
 
@@ -53,35 +78,46 @@ impl Law {
     /// then scaled down as a whole so |v| <= max_linear and |w| <= max_angular
     /// (the direction is kept, so the straight-line behaviour of a decoupled
     /// law survives saturation). Returns the twist [v; w] of the camera in its
-    /// own frame, and cond(J).
+    /// own frame, and its conditioning. `tol` holds each feature's
+    /// convergence tolerance, in the units of e: the law refuses when
+    /// cond(diag(tol)^-1 J) exceeds `max_condition` ([`scaled_condition_number`]).
     pub fn twist(
         &self,
         j: &Matrix6<f64>,
         e: &Vector6<f64>,
         e_prev: Option<&Vector6<f64>>,
         dt_s: f64,
-    ) -> Result<(Vector6<f64>, f64), ControlError> {
+        tol: &Vector6<f64>,
+    ) -> Result<(Vector6<f64>, Conditioning), ControlError> {
         if !(j.iter().all(|x| x.is_finite()) && e.iter().all(|x| x.is_finite())) {
             return Err(ControlError::NotFinite);
         }
-        let cond = condition_number(j);
+        let cond = scaled_condition_number(j, tol);
         if !(cond <= self.max_condition) {
             return Err(ControlError::IllConditioned { cond, max: self.max_condition });
         }
+        let conditioning = Conditioning { raw: condition_number(j), scaled: cond };
         let mut drive = e * self.gain;
         if let (Some(p), true) = (e_prev, self.derivative_gain != 0.0 && dt_s > 0.0) {
             drive += (e - p) * (self.derivative_gain / dt_s);
         }
         let u = -j.lu().solve(&drive).ok_or(ControlError::IllConditioned { cond, max: self.max_condition })?;
-        Ok((self.saturate(u), cond))
+        Ok((self.saturate(u), conditioning))
     }
 
-    /// Scales u as a whole into the speed limits.
+    /// Scales u as a whole into the speed limits: u min(1, v_max/|v|,
+    /// w_max/|w|). Infinite limits saturate nothing (ViSP's vpServo has no
+    /// saturation).
     pub fn saturate(&self, u: Vector6<f64>) -> Vector6<f64> {
         let v = u.fixed_rows::<3>(0).norm();
         let w = u.fixed_rows::<3>(3).norm();
-        let k = (self.max_linear_m_s / v).min(self.max_angular_rad_s / w).min(1.0);
-        u * k
+        let k = |max: f64, x: f64| if x > 0.0 { max / x } else { f64::INFINITY };
+        u * k(self.max_linear_m_s, v).min(k(self.max_angular_rad_s, w)).min(1.0)
+    }
+
+    /// The law without speed limits (v_max = w_max = infinity).
+    pub fn unsaturated(self) -> Self {
+        Self { max_linear_m_s: f64::INFINITY, max_angular_rad_s: f64::INFINITY, ..self }
     }
 }
 
@@ -93,8 +129,8 @@ mod tests {
     fn decoupled_law_is_exponential_decrease() {
         let j = -Matrix6::identity();
         let e = Vector6::new(0.01, -0.02, 0.0, 0.05, 0.0, 0.1);
-        let (u, cond) = Law::default().twist(&j, &e, None, 0.05).unwrap();
-        assert_eq!(cond, 1.0);
+        let (u, cond) = Law::default().twist(&j, &e, None, 0.05, &Vector6::repeat(1.0)).unwrap();
+        assert_eq!((cond.raw, cond.scaled), (1.0, 1.0));
         // ė = J u = -K e
         assert!((j * u + e * 0.6).norm() < 1e-15);
     }
@@ -111,9 +147,30 @@ mod tests {
         let mut j = Matrix6::identity();
         j[(5, 5)] = 0.0;
         let e = Vector6::repeat(0.1);
-        assert!(matches!(Law::default().twist(&j, &e, None, 0.05), Err(ControlError::IllConditioned { .. })));
+        let tol = Vector6::repeat(1.0);
+        assert!(matches!(Law::default().twist(&j, &e, None, 0.05, &tol), Err(ControlError::IllConditioned { .. })));
         let mut e2 = e;
         e2[2] = f64::NAN;
-        assert_eq!(Law::default().twist(&Matrix6::identity(), &e2, None, 0.05), Err(ControlError::NotFinite));
+        assert_eq!(Law::default().twist(&Matrix6::identity(), &e2, None, 0.05, &tol), Err(ControlError::NotFinite));
+    }
+
+    /// Rows of very different units: raw cond(J) is 1e8, but with each row
+    /// in units of its tolerance the matrix is the identity and the law runs.
+    #[test]
+    fn conditioning_is_judged_without_units() {
+        let j = Matrix6::from_diagonal(&Vector6::new(1.0, 1.0, 1.0, 1e-8, 1.0, 1.0));
+        let tol = Vector6::new(1.0, 1.0, 1.0, 1e-8, 1.0, 1.0);
+        assert!((condition_number(&j) - 1e8).abs() < 1.0);
+        let (_, c) = Law::default().twist(&j, &Vector6::repeat(1e-9), None, 0.05, &tol).unwrap();
+        assert!((c.scaled - 1.0).abs() < 1e-12 && c.raw > 1e7);
+        // The same J judged in raw units (every tolerance 1) is refused.
+        assert!(Law::default().twist(&j, &Vector6::repeat(1e-9), None, 0.05, &Vector6::repeat(1.0)).is_err());
+    }
+
+    #[test]
+    fn unsaturated_law_keeps_large_twists() {
+        let u = Vector6::new(3.0, 0.0, 0.0, 0.0, 5.0, 0.0);
+        assert_eq!(Law::default().unsaturated().saturate(u), u);
+        assert_eq!(Law::default().unsaturated().saturate(Vector6::zeros()), Vector6::zeros());
     }
 }

@@ -15,11 +15,18 @@ pub trait Scalar:
 {
     /// The plain value.
     fn value(self) -> f64;
+
+    /// The square root, sqrt(x) (for a dual number: (sqrt v, d / (2 sqrt v))).
+    fn sqrt(self) -> Self;
 }
 
 impl Scalar for f64 {
     fn value(self) -> f64 {
         self
+    }
+
+    fn sqrt(self) -> Self {
+        f64::sqrt(self)
     }
 }
 
@@ -44,6 +51,12 @@ impl Dual6 {
 impl Scalar for Dual6 {
     fn value(self) -> f64 {
         self.v
+    }
+
+    /// (sqrt u)' = u' / (2 sqrt u).
+    fn sqrt(self) -> Self {
+        let r = self.v.sqrt();
+        Self { v: r, d: self.d.map(|x| x / (2.0 * r)) }
     }
 }
 

@@ -8,6 +8,7 @@
 //! with moments of negative index read as zero.
 
 use super::dual::Dual6;
+use super::invariants::symmetric_invariants;
 use super::{CentralMoments, Invariants, MomentError, Moments};
 use crate::plane::Plane;
 use nalgebra::RowVector6;
@@ -179,4 +180,12 @@ pub fn l_invariants(mu: &CentralMoments, plane: &Plane) -> Result<([Row; 15], [R
 /// L of c_1..c_10 only.
 pub fn l_c(mu: &CentralMoments, plane: &Plane) -> Result<[Row; 10], MomentError> {
     Ok(l_invariants(mu, plane)?.1)
+}
+
+/// L of S_x, S_y, P_x, P_y ([`symmetric_invariants`]), by the chain rule
+/// carried by dual numbers, as for the c_k. Needs central moments of order 6
+/// (the dual table's order; the rows themselves use orders up to 4).
+pub fn l_symmetric(mu: &CentralMoments, plane: &Plane) -> Result<[Row; 4], MomentError> {
+    let g = dual_moments(mu, plane)?;
+    Ok(symmetric_invariants(&g).map(|d| row(d.d)))
 }

@@ -112,3 +112,41 @@ impl<T: Scalar> Invariants<T> {
         ]
     }
 }
+
+/// Tahri-Chaumette 2005's invariants for centrally symmetric objects, S_x and
+/// S_y, with P_x and P_y, as ViSP's vpMomentCInvariant defines them (its
+/// values 11-14), from the complex moments of orders 2 and 3:
+///
+/// ```text
+/// c1 = mu20 - mu02,  s1 = 2 mu11           (order 2)
+/// c2 = mu03 - 3 mu21, s2 = mu30 - 3 mu12   (order 3)
+/// c3 = c1^2 - s1^2,  s3 = 2 s1 c1          (order 2, squared)
+/// I1' = c1^2 + s1^2,  I2' = c2^2 + s2^2,  I3' = mu20 + mu02
+/// K   = I1' I3'^(3/2) / sqrt(a)
+/// S_x = (c2 c3 + s2 s3) / K,  S_y = (s2 c3 - c2 s3) / K
+/// P_x = I1' / I3'^2,  P_y = a I2' / I3'^3
+/// ```
+///
+/// with a = mu00 (a dense region). S_x and S_y are linear in the third-order
+/// moments, so they vanish, with a regular interaction row, where a centrally
+/// symmetric object is seen fronto-parallel: there c4 and c6, ratios of
+/// quartics in those moments, are 0/0. ViSP's normalized form of S_x, S_y
+/// (`isSxSyfromNormalizedMoments`) is the same quantity: its normalizations
+/// cancel. Returns [S_x, S_y, P_x, P_y]; needs central moments of order 3.
+pub fn symmetric_invariants<T: Scalar>(mu: &impl Fn(usize, usize) -> T) -> [T; 4] {
+    let (m20, m11, m02) = (mu(2, 0), mu(1, 1), mu(0, 2));
+    let (m30, m21, m12, m03) = (mu(3, 0), mu(2, 1), mu(1, 2), mu(0, 3));
+    let a = mu(0, 0);
+    let (c1, s1) = (m20 - m02, m11 * 2.0);
+    let (c2, s2) = (m03 - m21 * 3.0, m30 - m12 * 3.0);
+    let (c3, s3) = (c1 * c1 - s1 * s1, s1 * c1 * 2.0);
+    let (i1, i2, i3) = (c1 * c1 + s1 * s1, c2 * c2 + s2 * s2, m20 + m02);
+    let k = i1 * i3 * i3.sqrt() / a.sqrt();
+    [(c2 * c3 + s2 * s3) / k, (s2 * c3 - c2 * s3) / k, i1 / (i3 * i3), a * i2 / (i3 * i3 * i3)]
+}
+
+/// [`symmetric_invariants`] of a region, in f64.
+pub fn symmetric_invariants_of(mu: &CentralMoments) -> Result<[f64; 4], MomentError> {
+    mu.require_order(3)?;
+    Ok(symmetric_invariants(&|i, j| mu.mu(i, j)))
+}

@@ -25,10 +25,10 @@ pub mod interaction;
 mod invariants;
 mod raw;
 
-pub use alpha::{ALPHA_MIN_ECCENTRICITY, Alpha};
+pub use alpha::{ALPHA_MIN_ECCENTRICITY, Alpha, FullTurnReference};
 pub use central::CentralMoments;
 pub use image::{Density, GrayView};
-pub use invariants::Invariants;
+pub use invariants::{Invariants, symmetric_invariants, symmetric_invariants_of};
 pub use raw::Moments;
 pub(crate) use raw::binomials;
 

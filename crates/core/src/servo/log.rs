@@ -26,7 +26,7 @@ const VECTORS: [VectorColumns; 4] = [
 const FEATURES: [&str; 6] = ["1", "2", "3", "4", "5", "6"];
 
 /// The scalar columns after the joints, each with how it is read from a step.
-const SCALARS: [(&str, Read<f64>); 21] = [
+const SCALARS: [(&str, Read<f64>); 22] = [
     ("cam_x_m", |s| s.b_t_c.translation.vector.x),
     ("cam_y_m", |s| s.b_t_c.translation.vector.y),
     ("cam_z_m", |s| s.b_t_c.translation.vector.z),
@@ -47,6 +47,7 @@ const SCALARS: [(&str, Read<f64>); 21] = [
     ("b_est", |s| s.plane_est.b),
     ("c_est", |s| s.plane_est.c),
     ("cond_j", |s| s.cond),
+    ("cond_j_scaled", |s| s.cond_scaled),
     ("border_px", |s| s.border_px),
 ];
 
@@ -149,6 +150,8 @@ pub struct Summary {
     pub min_border_distance_px: f64,
     pub max_cond_j: f64,
     pub cond_j_final: f64,
+    /// Largest cond(J) with each row in units of its tolerance (the stop rule's measure).
+    pub max_cond_j_scaled: f64,
     pub max_beta_error_deg: f64,
     pub max_gamma_error_deg: f64,
     pub max_depth_error_m: f64,
@@ -199,6 +202,7 @@ impl Summary {
             min_border_distance_px: steps.iter().map(|s| s.border_px).fold(f64::INFINITY, f64::min),
             max_cond_j: fold_max(&|s| s.cond),
             cond_j_final: steps.last().map_or(f64::NAN, |s| s.cond),
+            max_cond_j_scaled: fold_max(&|s| s.cond_scaled),
             max_beta_error_deg: fold_max(&|s| (s.beta_est - s.beta_true).abs().to_degrees()),
             max_gamma_error_deg: fold_max(&|s| (s.gamma_est - s.gamma_true).abs().to_degrees()),
             max_depth_error_m: fold_max(&|s| (s.z_est - s.z_true).abs()),

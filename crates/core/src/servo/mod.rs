@@ -9,13 +9,13 @@ pub use plant::{FreeCamera, Plant, PlantError, joint_velocity_for};
 
 use crate::camera::Intrinsics;
 use crate::control::tahri::{self, InvariantPair};
-use crate::control::{ControlError, Law, paper_features, paper_interaction, slot};
+use crate::control::{Conditioning, ControlError, Law, condition_number, paper_features, paper_interaction, scaled_condition_number, slot};
 use crate::estimator::Tilt;
 pub use crate::estimator::TiltEstimator;
 use crate::estimator::View;
 use crate::estimator::depth::{depth_from_area, plane_paper};
 use crate::estimator::pose::tilt_of_pose;
-use crate::moments::CentralMoments;
+use crate::moments::{CentralMoments, FullTurnReference};
 use crate::plane::Plane;
 use crate::source::{MomentSource, SourceError};
 use crate::target::{Target, view_margin_px};
@@ -33,21 +33,82 @@ pub enum Method {
     NnTiltDepth,
     /// The paper's features with the depth fixed at Z_d and A = B = 0.
     NnConstantDepth,
-    /// Tahri-Chaumette 2005: x_n, y_n, a_n, two invariants, alpha; desired plane.
+    /// Tahri-Chaumette 2005: x_n, y_n, a_n, two invariants, alpha; current L, desired plane.
     Tahri2005,
     /// Ablation: NN tilt, true plane from the simulation.
     NnTrueDepth,
     /// Ablation: true tilt angles, depth from the area.
     TrueAngles,
+    /// `tahri2005` with the constant L* of the desired view (\[5\]'s experiments).
+    Tahri2005Desired,
+    /// `tahri2005` with (L + L*)/2, L on the desired plane.
+    Tahri2005Mean,
+    /// Ablation: `tahri2005` with the true plane in L (ViSP's examples).
+    Tahri2005TruePlane,
+    /// `tahri2005` with S_x, S_y for the two invariants.
+    Tahri2005Sxsy,
+    /// `tahri2005-sxsy` with the constant L*.
+    Tahri2005SxsyDesired,
+    /// `tahri2005-sxsy` with (L + L*)/2.
+    Tahri2005SxsyMean,
+    /// Ablation: `tahri2005-sxsy` with the true plane in L.
+    Tahri2005SxsyTruePlane,
+    /// As `nn`, with alpha over a full turn for targets that are not
+    /// centrally symmetric ([`CentralMoments::alpha_full_turn`]).
+    NnFullTurn,
 }
 
 impl Method {
-    pub const ALL: [Method; 6] =
-        [Method::Nn, Method::NnTiltDepth, Method::NnConstantDepth, Method::Tahri2005, Method::NnTrueDepth, Method::TrueAngles];
+    pub const ALL: [Method; 14] = [
+        Method::Nn,
+        Method::NnTiltDepth,
+        Method::NnConstantDepth,
+        Method::Tahri2005,
+        Method::NnTrueDepth,
+        Method::TrueAngles,
+        Method::Tahri2005Desired,
+        Method::Tahri2005Mean,
+        Method::Tahri2005TruePlane,
+        Method::Tahri2005Sxsy,
+        Method::Tahri2005SxsyDesired,
+        Method::Tahri2005SxsyMean,
+        Method::Tahri2005SxsyTruePlane,
+        Method::NnFullTurn,
+    ];
 
     /// Whether the method needs a tilt estimator.
     pub fn needs_estimator(self) -> bool {
-        matches!(self, Method::Nn | Method::NnTiltDepth | Method::NnConstantDepth | Method::NnTrueDepth)
+        matches!(self, Method::Nn | Method::NnTiltDepth | Method::NnConstantDepth | Method::NnTrueDepth | Method::NnFullTurn)
+    }
+
+    /// Whether alpha runs over a full turn on targets that are not centrally
+    /// symmetric: `nn-full-turn`, and every form of the baseline, as ViSP's
+    /// vpMomentCommon does with its reference third-order moments.
+    pub fn full_turn_alpha(self) -> bool {
+        self == Method::NnFullTurn || self.tahri().is_some()
+    }
+
+    /// Whether the method reads the truth of the simulation (an oracle
+    /// ablation, not a method a real camera can run).
+    pub fn is_oracle(self) -> bool {
+        matches!(self, Method::NnTrueDepth | Method::TrueAngles | Method::Tahri2005TruePlane | Method::Tahri2005SxsyTruePlane)
+    }
+
+    /// The form of the Tahri-Chaumette baseline, for its methods.
+    pub fn tahri(self) -> Option<tahri::Variant> {
+        use tahri::{Interaction as I, InvariantChoice as V, PlaneChoice as P};
+        let (interaction, plane, invariants) = match self {
+            Method::Tahri2005 => (I::Current, P::Desired, V::Paper),
+            Method::Tahri2005Desired => (I::Desired, P::Desired, V::Paper),
+            Method::Tahri2005Mean => (I::Mean, P::Desired, V::Paper),
+            Method::Tahri2005TruePlane => (I::Current, P::True, V::Paper),
+            Method::Tahri2005Sxsy => (I::Current, P::Desired, V::Symmetric),
+            Method::Tahri2005SxsyDesired => (I::Desired, P::Desired, V::Symmetric),
+            Method::Tahri2005SxsyMean => (I::Mean, P::Desired, V::Symmetric),
+            Method::Tahri2005SxsyTruePlane => (I::Current, P::True, V::Symmetric),
+            _ => return None,
+        };
+        Some(tahri::Variant { interaction, plane, invariants })
     }
 
     /// The name on the command line and in files.
@@ -59,6 +120,14 @@ impl Method {
             Method::Tahri2005 => "tahri2005",
             Method::NnTrueDepth => "nn-true-depth",
             Method::TrueAngles => "true-angles",
+            Method::Tahri2005Desired => "tahri2005-desired",
+            Method::Tahri2005Mean => "tahri2005-mean",
+            Method::Tahri2005TruePlane => "tahri2005-true-plane",
+            Method::Tahri2005Sxsy => "tahri2005-sxsy",
+            Method::Tahri2005SxsyDesired => "tahri2005-sxsy-desired",
+            Method::Tahri2005SxsyMean => "tahri2005-sxsy-mean",
+            Method::Tahri2005SxsyTruePlane => "tahri2005-sxsy-true-plane",
+            Method::NnFullTurn => "nn-full-turn",
         }
     }
 }
@@ -75,14 +144,45 @@ impl crate::Named for Method {
             Method::Nn => "the paper's: NN tilt, depth from the area, plane from both",
             Method::NnTiltDepth => "as nn, with the depth from the area corrected for the tilt",
             Method::NnConstantDepth => "the paper's features with the depth fixed at Z_d and A = B = 0",
-            Method::Tahri2005 => "Tahri-Chaumette 2005: x_n, y_n, a_n, two invariants, alpha; desired plane",
+            Method::Tahri2005 => "Tahri-Chaumette 2005: x_n, y_n, a_n, the paper's two invariants, alpha; current L, desired plane",
             Method::NnTrueDepth => "ablation: NN tilt, the true plane from the simulation",
             Method::TrueAngles => "ablation: the true tilt angles, depth from the area",
+            Method::Tahri2005Desired => "tahri2005 with the constant L* of the desired view ([5]'s experiments)",
+            Method::Tahri2005Mean => "tahri2005 with (L + L*)/2, L on the desired plane",
+            Method::Tahri2005TruePlane => "ablation: tahri2005 with the true plane in L (as ViSP's examples)",
+            Method::Tahri2005Sxsy => "tahri2005 with S_x, S_y ([5]'s invariants for centrally symmetric objects)",
+            Method::Tahri2005SxsyDesired => "tahri2005-sxsy with the constant L*",
+            Method::Tahri2005SxsyMean => "tahri2005-sxsy with (L + L*)/2",
+            Method::Tahri2005SxsyTruePlane => "ablation: tahri2005-sxsy with the true plane in L",
+            Method::NnFullTurn => "as nn, with alpha over a full turn (sign of an odd moment) for targets without central symmetry",
         }
     }
 }
 
-/// Thresholds that end a run.
+/// Thresholds that end a run. These are the loop's only stop rules, and
+/// every method runs under the same ones. Each step, in this order:
+///
+/// 1. the image is read and the features measured; a step without features
+///    ends the run (`left_field_of_view` when the outline is within
+///    `border_margin_px` of the border or no image of it is usable,
+///    `estimator_failure`, `bad_image`);
+/// 2. **convergence first**: every component of e = s - s*, in units of its
+///    tolerance ([`Servo::tolerances`]), below 1 for `settle_steps`
+///    consecutive steps ends the run `converged`, whatever else this step
+///    would stop for;
+/// 3. `left_field_of_view`: the outline within `border_margin_px` of the
+///    border;
+/// 4. `ill_conditioned`: the law refuses J when the condition number of J with
+///    each row divided by its feature's tolerance exceeds
+///    [`Law::max_condition`] (judged without units:
+///    [`crate::control::scaled_condition_number`]);
+/// 5. `diverged`: the scaled error beyond `divergence_factor` times its start;
+/// 6. `timeout` after `timeout_s`; then the plant moves (`joint_limit`,
+///    `plant_failure`).
+///
+/// How a sweep scores a run is not the loop's business: a run that ends, for
+/// whatever reason, within the success bound of the desired pose is a
+/// success ([`crate::sweep::run_one`]).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct StopRules {
@@ -201,7 +301,10 @@ pub struct Step {
     pub z_est: f64,
     pub plane_true: Plane,
     pub plane_est: Plane,
+    /// cond(J) in raw units.
     pub cond: f64,
+    /// cond(J) with each row in units of its feature's tolerance (the stop rule).
+    pub cond_scaled: f64,
     pub border_px: f64,
 }
 
@@ -236,8 +339,16 @@ impl Truth {
 }
 
 /// Smallest distance, in pixels, from the projected outline to the image
-/// border (negative once a vertex is outside); -inf when behind the camera.
+/// border (negative once a vertex is outside); -inf when behind the camera,
+/// or when the camera is behind the target's plane (n·t <= 0 with n the
+/// target's normal and t its origin in the camera frame: a card seen from its
+/// back shows no outline; a free camera can jump there in one step of an
+/// unsaturated law, and the mirrored view has the same invariants).
 pub fn border_distance_px(target: &Target, cam: &Intrinsics, c_t_o: &Isometry3<f64>) -> f64 {
+    let n = c_t_o.rotation * Vector3::z();
+    if !(n.dot(&c_t_o.translation.vector) > 0.0) {
+        return f64::NEG_INFINITY;
+    }
     view_margin_px(target, cam, c_t_o).map_or(f64::NEG_INFINITY, |(m, _)| m)
 }
 
@@ -275,6 +386,13 @@ fn wrap_half_pi(a: f64) -> f64 {
     x
 }
 
+/// Wraps an orientation difference to (-pi, pi].
+fn wrap_pi(a: f64) -> f64 {
+    let t = std::f64::consts::TAU;
+    let x = a.rem_euclid(t);
+    if x > t / 2.0 { x - t } else { x }
+}
+
 /// The features of the current view for a method: s, J, the tilt and plane used.
 struct Measurement {
     s: Vector6<f64>,
@@ -291,9 +409,13 @@ pub struct Servo<'a> {
     pub target: &'a Target,
     pub source: &'a dyn MomentSource,
     pub estimator: Option<&'a dyn TiltEstimator>,
-    /// Area a* and features s* of the desired view.
+    /// Area a*, features s* and interaction matrix L* of the desired view.
     a_star: f64,
     s_star: Vector6<f64>,
+    j_star: nalgebra::Matrix6<f64>,
+    /// The reference of the full-turn alpha, for the methods that use it on
+    /// a target without central symmetry.
+    full_turn: Option<FullTurnReference>,
 }
 
 /// Order of the moments the loop computes (the invariants' rows need 6).
@@ -314,12 +436,27 @@ impl<'a> Servo<'a> {
         }
         let order = estimator.map_or(ORDER, |e| e.moment_order().max(ORDER));
         let mu = CentralMoments::from_raw(&source.moments(target, cd_t_o, order)?).map_err(SourceError::from)?;
-        let mut me = Self { config, target, source, estimator, a_star: mu.area(), s_star: Vector6::zeros() };
+        let full_turn = if config.method.full_turn_alpha() && !target.is_centrally_symmetric() {
+            Some(mu.full_turn_reference().map_err(|e| ServoError::Desired(e.to_string()))?)
+        } else {
+            None
+        };
+        let mut me = Self {
+            config,
+            target,
+            source,
+            estimator,
+            a_star: mu.area(),
+            s_star: Vector6::zeros(),
+            j_star: nalgebra::Matrix6::zeros(),
+            full_turn,
+        };
         let truth = Truth::of(cd_t_o);
         let m = me.measure(&mu, &truth, cd_t_o).map_err(|e| ServoError::Desired(e.to_string()))?;
         // At the desired pose m_x* = m_y* = 0 by definition, whatever the estimator says.
         me.s_star = m.s;
-        if me.config.method != Method::Tahri2005 {
+        me.j_star = m.j;
+        if me.config.method.tahri().is_none() {
             me.s_star[slot::M_X] = 0.0;
             me.s_star[slot::M_Y] = 0.0;
         }
@@ -329,6 +466,12 @@ impl<'a> Servo<'a> {
     /// The desired features s*.
     pub fn s_star(&self) -> Vector6<f64> {
         self.s_star
+    }
+
+    /// The interaction matrix L* of the desired view (the desired plane there
+    /// is the true one).
+    pub fn j_star(&self) -> nalgebra::Matrix6<f64> {
+        self.j_star
     }
 
     fn measure(&self, mu: &CentralMoments, truth: &Truth, c_t_o: &Isometry3<f64>) -> Result<Measurement, StepFailure> {
@@ -348,7 +491,7 @@ impl<'a> Servo<'a> {
             Ok((b, g))
         };
         let (beta, gamma, plane, z_est) = match cfg.method {
-            Method::Nn => {
+            Method::Nn | Method::NnFullTurn => {
                 let (b, g) = est(mu)?;
                 (b, g, plane_paper(Tilt::new(b, g), z_area), z_area)
             }
@@ -366,32 +509,53 @@ impl<'a> Servo<'a> {
                 let (b, g) = est(mu)?;
                 (b, g, truth.plane, 1.0 / truth.plane.inverse_depth(mu.xg(), mu.yg()))
             }
-            Method::Tahri2005 => (f64::NAN, f64::NAN, Plane::fronto_parallel(cfg.z_d), cfg.z_d),
+            m => match m.tahri().map(|v| v.plane) {
+                Some(tahri::PlaneChoice::True) => (f64::NAN, f64::NAN, truth.plane, 1.0 / truth.plane.inverse_depth(mu.xg(), mu.yg())),
+                _ => (f64::NAN, f64::NAN, Plane::fronto_parallel(cfg.z_d), cfg.z_d),
+            },
         };
-        let (s, j) = if cfg.method == Method::Tahri2005 {
-            (
-                tahri::features(mu, cfg.tahri_pair, self.a_star, cfg.z_d)?,
-                tahri::interaction(mu, &plane, cfg.tahri_pair, self.a_star, cfg.z_d)?,
-            )
+        let (mut s, j) = if let Some(v) = cfg.method.tahri() {
+            let pair = v.pair(cfg.tahri_pair);
+            (tahri::features(mu, pair, self.a_star, cfg.z_d)?, tahri::interaction(mu, &plane, pair, self.a_star, cfg.z_d)?)
         } else {
             (paper_features(mu, beta, gamma, cfg.cx, cfg.cy)?, paper_interaction(mu, &plane, beta, gamma, cfg.cx, cfg.cy)?)
         };
+        if let Some(r) = &self.full_turn {
+            s[slot::ALPHA] = mu.alpha_full_turn(r).map_err(ControlError::from)?;
+        }
         Ok(Measurement { s, j, beta, gamma, plane, z_est })
     }
 
-    /// e = s - s*, with the orientation wrapped (alpha is defined modulo pi).
+    /// e = s - s*, with the orientation wrapped: to (-pi/2, pi/2] where alpha
+    /// is defined modulo pi, to (-pi, pi] where it runs over a full turn.
     fn error(&self, s: &Vector6<f64>) -> Vector6<f64> {
         let mut e = s - self.s_star;
-        e[slot::ALPHA] = wrap_half_pi(e[slot::ALPHA]);
+        e[slot::ALPHA] = if self.full_turn.is_some() { wrap_pi(e[slot::ALPHA]) } else { wrap_half_pi(e[slot::ALPHA]) };
         e
     }
 
-    /// Each error component in units of its convergence tolerance.
+    /// The matrix the law inverts: the current one, or for the baseline's
+    /// variants L* or (L + L*)/2 ([`tahri::Variant::combine`]).
+    fn law_matrix(&self, j: &nalgebra::Matrix6<f64>) -> nalgebra::Matrix6<f64> {
+        self.config.method.tahri().map_or(*j, |v| v.combine(j, &self.j_star))
+    }
+
+    /// Each error component in units of its convergence tolerance: e_k / tol_k.
     pub fn scaled(&self, e: &Vector6<f64>) -> Vector6<f64> {
+        e.component_div(&self.tolerances())
+    }
+
+    /// The convergence tolerance of each feature, in the units of e: the
+    /// centroid's `tol_centroid_px` over p_x, the area's `tol_area_rel` a*,
+    /// the tilt features' `tol_tilt_deg`, alpha's `tol_angle_deg`; for the
+    /// baseline, the same for x_n = a_n x_g and a_n (a_n ~ Z*, da_n/a_n =
+    /// -da/(2a)) and 1e-4 for each invariant.
+    pub fn tolerances(&self) -> Vector6<f64> {
         let cam = self.source.intrinsics();
         let st = &self.config.stop;
         let ang = st.tol_angle_deg.to_radians();
-        let (xy, a) = if self.config.method == Method::Tahri2005 {
+        let tahri = self.config.method.tahri().is_some();
+        let (xy, a) = if tahri {
             // x_n = a_n x_g with a_n ~ Z*: the centroid tolerance scaled alike.
             let an = self.config.z_d;
             (st.tol_centroid_px / cam.px * an, st.tol_area_rel * an / 2.0)
@@ -399,8 +563,8 @@ impl<'a> Servo<'a> {
             (st.tol_centroid_px / cam.px, st.tol_area_rel * self.a_star)
         };
         let tilt = st.tol_tilt_deg.to_radians();
-        let (t3, t4) = if self.config.method == Method::Tahri2005 { (1e-4, 1e-4) } else { (tilt, tilt) };
-        Vector6::new(e[0] / xy, e[1] / xy, e[2] / a, e[3] / t3, e[4] / t4, e[5] / ang)
+        let t = if tahri { 1e-4 } else { tilt };
+        Vector6::new(xy, xy, a, t, t, ang)
     }
 
     /// Runs to the end, calling `on_step` after every logged step (it may
@@ -427,38 +591,43 @@ impl<'a> Servo<'a> {
             // A source of real images measures the border on the image; for
             // one that images a pose, the outline is projected.
             let border = self.source.image_border_px().unwrap_or_else(|| border_distance_px(self.target, &cam, &c_t_o));
-            if border < cfg.stop.border_margin_px {
-                return end(StopReason::LeftFieldOfView, format!("the target is {border:.1} px from the image border"), k);
-            }
+            let left = border < cfg.stop.border_margin_px;
+            let left_msg = || format!("the target is {border:.1} px from the image border");
+            // 1. The features (StopRules' doc gives the order of the rules).
             let m = match m {
                 Ok(m) => m,
+                Err(_) if left => return end(StopReason::LeftFieldOfView, left_msg(), k),
                 Err(e @ SourceError::Frame(_)) => return end(StopReason::BadImage, format!("no frame: {e}"), k),
                 Err(e) => return end(StopReason::LeftFieldOfView, format!("no usable image: {e}"), k),
             };
             if !m.data().iter().all(|v| v.is_finite()) {
+                if left {
+                    return end(StopReason::LeftFieldOfView, left_msg(), k);
+                }
                 return end(StopReason::BadImage, "the image's moments are not finite".into(), k);
             }
             let mu = match CentralMoments::from_raw(&m) {
                 Ok(mu) => mu,
+                Err(_) if left => return end(StopReason::LeftFieldOfView, left_msg(), k),
                 Err(e) => return end(StopReason::LeftFieldOfView, format!("no usable image: {e}"), k),
             };
             let m = match self.measure(&mu, &truth, &c_t_o) {
                 Ok(m) => m,
+                Err(_) if left => return end(StopReason::LeftFieldOfView, left_msg(), k),
                 Err(StepFailure::Estimator(s)) => return end(StopReason::EstimatorFailure, s, k),
                 Err(StepFailure::Control(e)) => return end(StopReason::EstimatorFailure, e.to_string(), k),
             };
             let e = self.error(&m.s);
-            let scaled = self.scaled(&e);
+            let tol = self.tolerances();
+            let scaled = e.component_div(&tol);
             let norm = scaled.norm();
             let start = *start_norm.get_or_insert(norm);
-            let (u, cond) = match cfg.law.twist(&m.j, &e, e_prev.as_ref(), cfg.period_s) {
-                Ok(r) => r,
-                Err(ControlError::IllConditioned { cond, max }) => {
-                    return end(StopReason::IllConditioned, format!("cond(J) = {cond:.3e} > {max:.1e}"), k);
-                }
-                Err(err) => return end(StopReason::EstimatorFailure, err.to_string(), k),
+            let j = self.law_matrix(&m.j);
+            let law = cfg.law.twist(&j, &e, e_prev.as_ref(), cfg.period_s, &tol);
+            let (u, cond) = match &law {
+                Ok((u, c)) => (*u, *c),
+                Err(_) => (Vector6::zeros(), Conditioning { raw: condition_number(&j), scaled: scaled_condition_number(&j, &tol) }),
             };
-            let converged_now = scaled.amax() < 1.0;
             let step = Step {
                 t_s: k as f64 * cfg.period_s,
                 s: m.s,
@@ -475,13 +644,26 @@ impl<'a> Servo<'a> {
                 z_est: m.z_est,
                 plane_true: truth.plane,
                 plane_est: m.plane,
-                cond,
+                cond: cond.raw,
+                cond_scaled: cond.scaled,
                 border_px: border,
             };
             on_step(&step);
-            settled = if converged_now { settled + 1 } else { 0 };
+            // 2. Convergence before any other stop of the same step.
+            settled = if scaled.amax() < 1.0 { settled + 1 } else { 0 };
             if settled >= cfg.stop.settle_steps {
                 return end(StopReason::Converged, format!("all features within tolerance for {settled} steps"), k);
+            }
+            // 3.-6.
+            if left {
+                return end(StopReason::LeftFieldOfView, left_msg(), k);
+            }
+            match law {
+                Ok(_) => {}
+                Err(ControlError::IllConditioned { cond, max }) => {
+                    return end(StopReason::IllConditioned, format!("cond(J scaled by the tolerances) = {cond:.3e} > {max:.1e}"), k);
+                }
+                Err(err) => return end(StopReason::EstimatorFailure, err.to_string(), k),
             }
             if norm > cfg.stop.divergence_factor * start.max(1.0) {
                 return end(StopReason::Diverged, format!("scaled error {norm:.3e} > {} x its start", cfg.stop.divergence_factor), k);
