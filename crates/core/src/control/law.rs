@@ -63,7 +63,11 @@ pub struct Law {
     /// Largest angular speed of the camera, rad/s.
     pub max_angular_rad_s: f64,
     /// Largest condition number accepted, of J scaled by the feature
-    /// tolerances ([`scaled_condition_number`]).
+    /// tolerances ([`scaled_condition_number`]). The default, 1e10, refuses
+    /// only a numerically singular J: f64 rounding (1e-16) then still leaves
+    /// the solution of J u = -K e six correct digits. A law that crosses a
+    /// singularity of its features passes through it, saturated, as ViSP's
+    /// vpServo does.
     pub max_condition: f64,
 }
 
@@ -154,17 +158,17 @@ mod tests {
         assert_eq!(Law::default().twist(&Matrix6::identity(), &e2, None, 0.05, &tol), Err(ControlError::NotFinite));
     }
 
-    /// Rows of very different units: raw cond(J) is 1e8, but with each row
+    /// Rows of very different units: raw cond(J) is 1e12, but with each row
     /// in units of its tolerance the matrix is the identity and the law runs.
     #[test]
     fn conditioning_is_judged_without_units() {
-        let j = Matrix6::from_diagonal(&Vector6::new(1.0, 1.0, 1.0, 1e-8, 1.0, 1.0));
-        let tol = Vector6::new(1.0, 1.0, 1.0, 1e-8, 1.0, 1.0);
-        assert!((condition_number(&j) - 1e8).abs() < 1.0);
-        let (_, c) = Law::default().twist(&j, &Vector6::repeat(1e-9), None, 0.05, &tol).unwrap();
-        assert!((c.scaled - 1.0).abs() < 1e-12 && c.raw > 1e7);
+        let j = Matrix6::from_diagonal(&Vector6::new(1.0, 1.0, 1.0, 1e-12, 1.0, 1.0));
+        let tol = Vector6::new(1.0, 1.0, 1.0, 1e-12, 1.0, 1.0);
+        assert!((condition_number(&j) / 1e12 - 1.0).abs() < 1e-9);
+        let (_, c) = Law::default().twist(&j, &Vector6::repeat(1e-13), None, 0.05, &tol).unwrap();
+        assert!((c.scaled - 1.0).abs() < 1e-12 && c.raw > 1e11);
         // The same J judged in raw units (every tolerance 1) is refused.
-        assert!(Law::default().twist(&j, &Vector6::repeat(1e-9), None, 0.05, &Vector6::repeat(1.0)).is_err());
+        assert!(Law::default().twist(&j, &Vector6::repeat(1e-13), None, 0.05, &Vector6::repeat(1.0)).is_err());
     }
 
     #[test]

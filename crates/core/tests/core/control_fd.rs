@@ -74,5 +74,10 @@ fn stacked_matrices_match_finite_differences() {
         let lt = tahri::interaction(&mu, &plane, InvariantPair::WHALE, a_star, z_star).unwrap();
         let ft = |p: &Isometry3<f64>| tahri::features(&mu_of(p, &obj), InvariantPair::WHALE, a_star, z_star).unwrap();
         check("tahri2005", ft, &lt, &c_t_o, z);
+
+        // S_x, S_y in the invariants' slots (the baseline's choice for centrally symmetric objects).
+        let ls = tahri::interaction(&mu, &plane, InvariantPair::SXSY, a_star, z_star).unwrap();
+        let fs = |p: &Isometry3<f64>| tahri::features(&mu_of(p, &obj), InvariantPair::SXSY, a_star, z_star).unwrap();
+        check("tahri2005-sxsy", fs, &ls, &c_t_o, z);
     }
 }

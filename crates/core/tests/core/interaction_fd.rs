@@ -1,13 +1,14 @@
 //! The test that matters most: every analytic interaction matrix against
-//! five-point finite differences of the exact features of a re-projected polygon,
+//! five-point finite differences of the exact features of a re-projected polygon
+//! (the moments, x_g, y_g, a, alpha, I_k, c_k and S_x, S_y, P_x, P_y),
 //! for random polygons, planes and poses.
 
 use crate::common;
 
 use common::{Rng, moved, plane_of, project, random_polygon, random_pose};
 use moment_servo_core::camera::NormalizedPoint;
-use moment_servo_core::moments::interaction::{Row, l_alpha, l_area, l_invariants, l_m, l_mu, l_xg, l_yg};
-use moment_servo_core::moments::{CentralMoments, Invariants, Moments};
+use moment_servo_core::moments::interaction::{Row, l_alpha, l_area, l_invariants, l_m, l_mu, l_symmetric, l_xg, l_yg};
+use moment_servo_core::moments::{CentralMoments, Invariants, Moments, symmetric_invariants_of};
 use moment_servo_core::plane::Plane;
 
 const ORDER: usize = 6;
@@ -36,6 +37,9 @@ fn features(poly: &[NormalizedPoint]) -> Vec<(String, f64)> {
     for (k, v) in inv.c().iter().enumerate() {
         out.push((format!("c{}", k + 1), *v));
     }
+    for (name, v) in ["Sx", "Sy", "Px", "Py"].iter().zip(symmetric_invariants_of(&mu).unwrap()) {
+        out.push((name.to_string(), v));
+    }
     out
 }
 
@@ -59,6 +63,7 @@ fn analytic(poly: &[NormalizedPoint], plane: &Plane) -> Vec<Row> {
     let (li, lc) = l_invariants(&mu, plane).unwrap();
     out.extend(li);
     out.extend(lc);
+    out.extend(l_symmetric(&mu, plane).unwrap());
     out
 }
 
@@ -107,4 +112,37 @@ fn analytic_interaction_matrices_match_finite_differences() {
         }
     }
     eprintln!("worst relative row error over {cases} cases: {:.2e} ({})", worst.0, worst.1);
+}
+
+/// S_x, S_y, P_x, P_y on the centrally symmetric star near its symmetric
+/// view, where the third-order moments, and S_x, S_y, pass through zero.
+#[test]
+fn symmetric_invariants_rows_match_finite_differences_on_the_star() {
+    use moment_servo_core::target::Target;
+    use nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion, Vector3};
+    let star = Target::star().unwrap();
+    let obj: Vec<Point3<f64>> = star.polygon().unwrap().iter().map(|p| Point3::new(p.x, p.y, 0.0)).collect();
+    let h = 2e-4;
+    for (tilt_deg, roll) in [(0.5f64, 0.3f64), (3.0, -1.0), (15.0, 2.0)] {
+        let z = 0.12;
+        let rot = UnitQuaternion::from_axis_angle(&Vector3::x_axis(), tilt_deg.to_radians())
+            * UnitQuaternion::from_axis_angle(&Vector3::z_axis(), roll);
+        let c_t_o = Isometry3::from_parts(Translation3::new(0.004, -0.003, z), rot);
+        let plane = plane_of(&c_t_o);
+        let mu = CentralMoments::from_polygon(&project(&c_t_o, &obj), ORDER).unwrap();
+        let rows = l_symmetric(&mu, &plane).unwrap();
+        let f = |p: &Isometry3<f64>| symmetric_invariants_of(&CentralMoments::from_polygon(&project(p, &obj), ORDER).unwrap()).unwrap();
+        for k in 0..6 {
+            let step = if k < 3 { h * z } else { h };
+            let mut xi = [0.0; 6];
+            xi[k] = step / h;
+            let g = |s: f64| f(&moved(&c_t_o, &xi, s * h));
+            let (p1, m1, p2, m2) = (g(1.0), g(-1.0), g(2.0), g(-2.0));
+            for (n, row) in rows.iter().enumerate() {
+                let d = (8.0 * (p1[n] - m1[n]) - (p2[n] - m2[n])) / (12.0 * step);
+                let scale = row.amax().max(1e-12);
+                assert!((row[k] - d).abs() < 1e-6 * scale, "tilt {tilt_deg}: L[{n}][{k}] = {} vs fd {d}", row[k]);
+            }
+        }
+    }
 }

@@ -11,4 +11,5 @@ mod estimator;
 mod image_convergence;
 mod interaction_fd;
 mod invariance;
+mod sweep_golden;
 mod visp_golden;
