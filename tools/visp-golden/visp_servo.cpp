@@ -271,6 +271,7 @@ void runOne(const std::vector<XY> &target, const Pose &p, const Options &o)
     }
   } catch (const vpException &ex) {
     reason = "exception";
+    std::fprintf(stderr, "pose %d, step %d: %s\n", p.index, k, ex.getMessage());
   }
   double mm, deg;
   poseError(cMo, cdMo, o.symmetric, mm, deg);

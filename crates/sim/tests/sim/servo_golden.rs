@@ -44,7 +44,11 @@ fn every_task_and_method_matches_its_golden_outcome() {
     let golden: Vec<Golden> =
         serde_json::from_str(&std::fs::read_to_string(moment_servo_core::data_dir().join("tests/golden/servo/outcomes.json")).unwrap())
             .unwrap();
-    assert_eq!(golden.len(), 4 * Method::ALL.len());
+    // The golden file covers the paper's method, its ablations and the
+    // baseline as the paper runs it (the first six methods); the baseline's
+    // other forms are measured by `compare` (docs/results.md).
+    assert_eq!(golden.len(), 4 * 6);
+    assert!(Method::ALL[..6].iter().all(|m| golden.iter().filter(|g| g.method == *m).count() == 4));
     let results: Vec<(String, Summary)> = golden.par_iter().map(|g| (g.scene.clone(), run(&g.scene, g.method))).collect();
     let mut failures = Vec::new();
     for (g, (_, s)) in golden.iter().zip(&results) {
