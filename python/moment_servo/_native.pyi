@@ -19,7 +19,7 @@ MomentRenderer = Literal["exact", "cpu", "wgpu", "auto"]
 Method = Literal["nn", "nn-tilt-depth", "nn-constant-depth", "tahri2005", "nn-true-depth", "true-angles"]
 
 __version__: str
-#: The checkout the extension was built from: its scenes/ and robots/.
+#: The checkout the extension was built from (the shipped files are also built in).
 DATA_DIR: str
 
 class Camera:

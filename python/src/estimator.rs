@@ -25,6 +25,25 @@ pub fn net_path(name_or_path: &str) -> PathBuf {
     }
 }
 
+/// A network: the file at `spec`, or where no such file exists, the
+/// network of that name built into the package (`star`, `whale`,
+/// `star_paper`, `whale_paper`: the shipped scenes/nets/NAME.json), as the
+/// command line's `--net` reads it. Returns the network and its name in
+/// messages.
+pub fn open_net(spec: &str) -> PyResult<(NetFile, String)> {
+    let p = PathBuf::from(spec);
+    if !p.exists()
+        && p.extension().is_none()
+        && p.components().count() == 1
+        && let Some((path, text)) = moment_servo_core::shipped::net(spec)
+    {
+        let shown = format!("{path} (shipped)");
+        return NetFile::from_json(text, &shown).map(|n| (n, shown)).map_err(value);
+    }
+    let p = if p.exists() { p } else { net_path(spec) };
+    Ok((NetFile::read(&p).map_err(value)?, p.display().to_string()))
+}
+
 /// The paper's tilt estimator: (beta, gamma), the camera's rotation about
 /// the x and y axes of the desired frame (cd_R_c = Rz(alpha) Ry(gamma)
 /// Rx(beta)), from an image's moments by the network of a network file,
@@ -53,9 +72,9 @@ impl TiltEstimator {
     /// path to a `.json` file. The target is the one its grid was made of.
     #[staticmethod]
     fn load(py: Python<'_>, path_or_name: PathBuf) -> PyResult<Self> {
-        let path = net_path(&path_or_name.display().to_string());
+        let spec = path_or_name.display().to_string();
         let nn = py.detach(|| -> PyResult<NnTilt> {
-            let file = NetFile::read(&path).map_err(value)?;
+            let (file, _) = open_net(&spec)?;
             NnTilt::new(file).map_err(value)
         })?;
         Ok(Self { nn })

@@ -2,7 +2,7 @@
 
 use crate::arrays::{self, pose_out, vector};
 use crate::errors::{bad, runtime, value};
-use crate::estimator::{TiltEstimator, net_path};
+use crate::estimator::{TiltEstimator, open_net};
 use crate::moments::{Camera, camera_or_default};
 use moment_servo_core::Named;
 use moment_servo_core::camera::Intrinsics;
@@ -119,27 +119,18 @@ fn method(name: &str) -> PyResult<Method> {
     })
 }
 
-/// A shipped scene's file, scenes/NAME.toml, for a name without `.toml`;
-/// else the path as given.
-fn scene_path(s: &str) -> PathBuf {
-    if s.ends_with(".toml") || s.contains(std::path::MAIN_SEPARATOR) {
-        PathBuf::from(s)
-    } else {
-        crate::data_dir().join("scenes").join(format!("{s}.toml"))
-    }
-}
-
-/// A network file from `net` (a name, a path or a `TiltEstimator`), or the
-/// default `default`.
-fn net_file(net: Option<&Bound<'_, PyAny>>, default: &Path) -> PyResult<(NetFile, String)> {
+/// A network file from `net` (a name, a path or a `TiltEstimator`), or by
+/// default the file `default` where it exists, else the shipped network of
+/// the target `target`.
+fn net_file(net: Option<&Bound<'_, PyAny>>, default: &Path, target: &str) -> PyResult<(NetFile, String)> {
     match net {
-        None => Ok((NetFile::read(default).map_err(value)?, default.display().to_string())),
+        None if default.exists() => Ok((NetFile::read(default).map_err(value)?, default.display().to_string())),
+        None => open_net(target),
         Some(n) => {
             if let Ok(e) = n.cast::<TiltEstimator>() {
                 return Ok((e.get().nn.net.clone(), "the TiltEstimator given".into()));
             }
-            let p = net_path(&n.extract::<PathBuf>()?.display().to_string());
-            Ok((NetFile::read(&p).map_err(value)?, p.display().to_string()))
+            open_net(&n.extract::<PathBuf>()?.display().to_string())
         }
     }
 }
@@ -189,11 +180,10 @@ fn run<'py>(
     net: Option<&Bound<'py, PyAny>>,
 ) -> PyResult<(Bound<'py, PyDict>, Bound<'py, PyAny>)> {
     let m = self::method(method)?;
-    let path = scene_path(&scene.display().to_string());
-    let scene = py.detach(|| Scene::load(&path)).map_err(value)?;
+    let scene = py.detach(|| Scene::open(&scene)).map_err(value)?;
     let net = if m.needs_estimator() {
         let default = scene.path.parent().unwrap_or(Path::new(".")).join("nets").join(format!("{}.json", scene.target.name));
-        Some(net_file(net, &default)?)
+        Some(net_file(net, &default, &scene.target.name)?)
     } else {
         None
     };
@@ -260,7 +250,7 @@ fn sweep<'py>(
     };
     let nn = if methods.iter().any(|m| m.needs_estimator()) {
         let default = crate::data_dir().join("scenes/nets").join(format!("{}.json", target.name));
-        let (file, shown) = net_file(net, &default)?;
+        let (file, shown) = net_file(net, &default, &target.name)?;
         Some(NnTilt::with_target(file, target.clone()).map_err(|e| bad(format!("{shown}: {e}")))?)
     } else {
         None
