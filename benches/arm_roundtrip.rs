@@ -1,7 +1,6 @@
-//! Latency of the arm protocol: pure encode/decode (each datagram sealed and
-//! checked with HMAC-SHA256, beside a CRC-32 of the same bytes as the
-//! baseline of an unauthenticated link), and the command round trip on
-//! loopback through the real controller client.
+//! Latency of the arm link: the command round trip on loopback through the
+//! real controller client (the pure encode/decode and MAC costs are the arm
+//! crate's own bench, `cargo bench -p moment-servo-arm --bench protocol`).
 //!
 //! `loopback/state_to_command` plays the arm: it sends a state to a `UdpArm` and
 //! waits for the command tagged with that state's sequence, so one iteration is
@@ -10,12 +9,9 @@
 
 use criterion::{Criterion, criterion_group, criterion_main};
 use moment_servo_arm::key::ArmKey;
-use moment_servo_arm::protocol::{
-    self, ChallengeMsg, CommandMsg, Envelope, LinkFlags, MacKey, Message, RequestResult, SessionLink, StateMsg,
-};
+use moment_servo_arm::protocol::{self, ChallengeMsg, Envelope, LinkFlags, MacKey, Message, RequestResult, SessionLink, StateMsg};
 use moment_servo_arm::udp_arm::{UdpArm, UdpArmConfig};
 use moment_servo_arm::{Arm, ArmCounters, ArmStatus};
-use std::hint::black_box;
 use std::net::UdpSocket;
 use std::time::Duration;
 
@@ -38,26 +34,6 @@ fn state(seq: u64) -> StateMsg {
 }
 
 const KEY: ArmKey = ArmKey::from_bytes([0x42; 32]);
-
-fn protocol_bench(c: &mut Criterion) {
-    let s = state(7);
-    let cmd = CommandMsg { state_sequence: 7, validity_us: 20_000, qd_rad_s: vec![0.3; 6] };
-    let key = MacKey::session(&KEY, 9, &[1; 16], &[2; 16]);
-    let env = |message| Envelope { session: 9, counter: 3, message };
-    let (s_env, c_env) = (env(Message::State(s)), env(Message::Command(cmd)));
-    let mut buf = Vec::with_capacity(protocol::MAX_MESSAGE_LEN);
-    let s_bytes = protocol::encode(&s_env, &key).expect("encode");
-    let c_bytes = protocol::encode(&c_env, &key).expect("encode");
-    let mut g = c.benchmark_group("protocol");
-    g.bench_function("encode_state_6", |b| b.iter(|| protocol::encode_into(black_box(&s_env), &key, &mut buf)));
-    g.bench_function("decode_state_6", |b| b.iter(|| protocol::decode(black_box(&s_bytes), &key)));
-    g.bench_function("encode_command_6", |b| b.iter(|| protocol::encode_into(black_box(&c_env), &key, &mut buf)));
-    g.bench_function("decode_command_6", |b| b.iter(|| protocol::decode(black_box(&c_bytes), &key)));
-    // The MAC alone, against the CRC-32 that an unauthenticated link would carry.
-    g.bench_function("mac_state_6", |b| b.iter(|| key.tag(black_box(&s_bytes[..s_bytes.len() - protocol::MAC_LEN]))));
-    g.bench_function("crc32_state_6", |b| b.iter(|| crc32fast::hash(black_box(&s_bytes[..s_bytes.len() - protocol::MAC_LEN]))));
-    g.finish();
-}
 
 /// Plays the arm's side of the handshake on a raw socket: answers the hello
 /// with a challenge and the connect with an acknowledging state.
@@ -123,5 +99,5 @@ fn loopback_bench(c: &mut Criterion) {
     );
 }
 
-criterion_group!(benches, protocol_bench, loopback_bench);
+criterion_group!(benches, loopback_bench);
 criterion_main!(benches);
