@@ -28,6 +28,10 @@ pub enum SourceError {
     /// A real camera gave no usable frame.
     #[error("camera frame: {0}")]
     Frame(String),
+    /// The image pipeline lost the tracked target (no region within its
+    /// gates: occluded, out of view, or swapped for a distractor).
+    #[error("lost the target: {0}")]
+    LostTarget(String),
 }
 
 /// Samples per pixel side of the servo's camera images (`run`, `compare`,

@@ -134,6 +134,8 @@ pub enum StopReason {
     EstimatorFailure,
     /// The image gave non-finite moments (a broken camera or renderer).
     BadImage,
+    /// The image pipeline lost the tracked target.
+    LostTarget,
     PlantFailure,
 }
 
@@ -433,6 +435,7 @@ impl<'a> Servo<'a> {
             let m = match m {
                 Ok(m) => m,
                 Err(e @ SourceError::Frame(_)) => return end(StopReason::BadImage, format!("no frame: {e}"), k),
+                Err(SourceError::LostTarget(e)) => return end(StopReason::LostTarget, e, k),
                 Err(e) => return end(StopReason::LeftFieldOfView, format!("no usable image: {e}"), k),
             };
             if !m.data().iter().all(|v| v.is_finite()) {
