@@ -15,14 +15,16 @@
 //!    within the centroid gate, with an area within the area gate of the
 //!    last; none is a lost target ([`SegmentError::Lost`]). To acquire (the
 //!    first frame, or after a reset), the components that do not touch the
-//!    image border and, once a template is set, the one whose rotation- and
+//!    image border and the one nearest a seed where one is given
+//!    ([`Pipeline::seed`]), else, once a template is set, the one whose rotation- and
 //!    scale-invariant shape numbers (phi_1 = eta20 + eta02 and
 //!    psi_4 = eta40 + 2 eta22 + eta04, eta_pq = mu_pq / mu00^((p+q)/2+1))
 //!    are nearest the template's, else the largest.
 //! 4. **Holes filled**: background pixels the region encloses join it.
-//! 5. **Sub-pixel edges**: the region's interior level fg (median of its
-//!    pixels deeper than the band) and the surrounding level bg (median of a
-//!    ring just beyond the band) make each pixel within `band_px` of the
+//! 5. **Sub-pixel edges**: the region's interior level fg (fitted over its
+//!    pixels deeper than the band) and the surrounding level bg (fitted over
+//!    a ring just beyond the band), each a quadratic over the image (shading
+//!    and vignetting vary them across the region), make each pixel within `band_px` of the
 //!    region's boundary a coverage w = (I - bg) / (fg - bg), unclipped, so
 //!    noise averages out instead of biasing the area; deeper pixels weigh 1.
 //!    For any symmetric blur this keeps m00 and the centroid of the sharp
@@ -175,12 +177,13 @@ pub struct Pipeline {
     cam: Intrinsics,
     track: Option<Track>,
     template: Option<[f64; 2]>,
+    seed: Option<(f64, f64)>,
     geometry: OnceLock<Vec<Geom>>,
 }
 
 impl Clone for Pipeline {
     fn clone(&self) -> Self {
-        Self { config: self.config, cam: self.cam, track: self.track, template: self.template, geometry: OnceLock::new() }
+        Self { config: self.config, cam: self.cam, track: self.track, template: self.template, seed: self.seed, geometry: OnceLock::new() }
     }
 }
 
@@ -260,6 +263,49 @@ pub fn otsu(values: &[f64]) -> Option<f64> {
     Some(lo + (best_t as f64 + 0.5) / scale)
 }
 
+/// A level over the image: c0 + c1 x + c2 y + c3 x^2 + c4 x y + c5 y^2, fitted
+/// by least squares to samples (x, y, level), refitted once without the
+/// samples more than 3 median absolute deviations off (a distractor's edge,
+/// a dust speck); a constant (the median) below 30 samples.
+#[derive(Debug, Clone, Copy)]
+struct LevelFit {
+    c: [f64; 6],
+}
+
+impl LevelFit {
+    fn constant(v: f64) -> Self {
+        Self { c: [v, 0.0, 0.0, 0.0, 0.0, 0.0] }
+    }
+
+    fn at(&self, x: f64, y: f64) -> f64 {
+        let c = &self.c;
+        c[0] + c[1] * x + c[2] * y + c[3] * x * x + c[4] * x * y + c[5] * y * y
+    }
+
+    fn fit(samples: &[(f64, f64, f64)]) -> Option<Self> {
+        let mut levels: Vec<f64> = samples.iter().map(|s| s.2).collect();
+        let med = median(&mut levels)?;
+        if samples.len() < 30 {
+            return Some(Self::constant(med));
+        }
+        let solve = |keep: &dyn Fn(&(f64, f64, f64)) -> bool| -> Option<LevelFit> {
+            let mut a = nalgebra::Matrix6::<f64>::zeros();
+            let mut b = nalgebra::Vector6::<f64>::zeros();
+            for s in samples.iter().filter(|s| keep(s)) {
+                let r = nalgebra::Vector6::new(1.0, s.0, s.1, s.0 * s.0, s.0 * s.1, s.1 * s.1);
+                a += r * r.transpose();
+                b += r * s.2;
+            }
+            let c = a.cholesky()?.solve(&b);
+            Some(LevelFit { c: [c[0], c[1], c[2], c[3], c[4], c[5]] })
+        };
+        let first = solve(&|_| true).unwrap_or(Self::constant(med));
+        let mut dev: Vec<f64> = samples.iter().map(|s| (s.2 - first.at(s.0, s.1)).abs()).collect();
+        let mad = median(&mut dev)?.max(1e-9);
+        Some(solve(&|s| (s.2 - first.at(s.0, s.1)).abs() <= 3.0 * 1.4826 * mad).unwrap_or(first))
+    }
+}
+
 fn median(v: &mut [f64]) -> Option<f64> {
     if v.is_empty() {
         return None;
@@ -305,7 +351,7 @@ fn chessboard(inside: &[bool], w: usize, h: usize, edge_false: bool) -> Vec<u32>
 impl Pipeline {
     /// A pipeline for frames of the camera `cam`.
     pub fn new(config: PipelineConfig, cam: Intrinsics) -> Self {
-        Self { config, cam, track: None, template: None, geometry: OnceLock::new() }
+        Self { config, cam, track: None, template: None, seed: None, geometry: OnceLock::new() }
     }
 
     /// The intrinsics the pipeline maps pixels with.
@@ -322,6 +368,13 @@ impl Pipeline {
     /// Whether a region is being tracked.
     pub fn tracking(&self) -> bool {
         self.track.is_some()
+    }
+
+    /// Seeds the next acquisition with where the target is (pixels): an
+    /// operator's selection. The component nearest it is taken, whatever
+    /// the template says; the seed is used once.
+    pub fn seed(&mut self, centroid_px: (f64, f64)) {
+        self.seed = Some(centroid_px);
     }
 
     /// Sets the acquisition template to the shape of `region`'s binary mask
@@ -520,15 +573,23 @@ impl Pipeline {
             }
             None => {
                 let free: Vec<usize> = roots.iter().copied().filter(|&k| !comps[k].touches).collect();
-                let pick = match self.template {
-                    Some(tpl) => free.iter().copied().min_by(|&a, &b| {
+                let seed = self.seed.take();
+                let pick = match (seed, self.template) {
+                    (Some(p), _) => free.iter().copied().min_by(|&a, &b| {
+                        let d = |k: usize| {
+                            let c = comps[k].centroid();
+                            (c.0 - p.0).hypot(c.1 - p.1)
+                        };
+                        d(a).total_cmp(&d(b))
+                    }),
+                    (None, Some(tpl)) => free.iter().copied().min_by(|&a, &b| {
                         let d = |k: usize| {
                             let sh = comps[k].shape();
                             (sh[0] / tpl[0]).ln().abs() + (sh[1] / tpl[1]).ln().abs()
                         };
                         d(a).total_cmp(&d(b))
                     }),
-                    None => free.iter().copied().max_by_key(|&k| comps[k].n),
+                    (None, None) => free.iter().copied().max_by_key(|&k| comps[k].n),
                 };
                 pick.ok_or_else(|| {
                     SegmentError::NoRegion(format!("none of {n_comps} components beyond {t:.1} DN is clear of the image border"))
@@ -576,26 +637,31 @@ impl Pipeline {
         let not_region: Vec<bool> = region.iter().map(|&b| !b).collect();
         let d_out = chessboard(&not_region, bw, bh, false);
         let val = |i: usize| level(f.pixels[(by0 + i / bw - f.y0) * f.w + (bx0 + i % bw - f.x0)]);
+        let (uc, vc) = comp.centroid();
+        let scale = ((bw.max(bh)) as f64 / 2.0).max(1.0);
         let (mut fgs, mut bgs, mut all) = (Vec::new(), Vec::new(), Vec::new());
         for i in 0..bw * bh {
+            let (x, y) = (((bx0 + i % bw) as f64 - uc) / scale, ((by0 + i / bw) as f64 - vc) / scale);
             if region[i] {
                 all.push(val(i));
                 if d_in[i] as usize > band {
-                    fgs.push(val(i));
+                    fgs.push((x, y, val(i)));
                 }
             } else if (d_out[i] as usize) > band && (d_out[i] as usize) <= band + 2 {
-                bgs.push(val(i));
+                bgs.push((x, y, val(i)));
             }
         }
-        let bg = median(&mut bgs).ok_or_else(|| SegmentError::NoRegion("the region fills its window: no background around it".into()))?;
-        let fg = match median(&mut fgs) {
+        let bg_fit =
+            LevelFit::fit(&bgs).ok_or_else(|| SegmentError::NoRegion("the region fills its window: no background around it".into()))?;
+        let fg_fit = match LevelFit::fit(&fgs) {
             Some(v) => v,
             None => {
                 let k = (all.len() * 9 / 10).min(all.len() - 1);
                 all.select_nth_unstable_by(k, f64::total_cmp);
-                all[k]
+                LevelFit::constant(all[k])
             }
         };
+        let (fg, bg) = (fg_fit.at(0.0, 0.0), bg_fit.at(0.0, 0.0));
         if !(fg > bg) {
             return Err(SegmentError::NoRegion(format!("the region's level {fg:.1} DN is not above its surroundings' {bg:.1} DN")));
         }
@@ -613,7 +679,9 @@ impl Pipeline {
             let w = if region[i] && d_in[i] as usize > band {
                 1.0
             } else if (region[i] && d_in[i] as usize <= band) || (!region[i] && d_out[i] as usize <= band) {
-                (val(i) - bg) / (fg - bg)
+                let (x, y) = (((bx0 + i % bw) as f64 - uc) / scale, ((by0 + i / bw) as f64 - vc) / scale);
+                let (f1, b1) = (fg_fit.at(x, y), bg_fit.at(x, y));
+                if f1 > b1 { (val(i) - b1) / (f1 - b1) } else { (val(i) - bg) / (fg - bg) }
             } else {
                 continue;
             };

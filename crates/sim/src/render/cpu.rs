@@ -71,14 +71,14 @@ impl CpuRenderer {
 }
 
 /// (x, y) of the homography H applied to the object-plane point q.
-fn apply(h: &Matrix3<f64>, q: &Point2<f64>) -> Point2<f64> {
+pub(crate) fn apply(h: &Matrix3<f64>, q: &Point2<f64>) -> Point2<f64> {
     let p = h * Vector3::new(q.x, q.y, 1.0);
     Point2::new(p.x / p.z, p.y / p.z)
 }
 
 /// Even-odd scanline fill of a polygon in framebuffer coordinates on the
 /// S x S sub-sample grid, adding the samples inside to the pixel counts.
-fn fill_polygon(fb: &[Point2<f64>], w: usize, h: usize, s: usize, counts: &mut [u16]) {
+pub(crate) fn fill_polygon(fb: &[Point2<f64>], w: usize, h: usize, s: usize, counts: &mut [u16]) {
     let sf = s as f64;
     let (ymin, ymax) = fb.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), p| (a.min(p.y), b.max(p.y)));
     let r0 = ((ymin * sf - 0.5).ceil().max(0.0)) as usize;

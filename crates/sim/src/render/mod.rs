@@ -3,9 +3,11 @@
 
 mod cpu;
 mod gpu;
+mod realistic;
 
 pub use cpu::CpuRenderer;
 pub use gpu::{ADAPTER_PACKAGES, GpuRenderer};
+pub use realistic::{RawFrame, RealisticCamera};
 
 use image::GrayImage;
 use moment_servo_core::camera::{CameraError, Intrinsics};
