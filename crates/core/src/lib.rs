@@ -12,6 +12,7 @@
 //! a [`servo::Plant`]; [`scene`] reads a task, [`sweep`] runs many;
 //! [`shipped`] holds the data files compiled in.
 
+pub mod calib;
 pub mod camera;
 pub mod control;
 pub mod estimator;

@@ -6,9 +6,10 @@
 //!
 //! Per frame:
 //!
-//! 1. **Threshold**: Otsu's (the grey level t that maximizes the
-//!    between-class variance w0 w1 (mu0 - mu1)^2 of the histogram of the
-//!    searched pixels), or a calibrated level.
+//! 1. **Threshold**: to acquire, Otsu's (the grey level t that maximizes
+//!    the between-class variance w0 w1 (mu0 - mu1)^2 of the histogram of the
+//!    searched pixels); while tracking, the midpoint (fg + bg)/2 of the last
+//!    region's levels (step 5); or a calibrated level throughout.
 //! 2. **Connected components** of the pixels beyond t (8-connected).
 //! 3. **The target's region**: while tracking, the component whose centroid
 //!    is nearest the prediction (the last centroid plus the last motion),
@@ -97,7 +98,7 @@ pub struct PipelineConfig {
 }
 
 impl PipelineConfig {
-    /// Otsu, a bright target, the gates of a 20 Hz loop (20 px, 1.5 x), a
+    /// Otsu, a bright target, the gates of a 20 Hz loop at the law's saturation (60 px, 1.5 x), a
     /// 3-pixel band; no distortion.
     pub fn new(dark_level: f64, max_value: f64) -> Self {
         Self {
@@ -106,7 +107,7 @@ impl PipelineConfig {
             dark_level,
             max_value,
             min_area_px: 12,
-            gate_px: 20.0,
+            gate_px: 60.0,
             area_gate: 1.5,
             band_px: 3,
             distortion: Distortion::NONE,
@@ -165,6 +166,8 @@ struct Track {
     motion: (f64, f64),
     pixels: usize,
     bbox: [usize; 4],
+    /// (fg + bg) / 2 of the region: the next frame's threshold.
+    mid: f64,
 }
 
 /// Per-pixel geometry: undistorted centre and edge vectors (normalized).
@@ -456,9 +459,10 @@ impl Pipeline {
         for y in sy0..=sy1 {
             s.extend(f.pixels[y * f.w + sx0..y * f.w + sx1 + 1].iter().map(|&p| level(p)));
         }
-        let t = match cfg.threshold {
-            Threshold::Otsu => otsu(&s).ok_or_else(|| SegmentError::NoRegion("a uniform frame".into()))?,
-            Threshold::Fixed(t) => t,
+        let t = match (cfg.threshold, self.track) {
+            (Threshold::Fixed(t), _) => t,
+            (Threshold::Otsu, Some(tr)) => tr.mid,
+            (Threshold::Otsu, None) => otsu(&s).ok_or_else(|| SegmentError::NoRegion("a uniform frame".into()))?,
         };
         // Components, two-pass union-find, 8-connected.
         let mut label = vec![u32::MAX; sw * sh];
@@ -700,7 +704,7 @@ impl Pipeline {
         }
         let centroid = (cu / cnt as f64, cv / cnt as f64);
         let motion = self.track.map_or((0.0, 0.0), |tr| (centroid.0 - tr.centroid.0, centroid.1 - tr.centroid.1));
-        self.track = Some(Track { centroid, motion, pixels: cnt, bbox: comp.bbox });
+        self.track = Some(Track { centroid, motion, pixels: cnt, bbox: comp.bbox, mid: (fg + bg) / 2.0 });
         if self.template.is_none() {
             self.template = Some(comp.shape());
         }
