@@ -1,14 +1,19 @@
 //! Camera frames as the loop's [`MomentSource`]: each call takes the next
-//! frame and returns its image moments (each pixel's square integrated
-//! exactly, grey density = intensity, `moments::image`), in normalized
-//! coordinates through the camera's intrinsics. The pose argument is
-//! ignored: the image is whatever the camera sees. It also records how close
-//! the imaged region came to the border, which the loop takes over the
-//! projection of a pose it does not know.
+//! frame and segments it with the image pipeline the simulator's realistic
+//! camera uses ([`moment_servo_core::segment`]: threshold, components, the
+//! target's region tracked by continuity, holes filled, sub-pixel edges,
+//! moments in undistorted normalized coordinates through the camera's
+//! calibration). The pose argument is ignored: the image is whatever the
+//! camera sees. A frame in which the tracked region is gone is a lost
+//! target (the loop's `lost_target` stop). It also records how close the
+//! region came to the border, which the loop takes over the projection of a
+//! pose it does not know.
 
 use crate::{BackendError, Camera, Frame, Pixels};
 use moment_servo_core::camera::Intrinsics;
-use moment_servo_core::moments::{Density, GrayView, Moments};
+use moment_servo_core::lens::Distortion;
+use moment_servo_core::moments::Moments;
+use moment_servo_core::segment::{FrameView, Pipeline, PipelineConfig, SegmentError};
 use moment_servo_core::source::{MomentSource, SourceError};
 use moment_servo_core::target::Target;
 use nalgebra::Isometry3;
@@ -23,6 +28,9 @@ pub struct FrameSource {
     /// black level here).
     pub black_level: f64,
     last: Mutex<Option<FrameInfo>>,
+    pipeline: Mutex<Option<Pipeline>>,
+    /// The lens' distortion (from the calibration file), which the pipeline undoes.
+    pub distortion: Distortion,
 }
 
 /// What the last frame showed.
@@ -35,7 +43,7 @@ pub struct FrameInfo {
 
 impl FrameSource {
     pub fn new(camera: Box<dyn Camera>, cam: Intrinsics) -> Self {
-        Self { camera: Mutex::new(camera), cam, black_level: 0.0, last: Mutex::new(None) }
+        Self { camera: Mutex::new(camera), cam, black_level: 0.0, last: Mutex::new(None), pipeline: Mutex::new(None), distortion: Distortion::NONE }
     }
 
     /// What the last frame showed.
@@ -79,10 +87,35 @@ impl MomentSource for FrameSource {
     fn moments(&self, _target: &Target, _c_t_o: &Isometry3<f64>, order: usize) -> Result<Moments, SourceError> {
         let frame = self.camera.lock().map_err(|_| SourceError::Frame("the camera lock is poisoned".into()))?.frame();
         let frame = frame.map_err(|e| SourceError::Frame(e.to_string()))?;
-        let (px, border) = self.to_gray(&frame).map_err(|e| SourceError::Frame(e.to_string()))?;
-        *self.last.lock().expect("frame info lock") = Some(FrameInfo { sequence: frame.sequence, border_px: border });
-        let view = GrayView::new(frame.width as usize, frame.height as usize, &px)?;
-        Ok(Moments::from_image(&view, &self.cam, Density::Grey, order)?)
+        if (frame.width, frame.height) != (self.cam.width, self.cam.height) {
+            return Err(SourceError::Frame(format!(
+                "a {} x {} frame from a camera calibrated at {} x {}",
+                frame.width, frame.height, self.cam.width, self.cam.height
+            )));
+        }
+        let full = f64::from((1u32 << frame.significant_bits) - 1);
+        let px: Vec<u16> = match &frame.pixels {
+            Pixels::Mono8(p) => p.iter().map(|&x| u16::from(x)).collect(),
+            Pixels::Mono16(p) => p.clone(),
+        };
+        let mut guard = self.pipeline.lock().map_err(|_| SourceError::Frame("the pipeline lock is poisoned".into()))?;
+        let pipeline = guard.get_or_insert_with(|| {
+            let mut cfg = PipelineConfig::new(self.black_level * full, full);
+            cfg.distortion = self.distortion;
+            Pipeline::new(cfg, self.cam)
+        });
+        let view = FrameView::full(frame.width as usize, frame.height as usize, &px);
+        match pipeline.process(&view, order) {
+            Ok((m, region)) => {
+                *self.last.lock().expect("frame info lock") = Some(FrameInfo { sequence: frame.sequence, border_px: region.border_px });
+                Ok(m)
+            }
+            Err(SegmentError::BadFrame(e)) => Err(SourceError::Frame(e)),
+            Err(e) => {
+                *self.last.lock().expect("frame info lock") = None;
+                Err(SourceError::LostTarget(e.to_string()))
+            }
+        }
     }
 
     fn intrinsics(&self) -> &Intrinsics {

@@ -5,6 +5,7 @@
 #[path = "../../../core/tests/common/mod.rs"]
 mod common;
 
+mod realistic;
 mod robot_kinematics;
 mod scenes;
 mod servo_golden;

@@ -1,0 +1,112 @@
+//! The realistic camera and its pipeline against the exact projected
+//! polygon, in clutter, and a servo run that loses its target.
+
+use moment_servo_core::moments::CentralMoments;
+use moment_servo_core::scene::Scene;
+use moment_servo_core::sensor::SensorModel;
+use moment_servo_core::servo::log::{CsvLog, header};
+use moment_servo_core::servo::{FreeCamera, Method, Plant, Servo, StopReason};
+use moment_servo_core::source::{ExactCamera, MomentSource, SourceError};
+use moment_servo_core::target::Target;
+use moment_servo_sim::render::RealisticCamera;
+use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
+
+fn central(src: &dyn MomentSource, t: &Target, p: &Isometry3<f64>) -> CentralMoments {
+    CentralMoments::from_raw(&src.moments(t, p, 3).unwrap()).unwrap()
+}
+
+/// At the realistic defaults near the desired depth, over tilts and seeds:
+/// area within 1e-3 relative, centroid within 0.05 px of the exact polygon's
+/// (measured: 3e-4 and 0.03 px at most, `examples/camera_check.rs`).
+#[test]
+fn pipeline_moments_are_near_the_exact_ones_at_the_defaults() {
+    let sc = Scene::shipped("task1").unwrap();
+    let exact = ExactCamera { cam: sc.camera };
+    for (k, tilt) in [0.0f64, 25.0, 40.0].into_iter().enumerate() {
+        let model = SensorModel { seed: 7 + k as u64, ..SensorModel::default() };
+        let cam = RealisticCamera::new(sc.camera, model, sc.period_s, &sc.target).unwrap();
+        let p = Isometry3::from_parts(
+            Translation3::new(0.004, -0.003, 0.1),
+            UnitQuaternion::from_axis_angle(&Vector3::y_axis(), tilt.to_radians()) * UnitQuaternion::from_axis_angle(&Vector3::z_axis(), 0.4),
+        );
+        let (a, b) = (central(&exact, &sc.target, &p), central(&cam, &sc.target, &p));
+        let da = (b.area() / a.area() - 1.0).abs();
+        let dc = ((b.xg() - a.xg()) * sc.camera.px).hypot((b.yg() - a.yg()) * sc.camera.py);
+        assert!(da < 1e-3, "tilt {tilt}: area off by {da:.2e}");
+        assert!(dc < 0.05, "tilt {tilt}: centroid off by {dc:.3} px");
+    }
+}
+
+/// In a cluttered frame (distractors brighter and larger than the target
+/// in view, table texture, shading) the target's region is the one found.
+#[test]
+fn cluttered_scene_region_is_the_target() {
+    let sc = Scene::shipped("task1").unwrap();
+    let cam = RealisticCamera::new(sc.camera, SensorModel::default(), sc.period_s, &sc.target).unwrap();
+    // The initial view: far, tilted, distractors in the frame.
+    let m = cam.moments(&sc.target, &sc.initial.c_t_o, 2).unwrap();
+    let r = cam.last_region().unwrap();
+    assert!(r.components > 1, "the frame has distractors: {} components", r.components);
+    let a = ExactCamera { cam: sc.camera }.moments(&sc.target, &sc.initial.c_t_o, 2).unwrap();
+    let (ga, gb) = (a.centroid().unwrap(), m.centroid().unwrap());
+    let d = ((ga.x - gb.x) * sc.camera.px).hypot((ga.y - gb.y) * sc.camera.py);
+    assert!(d < 1.0, "centroid {d:.2} px from the exact one");
+}
+
+/// A source whose target vanishes after some frames (an occlusion): the
+/// realistic camera renders a target, then a different, far one.
+struct Occluded<'a> {
+    cam: &'a RealisticCamera,
+    after: usize,
+    calls: std::sync::atomic::AtomicUsize,
+    other: Target,
+}
+
+impl MomentSource for Occluded<'_> {
+    fn moments(&self, t: &Target, p: &Isometry3<f64>, order: usize) -> Result<moment_servo_core::moments::Moments, SourceError> {
+        let k = self.calls.fetch_add(1, std::sync::atomic::Ordering::SeqCst);
+        if k > self.after { self.cam.moments(&self.other, p, order) } else { self.cam.moments(t, p, order) }
+    }
+    fn intrinsics(&self) -> &moment_servo_core::camera::Intrinsics {
+        self.cam.intrinsics()
+    }
+    fn image_border_px(&self) -> Option<f64> {
+        self.cam.image_border_px()
+    }
+}
+
+/// The target is swapped for a much smaller one mid-run: the run ends with
+/// `lost_target` and its log holds every step up to then.
+#[test]
+fn a_lost_target_ends_the_run_with_its_stop_and_an_intact_log() {
+    let sc = Scene::shipped("task1").unwrap();
+    let cam = RealisticCamera::new(sc.camera, SensorModel::default(), sc.period_s, &sc.target).unwrap();
+    let small = Target::from_polygon(
+        "speck",
+        vec![nalgebra::Point2::new(-0.002, -0.002), nalgebra::Point2::new(0.002, -0.002), nalgebra::Point2::new(0.0, 0.002)],
+    )
+    .unwrap();
+    let src = Occluded { cam: &cam, after: 6, calls: 0.into(), other: small };
+    let servo = Servo::new(sc.servo_config(Method::TrueAngles), &sc.target, &src, None, &sc.desired.c_t_o).unwrap();
+    let mut plant = FreeCamera { b_t_c: Isometry3::identity(), b_t_o: sc.initial.c_t_o };
+    let dir = std::env::temp_dir().join(format!("lost_target_{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let path = dir.join("log.csv");
+    let mut log = CsvLog::create(&path, 0).unwrap();
+    let mut n = 0;
+    let out = servo.run(&mut plant, |s| {
+        log.write(s).unwrap();
+        n += 1;
+    });
+    drop(log);
+    assert_eq!(out.reason, StopReason::LostTarget, "{}", out.detail);
+    assert_eq!(out.reason.name(), "lost_target");
+    let text = std::fs::read_to_string(&path).unwrap();
+    let lines: Vec<&str> = text.lines().collect();
+    assert_eq!(lines.len(), n + 1, "a header and one row per step");
+    assert_eq!(lines[0].split(',').count(), header(0).len());
+    assert!(lines[1..].iter().all(|l| l.split(',').count() == header(0).len()));
+    assert!(n >= 5, "{n} steps");
+    let _ = plant.c_t_o();
+    std::fs::remove_dir_all(&dir).ok();
+}
