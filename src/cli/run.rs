@@ -3,7 +3,7 @@
 //! behind the hardware interfaces (`--backend hardware --arm udp://HOST:PORT
 //! --camera URI`: a real cell, or `moment-servo serve-sim`).
 
-use super::source::{RendererArg, make_source};
+use super::source::{RendererArg, scene_source};
 use anyhow::{Context, Result, bail};
 use moment_servo_core::estimator::{NetFile, NnTilt};
 use moment_servo_core::scene::Scene;
@@ -101,7 +101,7 @@ pub fn default_net(scene: &Scene) -> Result<(String, NetFile)> {
 
 pub fn run(args: Args) -> Result<()> {
     let scene = Scene::open(&args.scene)?;
-    let (src, images_desc) = make_source(args.renderer, scene.camera, args.supersample)?;
+    let (src, images_desc) = scene_source(args.renderer, &scene, args.supersample)?;
     let est = estimator(args.method, &scene, args.net.as_deref())?;
     let servo = Servo::new(scene.servo_config(args.method), &scene.target, src.as_ref(), est.as_deref(), &scene.desired.c_t_o)?;
     let images = report_images(&scene)?;

@@ -58,3 +58,27 @@ fn raster(r: RendererArg, cam: Intrinsics, supersample: u32) -> Result<(Box<dyn 
 fn raster(r: RendererArg, _: Intrinsics, _: u32) -> Result<(Box<dyn MomentSource>, String)> {
     anyhow::bail!("--renderer {} needs the simulator's renderers: build with the default feature `sim`", r.name())
 }
+
+/// The moment source of a scene: its realistic camera where the scene's
+/// `[camera]` table sets `model = "jai"` (and the renderer is not `exact`),
+/// else [`make_source`].
+pub fn scene_source(r: RendererArg, scene: &moment_servo_core::scene::Scene, supersample: u32) -> Result<(Box<dyn MomentSource>, String)> {
+    match scene.camera_model {
+        moment_servo_core::sensor::CameraModel::Realistic(m) if r != RendererArg::Exact => realistic(scene, m),
+        _ => make_source(r, scene.camera, supersample),
+    }
+}
+
+#[cfg(feature = "sim")]
+fn realistic(
+    scene: &moment_servo_core::scene::Scene,
+    m: moment_servo_core::sensor::SensorModel,
+) -> Result<(Box<dyn MomentSource>, String)> {
+    let c = moment_servo_sim::render::RealisticCamera::new(scene.camera, m, scene.period_s, &scene.target)?;
+    Ok((Box::new(c), format!("realistic JAI CM-030 GE model (f/{}, {} bits, seed {})", m.f_number, m.bit_depth, m.seed)))
+}
+
+#[cfg(not(feature = "sim"))]
+fn realistic(_: &moment_servo_core::scene::Scene, _: moment_servo_core::sensor::SensorModel) -> Result<(Box<dyn MomentSource>, String)> {
+    anyhow::bail!("the scene's realistic camera needs the simulator: build with the default feature `sim`")
+}

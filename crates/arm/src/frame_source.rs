@@ -43,7 +43,14 @@ pub struct FrameInfo {
 
 impl FrameSource {
     pub fn new(camera: Box<dyn Camera>, cam: Intrinsics) -> Self {
-        Self { camera: Mutex::new(camera), cam, black_level: 0.0, last: Mutex::new(None), pipeline: Mutex::new(None), distortion: Distortion::NONE }
+        Self {
+            camera: Mutex::new(camera),
+            cam,
+            black_level: 0.0,
+            last: Mutex::new(None),
+            pipeline: Mutex::new(None),
+            distortion: Distortion::NONE,
+        }
     }
 
     /// What the last frame showed.

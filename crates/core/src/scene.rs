@@ -26,6 +26,7 @@
 //! rpy_deg = [180.0, 0.0, 0.0]
 //! [camera]                        # optional: default JAI CM-030 GE + 8 mm lens
 //! width = 656                     # and height, px, py, u0, v0 (all or none)
+//! model = "ideal"                 # ideal | jai (the realistic camera, docs/camera.md)
 //! [robot]
 //! urdf = "../robots/puma260.urdf" # relative to this file
 //! camera_link = "camera"
@@ -48,8 +49,10 @@
 //! ```
 
 use crate::camera::Intrinsics;
+use crate::lens::Distortion;
 use crate::moments::{CentralMoments, Moments};
 use crate::robot::{PoseIkOptions, Robot, RobotError, se3};
+use crate::sensor::{CameraModel, SensorModel};
 use crate::target::{Target, TargetError, project_polygon, view_margin_px};
 use nalgebra::{DVector, Isometry3, Matrix4, Rotation3, Translation3, UnitQuaternion, Vector3, Vector4};
 use std::path::{Path, PathBuf};
@@ -293,6 +296,8 @@ pub struct Scene {
     /// The target frame in the world.
     pub w_t_o: Isometry3<f64>,
     pub camera: Intrinsics,
+    /// How the camera images: the ideal camera or the realistic JAI model.
+    pub camera_model: CameraModel,
     /// The robot's URDF: its path (relative to the repository for a shipped
     /// scene) and its text.
     pub urdf: PathBuf,
@@ -539,8 +544,8 @@ impl Scene {
         t.finish()?;
 
         // Camera.
-        let camera = match top.opt_sub("camera")? {
-            None => Intrinsics::default(),
+        let (camera, camera_model) = match top.opt_sub("camera")? {
+            None => (Intrinsics::default(), CameraModel::Ideal),
             Some(c) => {
                 let int = |k: &str| -> Result<u32, SceneError> {
                     let x = c.positive(k, "a positive whole number of pixels")?;
@@ -549,16 +554,87 @@ impl Scene {
                     }
                     Ok(x as u32)
                 };
-                let cam = Intrinsics {
-                    width: int("width")?,
-                    height: int("height")?,
-                    px: c.positive("px", "focal length / pixel width, px")?,
-                    py: c.positive("py", "focal length / pixel height, px")?,
-                    u0: c.f64("u0", "principal point column, px")?,
-                    v0: c.f64("v0", "principal point row, px")?,
+                let has = |k: &str| c.table.contains_key(k);
+                let cam = if ["width", "height", "px", "py", "u0", "v0"].iter().any(|k| has(k)) {
+                    Intrinsics {
+                        width: int("width")?,
+                        height: int("height")?,
+                        px: c.positive("px", "focal length / pixel width, px")?,
+                        py: c.positive("py", "focal length / pixel height, px")?,
+                        u0: c.f64("u0", "principal point column, px")?,
+                        v0: c.f64("v0", "principal point row, px")?,
+                    }
+                } else {
+                    Intrinsics::default()
+                };
+                let model = if has("model") { c.str("model", "`ideal` or `jai` (the realistic JAI CM-030 GE)")? } else { "ideal" };
+                let sensor_keys = [
+                    "f_number",
+                    "focus_m",
+                    "distortion",
+                    "vignetting_power",
+                    "full_well_e",
+                    "read_noise_e",
+                    "dark_level_dn",
+                    "bit_depth",
+                    "exposure_s",
+                    "exposure_fill",
+                    "noise_scale",
+                    "blur_scale",
+                    "clutter",
+                    "correct_distortion",
+                    "seed",
+                ];
+                let cm = match model {
+                    "ideal" => {
+                        if let Some(k) = sensor_keys.iter().find(|k| has(k)) {
+                            return Err(c.invalid(k, "set only with model = \"jai\" (the ideal camera has no sensor)"));
+                        }
+                        CameraModel::Ideal
+                    }
+                    "jai" => {
+                        let mut m = SensorModel::default();
+                        let num = |k: &str, d: f64| -> Result<f64, SceneError> { if has(k) { c.f64(k, "a number") } else { Ok(d) } };
+                        let flag = |k: &str, d: bool| -> Result<bool, SceneError> {
+                            match c.get(k) {
+                                None => Ok(d),
+                                Some(toml::Value::Boolean(b)) => Ok(*b),
+                                Some(_) => Err(c.invalid(k, "true or false")),
+                            }
+                        };
+                        m.f_number = num("f_number", m.f_number)?;
+                        m.focus_m = num("focus_m", m.focus_m)?;
+                        if has("distortion") {
+                            let d = c.vec("distortion", 5, "[k1, k2, p1, p2, k3], OpenCV's order")?;
+                            m.distortion = Distortion::from_opencv(&d).map_err(|e| c.invalid("distortion", e))?;
+                        }
+                        m.vignetting_power = num("vignetting_power", m.vignetting_power)?;
+                        m.full_well_e = num("full_well_e", m.full_well_e)?;
+                        m.read_noise_e = num("read_noise_e", m.read_noise_e)?;
+                        m.dark_level_dn = num("dark_level_dn", m.dark_level_dn)?;
+                        let bits = num("bit_depth", f64::from(m.bit_depth))?;
+                        if !(bits.fract() == 0.0 && (8.0..=16.0).contains(&bits)) {
+                            return Err(c.invalid("bit_depth", "a whole number of bits, 8 to 16"));
+                        }
+                        m.bit_depth = bits as u32;
+                        m.exposure_s = num("exposure_s", m.exposure_s)?;
+                        m.exposure_fill = num("exposure_fill", m.exposure_fill)?;
+                        m.noise_scale = num("noise_scale", m.noise_scale)?;
+                        m.blur_scale = num("blur_scale", m.blur_scale)?;
+                        m.clutter = flag("clutter", m.clutter)?;
+                        m.correct_distortion = flag("correct_distortion", m.correct_distortion)?;
+                        let seed = num("seed", m.seed as f64)?;
+                        if !(seed >= 0.0 && seed.fract() == 0.0 && seed < 9.0e15) {
+                            return Err(c.invalid("seed", "a whole number >= 0"));
+                        }
+                        m.seed = seed as u64;
+                        m.validate().map_err(|e| c.invalid("model", e))?;
+                        CameraModel::Realistic(m)
+                    }
+                    other => return Err(c.invalid("model", format!("`ideal` or `jai`, got `{other}`"))),
                 };
                 c.finish()?;
-                cam
+                (cam, cm)
             }
         };
 
@@ -687,6 +763,7 @@ impl Scene {
             target,
             w_t_o,
             camera,
+            camera_model,
             urdf,
             urdf_text,
             robot,

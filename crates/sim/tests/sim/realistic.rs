@@ -27,7 +27,8 @@ fn pipeline_moments_are_near_the_exact_ones_at_the_defaults() {
         let cam = RealisticCamera::new(sc.camera, model, sc.period_s, &sc.target).unwrap();
         let p = Isometry3::from_parts(
             Translation3::new(0.004, -0.003, 0.1),
-            UnitQuaternion::from_axis_angle(&Vector3::y_axis(), tilt.to_radians()) * UnitQuaternion::from_axis_angle(&Vector3::z_axis(), 0.4),
+            UnitQuaternion::from_axis_angle(&Vector3::y_axis(), tilt.to_radians())
+                * UnitQuaternion::from_axis_angle(&Vector3::z_axis(), 0.4),
         );
         let (a, b) = (central(&exact, &sc.target, &p), central(&cam, &sc.target, &p));
         let da = (b.area() / a.area() - 1.0).abs();
