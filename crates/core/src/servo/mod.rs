@@ -234,6 +234,8 @@ pub enum StopReason {
     EstimatorFailure,
     /// The image gave non-finite moments (a broken camera or renderer).
     BadImage,
+    /// The image pipeline lost the tracked target.
+    LostTarget,
     PlantFailure,
 }
 
@@ -598,6 +600,7 @@ impl<'a> Servo<'a> {
                 Ok(m) => m,
                 Err(_) if left => return end(StopReason::LeftFieldOfView, left_msg(), k),
                 Err(e @ SourceError::Frame(_)) => return end(StopReason::BadImage, format!("no frame: {e}"), k),
+                Err(SourceError::LostTarget(e)) => return end(StopReason::LostTarget, e, k),
                 Err(e) => return end(StopReason::LeftFieldOfView, format!("no usable image: {e}"), k),
             };
             if !m.data().iter().all(|v| v.is_finite()) {
