@@ -59,6 +59,8 @@ fn main() {
         z_d_m: sc.depth_m,
         gain: sc.gain,
         period_s: sc.period_s,
+        unsaturated: false,
+        border_margin_px: moment_servo_core::servo::StopRules::default().border_margin_px,
     };
     // The task from its initial view, every method, the realistic camera.
     println!("## {task} from its initial view, free camera, JAI defaults\n");
