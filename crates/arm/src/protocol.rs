@@ -735,7 +735,7 @@ fn decode_request(r: &mut Reader<'_>) -> Result<RequestMsg, ProtocolError> {
 pub enum LinkError {
     #[error(transparent)]
     Protocol(#[from] ProtocolError),
-    #[error("a datagram of session {found:#x}, not of this session {expected:#x}")]
+    #[error("a datagram of session {found:#x}, not of the open session {expected:#x}")]
     WrongSession { expected: u64, found: u64 },
     #[error("counter {counter} is not above the last accepted {last}: a replayed, duplicated or reordered datagram")]
     Replayed { counter: u64, last: u64 },
@@ -782,7 +782,7 @@ impl SessionLink {
         Ok(out)
     }
 
-    /// Opens a datagram of this session: its MAC, then its counter (which it
+    /// Opens a datagram of the link's session: its MAC, then its counter (which it
     /// then records).
     pub fn open(&mut self, bytes: &[u8]) -> Result<Message, LinkError> {
         let h = peek(bytes)?;
