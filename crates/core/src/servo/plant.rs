@@ -22,7 +22,10 @@ pub enum PlantError {
 pub trait Plant {
     /// The target's pose in the camera frame, c_T_o (truth).
     fn c_t_o(&self) -> Isometry3<f64>;
-    /// The camera's pose in the base frame, b_T_c (truth).
+    /// The camera's pose in the plant's fixed frame (truth): the world frame
+    /// for the arm plants (w_T_b b_T_c), the free camera's own reference
+    /// frame for [`FreeCamera`]. The logs' cam_* columns and the camera-path
+    /// plots are in this frame.
     fn b_t_c(&self) -> Isometry3<f64>;
     /// Joint positions and velocities, if the plant has joints.
     fn joints(&self) -> Option<(Vec<f64>, Vec<f64>)> {
