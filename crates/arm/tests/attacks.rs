@@ -259,7 +259,7 @@ fn no_attack_without_the_key_is_accepted_or_moves_the_arm() {
     let e = controller(h.addr(), &ArmKey::generate().unwrap()).err().expect("a controller with another key connected");
     assert!(matches!(e, BackendError::Handshake { .. }), "{e}");
 
-    // A later session: the same controller reconnects; session 1's datagrams are dead.
+    // The same controller reconnects under a fresh key: what it sent before is dead.
     drop(arm);
     let mut arm = controller(tap.addr, &key).expect("reconnect");
     arm.enable().unwrap();
@@ -267,7 +267,7 @@ fn no_attack_without_the_key_is_accepted_or_moves_the_arm() {
     std::thread::sleep(Duration::from_millis(100));
     let q0 = h.snapshot().unwrap().state.q_rad;
     let old: Vec<_> = commands.iter().take(1000).cloned().collect();
-    rows.push(attack(&h, &q0, "session 1's commands replayed in session 2", &["wrong_session"], old, via_tap));
+    rows.push(attack(&h, &q0, "commands from before a reconnect, replayed after it", &["wrong_session"], old, via_tap));
     print(&rows);
     let c = h.snapshot().unwrap().state.counters;
     eprintln!("arm counters: {c:?}; controller link: {:?}", arm.link_stats());
