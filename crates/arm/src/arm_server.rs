@@ -25,8 +25,11 @@
 //! simulation as a [`JointDriver`]) and for a real motion controller.
 
 use crate::driver::{JointDriver, JointReading};
-use crate::key::{self, ArmKey, KeyError};
-use crate::protocol::{self, ChallengeMsg, Envelope, Kind, LinkFlags, MacKey, Message, RequestAction, RequestMsg, RequestResult, StateMsg};
+use crate::key::{self, ArmKey};
+use crate::protocol::{
+    self, ChallengeMsg, Envelope, Kind, LinkError, LinkFlags, MacKey, Message, RequestAction, RequestMsg, RequestResult, SessionLink,
+    StateMsg,
+};
 use crate::safety::{ConfigError, SafetyConfig, Supervisor, bump};
 use crate::{ArmState, ArmStatus};
 use std::collections::VecDeque;
@@ -102,8 +105,6 @@ pub enum ServerError {
         "an arm without a key binds loopback only, not {0}: give it a key (moment-servo keygen FILE, then --key FILE on both sides) or, on a network you trust, --insecure"
     )]
     UnkeyedBeyondLoopback(SocketAddr),
-    #[error(transparent)]
-    Key(#[from] KeyError),
     #[error("the server thread has stopped")]
     Stopped,
     #[error("the server thread panicked")]
@@ -159,8 +160,6 @@ pub struct ArmServer<D: JointDriver> {
     closing: Option<Session>,
     /// A controller refused a session: it gets one state answering its request.
     refusal: Option<(Session, u32)>,
-    /// The counter of the datagrams the arm sends (all of them, every session).
-    tx_counter: u64,
     start: Instant,
     sequence: u64,
     ack: (u32, RequestResult),
@@ -170,14 +169,12 @@ pub struct ArmServer<D: JointDriver> {
     out: Vec<u8>,
 }
 
-/// A session of the link: who, its id and key, and the last counter accepted
-/// from it.
+/// A session of the link: who, and its [`SessionLink`] (id, key, the
+/// counters both ways).
 #[derive(Debug, Clone)]
 struct Session {
     addr: SocketAddr,
-    id: u64,
-    key: MacKey,
-    rx_counter: u64,
+    link: SessionLink,
     /// Arm time of the handshake (pending sessions expire).
     opened: Duration,
     /// The challenge that opened it, sent again to a resent hello.
@@ -232,7 +229,6 @@ impl<D: JointDriver + 'static> ArmServer<D> {
             seen_hellos: VecDeque::with_capacity(HELLOS_REMEMBERED),
             closing: None,
             refusal: None,
-            tx_counter: 0,
             start: Instant::now(),
             sequence: 0,
             ack: (0, RequestResult::None),
@@ -341,21 +337,22 @@ impl<D: JointDriver + 'static> ArmServer<D> {
             qd_out_rad_s: out,
             counters: *self.sup.counters(),
         };
-        let sessions: Vec<Session> = self.peer.iter().chain(self.closing.iter()).cloned().collect();
-        for to in &sessions {
-            // A send error (no route, buffer full) is a lost state: the
-            // controller's silence then trips the watchdog if it lasts.
-            self.send(to, Message::State(msg.clone()));
+        // A send error (no route, buffer full) is a lost state: the
+        // controller's silence then trips the watchdog if it lasts.
+        if let Some(p) = self.peer.as_mut() {
+            send(&self.socket, &mut self.out, p, Message::State(msg.clone()));
         }
-        self.closing = None;
-        if let Some((to, id)) = self.refusal.take() {
+        if let Some(mut c) = self.closing.take() {
+            send(&self.socket, &mut self.out, &mut c, Message::State(msg.clone()));
+        }
+        if let Some((mut to, id)) = self.refusal.take() {
             let refused = StateMsg {
                 request_id: id,
                 request_result: RequestResult::RefusedSession,
                 status: ArmStatus { connected: false, ..msg.status },
                 ..msg.clone()
             };
-            self.send(&to, Message::State(refused));
+            send(&self.socket, &mut self.out, &mut to, Message::State(refused));
         }
         if let Ok(mut sh) = shared.lock() {
             if self.cfg.trace_len > 0 {
@@ -389,13 +386,12 @@ impl<D: JointDriver + 'static> ArmServer<D> {
         }
     }
 
-    /// Seals `message` in `to`'s session with the next counter and sends it.
-    fn send(&mut self, to: &Session, message: Message) {
-        self.tx_counter += 1;
-        let env = Envelope { session: to.id, counter: self.tx_counter, message };
-        let key = if env.message.kind().is_handshake() { &self.handshake_key } else { &to.key };
-        if protocol::encode_into(&env, key, &mut self.out).is_ok() {
-            let _ = self.socket.send_to(&self.out, to.addr);
+    /// Sends `s`'s challenge, under the handshake key, with counter 0: the
+    /// session's own datagrams count from 1.
+    fn send_challenge(&mut self, s: &Session) {
+        let env = Envelope { session: s.link.session(), counter: 0, message: Message::Challenge(s.challenge) };
+        if protocol::encode_into(&env, &self.handshake_key, &mut self.out).is_ok() {
+            let _ = self.socket.send_to(&self.out, s.addr);
         }
     }
 
@@ -423,36 +419,31 @@ impl<D: JointDriver + 'static> ArmServer<D> {
                 Err(e) => self.sup.count_decode_error(&e),
             },
             Kind::Command | Kind::Request => {
-                let open = self.peer.as_ref().is_some_and(|p| p.id == header.session);
-                let pending = self.pending.iter().position(|p| p.id == header.session && p.addr == from);
-                let session = match (open, pending) {
+                let open = self.peer.as_ref().is_some_and(|p| p.link.session() == header.session);
+                let pending = self.pending.iter().position(|p| p.link.session() == header.session && p.addr == from);
+                // The session's link checks the MAC and the counter.
+                let opened = match (open, pending) {
                     (true, _) if self.peer.as_ref().is_some_and(|p| p.addr != from) => {
                         return bump(&mut self.sup.counters_mut().wrong_peer);
                     }
-                    (true, _) => self.peer.as_ref(),
-                    (false, Some(k)) => self.pending.get(k),
+                    (true, _) => self.peer.as_mut().map(|p| p.link.open(&d.bytes)),
+                    (false, Some(k)) => self.pending.get_mut(k).map(|p| p.link.open(&d.bytes)),
                     (false, None) => return bump(&mut self.sup.counters_mut().wrong_session),
                 };
-                let Some(session) = session else { return };
-                let env = match protocol::decode(&d.bytes, &session.key) {
-                    Ok(env) => env,
-                    Err(e) => return self.sup.count_decode_error(&e),
+                let message = match opened {
+                    None => return,
+                    Some(Ok(m)) => m,
+                    Some(Err(LinkError::Protocol(e))) => return self.sup.count_decode_error(&e),
+                    Some(Err(LinkError::Replayed { .. })) => return bump(&mut self.sup.counters_mut().replayed),
+                    Some(Err(LinkError::WrongSession { .. })) => return bump(&mut self.sup.counters_mut().wrong_session),
                 };
-                if env.counter <= session.rx_counter {
-                    return bump(&mut self.sup.counters_mut().replayed);
-                }
-                match (open, pending, env.message) {
+                match (open, pending, message) {
                     (true, _, Message::Command(c)) => {
-                        self.note_counter(env.counter);
                         let _ = self.sup.on_command(&c, at);
                     }
-                    (true, _, Message::Request(r)) => {
-                        self.note_counter(env.counter);
-                        self.remote(r);
-                    }
+                    (true, _, Message::Request(r)) => self.remote(r),
                     (false, Some(k), Message::Request(r)) if r.action == RequestAction::Connect => {
-                        if let Some(mut s) = self.pending.remove(k) {
-                            s.rx_counter = env.counter;
+                        if let Some(s) = self.pending.remove(k) {
                             self.connect(s, r.id);
                         }
                     }
@@ -463,28 +454,22 @@ impl<D: JointDriver + 'static> ArmServer<D> {
         }
     }
 
-    fn note_counter(&mut self, counter: u64) {
-        if let Some(p) = self.peer.as_mut() {
-            p.rx_counter = counter;
-        }
-    }
-
     /// Answers a hello: a new pending session with a fresh arm nonce and id,
     /// its key derived from both nonces, and a challenge to the sender.
     fn challenge(&mut self, from: SocketAddr, controller_nonce: [u8; protocol::NONCE_LEN], at: Duration) {
-        let (Ok(arm_nonce), Ok(id)) = (key::nonce(), key::session_id()) else {
-            // No randomness, no session: the controller's handshake times out.
-            return bump(&mut self.sup.counters_mut().requests_refused);
-        };
         if self.seen_hellos.contains(&controller_nonce) {
             // The controller resending its hello (our challenge was lost) gets
             // the same challenge again; anyone else replaying it gets nothing.
             let again = self.pending.iter().find(|p| p.addr == from && p.challenge.controller_nonce == controller_nonce).cloned();
             return match again {
-                Some(p) => self.send(&p, Message::Challenge(p.challenge)),
+                Some(p) => self.send_challenge(&p),
                 None => bump(&mut self.sup.counters_mut().replayed),
             };
         }
+        let (Ok(arm_nonce), Ok(id)) = (key::nonce(), key::session_id()) else {
+            // No randomness, no session: the controller's handshake times out.
+            return bump(&mut self.sup.counters_mut().requests_refused);
+        };
         if self.seen_hellos.len() == HELLOS_REMEMBERED {
             self.seen_hellos.pop_front();
         }
@@ -494,10 +479,10 @@ impl<D: JointDriver + 'static> ArmServer<D> {
             self.pending.pop_front();
         }
         let challenge = ChallengeMsg { controller_nonce, arm_nonce };
-        let key = MacKey::session(&self.cfg.key, id, &arm_nonce, &controller_nonce);
-        let session = Session { addr: from, id, key, rx_counter: 0, opened: at, challenge };
+        let link = SessionLink::new(id, MacKey::session(&self.cfg.key, id, &arm_nonce, &controller_nonce), 0);
+        let session = Session { addr: from, link, opened: at, challenge };
         bump(&mut self.sup.counters_mut().handshakes);
-        self.send(&session, Message::Challenge(challenge));
+        self.send_challenge(&session);
         self.pending.push_back(session);
     }
 
@@ -570,6 +555,13 @@ impl<D: JointDriver + 'static> ArmServer<D> {
                 refused => refused,
             },
         }
+    }
+}
+
+/// Seals `message` in `to`'s session with its next counter and sends it.
+fn send(socket: &UdpSocket, out: &mut Vec<u8>, to: &mut Session, message: Message) {
+    if to.link.seal_into(message, out).is_ok() {
+        let _ = socket.send_to(out, to.addr);
     }
 }
 

@@ -305,12 +305,6 @@ pub enum Kind {
 }
 
 impl Kind {
-    /// Whether messages of this kind are MACed with the pre-shared key itself
-    /// (the handshake) rather than a session key.
-    pub const fn is_handshake(self) -> bool {
-        matches!(self, Kind::Hello | Kind::Challenge)
-    }
-
     const fn code(self) -> u8 {
         match self {
             Kind::State => TYPE_STATE,
@@ -387,7 +381,7 @@ pub enum EncodeError {
     NonFinite { field: &'static str, index: usize },
     #[error("request id 0 is reserved for 'none'")]
     ZeroRequestId,
-    #[error("a hello carries session 0, every other message a session id")]
+    #[error("a hello's session field must be zero, and every other message's non-zero")]
     Session,
 }
 
