@@ -61,6 +61,7 @@ fn main() {
         period_s: sc.period_s,
         unsaturated: false,
         border_margin_px: moment_servo_core::servo::StopRules::default().border_margin_px,
+        inverse: None,
     };
     // The task from its initial view, every method, the realistic camera.
     println!("## {task} from its initial view, free camera, JAI defaults\n");

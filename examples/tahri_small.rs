@@ -20,6 +20,7 @@ fn main() {
             period_s: 0.05,
             unsaturated: false,
             border_margin_px: 1.0,
+            inverse: None,
         };
         for (tilt, z, dx, roll) in [
             (0.0, 0.11, 0.0, 0.0),

@@ -270,6 +270,7 @@ fn sweep<'py>(
             period_s: 0.05,
             unsaturated: false,
             border_margin_px: moment_servo_core::servo::StopRules::default().border_margin_px,
+            inverse: None,
         };
         let est = nn.as_ref().map(|e| e as &dyn moment_servo_core::servo::TiltEstimator);
         let servos: Vec<_> = spec.methods.iter().map(|&m| (m, servo_for(&spec, m, &target, source.as_ref(), est))).collect();

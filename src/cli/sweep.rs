@@ -42,6 +42,11 @@ pub struct Args {
     /// The field-of-view stop: the outline this close to the image border, pixels (0: a vertex leaves the image, as ViSP).
     #[arg(long, default_value_t = moment_servo_core::servo::StopRules::default().border_margin_px)]
     border_margin_px: f64,
+    /// How the law inverts J, for every method in place of its own: `lu`
+    /// (J^-1, the paper's) or `pinv` (the pseudo-inverse without singular
+    /// values below 1e-6 of the largest, ViSP's vpServo).
+    #[arg(long, value_parser = parse_inverse)]
+    inverse: Option<moment_servo_core::control::Inverse>,
     /// Run only shard K of N (1-based): the poses i with i mod N = K - 1.
     #[arg(long, value_name = "K/N")]
     shard: Option<String>,
@@ -66,6 +71,10 @@ pub struct MergeArgs {
 struct ShardInfo {
     k: usize,
     n: usize,
+}
+
+fn parse_inverse(s: &str) -> Result<moment_servo_core::control::Inverse> {
+    moment_servo_core::control::Inverse::parse(s).with_context(|| format!("`{s}`: expected lu or pinv"))
 }
 
 fn parse_shard(s: &str) -> Result<(usize, usize)> {
@@ -131,6 +140,7 @@ pub fn run(args: Args) -> Result<()> {
         period_s: 0.05,
         unsaturated: args.unsaturated,
         border_margin_px: args.border_margin_px,
+        inverse: args.inverse,
     };
     ensure!(spec.border_margin_px.is_finite(), "--border-margin-px must be a finite number of pixels");
     let shard = args.shard.as_deref().map(parse_shard).transpose()?;

@@ -23,7 +23,7 @@
 // Usage:
 //   visp_servo TARGET.poly RUNS.csv [--invariants c4,c6|c9,c10|sx,sy]
 //              [--interaction current|desired|mean] [--plane true|desired]
-//              [--saturate] [--margin PX] [--symmetric] [--n N]
+//              [--saturate] [--margin PX] [--symmetric] [--fix-lxn] [--n N]
 //
 // RUNS.csv is a sweep's runs.csv: each index's depth_m, tilt_deg,
 // tilt_dir_deg, roll_deg, u_px, v_px give its initial pose, drawn as
@@ -33,6 +33,7 @@
 #include <visp3/core/vpConfig.h>
 #include <visp3/core/vpExponentialMap.h>
 #include <visp3/core/vpHomogeneousMatrix.h>
+#include <visp3/core/vpMomentCInvariant.h>
 #include <visp3/core/vpMomentCommon.h>
 #include <visp3/core/vpMomentObject.h>
 #include <visp3/core/vpPoint.h>
@@ -45,6 +46,7 @@
 #include <cstdlib>
 #include <cstring>
 #include <fstream>
+#include <limits>
 #include <map>
 #include <sstream>
 #include <string>
@@ -173,7 +175,7 @@ void poseError(const vpHomogeneousMatrix &cMo, const vpHomogeneousMatrix &cdMo, 
 struct Options {
   unsigned mask = (1 << 8) | (1 << 9);
   vpServo::vpServoIteractionMatrixType interaction = vpServo::CURRENT;
-  bool truePlane = true, saturate = false, symmetric = false;
+  bool truePlane = true, saturate = false, symmetric = false, fixLxn = false;
   double margin = 0.0;
   int n = -1;
 };
@@ -187,6 +189,15 @@ void runOne(const std::vector<XY> &target, const Pose &p, const Options &o)
   double margin;
   const char *reason = "timeout";
   int k = 0;
+  // II_1 = (mu20 - mu02)^2 + 4 mu11^2 of the last view, for the diagnosis
+  // of ViSP's exceptions: its S_x, S_y rows divide a vpMatrix by II_1, and
+  // vpMatrix::operator/ throws for any divisor below DBL_EPSILON.
+  double lastII1 = NAN;
+  auto noteII1 = [&](vpMomentCommon &db) {
+    bool found = false;
+    const vpMomentCInvariant &ci = static_cast<const vpMomentCInvariant &>(db.get("vpMomentCInvariant", found));
+    if (found) lastII1 = ci.getII(1);
+  };
   try {
     project(target, cdMo, pts, margin);
     vpMomentObject dst(6);
@@ -202,6 +213,7 @@ void runOne(const std::vector<XY> &target, const Pose &p, const Options &o)
     if (!project(target, cMo, pts, margin)) throw vpException(vpException::fatalError, "behind the camera");
     cur.fromVector(pts);
     mdbCur.updateAll(cur);
+    noteII1(mdbCur);
     fCur.updateAll(0, 0, 1.0 / ZD);
 
     vpServo task;
@@ -232,17 +244,29 @@ void runOne(const std::vector<XY> &target, const Pose &p, const Options &o)
       if (!project(target, cMo, pts, margin)) { reason = "left_field_of_view"; break; }
       cur.fromVector(pts);
       mdbCur.updateAll(cur);
+      noteII1(mdbCur);
+      double plane[3] = {0, 0, 1.0 / ZD};
       if (o.truePlane) {
         // 1/Z = A x + B y + C of the object plane n . X = d in the camera frame.
         vpColVector n(3);
         for (int r = 0; r < 3; ++r) n[r] = cMo[r][2];
         double d = n[0] * cMo[0][3] + n[1] * cMo[1][3] + n[2] * cMo[2][3];
-        fCur.updateAll(n[0] / d, n[1] / d, n[2] / d);
-      } else {
-        fCur.updateAll(0, 0, 1.0 / ZD);
+        for (int r = 0; r < 3; ++r) plane[r] = n[r] / d;
       }
+      fCur.updateAll(plane[0], plane[1], plane[2]);
       vpColVector v = task.computeControlLaw();
       vpColVector e = task.getError();
+      if (o.fixLxn) {
+        // ViSP 3.5's L_xn has -A x_n in its v_x entry where the exact one
+        // has -A x_n / 2 (tools/visp-golden/README.md): correct that one
+        // entry of vpServo's own L and invert as vpServo does
+        // (vpMatrix::pseudoInverse with its default threshold 1e-6).
+        vpMatrix L = task.L;
+        double A = plane[0];
+        double xn = fCur.getFeatureGravityNormalized().get_s()[0];
+        L[0][0] += A * xn / 2.0;
+        v = -LAMBDA * (L.pseudoInverse(1e-6) * e);
+      }
       if (e.size() != 6) throw vpException(vpException::dimensionError, "the error has not 6 rows");
       double amax = 0, norm2 = 0;
       for (int r = 0; r < 6; ++r) {
@@ -271,7 +295,8 @@ void runOne(const std::vector<XY> &target, const Pose &p, const Options &o)
     }
   } catch (const vpException &ex) {
     reason = "exception";
-    std::fprintf(stderr, "pose %d, step %d: %s\n", p.index, k, ex.getMessage());
+    std::fprintf(stderr, "pose %d, step %d: %s (II_1 = %.3e, DBL_EPSILON = %.3e)\n", p.index, k, ex.getMessage(), lastII1,
+                 std::numeric_limits<double>::epsilon());
   }
   double mm, deg;
   poseError(cMo, cdMo, o.symmetric, mm, deg);
@@ -288,7 +313,7 @@ int main(int argc, char **argv)
     std::fprintf(stderr,
                  "usage: visp_servo TARGET.poly RUNS.csv [--invariants c4,c6|c9,c10|sx,sy] "
                  "[--interaction current|desired|mean] [--plane true|desired] [--saturate] [--margin PX] "
-                 "[--symmetric] [--n N]\n");
+                 "[--symmetric] [--fix-lxn] [--n N]\n");
     return 2;
   }
   Options o;
@@ -317,6 +342,7 @@ int main(int argc, char **argv)
       else { std::fprintf(stderr, "--plane: true or desired\n"); return 2; }
     } else if (a == "--saturate") o.saturate = true;
     else if (a == "--symmetric") o.symmetric = true;
+    else if (a == "--fix-lxn") o.fixLxn = true;
     else if (a == "--margin") o.margin = std::atof(val().c_str());
     else if (a == "--n") o.n = std::atoi(val().c_str());
     else { std::fprintf(stderr, "unknown option %s\n", a.c_str()); return 2; }

@@ -67,6 +67,10 @@ pub struct SweepSpec {
     /// The loop's field-of-view margin, pixels ([`crate::servo::StopRules::border_margin_px`]).
     #[serde(default = "default_border_margin")]
     pub border_margin_px: f64,
+    /// The law's inversion of J for every method, in place of each method's
+    /// own ([`crate::control::Inverse`]; `None`: the method's).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub inverse: Option<crate::control::Inverse>,
 }
 
 fn default_border_margin() -> f64 {
@@ -207,6 +211,9 @@ pub fn servo_for<'a>(
         config.law = config.law.unsaturated();
     }
     config.stop.border_margin_px = spec.border_margin_px;
+    if let Some(inverse) = spec.inverse {
+        config.law.inverse = inverse;
+    }
     Servo::new(config, target, source, estimator, &desired_c_t_o(spec.z_d_m)).ok()
 }
 

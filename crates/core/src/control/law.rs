@@ -27,6 +27,23 @@ pub fn condition_number(j: &Matrix6<f64>) -> f64 {
     if mn > 0.0 { mx / mn } else { f64::INFINITY }
 }
 
+/// J^+ = V diag(1/sigma_i if sigma_i > threshold sigma_max, else 0) U^T
+/// with J = U diag(sigma) V^T: the Moore-Penrose pseudo-inverse with the
+/// singular values below `threshold` times the largest one dropped (as
+/// `vpMatrix::pseudoInverse(svThreshold)`). The zero matrix for J = 0.
+pub fn truncated_pseudo_inverse(j: &Matrix6<f64>, threshold: f64) -> Matrix6<f64> {
+    let svd = j.svd(true, true);
+    let (Some(u), Some(v_t)) = (svd.u, svd.v_t) else { return Matrix6::zeros() };
+    let max = svd.singular_values.max();
+    let mut out = Matrix6::zeros();
+    for (i, &s) in svd.singular_values.iter().enumerate() {
+        if s > threshold * max && s > 0.0 {
+            out += v_t.row(i).transpose() * u.column(i).transpose() / s;
+        }
+    }
+    out
+}
+
 /// cond(T^-1 J), T = diag(tol): the condition number of J with each row
 /// divided by its feature's convergence tolerance, so that it no longer
 /// depends on the units of the features. A row in raw units (x_n in metres,
@@ -49,6 +66,39 @@ pub struct Conditioning {
     pub scaled: f64,
 }
 
+/// How the law inverts J.
+#[derive(Debug, Clone, Copy, PartialEq, Default, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case", deny_unknown_fields)]
+pub enum Inverse {
+    /// u = -J^-1 (K e), J^-1 by LU with partial pivoting: the paper's eq. 29.
+    /// A J whose scaled condition number exceeds [`Law::max_condition`] is
+    /// refused (`ill_conditioned`).
+    #[default]
+    Exact,
+    /// u = -J^+ (K e) with the truncated Moore-Penrose pseudo-inverse
+    /// J^+ = V diag(1/sigma_i if sigma_i > threshold sigma_max, else 0) U^T,
+    /// J = U diag(sigma) V^T, judged on J in raw units. This is ViSP's
+    /// vpServo (`vpMatrix::pseudoInverse` with its default threshold 1e-6,
+    /// [`Inverse::VISP`]): near a singularity of the features the weakest
+    /// direction is dropped rather than amplified, and no J is refused.
+    Truncated { threshold: f64 },
+}
+
+impl Inverse {
+    /// ViSP's vpServo: the pseudo-inverse with singular values below 1e-6
+    /// sigma_max dropped.
+    pub const VISP: Inverse = Inverse::Truncated { threshold: 1e-6 };
+
+    /// The name on the command line: `lu` or `pinv` (ViSP's threshold).
+    pub fn parse(name: &str) -> Option<Self> {
+        match name {
+            "lu" | "exact" => Some(Inverse::Exact),
+            "pinv" => Some(Inverse::VISP),
+            _ => None,
+        }
+    }
+}
+
 /// Gains and limits of the law.
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -69,16 +119,26 @@ pub struct Law {
     /// singularity of its features passes through it, saturated, as ViSP's
     /// vpServo does.
     pub max_condition: f64,
+    /// How J is inverted ([`Inverse`]); the paper's J^-1 by default.
+    #[serde(default)]
+    pub inverse: Inverse,
 }
 
 impl Default for Law {
     fn default() -> Self {
-        Self { gain: 0.6, derivative_gain: 0.0, max_linear_m_s: 0.1, max_angular_rad_s: 0.8, max_condition: 1e10 }
+        Self {
+            gain: 0.6,
+            derivative_gain: 0.0,
+            max_linear_m_s: 0.1,
+            max_angular_rad_s: 0.8,
+            max_condition: 1e10,
+            inverse: Inverse::Exact,
+        }
     }
 }
 
 impl Law {
-    /// u = -J^-1 (K e + K_d de/dt), de/dt by the backward difference (e - e_prev)/dt,
+    /// u = -J^-1 (K e + K_d de/dt) (or J^+ with [`Inverse::Truncated`]), de/dt by the backward difference (e - e_prev)/dt,
     /// then scaled down as a whole so |v| <= max_linear and |w| <= max_angular
     /// (the direction is kept, so the straight-line behaviour of a decoupled
     /// law survives saturation). Returns the twist [v; w] of the camera in its
@@ -97,7 +157,7 @@ impl Law {
             return Err(ControlError::NotFinite);
         }
         let cond = scaled_condition_number(j, tol);
-        if !(cond <= self.max_condition) {
+        if self.inverse == Inverse::Exact && !(cond <= self.max_condition) {
             return Err(ControlError::IllConditioned { cond, max: self.max_condition });
         }
         let conditioning = Conditioning { raw: condition_number(j), scaled: cond };
@@ -105,7 +165,13 @@ impl Law {
         if let (Some(p), true) = (e_prev, self.derivative_gain != 0.0 && dt_s > 0.0) {
             drive += (e - p) * (self.derivative_gain / dt_s);
         }
-        let u = -j.lu().solve(&drive).ok_or(ControlError::IllConditioned { cond, max: self.max_condition })?;
+        let u = match self.inverse {
+            Inverse::Exact => -j.lu().solve(&drive).ok_or(ControlError::IllConditioned { cond, max: self.max_condition })?,
+            Inverse::Truncated { threshold } => -truncated_pseudo_inverse(j, threshold) * drive,
+        };
+        if !u.iter().all(|x| x.is_finite()) {
+            return Err(ControlError::NotFinite);
+        }
         Ok((self.saturate(u), conditioning))
     }
 
@@ -169,6 +235,40 @@ mod tests {
         assert!((c.scaled - 1.0).abs() < 1e-12 && c.raw > 1e11);
         // The same J judged in raw units (every tolerance 1) is refused.
         assert!(Law::default().twist(&j, &Vector6::repeat(1e-13), None, 0.05, &Vector6::repeat(1.0)).is_err());
+    }
+
+    /// With a well-conditioned J the truncated pseudo-inverse is J^-1; near
+    /// a singularity it drops the weak direction that LU amplifies, and a
+    /// singular J is not refused.
+    #[test]
+    fn truncated_pseudo_inverse_drops_weak_directions() {
+        let j = Matrix6::new(
+            -1.0, 0.2, 0.0, 0.1, 0.0, 0.0, //
+            0.0, -1.0, 0.3, 0.0, 0.2, 0.0, //
+            0.1, 0.0, -2.0, 0.0, 0.0, 0.5, //
+            0.0, 0.0, 0.0, 1.0, 0.1, 0.0, //
+            0.3, 0.0, 0.0, 0.0, 0.7, 0.0, //
+            0.0, 0.1, 0.0, 0.2, 0.0, -1.5,
+        );
+        let p = truncated_pseudo_inverse(&j, 1e-6);
+        assert!((p * j - Matrix6::identity()).amax() < 1e-12);
+        // diag(1, 1, 1, 1, 1, 1e-8): the last direction is below 1e-6 sigma_max.
+        let weak = Matrix6::from_diagonal(&Vector6::new(1.0, 2.0, 1.0, 1.0, 1.0, 1e-8));
+        let p = truncated_pseudo_inverse(&weak, 1e-6);
+        assert_eq!(p[(5, 5)], 0.0);
+        assert!((p[(1, 1)] - 0.5).abs() < 1e-15);
+        let law = Law { inverse: Inverse::VISP, ..Law::default() };
+        let e = Vector6::repeat(1e-3);
+        let (u, c) = law.twist(&weak, &e, None, 0.05, &Vector6::repeat(1.0)).unwrap();
+        assert!(c.scaled > 1e7 && u[5] == 0.0 && (u[0] + 0.6e-3).abs() < 1e-15);
+        let mut singular = Matrix6::identity();
+        singular[(2, 2)] = 0.0;
+        assert!(law.twist(&singular, &e, None, 0.05, &Vector6::repeat(1.0)).is_ok());
+        assert!(Law::default().twist(&singular, &e, None, 0.05, &Vector6::repeat(1.0)).is_err());
+        assert_eq!(truncated_pseudo_inverse(&Matrix6::zeros(), 1e-6), Matrix6::zeros());
+        assert_eq!(Inverse::parse("pinv"), Some(Inverse::VISP));
+        assert_eq!(Inverse::parse("lu"), Some(Inverse::Exact));
+        assert_eq!(Inverse::parse("qr"), None);
     }
 
     #[test]

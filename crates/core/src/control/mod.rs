@@ -7,7 +7,7 @@ pub mod law;
 pub mod tahri;
 
 pub use features::{interaction_tilt_rows, paper_features, paper_interaction};
-pub use law::{Conditioning, ControlError, Law, condition_number, scaled_condition_number};
+pub use law::{Conditioning, ControlError, Inverse, Law, condition_number, scaled_condition_number, truncated_pseudo_inverse};
 
 /// The slots of the six-feature vectors s, s* and e = s - s*, in the paper's
 /// order [x_g, y_g, a, m_x, m_y, alpha]. The Tahri-Chaumette baseline puts

@@ -150,6 +150,9 @@ pub struct Summary {
     pub straight_distance_m: f64,
     pub path_ratio: f64,
     pub min_border_distance_px: f64,
+    /// Smallest clearance of the arm to the table and the card over the
+    /// run, metres; `null` for a plant that does not know it.
+    pub min_clearance_m: Option<f64>,
     pub max_cond_j: f64,
     pub cond_j_final: f64,
     /// Largest cond(J) with each row in units of its tolerance (the stop rule's measure).
@@ -202,6 +205,7 @@ impl Summary {
             straight_distance_m: straight,
             path_ratio: if straight > 0.0 { path / straight } else { f64::NAN },
             min_border_distance_px: steps.iter().map(|s| s.border_px).fold(f64::INFINITY, f64::min),
+            min_clearance_m: steps.iter().map(|s| s.clearance_m).filter(|c| !c.is_nan()).reduce(f64::min),
             max_cond_j: fold_max(&|s| s.cond),
             cond_j_final: steps.last().map_or(f64::NAN, |s| s.cond),
             max_cond_j_scaled: fold_max(&|s| s.cond_scaled),

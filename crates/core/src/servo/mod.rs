@@ -178,6 +178,7 @@ impl crate::Named for Method {
 ///    [`crate::control::scaled_condition_number`]);
 /// 5. `diverged`: the scaled error beyond `divergence_factor` times its start;
 /// 6. `timeout` after `timeout_s`; then the plant moves (`joint_limit`,
+///    `collision` when the simulated arm touches the table or the card,
 ///    `plant_failure`).
 ///
 /// How a sweep scores a run is not the loop's business: a run that ends, for
@@ -236,6 +237,8 @@ pub enum StopReason {
     BadImage,
     /// The image pipeline lost the tracked target.
     LostTarget,
+    /// The simulated arm touched the table or the target card.
+    Collision,
     PlantFailure,
 }
 
@@ -308,6 +311,9 @@ pub struct Step {
     /// cond(J) with each row in units of its feature's tolerance (the stop rule).
     pub cond_scaled: f64,
     pub border_px: f64,
+    /// The arm's clearance to the table and the card, metres
+    /// ([`Plant::clearance_m`]); NaN when the plant does not know it.
+    pub clearance_m: f64,
 }
 
 /// What a run produced.
@@ -650,6 +656,7 @@ impl<'a> Servo<'a> {
                 cond: cond.raw,
                 cond_scaled: cond.scaled,
                 border_px: border,
+                clearance_m: plant.clearance_m().unwrap_or(f64::NAN),
             };
             on_step(&step);
             // 2. Convergence before any other stop of the same step.
@@ -678,6 +685,7 @@ impl<'a> Servo<'a> {
                 let reason = match err {
                     PlantError::JointLimit { .. } => StopReason::JointLimit,
                     PlantError::Singular { .. } => StopReason::IllConditioned,
+                    PlantError::Collision { .. } => StopReason::Collision,
                     PlantError::Other(_) => StopReason::PlantFailure,
                 };
                 return end(reason, err.to_string(), k);

@@ -14,6 +14,8 @@ pub enum PlantError {
     JointLimit { joint: String, value: f64, lower: f64, upper: f64 },
     #[error("the arm is at a singular configuration (cond = {cond:.3e})")]
     Singular { cond: f64 },
+    #[error("the arm touches the {obstacle} (link `{link}`, clearance {clearance_m:.4} m)")]
+    Collision { link: String, obstacle: String, clearance_m: f64 },
     #[error("plant failure: {0}")]
     Other(String),
 }
@@ -29,6 +31,13 @@ pub trait Plant {
     fn b_t_c(&self) -> Isometry3<f64>;
     /// Joint positions and velocities, if the plant has joints.
     fn joints(&self) -> Option<(Vec<f64>, Vec<f64>)> {
+        None
+    }
+    /// The smallest distance, metres, from the arm's moving links to the
+    /// table and the target card ([`PlantError::Collision`] at 0), if the
+    /// plant knows it: the simulated arm does; the free camera and a real
+    /// arm do not.
+    fn clearance_m(&self) -> Option<f64> {
         None
     }
     /// Applies the camera twist u = [v; w] (camera frame) for `dt_s` seconds.

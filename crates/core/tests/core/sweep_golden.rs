@@ -27,6 +27,7 @@ fn spec(target: &str, methods: Vec<Method>, n: usize) -> SweepSpec {
         period_s: 0.05,
         unsaturated: false,
         border_margin_px: 1.0,
+        inverse: None,
     }
 }
 

@@ -187,6 +187,19 @@ pub struct SimWorld {
     /// rests, measured 0.013 rad/s on a joint that moved < 1e-5 rad in 0.2 s.)
     qd_meas: DVector<f64>,
     time_s: f64,
+    /// The table's and the card's colliders (what [`SimWorld::clearance`] measures against).
+    obstacles: [ColliderHandle; 2],
+}
+
+/// The smallest distance between the moving arm and the table or the card.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Clearance {
+    /// Metres; 0 when they touch or overlap.
+    pub distance_m: f64,
+    /// The URDF link that comes closest.
+    pub link: String,
+    /// `table` or `card`.
+    pub obstacle: &'static str,
 }
 
 impl SimWorld {
@@ -267,13 +280,13 @@ impl SimWorld {
         let table = RigidBodyBuilder::fixed().translation(Vector::new(0.0, 0.0, -t[2] as f32)).build();
         let table_h = world.bodies.insert(table);
         let table_c = ColliderBuilder::cuboid(t[0] as f32, t[1] as f32, t[2] as f32).build();
-        world.colliders.insert_with_parent(table_c, table_h, &mut world.bodies);
+        let table_c = world.colliders.insert_with_parent(table_c, table_h, &mut world.bodies);
         let c = props.card_half_extents_m;
         let card_pose = props.w_t_o * nalgebra::Translation3::new(0.0, 0.0, c[2]);
         let card = RigidBodyBuilder::fixed().pose(pose_from_iso(&card_pose)).build();
         let card_h = world.bodies.insert(card);
         let card_c = ColliderBuilder::cuboid(c[0] as f32, c[1] as f32, c[2] as f32).build();
-        world.colliders.insert_with_parent(card_c, card_h, &mut world.bodies);
+        let card_c = world.colliders.insert_with_parent(card_c, card_h, &mut world.bodies);
 
         // The actuated joints' multibody links.
         let mut slots = Vec::with_capacity(robot.dof());
@@ -322,6 +335,7 @@ impl SimWorld {
             qd_cmd: DVector::zeros(n),
             qd_meas: DVector::zeros(n),
             time_s: 0.0,
+            obstacles: [table_c, card_c],
         };
         sim.set_configuration(&DVector::zeros(n))?;
         Ok(sim)
@@ -492,5 +506,41 @@ impl SimWorld {
                 b(p.collider1).is_some_and(|h| arm.contains(&h)) || b(p.collider2).is_some_and(|h| arm.contains(&h))
             })
             .count()
+    }
+
+    /// The arm's clearance: min over the collision shapes S_l of every link
+    /// that moves (the URDF's `<collision>` geometry; the base, mounted on
+    /// the table, is left out) and over the table and the card O of
+    /// d(S_l, O) = min |p - q|, p in S_l, q in O (parry's GJK distance
+    /// between convex shapes; 0 when they touch or overlap). Positions are
+    /// each body's pose composed with the collider's pose on it, so the
+    /// measure holds right after [`SimWorld::set_configuration`] too.
+    /// `None` when the arm has no collision geometry.
+    pub fn clearance(&self) -> Option<Clearance> {
+        let root = self.robot.model.root;
+        let mut best: Option<Clearance> = None;
+        for (li, body) in self.link_bodies.iter().enumerate() {
+            let Some(h) = *body else { continue };
+            if li == root {
+                continue;
+            }
+            let Some(rb) = self.world.bodies.get(h) else { continue };
+            for &ch in rb.colliders() {
+                let Some(c) = self.world.colliders.get(ch) else { continue };
+                let pose = match c.position_wrt_parent() {
+                    Some(rel) => *rb.position() * *rel,
+                    None => *c.position(),
+                };
+                for (name, &oh) in ["table", "card"].into_iter().zip(&self.obstacles) {
+                    let Some(o) = self.world.colliders.get(oh) else { continue };
+                    let Ok(d) = rapier3d::parry::query::distance(&pose, c.shape(), o.position(), o.shape()) else { continue };
+                    let d = (d.distance as f64).max(0.0);
+                    if best.as_ref().is_none_or(|b| d < b.distance_m) {
+                        best = Some(Clearance { distance_m: d, link: self.robot.model.links[li].name.clone(), obstacle: name });
+                    }
+                }
+            }
+        }
+        best
     }
 }

@@ -34,10 +34,23 @@ impl Plant for RobotPlant {
         Some((s.q.iter().copied().collect(), s.qd.iter().copied().collect()))
     }
 
+    fn clearance_m(&self) -> Option<f64> {
+        self.sim.clearance().map(|c| c.distance_m)
+    }
+
+    /// Holds the joint velocities of `u` for one control period; a period
+    /// that ends with a moving link touching the table or the card
+    /// ([`SimWorld::clearance`] = 0) is a [`PlantError::Collision`].
     fn apply(&mut self, u: &Vector6<f64>, dt_s: f64) -> Result<(), PlantError> {
         let q = self.sim.joint_state().q;
         let qd = joint_velocity_for(&self.sim.robot, self.ik, &q, u, dt_s)?;
-        self.sim.step_control_period(&qd).map(|_| ()).map_err(|e| PlantError::Other(e.to_string()))
+        self.sim.step_control_period(&qd).map_err(|e| PlantError::Other(e.to_string()))?;
+        match self.sim.clearance() {
+            Some(c) if c.distance_m <= 0.0 => {
+                Err(PlantError::Collision { link: c.link, obstacle: c.obstacle.to_string(), clearance_m: c.distance_m })
+            }
+            _ => Ok(()),
+        }
     }
 
     fn stop(&mut self) {
