@@ -205,7 +205,13 @@ impl Summary {
             straight_distance_m: straight,
             path_ratio: if straight > 0.0 { path / straight } else { f64::NAN },
             min_border_distance_px: steps.iter().map(|s| s.border_px).fold(f64::INFINITY, f64::min),
-            min_clearance_m: steps.iter().map(|s| s.clearance_m).filter(|c| !c.is_nan()).reduce(f64::min),
+            // A collision ends the run inside the period after the last
+            // logged step, at clearance 0.
+            min_clearance_m: if outcome.reason == super::StopReason::Collision {
+                Some(0.0)
+            } else {
+                steps.iter().map(|s| s.clearance_m).filter(|c| !c.is_nan()).reduce(f64::min)
+            },
             max_cond_j: fold_max(&|s| s.cond),
             cond_j_final: steps.last().map_or(f64::NAN, |s| s.cond),
             max_cond_j_scaled: fold_max(&|s| s.cond_scaled),

@@ -9,7 +9,7 @@ pub use plant::{FreeCamera, Plant, PlantError, joint_velocity_for};
 
 use crate::camera::Intrinsics;
 use crate::control::tahri::{self, InvariantPair};
-use crate::control::{Conditioning, ControlError, Law, condition_number, paper_features, paper_interaction, scaled_condition_number, slot};
+use crate::control::{Conditioning, ControlError, Inverse, Law, condition_number, paper_features, paper_interaction, scaled_condition_number, slot};
 use crate::estimator::Tilt;
 pub use crate::estimator::TiltEstimator;
 use crate::estimator::View;
@@ -33,7 +33,8 @@ pub enum Method {
     NnTiltDepth,
     /// The paper's features with the depth fixed at Z_d and A = B = 0.
     NnConstantDepth,
-    /// Tahri-Chaumette 2005: x_n, y_n, a_n, two invariants, alpha; current L, desired plane.
+    /// Tahri-Chaumette 2005: x_n, y_n, a_n, two invariants, alpha; current L,
+    /// desired plane; J inverted as ViSP's vpServo does ([`Method::inverse`]).
     Tahri2005,
     /// Ablation: NN tilt, true plane from the simulation.
     NnTrueDepth,
@@ -111,6 +112,14 @@ impl Method {
         Some(tahri::Variant { interaction, plane, invariants })
     }
 
+    /// How the method's law inverts J: every form of the Tahri-Chaumette
+    /// baseline as ViSP's vpServo does (the pseudo-inverse without singular
+    /// values below 1e-6 of the largest, [`Inverse::VISP`]), the paper's
+    /// methods by J^-1 (eq. 29).
+    pub fn inverse(self) -> Inverse {
+        if self.tahri().is_some() { Inverse::VISP } else { Inverse::Exact }
+    }
+
     /// The name on the command line and in files.
     pub fn name(self) -> &'static str {
         match self {
@@ -144,7 +153,7 @@ impl crate::Named for Method {
             Method::Nn => "the paper's: NN tilt, depth from the area, plane from both",
             Method::NnTiltDepth => "as nn, with the depth from the area corrected for the tilt",
             Method::NnConstantDepth => "the paper's features with the depth fixed at Z_d and A = B = 0",
-            Method::Tahri2005 => "Tahri-Chaumette 2005: x_n, y_n, a_n, the paper's two invariants, alpha; current L, desired plane",
+            Method::Tahri2005 => "Tahri-Chaumette 2005: x_n, y_n, a_n, the paper's two invariants, alpha; current L, desired plane; J^+ as ViSP's vpServo (every tahri2005 form)",
             Method::NnTrueDepth => "ablation: NN tilt, the true plane from the simulation",
             Method::TrueAngles => "ablation: the true tilt angles, depth from the area",
             Method::Tahri2005Desired => "tahri2005 with the constant L* of the desired view ([5]'s experiments)",
@@ -273,11 +282,12 @@ impl ServoConfig {
     /// The paper's loop for `method` on the target named `target`: gain
     /// `gain`, period `period_s`, desired depth `z_d`, c_x = c_y = 1, the
     /// paper's invariants for the target ([`InvariantPair::for_target`]) and
-    /// the default stop rules.
+    /// the default stop rules. The law inverts J as the method's authors
+    /// do ([`Method::inverse`]).
     pub fn new(method: Method, gain: f64, period_s: f64, z_d: f64, target: &str) -> Self {
         Self {
             method,
-            law: Law { gain, ..Law::default() },
+            law: Law { gain, inverse: method.inverse(), ..Law::default() },
             period_s,
             z_d,
             cx: 1.0,

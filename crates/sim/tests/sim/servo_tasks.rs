@@ -76,5 +76,31 @@ fn true_angles_converge_on_every_task() {
         assert!(s.path_ratio <= 1.1, "{task}: camera path ratio {}", s.path_ratio);
         // The scenes keep the servo's path out of the IK's damped region.
         assert!(sigma > 0.02, "{task}: the arm came within sigma_min {sigma} of a singularity");
+        // Nothing but the lens comes near the card: at the desired view its
+        // front (the optical centre) is Z_d = 0.1 m from the card's face.
+        let clearance = s.min_clearance_m.expect("the simulated arm knows its clearance");
+        assert!((0.05..=0.1 + 1e-3).contains(&clearance), "{task}: smallest clearance {clearance} m");
     }
+}
+
+/// A scene made to collide: Task 1 with the card 13 cm below the table
+/// top, so that the desired camera lies 3 cm inside the table. The run ends
+/// `collision` when the camera reaches the table, with every step before it
+/// logged and the clearance falling to it.
+#[test]
+fn a_run_into_the_table_ends_in_collision() {
+    let scene = Scene::load(&moment_servo_core::data_dir().join("scenes/examples/collide.toml")).unwrap();
+    let src = ExactCamera { cam: scene.camera };
+    let servo = Servo::new(scene.servo_config(Method::TrueAngles), &scene.target, &src, None, &scene.desired.c_t_o).unwrap();
+    let mut plant = RobotPlant::new(SimWorld::for_scene(&scene, SimConfig::default()).unwrap());
+    let start = plant.sim.clearance().expect("the arm has collision geometry");
+    assert!(start.distance_m > 0.1, "the run starts clear of the table: {start:?}");
+    let (s, steps) = common::run_summarised(&servo, &mut plant, "collide", &scene.desired.c_t_o, |_| {});
+    assert_eq!(s.reason, StopReason::Collision, "{}", s.detail);
+    assert!(s.detail.contains("table") && s.detail.contains("camera"), "{}", s.detail);
+    assert_eq!(s.min_clearance_m, Some(0.0));
+    assert!(steps.len() > 10 && steps.len() == s.steps + 1, "{} steps logged for {}", steps.len(), s.steps);
+    let last = steps.last().unwrap().clearance_m;
+    assert!(last < 0.01 && last < steps[0].clearance_m, "clearance {} m at the start, {last} m at the last step", steps[0].clearance_m);
+    assert_eq!(plant.sim.clearance().unwrap().distance_m, 0.0);
 }
