@@ -1,13 +1,19 @@
 #!/usr/bin/env python3
 """Parity of a moment-servo sweep method with visp_servo on the same poses.
 
-Usage: parity.py RUNS.csv METHOD VISP.csv [LABEL]
+Usage: parity.py RUNS.csv METHOD VISP.csv [LABEL] [--without-visp-exceptions]
 
 RUNS.csv is a sweep's runs.csv, METHOD one of its methods, VISP.csv the
 output of visp_servo on that runs.csv. Prints one Markdown table row: poses,
 both success rates with Wilson 95 % intervals, the per-pose agreement of the
 outcomes (success or not), and the disagreements counted by (our reason,
 ViSP's reason), then a line per disagreeing pose for the record.
+
+--without-visp-exceptions compares only the poses on which ViSP ran to the
+end (ViSP 3.5 throws on the star's nearly isotropic views: its S_x, S_y
+rows divide a vpMatrix by II_1 = (mu20 - mu02)^2 + 4 mu11^2, and
+vpMatrix::operator/ refuses any divisor below DBL_EPSILON); the number left
+out is printed.
 """
 import csv
 import math
@@ -30,10 +36,13 @@ def outcome(reason, success, converged_name="converged"):
 
 
 def main():
-    if len(sys.argv) < 4:
+    flags = [a for a in sys.argv[1:] if a.startswith("--")]
+    args = [a for a in sys.argv[1:] if not a.startswith("--")]
+    if len(args) < 3 or any(f != "--without-visp-exceptions" for f in flags):
         sys.exit(__doc__)
-    runs, method, visp = sys.argv[1], sys.argv[2], sys.argv[3]
-    label = sys.argv[4] if len(sys.argv) > 4 else method
+    runs, method, visp = args[0], args[1], args[2]
+    label = args[3] if len(args) > 3 else method
+    without_exceptions = "--without-visp-exceptions" in flags
     ours = {}
     with open(runs) as f:
         for r in csv.DictReader(f):
@@ -44,6 +53,10 @@ def main():
         for r in csv.DictReader(f):
             theirs[int(r["index"])] = (r["reason"], r["success"] == "true", r)
     common = sorted(set(ours) & set(theirs))
+    if without_exceptions:
+        left_out = [i for i in common if theirs[i][0] == "exception"]
+        common = [i for i in common if theirs[i][0] != "exception"]
+        print(f"# left out: {len(left_out)} poses on which ViSP threw")
     if not common:
         sys.exit("no pose in both files")
     n = len(common)

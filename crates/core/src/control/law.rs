@@ -126,14 +126,7 @@ pub struct Law {
 
 impl Default for Law {
     fn default() -> Self {
-        Self {
-            gain: 0.6,
-            derivative_gain: 0.0,
-            max_linear_m_s: 0.1,
-            max_angular_rad_s: 0.8,
-            max_condition: 1e10,
-            inverse: Inverse::Exact,
-        }
+        Self { gain: 0.6, derivative_gain: 0.0, max_linear_m_s: 0.1, max_angular_rad_s: 0.8, max_condition: 1e10, inverse: Inverse::Exact }
     }
 }
 

@@ -9,7 +9,9 @@ pub use plant::{FreeCamera, Plant, PlantError, joint_velocity_for};
 
 use crate::camera::Intrinsics;
 use crate::control::tahri::{self, InvariantPair};
-use crate::control::{Conditioning, ControlError, Inverse, Law, condition_number, paper_features, paper_interaction, scaled_condition_number, slot};
+use crate::control::{
+    Conditioning, ControlError, Inverse, Law, condition_number, paper_features, paper_interaction, scaled_condition_number, slot,
+};
 use crate::estimator::Tilt;
 pub use crate::estimator::TiltEstimator;
 use crate::estimator::View;
@@ -153,7 +155,9 @@ impl crate::Named for Method {
             Method::Nn => "the paper's: NN tilt, depth from the area, plane from both",
             Method::NnTiltDepth => "as nn, with the depth from the area corrected for the tilt",
             Method::NnConstantDepth => "the paper's features with the depth fixed at Z_d and A = B = 0",
-            Method::Tahri2005 => "Tahri-Chaumette 2005: x_n, y_n, a_n, the paper's two invariants, alpha; current L, desired plane; J^+ as ViSP's vpServo (every tahri2005 form)",
+            Method::Tahri2005 => {
+                "Tahri-Chaumette 2005: x_n, y_n, a_n, the paper's two invariants, alpha; current L, desired plane; J^+ as ViSP's vpServo (every tahri2005 form)"
+            }
             Method::NnTrueDepth => "ablation: NN tilt, the true plane from the simulation",
             Method::TrueAngles => "ablation: the true tilt angles, depth from the area",
             Method::Tahri2005Desired => "tahri2005 with the constant L* of the desired view ([5]'s experiments)",
