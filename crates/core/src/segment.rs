@@ -13,8 +13,14 @@
 //! 2. **Connected components** of the pixels beyond t (8-connected).
 //! 3. **The target's region**: while tracking, the component whose centroid
 //!    is nearest the prediction (the last centroid plus the last motion),
-//!    within the centroid gate, with an area within the area gate of the
-//!    last; none is a lost target ([`SegmentError::Lost`]). To acquire (the
+//!    within the centroid gate, with a pixel count within the area gate of
+//!    the predicted count; none is a lost target ([`SegmentError::Lost`]).
+//!    The predicted count is n_k g_k: n_k the last region's pixels beyond the
+//!    threshold this frame uses (counted in the last frame, so that the switch
+//!    from Otsu's threshold to the midpoint changes nothing), g_k = A_k /
+//!    A_(k-1) the last frame's growth of the sub-pixel area A (step 5), clamped
+//!    to the gate: the area of a target the camera approaches grows by a
+//!    factor per frame that the prediction follows (1 after an acquisition). To acquire (the
 //!    first frame, or after a reset), the components that do not touch the
 //!    image border and the one nearest a seed where one is given
 //!    ([`Pipeline::seed`]), else, once a template is set, the one whose rotation- and
@@ -87,7 +93,8 @@ pub struct PipelineConfig {
     /// Centroid gate: the region's centroid within max(gate_px, sqrt(area)/2)
     /// of its prediction, pixels.
     pub gate_px: f64,
-    /// Area gate: the region's pixel count within [1/g, g] times the last.
+    /// Area gate: the region's pixel count within [1/g, g] times its
+    /// prediction (module doc, step 3).
     pub area_gate: f64,
     /// Half-width of the sub-pixel edge band, pixels.
     pub band_px: usize,
@@ -164,7 +171,12 @@ pub struct Region {
 struct Track {
     centroid: (f64, f64),
     motion: (f64, f64),
+    /// The region's pixels beyond the next frame's threshold.
     pixels: usize,
+    /// The region's sub-pixel area (the sum of its weights), pixels.
+    area: f64,
+    /// A_k / A_(k-1), clamped to the area gate (1 after an acquisition).
+    growth: f64,
     bbox: [usize; 4],
     /// (fg + bg) / 2 of the region: the next frame's threshold.
     mid: f64,
@@ -557,7 +569,7 @@ impl Pipeline {
                         (k, ((c.0 - pred.0).powi(2) + (c.1 - pred.1).powi(2)).sqrt())
                     })
                     .filter(|&(k, d)| {
-                        let ratio = comps[k].n as f64 / tr.pixels as f64;
+                        let ratio = comps[k].n as f64 / (tr.pixels as f64 * tr.growth);
                         d <= gate && ratio <= cfg.area_gate && ratio >= 1.0 / cfg.area_gate
                     })
                     .min_by(|a, b| a.1.total_cmp(&b.1));
@@ -569,7 +581,7 @@ impl Pipeline {
                             "no region within {gate:.1} px of ({:.1}, {:.1}) px with {:.0} px +- {:.0}% ({n_comps} components beyond {t:.1} DN)",
                             pred.0,
                             pred.1,
-                            tr.pixels,
+                            tr.pixels as f64 * tr.growth,
                             (cfg.area_gate - 1.0) * 100.0
                         )));
                     }
@@ -679,6 +691,12 @@ impl Pipeline {
         let mut py = vec![0.0; order + 1];
         let mut cnt = 0usize;
         let (mut cu, mut cv) = (0.0, 0.0);
+        // The next frame's threshold, and this region's pixels beyond it.
+        let next_t = match cfg.threshold {
+            Threshold::Fixed(t) => t,
+            Threshold::Otsu => (fg + bg) / 2.0,
+        };
+        let (mut n_next, mut area) = (0usize, 0.0);
         for i in 0..bw * bh {
             let w = if region[i] && d_in[i] as usize > band {
                 1.0
@@ -694,6 +712,10 @@ impl Pipeline {
                 cu += (bx0 + i % bw) as f64;
                 cv += (by0 + i / bw) as f64;
             }
+            if val(i) > next_t {
+                n_next += 1;
+            }
+            area += w;
             weights[i] = w as f32;
             let (u, v) = (bx0 + i % bw, by0 + i / bw);
             let g = match geom {
@@ -704,7 +726,12 @@ impl Pipeline {
         }
         let centroid = (cu / cnt as f64, cv / cnt as f64);
         let motion = self.track.map_or((0.0, 0.0), |tr| (centroid.0 - tr.centroid.0, centroid.1 - tr.centroid.1));
-        self.track = Some(Track { centroid, motion, pixels: cnt, bbox: comp.bbox, mid: (fg + bg) / 2.0 });
+        let growth = match self.track {
+            Some(tr) if tr.area > 0.0 && area > 0.0 => (area / tr.area).clamp(1.0 / cfg.area_gate, cfg.area_gate),
+            _ => 1.0,
+        };
+        self.track =
+            Some(Track { centroid, motion, pixels: n_next.max(1), area, growth, bbox: comp.bbox, mid: (fg + bg) / 2.0 });
         if self.template.is_none() {
             self.template = Some(comp.shape());
         }
@@ -839,6 +866,25 @@ mod tests {
         assert!(matches!(p.process(&FrameView::full(120, 90, &far), 2), Err(SegmentError::Lost(_))));
         // Lost: the next frame acquires anew.
         assert!(p.process(&FrameView::full(120, 90, &far), 2).is_ok());
+    }
+
+    #[test]
+    fn the_area_gate_follows_a_growing_target() {
+        let cam = Intrinsics { width: 120, height: 90, px: 100.0, py: 100.0, u0: 59.5, v0: 44.5 };
+        let frame = |r: f64| disc(120, 90, 60.0, 45.0, r, 220, 20);
+        // Areas x1.4, then x1.9: beyond the 1.5 x gate of the last area, within
+        // it of the prediction (the last area times the last growth).
+        let radii = [10.0, 10.0 * 1.4f64.sqrt(), 10.0 * (1.4f64 * 1.9).sqrt()];
+        let mut p = Pipeline::new(PipelineConfig::new(0.0, 255.0), cam);
+        for r in radii {
+            let (_, reg) = p.process(&FrameView::full(120, 90, &frame(r)), 2).unwrap();
+            let want = std::f64::consts::PI * r * r;
+            assert!((reg.pixels as f64 / want - 1.0).abs() < 0.1, "{} vs {want}", reg.pixels);
+        }
+        // Without the growth of the last frame the same jump is a lost target.
+        let mut q = Pipeline::new(PipelineConfig::new(0.0, 255.0), cam);
+        q.process(&FrameView::full(120, 90, &frame(radii[1])), 2).unwrap();
+        assert!(matches!(q.process(&FrameView::full(120, 90, &frame(radii[2])), 2), Err(SegmentError::Lost(_))));
     }
 
     #[test]

@@ -5,8 +5,9 @@
 //! target (the table's texture and shading, distractors, the card's border).
 //!
 //! The defaults are the JAI CM-030 GE (Sony ICX424AL CCD) with an 8 mm
-//! C-mount lens at f/5.6 focused at the desired depth; docs/camera.md gives
-//! the sources of every figure. This module holds the numbers and the
+//! C-mount lens stopped down to f/16 and focused at 0.17 m, so that the depth
+//! of field covers the loop's working range of 0.1 to 0.6 m
+//! ([`SensorModel::default`]); docs/camera.md gives the sources of every figure. This module holds the numbers and the
 //! formulas; the simulator renders frames with them
 //! (`moment_servo_sim::render::RealisticCamera`).
 
@@ -44,7 +45,8 @@ pub struct SensorModel {
     pub focal_m: f64,
     /// Lens f-number N (aperture diameter f / N).
     pub f_number: f64,
-    /// Distance the lens is focused at, m (default: the desired depth, 0.1 m).
+    /// Distance the lens is focused at, m (default 0.17 m: the harmonic mean
+    /// of the working range's ends, [`SensorModel::default`]).
     pub focus_m: f64,
     /// Wavelength of the diffraction blur, m (550 nm, green).
     pub wavelength_m: f64,
@@ -83,14 +85,25 @@ pub const ICX424_PIXEL_M: f64 = 7.4e-6;
 
 impl Default for SensorModel {
     /// The JAI CM-030 GE: ICX424AL figures (docs/camera.md), an 8 mm lens at
-    /// f/5.6 focused at 0.1 m, a moderate barrel distortion typical of 8 mm
+    /// f/16 focused at 0.17 m, a moderate barrel distortion typical of 8 mm
     /// C-mount lenses on a 1/3" sensor, 8-bit output.
+    ///
+    /// The lens setting is the one that keeps the blur least over the loop's
+    /// working range, Z from Z_n = 0.1 m (the desired depth) to Z_f = 0.6 m (the
+    /// farthest start of a sweep). The defocus disc c(Z) = (f/N) f |Z - s| /
+    /// (Z (s - f)) ([`SensorModel::defocus_diameter_px`]) is equal at both ends
+    /// when |Z_n - s| / Z_n = |Z_f - s| / Z_f, at s = 2 Z_n Z_f / (Z_n + Z_f) =
+    /// 0.171 m; focused there, c = 37.8 px / N at both ends and less between.
+    /// The whole blur sigma^2 = (0.42 lambda N / p)^2 + (c / 4)^2
+    /// ([`SensorModel::blur_sigma_px`]) is least at N^4 = (37.8 / 4)^2 /
+    /// (0.42 lambda / p)^2, N = 17.4: the stop f/16, focused at 0.17 m, where c <= 2.4 px and
+    /// sigma <= 0.78 px over the whole range (0.50 px of it diffraction).
     fn default() -> Self {
         Self {
             pixel_m: ICX424_PIXEL_M,
             focal_m: crate::camera::DEFAULT_FOCAL_M,
-            f_number: 5.6,
-            focus_m: 0.1,
+            f_number: 16.0,
+            focus_m: 0.17,
             wavelength_m: 550e-9,
             distortion: Distortion { k1: -0.12, k2: 0.08, p1: 0.0, p2: 0.0, k3: 0.0 },
             vignetting_power: 4.0,
@@ -211,14 +224,33 @@ mod tests {
 
     #[test]
     fn defaults_are_valid_and_blur_is_least_at_focus() {
-        let s = SensorModel::default();
-        s.validate().unwrap();
+        SensorModel::default().validate().unwrap();
+        // f/5.6 focused at 0.1 m.
+        let s = SensorModel { f_number: 5.6, focus_m: 0.1, ..SensorModel::default() };
         // 0.42 * 550 nm * 5.6 / 7.4 um = 0.175 px.
         assert!((s.diffraction_sigma_px() - 0.1748).abs() < 1e-3);
         assert_eq!(s.defocus_diameter_px(0.1), 0.0);
         // At 0.3 m: 1.4286 mm * 8 mm * 0.2 / (0.3 * 92 mm) / 7.4 um = 11.19 px.
         assert!((s.defocus_diameter_px(0.3) - 11.19).abs() < 0.01, "{}", s.defocus_diameter_px(0.3));
         assert!(s.blur_sigma_px(0.2) > s.blur_sigma_px(0.1));
+    }
+
+    #[test]
+    fn default_lens_keeps_the_working_range_in_focus() {
+        let s = SensorModel::default();
+        // At 0.1 m: 0.5 mm * 8 mm * 0.07 / (0.1 * 162 mm) / 7.4 um = 2.34 px;
+        // at 0.6 m: 0.5 mm * 8 mm * 0.43 / (0.6 * 162 mm) / 7.4 um = 2.39 px.
+        assert!((s.defocus_diameter_px(0.1) - 2.335).abs() < 0.01, "{}", s.defocus_diameter_px(0.1));
+        assert!((s.defocus_diameter_px(0.6) - 2.391).abs() < 0.01, "{}", s.defocus_diameter_px(0.6));
+        for z in [0.1, 0.15, 0.2, 0.3, 0.4, 0.5, 0.6] {
+            assert!(s.defocus_diameter_px(z) <= 2.4 && s.blur_sigma_px(z) < 0.79, "{z}: {}", s.blur_sigma_px(z));
+        }
+        // f/16 is the stop of least worst-case blur over the range.
+        let worst = |n: f64| {
+            let m = SensorModel { f_number: n, ..s };
+            m.blur_sigma_px(0.1).max(m.blur_sigma_px(0.6))
+        };
+        assert!(worst(16.0) < worst(11.0) && worst(16.0) < worst(22.0));
         assert!((s.gain_dn_per_e() - 247.0 / 20000.0).abs() < 1e-12);
     }
 
