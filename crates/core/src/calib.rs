@@ -1,14 +1,18 @@
-//! Calibration files the field uses: ROS `sensor_msgs/CameraInfo` YAML (as
-//! `camera_calibration` writes it) and OpenCV `FileStorage` YAML
-//! (`!!opencv-matrix`, as `calibrateCamera` samples write it), read into
-//! intrinsics and Brown-Conrady distortion; and the camera_info YAML of a
-//! camera, written.
+//! Calibration files the field uses, read into intrinsics and Brown-Conrady
+//! distortion: a ROS `sensor_msgs/CameraInfo` YAML (as `camera_calibration`
+//! and `camera_info_manager` write it), an OpenCV `FileStorage` YAML
+//! (`%YAML:1.0`, `!!opencv-matrix`, as `calibrateCamera`'s samples write it)
+//! and an OpenCV `FileStorage` XML (`<opencv_storage>`, matrices with
+//! `type_id="opencv-matrix"`); and the camera_info YAML of a camera, written.
 //!
-//! Both are read by one small reader of the YAML these tools write: block
-//! mappings by indentation, flow sequences `[...]` and flow mappings `{...}`
-//! (over several lines), plain and quoted scalars, comments, the `%YAML:1.0`
-//! directive and tags (ignored). Anchors, aliases and block sequences are
-//! not part of either format.
+//! YAML is parsed by `yaml-rust2` (YAML 1.2; OpenCV's own `%YAML:1.0`
+//! directive, which no YAML parser takes, is dropped first, and the
+//! `!!opencv-matrix` tag is ignored), XML by `roxmltree`. The keys are the
+//! same in the three formats: `image_width`, `image_height`, `camera_matrix`
+//! (3 x 3, row-major `data`) and `distortion_coefficients` (k1, k2, p1, p2
+//! [, k3 [, ...]]); ROS's `distortion_model` must be `plumb_bob` or
+//! `rational_polynomial` with zero rational terms, and OpenCV's
+//! `fisheye_model`, where present, 0.
 //!
 //! Pixel conventions agree: OpenCV's and ROS's principal point (c_x, c_y) is
 //! in pixel-centre coordinates (pixel (0, 0) centred at (0, 0)), as this
@@ -17,236 +21,7 @@
 use crate::camera::{CameraError, Intrinsics};
 use crate::lens::Distortion;
 use std::path::Path;
-
-/// A parsed YAML node of the subset.
-#[derive(Debug, Clone, PartialEq)]
-enum Node {
-    Scalar(String),
-    Seq(Vec<Node>),
-    Map(Vec<(String, Node)>),
-}
-
-impl Node {
-    fn get(&self, key: &str) -> Option<&Node> {
-        match self {
-            Node::Map(m) => m.iter().find(|(k, _)| k == key).map(|(_, v)| v),
-            _ => None,
-        }
-    }
-
-    fn number(&self) -> Option<f64> {
-        match self {
-            Node::Scalar(s) => s.trim().parse().ok(),
-            _ => None,
-        }
-    }
-
-    fn numbers(&self) -> Option<Vec<f64>> {
-        match self {
-            Node::Seq(v) => v.iter().map(Node::number).collect(),
-            _ => None,
-        }
-    }
-}
-
-/// Strips a comment (a `#` outside quotes, at the start or after a space).
-fn strip_comment(line: &str) -> &str {
-    let (mut sq, mut dq, mut prev) = (false, false, ' ');
-    for (i, c) in line.char_indices() {
-        match c {
-            '\'' if !dq => sq = !sq,
-            '"' if !sq => dq = !dq,
-            '#' if !sq && !dq && prev.is_whitespace() => return &line[..i],
-            _ => {}
-        }
-        prev = c;
-    }
-    line
-}
-
-/// Removes `!!tag` and `!tag` tokens outside quotes.
-fn strip_tags(s: &str) -> String {
-    let mut out = String::with_capacity(s.len());
-    let mut it = s.chars().peekable();
-    let (mut sq, mut dq) = (false, false);
-    while let Some(c) = it.next() {
-        match c {
-            '\'' if !dq => sq = !sq,
-            '"' if !sq => dq = !dq,
-            '!' if !sq && !dq => {
-                while it.peek().is_some_and(|c| !c.is_whitespace() && *c != ',' && *c != ']' && *c != '}') {
-                    it.next();
-                }
-                continue;
-            }
-            _ => {}
-        }
-        out.push(c);
-    }
-    out
-}
-
-/// Parses a flow value: `[a, b]`, `{k: v}` or a scalar.
-fn parse_flow(s: &str) -> Result<Node, String> {
-    let mut chars: Vec<char> = s.trim().chars().collect();
-    chars.push('\0');
-    let mut pos = 0;
-    let node = flow_value(&chars, &mut pos)?;
-    skip_ws(&chars, &mut pos);
-    if chars[pos] != '\0' {
-        return Err(format!("unexpected `{}` after a value in `{}`", chars[pos], s.trim()));
-    }
-    Ok(node)
-}
-
-fn skip_ws(c: &[char], pos: &mut usize) {
-    while c[*pos] != '\0' && c[*pos].is_whitespace() {
-        *pos += 1;
-    }
-}
-
-fn flow_scalar(c: &[char], pos: &mut usize, stops: &[char]) -> Result<String, String> {
-    skip_ws(c, pos);
-    if c[*pos] == '"' || c[*pos] == '\'' {
-        let q = c[*pos];
-        *pos += 1;
-        let start = *pos;
-        while c[*pos] != q {
-            if c[*pos] == '\0' {
-                return Err("an unterminated quoted string".into());
-            }
-            *pos += 1;
-        }
-        let s: String = c[start..*pos].iter().collect();
-        *pos += 1;
-        return Ok(s);
-    }
-    let start = *pos;
-    while c[*pos] != '\0' && !stops.contains(&c[*pos]) {
-        // `key: value` inside a flow map: the colon needs a space after it.
-        if c[*pos] == ':' && stops.contains(&':') && (c[*pos + 1].is_whitespace() || c[*pos + 1] == '\0') {
-            break;
-        }
-        *pos += 1;
-    }
-    Ok(c[start..*pos].iter().collect::<String>().trim().to_string())
-}
-
-fn flow_value(c: &[char], pos: &mut usize) -> Result<Node, String> {
-    skip_ws(c, pos);
-    match c[*pos] {
-        '[' => {
-            *pos += 1;
-            let mut v = Vec::new();
-            loop {
-                skip_ws(c, pos);
-                if c[*pos] == ']' {
-                    *pos += 1;
-                    return Ok(Node::Seq(v));
-                }
-                v.push(if matches!(c[*pos], '[' | '{') { flow_value(c, pos)? } else { Node::Scalar(flow_scalar(c, pos, &[',', ']'])?) });
-                skip_ws(c, pos);
-                match c[*pos] {
-                    ',' => *pos += 1,
-                    ']' => {}
-                    x => return Err(format!("expected `,` or `]` in a sequence, found `{x}`")),
-                }
-            }
-        }
-        '{' => {
-            *pos += 1;
-            let mut m = Vec::new();
-            loop {
-                skip_ws(c, pos);
-                if c[*pos] == '}' {
-                    *pos += 1;
-                    return Ok(Node::Map(m));
-                }
-                let k = flow_scalar(c, pos, &[':', ',', '}'])?;
-                skip_ws(c, pos);
-                if c[*pos] != ':' {
-                    return Err(format!("expected `:` after key `{k}`"));
-                }
-                *pos += 1;
-                skip_ws(c, pos);
-                let v = if matches!(c[*pos], '[' | '{') { flow_value(c, pos)? } else { Node::Scalar(flow_scalar(c, pos, &[',', '}'])?) };
-                m.push((k, v));
-                skip_ws(c, pos);
-                match c[*pos] {
-                    ',' => *pos += 1,
-                    '}' => {}
-                    x => return Err(format!("expected `,` or `}}` in a mapping, found `{x}`")),
-                }
-            }
-        }
-        _ => Ok(Node::Scalar(flow_scalar(c, pos, &[])?)),
-    }
-}
-
-/// Parses the YAML subset of the module doc into a mapping.
-fn parse_yaml(text: &str) -> Result<Node, String> {
-    // Logical lines: comments and directives dropped, open brackets joined.
-    let mut lines: Vec<(usize, String)> = Vec::new();
-    let mut pending: Option<(usize, String, i32)> = None;
-    for raw in text.lines() {
-        let l = strip_tags(strip_comment(raw));
-        if pending.is_none() && (l.trim().is_empty() || l.trim_start().starts_with('%') || l.trim() == "---" || l.trim() == "...") {
-            continue;
-        }
-        let depth: i32 = l
-            .chars()
-            .map(|c| match c {
-                '[' | '{' => 1,
-                ']' | '}' => -1,
-                _ => 0,
-            })
-            .sum();
-        match pending.take() {
-            Some((ind, mut acc, d)) => {
-                acc.push(' ');
-                acc.push_str(l.trim());
-                let d = d + depth;
-                if d > 0 { pending = Some((ind, acc, d)) } else { lines.push((ind, acc)) }
-            }
-            None => {
-                let ind = l.len() - l.trim_start().len();
-                if depth > 0 { pending = Some((ind, l.trim().to_string(), depth)) } else { lines.push((ind, l.trim().to_string())) }
-            }
-        }
-    }
-    if pending.is_some() {
-        return Err("an unclosed `[` or `{`".into());
-    }
-    let mut pos = 0;
-    let node = block_map(&lines, &mut pos, 0)?;
-    if pos < lines.len() {
-        return Err(format!("unexpected indentation at `{}`", lines[pos].1));
-    }
-    Ok(node)
-}
-
-fn block_map(lines: &[(usize, String)], pos: &mut usize, indent: usize) -> Result<Node, String> {
-    let mut m = Vec::new();
-    while *pos < lines.len() && lines[*pos].0 == indent {
-        let line = &lines[*pos].1;
-        let Some(colon) = line.find(": ").or_else(|| line.ends_with(':').then(|| line.len() - 1)) else {
-            return Err(format!("expected `key: value`, found `{line}`"));
-        };
-        let key = line[..colon].trim().trim_matches('"').trim_matches('\'').to_string();
-        let rest = line[colon + 1..].trim();
-        *pos += 1;
-        let value = if rest.is_empty() {
-            match lines.get(*pos) {
-                Some(&(ind, _)) if ind > indent => block_map(lines, pos, ind)?,
-                _ => Node::Scalar(String::new()),
-            }
-        } else {
-            parse_flow(rest).map_err(|e| format!("`{key}`: {e}"))?
-        };
-        m.push((key, value));
-    }
-    Ok(Node::Map(m))
-}
+use yaml_rust2::{Yaml, YamlLoader};
 
 /// A camera's calibration: intrinsics and distortion.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -255,36 +30,151 @@ pub struct Calibration {
     pub distortion: Distortion,
 }
 
-fn matrix(root: &Node, key: &str, rows: usize, cols: usize) -> Result<Vec<f64>, String> {
-    let node = root.get(key).ok_or_else(|| format!("no `{key}`"))?;
-    let data = match node {
-        Node::Seq(_) => node.numbers(),
-        _ => node.get("data").and_then(Node::numbers),
+/// What a calibration needs, whatever the file's format: the image size, K
+/// row-major, the distortion coefficients, the distortion model's name where
+/// the file gives one and OpenCV's fisheye flag.
+struct Fields {
+    width: f64,
+    height: f64,
+    k: Vec<f64>,
+    d: Vec<f64>,
+    model: Option<String>,
+    fisheye: Option<f64>,
+}
+
+/// A YAML number: an integer or a float scalar (a quoted string is not one).
+fn yaml_number(y: &Yaml) -> Option<f64> {
+    match y {
+        Yaml::Integer(i) => Some(*i as f64),
+        Yaml::Real(_) => y.as_f64(),
+        _ => None,
     }
-    .ok_or_else(|| format!("`{key}` has no list of numbers `data`"))?;
-    for (field, want) in [("rows", rows), ("cols", cols)] {
-        if let Some(n) = node.get(field).and_then(Node::number)
+}
+
+/// The numbers of a YAML matrix: a mapping with `data` (and optional `rows`,
+/// `cols`, checked against `rows` x `cols` where those are not 0), or a plain
+/// sequence.
+fn yaml_matrix(root: &Yaml, key: &str, rows: usize, cols: usize) -> Result<Vec<f64>, String> {
+    let node = &root[key];
+    let seq = match node {
+        Yaml::BadValue => return Err(format!("no `{key}`")),
+        Yaml::Array(_) => node,
+        Yaml::Hash(_) => &node["data"],
+        _ => return Err(format!("`{key}` is neither a matrix (rows, cols, data) nor a list of numbers")),
+    };
+    let data = seq
+        .as_vec()
+        .ok_or_else(|| format!("`{key}` has no list of numbers `data`"))?
+        .iter()
+        .enumerate()
+        .map(|(i, y)| yaml_number(y).ok_or_else(|| format!("`{key}` element {} is not a number: {y:?}", i + 1)))
+        .collect::<Result<Vec<f64>, String>>()?;
+    let dims = [("rows", &node["rows"]), ("cols", &node["cols"])].map(|(f, y)| (f, yaml_number(y)));
+    check_matrix(key, &data, dims, rows, cols)?;
+    Ok(data)
+}
+
+/// Checks a matrix's stated `rows`, `cols` (where the file gives them) and its
+/// element count against the expected rows x cols (0: any).
+fn check_matrix(key: &str, data: &[f64], dims: [(&str, Option<f64>); 2], rows: usize, cols: usize) -> Result<(), String> {
+    let stated: Vec<f64> = dims.iter().filter_map(|d| d.1).collect();
+    for ((field, n), want) in dims.iter().zip([rows, cols]) {
+        if let Some(n) = n
             && want > 0
-            && n != want as f64
+            && *n != want as f64
         {
             return Err(format!("`{key}.{field}` is {n}, expected {want}"));
         }
     }
+    if stated.len() == 2 && stated[0] * stated[1] != data.len() as f64 {
+        return Err(format!("`{key}` has {} numbers, but rows x cols = {} x {}", data.len(), stated[0], stated[1]));
+    }
     if rows * cols > 0 && data.len() != rows * cols {
         return Err(format!("`{key}` has {} numbers, expected {}", data.len(), rows * cols));
     }
-    Ok(data)
+    Ok(())
 }
 
-impl Calibration {
-    /// Reads a ROS camera_info YAML or an OpenCV FileStorage YAML, telling
-    /// them apart by their keys (`camera_matrix` + `distortion_coefficients`
-    /// in both; ROS's `distortion_model` must be `plumb_bob` or
-    /// `rational_polynomial` with zero rational terms).
-    pub fn from_yaml(text: &str) -> Result<Self, String> {
-        let root = parse_yaml(text)?;
-        let num = |k: &str| root.get(k).and_then(Node::number).ok_or_else(|| format!("no number `{k}`"));
-        let (width, height) = (num("image_width")?, num("image_height")?);
+/// The first child element of `n` named `k`.
+fn xml_child<'a, 'i>(n: roxmltree::Node<'a, 'i>, k: &str) -> Option<roxmltree::Node<'a, 'i>> {
+    n.children().find(|c| c.is_element() && c.tag_name().name() == k)
+}
+
+impl Fields {
+    fn from_yaml(text: &str) -> Result<Self, String> {
+        // OpenCV writes `%YAML:1.0`, which is not a YAML directive (`%YAML 1.x`).
+        let text = match text.strip_prefix("%YAML:1.0") {
+            Some(rest) => rest,
+            None => text,
+        };
+        let docs = YamlLoader::load_from_str(text).map_err(|e| format!("not YAML: {e}"))?;
+        let root = docs.first().ok_or("an empty YAML file")?;
+        if root.as_hash().is_none() {
+            return Err("the YAML file is not a mapping of keys".into());
+        }
+        let num = |k: &str| match &root[k] {
+            Yaml::BadValue => Err(format!("no `{k}`")),
+            y => yaml_number(y).ok_or_else(|| format!("`{k}` is not a number: {y:?}")),
+        };
+        let (width, height, k) = (num("image_width")?, num("image_height")?, yaml_matrix(root, "camera_matrix", 3, 3)?);
+        let d = match &root["distortion_coefficients"] {
+            Yaml::BadValue if !root["dist_coeffs"].is_badvalue() => yaml_matrix(root, "dist_coeffs", 0, 0)?,
+            _ => yaml_matrix(root, "distortion_coefficients", 0, 0)?,
+        };
+        let model = match &root["distortion_model"] {
+            Yaml::BadValue => None,
+            Yaml::String(s) => Some(s.clone()),
+            y => return Err(format!("`distortion_model` is not a name: {y:?}")),
+        };
+        Ok(Self {
+            width,
+            height,
+            k,
+            d,
+            model,
+            fisheye: yaml_number(&root["fisheye_model"]),
+        })
+    }
+
+    fn from_xml(text: &str) -> Result<Self, String> {
+        let doc = roxmltree::Document::parse(text).map_err(|e| format!("not XML: {e}"))?;
+        let root = doc.root_element();
+        if root.tag_name().name() != "opencv_storage" {
+            return Err(format!("the XML root is <{}>, not OpenCV's <opencv_storage>", root.tag_name().name()));
+        }
+        let child = xml_child;
+        let text_of = |n: roxmltree::Node<'_, '_>| n.text().unwrap_or("").trim().to_string();
+        let parse = |k: &str, s: &str| s.parse::<f64>().map_err(|_| format!("<{k}> `{s}` is not a number"));
+        let num = |k: &str| -> Result<f64, String> {
+            let n = child(root, k).ok_or_else(|| format!("no <{k}>"))?;
+            parse(k, &text_of(n))
+        };
+        let matrix = |k: &str, rows: usize, cols: usize| -> Result<Vec<f64>, String> {
+            let n = child(root, k).ok_or_else(|| format!("no <{k}>"))?;
+            if let Some(t) = n.attribute("type_id")
+                && t != "opencv-matrix"
+            {
+                return Err(format!("<{k}> has type_id `{t}`, not opencv-matrix"));
+            }
+            let data = child(n, "data").ok_or_else(|| format!("<{k}> has no <data>"))?;
+            let v = text_of(data).split_whitespace().map(|s| parse(k, s)).collect::<Result<Vec<f64>, String>>()?;
+            let dim = |f: &str| -> Result<Option<f64>, String> { child(n, f).map(|c| parse(&format!("{k}.{f}"), &text_of(c))).transpose() };
+            check_matrix(k, &v, [("rows", dim("rows")?), ("cols", dim("cols")?)], rows, cols)?;
+            Ok(v)
+        };
+        let fisheye = child(root, "fisheye_model").map(|n| parse("fisheye_model", &text_of(n))).transpose()?;
+        Ok(Self {
+            width: num("image_width")?,
+            height: num("image_height")?,
+            k: matrix("camera_matrix", 3, 3)?,
+            d: matrix("distortion_coefficients", 0, 0)?,
+            model: None,
+            fisheye,
+        })
+    }
+
+    fn calibration(self) -> Result<Calibration, String> {
+        let (width, height) = (self.width, self.height);
         if !(width >= 1.0
             && height >= 1.0
             && width.fract() == 0.0
@@ -294,28 +184,51 @@ impl Calibration {
         {
             return Err(format!("image size {width} x {height} is not a positive whole number of pixels"));
         }
-        let k = matrix(&root, "camera_matrix", 3, 3)?;
+        let k = &self.k;
         if k[1] != 0.0 {
             return Err(format!("camera_matrix has a skew of {}: not supported", k[1]));
         }
-        if let Some(Node::Scalar(model)) = root.get("distortion_model")
+        if [k[3], k[6], k[7]] != [0.0; 3] || k[8] != 1.0 {
+            return Err(format!("camera_matrix's last rows are not [0 fy cy; 0 0 1]: {:?}", &k[3..]));
+        }
+        if let Some(model) = &self.model
             && !matches!(model.as_str(), "plumb_bob" | "rational_polynomial")
         {
             return Err(format!("distortion_model `{model}`: only plumb_bob (k1, k2, p1, p2, k3) is supported"));
         }
-        let d = matrix(&root, "distortion_coefficients", 0, 0).or_else(|_| matrix(&root, "dist_coeffs", 0, 0))?;
+        if let Some(f) = self.fisheye
+            && f != 0.0
+        {
+            return Err("fisheye_model is set: only the plumb_bob model (k1, k2, p1, p2, k3) is supported".into());
+        }
         let intrinsics = Intrinsics { width: width as u32, height: height as u32, px: k[0], py: k[4], u0: k[2], v0: k[5] };
         intrinsics.validate().map_err(|e| e.to_string())?;
-        Ok(Self { intrinsics, distortion: Distortion::from_opencv(&d)? })
+        Ok(Calibration { intrinsics, distortion: Distortion::from_opencv(&self.d)? })
+    }
+}
+
+impl Calibration {
+    /// Reads a ROS camera_info YAML or an OpenCV FileStorage YAML (module doc).
+    pub fn from_yaml(text: &str) -> Result<Self, String> {
+        Fields::from_yaml(text)?.calibration()
     }
 
-    /// Reads a calibration file (either YAML of the module doc).
+    /// Reads an OpenCV FileStorage XML (module doc).
+    pub fn from_xml(text: &str) -> Result<Self, String> {
+        Fields::from_xml(text)?.calibration()
+    }
+
+    /// Reads either format, XML when the text starts with `<`.
+    pub fn from_text(text: &str) -> Result<Self, String> {
+        if text.trim_start().starts_with('<') { Self::from_xml(text) } else { Self::from_yaml(text) }
+    }
+
+    /// Reads a calibration file (any format of the module doc).
     pub fn from_file(path: &Path) -> Result<Self, CameraError> {
         let shown = path.display().to_string();
         let text = std::fs::read_to_string(path).map_err(|source| CameraError::Io { path: shown.clone(), source })?;
-        Self::from_yaml(&text).map_err(|message| CameraError::Parse { path: shown, message })
+        Self::from_text(&text).map_err(|message| CameraError::Parse { path: shown, message })
     }
-
     /// The ROS camera_info YAML of this calibration (`camera_calibration`'s
     /// layout): K = [px 0 u0; 0 py v0; 0 0 1], D = (k1, k2, p1, p2, k3)
     /// `plumb_bob`, R = I, P = [K | 0].
@@ -341,60 +254,39 @@ impl Calibration {
 mod tests {
     use super::*;
 
-    const ROS: &str = "image_width: 656
-image_height: 494
-camera_name: jai_cm030
-camera_matrix:
-  rows: 3
-  cols: 3
-  data: [1081.5, 0, 327.2, 0, 1080.9, 246.8, 0, 0, 1]
-distortion_model: plumb_bob
-distortion_coefficients:
-  rows: 1
-  cols: 5
-  data: [-0.12, 0.08, 0.001, -0.0005, 0]
-rectification_matrix:
-  rows: 3
-  cols: 3
-  data: [1, 0, 0, 0, 1, 0, 0, 0, 1]
-projection_matrix:
-  rows: 3
-  cols: 4
-  data: [1081.5, 0, 327.2, 0, 0, 1080.9, 246.8, 0, 0, 0, 1, 0]
-";
+    const OST: &str = include_str!("../tests/data/calib/ost.yaml");
+    const INFO: &str = include_str!("../tests/data/calib/camera_info_manager.yaml");
+    const CV_YAML: &str = include_str!("../tests/data/calib/opencv_calibration.yml");
+    const CV_XML: &str = include_str!("../tests/data/calib/opencv_calibration.xml");
 
-    const OPENCV: &str = "%YAML:1.0
----
-calibration_time: \"Tue 01 Jan 2030\"
-image_width: 656
-image_height: 494
-camera_matrix: !!opencv-matrix
-   rows: 3
-   cols: 3
-   dt: d
-   data: [ 1.0815e+03, 0., 3.272e+02, 0., 1.0809e+03,
-       2.468e+02, 0., 0., 1. ]
-distortion_coefficients: !!opencv-matrix
-   rows: 5
-   cols: 1
-   dt: d
-   data: [ -1.2e-01, 8.0e-02, 1.0e-03, -5.0e-04, 0. ]
-avg_reprojection_error: 0.21 # pixels
-";
+    fn want() -> Calibration {
+        Calibration {
+            intrinsics: Intrinsics { width: 656, height: 494, px: 1081.50713, py: 1080.93741, u0: 327.21548, v0: 246.80133 },
+            distortion: Distortion { k1: -0.120372, k2: 0.079863, p1: 0.001025, p2: -0.000504, k3: 0.0 },
+        }
+    }
 
     #[test]
-    fn reads_ros_and_opencv_alike() {
-        let a = Calibration::from_yaml(ROS).unwrap();
-        let b = Calibration::from_yaml(OPENCV).unwrap();
-        assert_eq!(a, b);
-        assert_eq!((a.intrinsics.width, a.intrinsics.height), (656, 494));
-        assert_eq!((a.intrinsics.px, a.intrinsics.v0), (1081.5, 246.8));
-        assert_eq!(a.distortion.to_opencv(), [-0.12, 0.08, 0.001, -0.0005, 0.0]);
+    fn reads_every_format_alike() {
+        for (name, text) in [("ost", OST), ("camera_info_manager", INFO), ("opencv yaml", CV_YAML), ("opencv xml", CV_XML)] {
+            let c = Calibration::from_text(text).unwrap_or_else(|e| panic!("{name}: {e}"));
+            let w = want();
+            assert_eq!((c.intrinsics.width, c.intrinsics.height), (656, 494), "{name}");
+            let (a, b) = (c.intrinsics, w.intrinsics);
+            for (x, y) in [(a.px, b.px), (a.py, b.py), (a.u0, b.u0), (a.v0, b.v0)] {
+                assert!((x - y).abs() < 1e-9, "{name}: {x} vs {y}");
+            }
+            for (x, y) in c.distortion.to_opencv().iter().zip(w.distortion.to_opencv()) {
+                assert!((x - y).abs() < 1e-12, "{name}: {x} vs {y}");
+            }
+        }
+        assert_eq!(Calibration::from_yaml(OST).unwrap(), want());
+        assert_eq!(Calibration::from_xml(CV_XML).unwrap(), Calibration::from_yaml(CV_YAML).unwrap());
     }
 
     #[test]
     fn camera_info_round_trips() {
-        let a = Calibration::from_yaml(ROS).unwrap();
+        let a = want();
         let text = a.to_camera_info_yaml("sim");
         assert_eq!(Calibration::from_yaml(&text).unwrap(), a);
         assert!(text.contains("distortion_model: plumb_bob"));
@@ -402,11 +294,40 @@ avg_reprojection_error: 0.21 # pixels
 
     #[test]
     fn bad_files_say_why() {
-        assert!(Calibration::from_yaml("image_width: 656\n").unwrap_err().contains("image_height"));
-        let e = Calibration::from_yaml(&ROS.replace("plumb_bob", "equidistant")).unwrap_err();
+        let err = |r: Result<Calibration, String>| r.unwrap_err();
+        assert!(err(Calibration::from_yaml("image_width: 656\n")).contains("image_height"));
+        let e = err(Calibration::from_yaml(&OST.replace("plumb_bob", "equidistant")));
         assert!(e.contains("equidistant"), "{e}");
-        let e = Calibration::from_yaml(&ROS.replace("[1081.5, 0, 327.2, 0, 1080.9, 246.8, 0, 0, 1]", "[1, 2, 3]")).unwrap_err();
+        let e = err(Calibration::from_yaml(&INFO.replace("[1081.50713, 0, 327.21548, 0, 1080.93741, 246.80133, 0, 0, 1]", "[1, 2, 3]")));
         assert!(e.contains("camera_matrix"), "{e}");
-        assert!(Calibration::from_yaml("camera_matrix: [1, 2").is_err());
+        let e = err(Calibration::from_yaml("camera_matrix: [1, 2"));
+        assert!(e.contains("not YAML"), "{e}");
+        let e = err(Calibration::from_yaml(&INFO.replace("image_width: 656", "image_width: \"656\"")));
+        assert!(e.contains("image_width"), "{e}");
+        let e = err(Calibration::from_yaml(&CV_YAML.replace("fisheye_model: 0", "fisheye_model: 1")));
+        assert!(e.contains("fisheye"), "{e}");
+        let e = err(Calibration::from_yaml(&CV_YAML.replace("rows: 5", "rows: 4")));
+        assert!(e.contains("distortion_coefficients"), "{e}");
+        let e = err(Calibration::from_yaml(&OST.replace("0.079863", "nope")));
+        assert!(e.contains("`distortion_coefficients` element 2"), "{e}");
+        let e = err(Calibration::from_yaml("- 1\n- 2\n"));
+        assert!(e.contains("mapping"), "{e}");
+        // XML.
+        let e = err(Calibration::from_xml(&CV_XML.replace("</opencv_storage>", "")));
+        assert!(e.contains("not XML"), "{e}");
+        let e = err(Calibration::from_xml(&CV_XML.replace("opencv_storage", "storage")));
+        assert!(e.contains("opencv_storage"), "{e}");
+        let e = err(Calibration::from_xml(&CV_XML.replace("1.0809374100000000e+03", "x")));
+        assert!(e.contains("camera_matrix") && e.contains("`x`"), "{e}");
+        let e = err(Calibration::from_xml(&CV_XML.replace("<image_height>494</image_height>", "")));
+        assert!(e.contains("image_height"), "{e}");
+        let e = err(Calibration::from_xml(&CV_XML.replace(" 0. 0. 1.</data>", " 0. 1.</data>")));
+        assert!(e.contains("camera_matrix"), "{e}");
+        let e = err(Calibration::from_xml(&CV_XML.replace("<fisheye_model>0", "<fisheye_model>1")));
+        assert!(e.contains("fisheye"), "{e}");
+        assert!(matches!(
+            Calibration::from_file(Path::new("/nonexistent/calib.yaml")),
+            Err(CameraError::Io { .. })
+        ));
     }
 }
