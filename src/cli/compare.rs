@@ -1,7 +1,7 @@
 //! `moment-servo compare`: Tasks 1-4 x every method, in parallel, to one table.
 
 use super::run::estimator;
-use super::source::{RendererArg, SERVO_SUPERSAMPLE, make_source};
+use super::source::{RendererArg, SERVO_SUPERSAMPLE, scene_source};
 use crate::report::figures::{MethodRun, write_task_figures};
 use crate::report::{McapOut, mcap_scene, run_to_dir_with};
 use anyhow::{Context, Result};
@@ -57,7 +57,7 @@ fn one(scene_path: &Path, method: Method, args: &Args) -> (Cell, Vec<Step>) {
     let dir = out.join(format!("{name}_{}", method.name()));
     let result = (|| -> Result<(Summary, Vec<Step>)> {
         let scene = Scene::open(scene_path)?;
-        let (src, _) = make_source(renderer, scene.camera, supersample)?;
+        let (src, _) = scene_source(renderer, &scene, supersample)?;
         let est = estimator(method, &scene, None)?;
         let servo = Servo::new(scene.servo_config(method), &scene.target, src.as_ref(), est.as_deref(), &scene.desired.c_t_o)?;
         let mut plant = RobotPlant::new(SimWorld::for_scene(&scene, SimConfig::default())?);

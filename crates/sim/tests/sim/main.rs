@@ -1,6 +1,7 @@
 //! The sim crate's integration tests, one binary: the arm's kinematics
 //! against rapier, joint tracking, the scenes, and the closed loop on the
-//! simulated PUMA 260 (every task and method against its golden outcome).
+//! simulated PUMA 260 (every task and method against its golden outcome,
+//! and Task 1 and Task 3 with the realistic camera against theirs).
 
 #[path = "../../../core/tests/common/mod.rs"]
 mod common;
@@ -9,5 +10,6 @@ mod realistic;
 mod robot_kinematics;
 mod scenes;
 mod servo_golden;
+mod servo_golden_jai;
 mod servo_tasks;
 mod sim_tracking;
