@@ -63,22 +63,23 @@ fn conditions() -> Vec<(&'static str, &'static str, Option<SensorModel>)> {
     vec![
         ("ideal", "the exact polygon", None),
         ("jai", "JAI defaults", Some(d)),
-        ("noisy", "4x read noise (48 e-), exposure 1/4 (white at 17.5 % of full well)", Some(SensorModel {
-            read_noise_e: 4.0 * d.read_noise_e,
-            exposure_fill: d.exposure_fill / 4.0,
-            ..d
-        })),
+        (
+            "noisy",
+            "4x read noise (48 e-), exposure 1/4 (white at 17.5 % of full well)",
+            Some(SensorModel { read_noise_e: 4.0 * d.read_noise_e, exposure_fill: d.exposure_fill / 4.0, ..d }),
+        ),
         ("defocus", "f/5.6 focused at 0.1 m (blur disc 11 px at 0.3 m)", Some(SensorModel { f_number: 5.6, focus_m: 0.1, ..d })),
-        ("distortion-uncorrected", "the default distortion (k1 -0.12, k2 0.08), moments not corrected", Some(SensorModel {
-            correct_distortion: false,
-            ..d
-        })),
+        (
+            "distortion-uncorrected",
+            "the default distortion (k1 -0.12, k2 0.08), moments not corrected",
+            Some(SensorModel { correct_distortion: false, ..d }),
+        ),
         ("strong-distortion", "k1 -0.30, k2 0.12, corrected", Some(SensorModel { distortion: strong, ..d })),
-        ("strong-distortion-uncorrected", "k1 -0.30, k2 0.12, not corrected", Some(SensorModel {
-            distortion: strong,
-            correct_distortion: false,
-            ..d
-        })),
+        (
+            "strong-distortion-uncorrected",
+            "k1 -0.30, k2 0.12, not corrected",
+            Some(SensorModel { distortion: strong, correct_distortion: false, ..d }),
+        ),
         ("no-clutter", "black card fills the view (no table, no distractors)", Some(SensorModel { clutter: false, ..d })),
         ("no-noise", "JAI defaults without shot and read noise", Some(SensorModel { noise_scale: 0.0, ..d })),
     ]
@@ -236,7 +237,9 @@ fn tilt_table(sc: &Scene, net: &NnTilt) {
     println!("|---|---|---|---|---|---|---|");
     let n = 24;
     for &z in &[0.1, 0.2, 0.3] {
-        for &(noise, read_x, fill_x) in &[(0.0, 1.0, 1.0), (1.0, 1.0, 1.0), (2.0, 1.0, 1.0), (4.0, 1.0, 1.0), (1.0, 4.0, 0.25), (8.0, 1.0, 1.0)] {
+        for &(noise, read_x, fill_x) in
+            &[(0.0, 1.0, 1.0), (1.0, 1.0, 1.0), (2.0, 1.0, 1.0), (4.0, 1.0, 1.0), (1.0, 4.0, 0.25), (8.0, 1.0, 1.0)]
+        {
             let m = SensorModel {
                 noise_scale: noise,
                 read_noise_e: base.read_noise_e * read_x,

@@ -126,14 +126,7 @@ impl Fields {
             Yaml::String(s) => Some(s.clone()),
             y => return Err(format!("`distortion_model` is not a name: {y:?}")),
         };
-        Ok(Self {
-            width,
-            height,
-            k,
-            d,
-            model,
-            fisheye: yaml_number(&root["fisheye_model"]),
-        })
+        Ok(Self { width, height, k, d, model, fisheye: yaml_number(&root["fisheye_model"]) })
     }
 
     fn from_xml(text: &str) -> Result<Self, String> {
@@ -325,9 +318,6 @@ mod tests {
         assert!(e.contains("camera_matrix"), "{e}");
         let e = err(Calibration::from_xml(&CV_XML.replace("<fisheye_model>0", "<fisheye_model>1")));
         assert!(e.contains("fisheye"), "{e}");
-        assert!(matches!(
-            Calibration::from_file(Path::new("/nonexistent/calib.yaml")),
-            Err(CameraError::Io { .. })
-        ));
+        assert!(matches!(Calibration::from_file(Path::new("/nonexistent/calib.yaml")), Err(CameraError::Io { .. })));
     }
 }

@@ -730,8 +730,7 @@ impl Pipeline {
             Some(tr) if tr.area > 0.0 && area > 0.0 => (area / tr.area).clamp(1.0 / cfg.area_gate, cfg.area_gate),
             _ => 1.0,
         };
-        self.track =
-            Some(Track { centroid, motion, pixels: n_next.max(1), area, growth, bbox: comp.bbox, mid: (fg + bg) / 2.0 });
+        self.track = Some(Track { centroid, motion, pixels: n_next.max(1), area, growth, bbox: comp.bbox, mid: (fg + bg) / 2.0 });
         if self.template.is_none() {
             self.template = Some(comp.shape());
         }

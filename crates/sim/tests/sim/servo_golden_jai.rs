@@ -71,7 +71,13 @@ fn tasks_1_and_3_with_the_realistic_camera_match_their_golden_outcomes() {
         if let Some(r) = g.path_ratio {
             // The realistic camera's bound: within the sweep's success bound of the desired pose.
             if s.final_pose_error_mm > 1.0 || s.final_pose_error_deg > 1.0 {
-                failures.push(format!("{} {}: pose error {:.3} mm {:.3} deg", g.scene, g.method.name(), s.final_pose_error_mm, s.final_pose_error_deg));
+                failures.push(format!(
+                    "{} {}: pose error {:.3} mm {:.3} deg",
+                    g.scene,
+                    g.method.name(),
+                    s.final_pose_error_mm,
+                    s.final_pose_error_deg
+                ));
             }
             if (s.path_ratio - r).abs() > 0.02 {
                 failures.push(format!("{} {}: path ratio {:.3}, golden {r:.3}", g.scene, g.method.name(), s.path_ratio));
