@@ -137,7 +137,7 @@ fn main() {
     let chosen: Vec<_> = args
         .conditions
         .split(',')
-        .map(|c| all.iter().find(|x| x.0 == c.trim()).unwrap_or_else(|| panic!("unknown condition `{c}` (--conditions list)")).clone())
+        .map(|c| *all.iter().find(|x| x.0 == c.trim()).unwrap_or_else(|| panic!("unknown condition `{c}` (--conditions list)")))
         .collect();
     let n = args.n;
     let spec = SweepSpec {
