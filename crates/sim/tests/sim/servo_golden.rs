@@ -16,42 +16,29 @@ use moment_servo_sim::render::{Renderer, RendererKind, SERVO_SUPERSAMPLE};
 use moment_servo_sim::world::{RobotPlant, SimConfig, SimWorld};
 use rayon::prelude::*;
 
+/// One golden outcome: a run's stop reason and time, and for a converged
+/// run its path ratio.
 #[derive(serde::Deserialize)]
-struct Golden {
-    scene: String,
-    method: Method,
-    reason: moment_servo_core::servo::StopReason,
-    time_s: f64,
-    path_ratio: Option<f64>,
+pub struct Golden {
+    pub scene: String,
+    pub method: Method,
+    pub reason: moment_servo_core::servo::StopReason,
+    pub time_s: f64,
+    pub path_ratio: Option<f64>,
 }
 
-fn run(task: &str, method: Method) -> Summary {
-    let root = moment_servo_core::data_dir();
-    let scene = Scene::load(&root.join(format!("scenes/{task}.toml"))).unwrap();
-    let src = Renderer::new(RendererKind::Cpu, scene.camera, SERVO_SUPERSAMPLE).unwrap();
-    let net: Option<Box<dyn TiltEstimator>> = method.needs_estimator().then(|| {
-        Box::new(NnTilt::new(NetFile::read(&root.join(format!("scenes/nets/{}.json", scene.target.name))).unwrap()).unwrap())
-            as Box<dyn TiltEstimator>
-    });
-    let config = scene.servo_config(method);
-    let servo = Servo::new(config, &scene.target, &src, net.as_deref(), &scene.desired.c_t_o).unwrap();
-    let mut plant = RobotPlant::new(SimWorld::for_scene(&scene, SimConfig::default()).unwrap());
-    common::run_summarised(&servo, &mut plant, task, &scene.desired.c_t_o, |_| {}).0
+/// The golden file `tests/golden/servo/NAME`.
+pub fn read_golden(name: &str) -> Vec<Golden> {
+    let path = moment_servo_core::data_dir().join("tests/golden/servo").join(name);
+    serde_json::from_str(&std::fs::read_to_string(path).unwrap()).unwrap()
 }
 
-#[test]
-fn every_task_and_method_matches_its_golden_outcome() {
-    let golden: Vec<Golden> =
-        serde_json::from_str(&std::fs::read_to_string(moment_servo_core::data_dir().join("tests/golden/servo/outcomes.json")).unwrap())
-            .unwrap();
-    // The golden file covers the paper's method, its ablations and the
-    // baseline as the paper runs it (the first six methods); the baseline's
-    // other forms are measured by `compare` (docs/results.md).
-    assert_eq!(golden.len(), 4 * 6);
-    assert!(Method::ALL[..6].iter().all(|m| golden.iter().filter(|g| g.method == *m).count() == 4));
-    let results: Vec<(String, Summary)> = golden.par_iter().map(|g| (g.scene.clone(), run(&g.scene, g.method))).collect();
+/// Each run against its golden outcome: the same reason, the time within
+/// 1 s, and for a converged golden run a final pose within 1 mm and
+/// `max_deg` of the goal on a path ratio within 0.02. The failures, in words.
+pub fn differences(golden: &[Golden], results: &[Summary], max_deg: f64) -> Vec<String> {
     let mut failures = Vec::new();
-    for (g, (_, s)) in golden.iter().zip(&results) {
+    for (g, s) in golden.iter().zip(results) {
         eprintln!(
             "{} {}: {:?} at {:.2} s, pose error {:.3} mm {:.3} deg, path ratio {:.3}",
             g.scene,
@@ -70,7 +57,7 @@ fn every_task_and_method_matches_its_golden_outcome() {
             failures.push(format!("{} {}: ended at {:.2} s, golden {:.2} s", g.scene, g.method.name(), s.time_s, g.time_s));
         }
         if let Some(r) = g.path_ratio {
-            if s.final_pose_error_mm > 1.0 || s.final_pose_error_deg > 0.1 {
+            if s.final_pose_error_mm > 1.0 || s.final_pose_error_deg > max_deg {
                 failures.push(format!(
                     "{} {}: pose error {:.3} mm {:.3} deg",
                     g.scene,
@@ -84,6 +71,34 @@ fn every_task_and_method_matches_its_golden_outcome() {
             }
         }
     }
+    failures
+}
+
+fn run(task: &str, method: Method) -> Summary {
+    let root = moment_servo_core::data_dir();
+    let scene = Scene::load(&root.join(format!("scenes/{task}.toml"))).unwrap();
+    let src = Renderer::new(RendererKind::Cpu, scene.camera, SERVO_SUPERSAMPLE).unwrap();
+    let net: Option<Box<dyn TiltEstimator>> = method.needs_estimator().then(|| {
+        Box::new(NnTilt::new(NetFile::read(&root.join(format!("scenes/nets/{}.json", scene.target.name))).unwrap()).unwrap())
+            as Box<dyn TiltEstimator>
+    });
+    let config = scene.servo_config(method);
+    let servo = Servo::new(config, &scene.target, &src, net.as_deref(), &scene.desired.c_t_o).unwrap();
+    let mut plant = RobotPlant::new(SimWorld::for_scene(&scene, SimConfig::default()).unwrap());
+    common::run_summarised(&servo, &mut plant, task, &scene.desired.c_t_o, |_| {}).0
+}
+
+#[test]
+fn every_task_and_method_matches_its_golden_outcome() {
+    let golden = read_golden("outcomes.json");
+    // The golden file covers the paper's method, its ablations and the
+    // baseline as the paper runs it (the first six methods); the baseline's
+    // other forms are measured by `compare` (docs/results.md).
+    assert_eq!(golden.len(), 4 * 6);
+    assert!(Method::ALL[..6].iter().all(|m| golden.iter().filter(|g| g.method == *m).count() == 4));
+    let results: Vec<(String, Summary)> = golden.par_iter().map(|g| (g.scene.clone(), run(&g.scene, g.method))).collect();
+    let summaries: Vec<Summary> = results.iter().map(|(_, s)| s.clone()).collect();
+    let mut failures = differences(&golden, &summaries, 0.1);
     // The bar for the paper's method: converged on every task,
     // within 1 mm and 0.1 deg (checked above), on a path at most 1.1 times
     // the straight line.
