@@ -33,15 +33,9 @@ pub fn condition_number(j: &Matrix6<f64>) -> f64 {
 /// `vpMatrix::pseudoInverse(svThreshold)`). The zero matrix for J = 0.
 pub fn truncated_pseudo_inverse(j: &Matrix6<f64>, threshold: f64) -> Matrix6<f64> {
     let svd = j.svd(true, true);
-    let (Some(u), Some(v_t)) = (svd.u, svd.v_t) else { return Matrix6::zeros() };
-    let max = svd.singular_values.max();
-    let mut out = Matrix6::zeros();
-    for (i, &s) in svd.singular_values.iter().enumerate() {
-        if s > threshold * max && s > 0.0 {
-            out += v_t.row(i).transpose() * u.column(i).transpose() / s;
-        }
-    }
-    out
+    // nalgebra's pseudo-inverse zeroes every singular value <= eps.
+    let eps = (threshold * svd.singular_values.max()).max(0.0);
+    svd.pseudo_inverse(eps).unwrap_or_else(|_| Matrix6::zeros())
 }
 
 /// cond(T^-1 J), T = diag(tol): the condition number of J with each row
