@@ -2,7 +2,7 @@
 //! velocity saturation that keeps the twist's direction.
 
 use crate::moments::{Alpha, MomentError};
-use nalgebra::{Matrix6, Vector6};
+use nalgebra::{Matrix6, SVD, U6, Vector6};
 use thiserror::Error;
 
 /// Why the controller could not produce a command.
@@ -20,22 +20,38 @@ pub enum ControlError {
     NoSuchInvariant(usize),
 }
 
-/// cond(J) = sigma_max / sigma_min (infinite when singular).
+/// Most sweeps of the SVD's implicit QR iteration. nalgebra's `SVD::new`
+/// iterates without a bound, and on a matrix with a NaN it never ends; a
+/// 6 x 6 matrix of finite entries converges in a few dozen.
+const SVD_MAX_ITERATIONS: usize = 10_000;
+
+/// J = U diag(sigma) V^T, or `None` where J is not finite or the iteration
+/// does not converge within [`SVD_MAX_ITERATIONS`].
+fn svd(j: &Matrix6<f64>, vectors: bool) -> Option<SVD<f64, U6, U6>> {
+    if !j.iter().all(|x| x.is_finite()) {
+        return None;
+    }
+    SVD::try_new(*j, vectors, vectors, f64::EPSILON, SVD_MAX_ITERATIONS)
+}
+
+/// cond(J) = sigma_max / sigma_min (infinite when singular, NaN when J is
+/// not finite or its SVD does not converge).
 pub fn condition_number(j: &Matrix6<f64>) -> f64 {
-    let sv = j.singular_values();
-    let (mx, mn) = sv.iter().fold((0.0f64, f64::INFINITY), |(a, b), &s| (a.max(s), b.min(s)));
+    let Some(d) = svd(j, false) else { return f64::NAN };
+    let (mx, mn) = d.singular_values.iter().fold((0.0f64, f64::INFINITY), |(a, b), &s| (a.max(s), b.min(s)));
     if mn > 0.0 { mx / mn } else { f64::INFINITY }
 }
 
 /// J^+ = V diag(1/sigma_i if sigma_i > threshold sigma_max, else 0) U^T
 /// with J = U diag(sigma) V^T: the Moore-Penrose pseudo-inverse with the
 /// singular values below `threshold` times the largest one dropped (as
-/// `vpMatrix::pseudoInverse(svThreshold)`). The zero matrix for J = 0.
-pub fn truncated_pseudo_inverse(j: &Matrix6<f64>, threshold: f64) -> Matrix6<f64> {
-    let svd = j.svd(true, true);
+/// `vpMatrix::pseudoInverse(svThreshold)`). The zero matrix for J = 0;
+/// `None` where J is not finite or its SVD does not converge.
+pub fn truncated_pseudo_inverse(j: &Matrix6<f64>, threshold: f64) -> Option<Matrix6<f64>> {
+    let d = svd(j, true)?;
     // nalgebra's pseudo-inverse zeroes every singular value <= eps.
-    let eps = (threshold * svd.singular_values.max()).max(0.0);
-    svd.pseudo_inverse(eps).unwrap_or_else(|_| Matrix6::zeros())
+    let eps = (threshold * d.singular_values.max()).max(0.0);
+    d.pseudo_inverse(eps).ok()
 }
 
 /// cond(T^-1 J), T = diag(tol): the condition number of J with each row
@@ -154,7 +170,7 @@ impl Law {
         }
         let u = match self.inverse {
             Inverse::Exact => -j.lu().solve(&drive).ok_or(ControlError::IllConditioned { cond, max: self.max_condition })?,
-            Inverse::Truncated { threshold } => -truncated_pseudo_inverse(j, threshold) * drive,
+            Inverse::Truncated { threshold } => -truncated_pseudo_inverse(j, threshold).ok_or(ControlError::NotFinite)? * drive,
         };
         if !u.iter().all(|x| x.is_finite()) {
             return Err(ControlError::NotFinite);
@@ -237,11 +253,11 @@ mod tests {
             0.3, 0.0, 0.0, 0.0, 0.7, 0.0, //
             0.0, 0.1, 0.0, 0.2, 0.0, -1.5,
         );
-        let p = truncated_pseudo_inverse(&j, 1e-6);
+        let p = truncated_pseudo_inverse(&j, 1e-6).unwrap();
         assert!((p * j - Matrix6::identity()).amax() < 1e-12);
         // diag(1, 1, 1, 1, 1, 1e-8): the last direction is below 1e-6 sigma_max.
         let weak = Matrix6::from_diagonal(&Vector6::new(1.0, 2.0, 1.0, 1.0, 1.0, 1e-8));
-        let p = truncated_pseudo_inverse(&weak, 1e-6);
+        let p = truncated_pseudo_inverse(&weak, 1e-6).unwrap();
         assert_eq!(p[(5, 5)], 0.0);
         assert!((p[(1, 1)] - 0.5).abs() < 1e-15);
         let law = Law { inverse: Inverse::VISP, ..Law::default() };
@@ -252,10 +268,26 @@ mod tests {
         singular[(2, 2)] = 0.0;
         assert!(law.twist(&singular, &e, None, 0.05, &Vector6::repeat(1.0)).is_ok());
         assert!(Law::default().twist(&singular, &e, None, 0.05, &Vector6::repeat(1.0)).is_err());
-        assert_eq!(truncated_pseudo_inverse(&Matrix6::zeros(), 1e-6), Matrix6::zeros());
+        assert_eq!(truncated_pseudo_inverse(&Matrix6::zeros(), 1e-6), Some(Matrix6::zeros()));
         assert_eq!(Inverse::parse("pinv"), Some(Inverse::VISP));
         assert_eq!(Inverse::parse("lu"), Some(Inverse::Exact));
         assert_eq!(Inverse::parse("qr"), None);
+    }
+
+    /// A J with a NaN (a depth estimate gone NaN) is answered at once:
+    /// nalgebra's unbounded SVD never returns on it, and the loop logs
+    /// cond(J) even for a step whose law failed.
+    #[test]
+    fn a_nan_interaction_matrix_is_refused_not_iterated() {
+        let mut j = -Matrix6::identity();
+        j[(0, 2)] = f64::NAN;
+        assert!(condition_number(&j).is_nan());
+        assert!(scaled_condition_number(&j, &Vector6::repeat(1e-3)).is_nan());
+        assert_eq!(truncated_pseudo_inverse(&j, 1e-6), None);
+        let e = Vector6::repeat(1e-3);
+        for law in [Law::default(), Law { inverse: Inverse::VISP, ..Law::default() }] {
+            assert_eq!(law.twist(&j, &e, None, 0.05, &Vector6::repeat(1.0)), Err(ControlError::NotFinite));
+        }
     }
 
     #[test]

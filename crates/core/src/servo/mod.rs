@@ -520,6 +520,13 @@ impl<'a> Servo<'a> {
             Method::NnTiltDepth => {
                 let (b, g) = est(mu)?;
                 let (z, d) = tilt_corrected_depth(b, g, mu, self.a_star, cfg.z_d);
+                if !(z.is_finite() && z > 0.0) {
+                    return Err(StepFailure::Estimator(format!(
+                        "no tilt-corrected depth: the plane of the estimated tilt (beta {:.1} deg, gamma {:.1} deg) does not face the centroid's ray",
+                        b.to_degrees(),
+                        g.to_degrees()
+                    )));
+                }
                 (b, g, plane_paper(Tilt::new(b, g), d), z)
             }
             Method::TrueAngles => (truth.beta, truth.gamma, plane_paper(Tilt::new(truth.beta, truth.gamma), z_area), z_area),
