@@ -9,7 +9,7 @@
 //! cargo run --release --example robustness -- --n 30 --target star \
 //!     --methods nn,nn-full-turn,nn-constant-depth,tahri2005,tahri2005-sxsy-desired \
 //!     --conditions ideal,jai,noisy,defocus,strong-distortion,strong-distortion-uncorrected,no-clutter
-//! cargo run --release --example robustness -- --tilt
+//! cargo run --release --example robustness -- --tilt [--net NET.json]
 //! cargo run --release --example robustness -- --task task1
 //! ```
 //!
@@ -51,6 +51,9 @@ struct Args {
     /// Print the tilt network's error against the noise level instead.
     #[arg(long)]
     tilt: bool,
+    /// The tilt network (default: the shipped one of the target, scenes/nets/<target>.json).
+    #[arg(long, value_name = "NET.json")]
+    net: Option<std::path::PathBuf>,
     /// Run this task (task1..task4) from its initial view, free camera, every method, JAI defaults, instead.
     #[arg(long)]
     task: Option<String>,
@@ -118,11 +121,9 @@ fn main() {
         None => "task1".into(),
     };
     let sc = Scene::shipped(&task).unwrap();
-    let net = NnTilt::with_target(
-        NetFile::read(std::path::Path::new(&format!("scenes/nets/{}.json", sc.target.name))).unwrap(),
-        sc.target.clone(),
-    )
-    .unwrap();
+    let net_path = args.net.clone().unwrap_or_else(|| format!("scenes/nets/{}.json", sc.target.name).into());
+    let net = NnTilt::with_target(NetFile::read(&net_path).unwrap(), sc.target.clone()).unwrap();
+    eprintln!("tilt network: {}", net_path.display());
     if args.tilt {
         tilt_table(&sc, &net);
         return;

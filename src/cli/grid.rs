@@ -5,6 +5,7 @@ use anyhow::{Context, Result};
 use indicatif::{ProgressBar, ProgressStyle};
 use moment_servo_core::camera::Intrinsics;
 use moment_servo_core::estimator::grid::{GridSpec, generate};
+use moment_servo_core::source::MomentSource;
 use moment_servo_core::target::Target;
 use std::path::PathBuf;
 
@@ -28,6 +29,17 @@ pub struct Args {
     /// Where the moments come from.
     #[arg(long, value_enum, default_value = "exact")]
     renderer: RendererArg,
+    /// Image each view through the realistic camera instead (the JAI
+    /// CM-030 GE model of a scene's `model = "jai"`: blur, distortion
+    /// corrected by the pipeline, vignetting, shot and read noise,
+    /// quantization, the card on its cluttered table): one still frame per
+    /// view, its noise drawn from the view's pose, segmented by the image
+    /// pipeline. Overrides --renderer.
+    #[arg(long)]
+    realistic: bool,
+    /// With --realistic: the noise's scale (0: none; 1: the JAI's).
+    #[arg(long, value_name = "X", default_value_t = 1.0, requires = "realistic")]
+    noise_scale: f64,
     /// Record the features of each view re-centred by a virtual camera
     /// rotation (image centroid on the optical axis), for networks that read
     /// off-centre views that way.
@@ -53,7 +65,13 @@ pub fn run(args: Args) -> Result<()> {
         Some(p) => Intrinsics::from_toml_file(p)?,
         None => Intrinsics::default(),
     };
-    let (source, images) = make_source(args.renderer, cam, SUPERSAMPLE)?;
+    let (source, images, renderer) = if args.realistic {
+        let (s, d) = realistic_stills(cam, &target, args.noise_scale)?;
+        (s, d, if args.noise_scale == 1.0 { "jai".to_string() } else { format!("jai-noise-x{}", args.noise_scale) })
+    } else {
+        let (s, d) = make_source(args.renderer, cam, SUPERSAMPLE)?;
+        (s, d, args.renderer.name().to_string())
+    };
     eprintln!("images: {images}");
     let spec = GridSpec {
         target: target.name.clone(),
@@ -61,7 +79,7 @@ pub fn run(args: Args) -> Result<()> {
         range_deg: args.range_deg,
         step_deg: args.step_deg,
         depth_m: args.depth,
-        renderer: args.renderer.name().into(),
+        renderer,
         recentred: args.recentre,
         extra_depths_m: args.extra_depths.clone(),
         extra_step_deg: args.extra_step_deg,
@@ -93,4 +111,22 @@ pub fn run(args: Args) -> Result<()> {
         args.out.display()
     );
     Ok(())
+}
+
+/// The realistic camera's still frames ([`moment_servo_sim::render::StillFrames`]),
+/// the JAI defaults with the noise scaled by `noise_scale`.
+#[cfg(feature = "sim")]
+fn realistic_stills(cam: Intrinsics, target: &Target, noise_scale: f64) -> Result<(Box<dyn MomentSource>, String)> {
+    use moment_servo_core::sensor::SensorModel;
+    use moment_servo_sim::render::{RealisticCamera, StillFrames};
+    anyhow::ensure!(noise_scale.is_finite() && noise_scale >= 0.0, "--noise-scale must be finite and >= 0, got {noise_scale}");
+    let m = SensorModel { noise_scale, ..SensorModel::default() };
+    // The period only sets motion blur, which still frames do not have.
+    let c = RealisticCamera::new(cam, m, 0.05, target)?;
+    Ok((Box::new(StillFrames(c)), format!("realistic JAI CM-030 GE model, still frames (f/{}, noise x{noise_scale})", m.f_number)))
+}
+
+#[cfg(not(feature = "sim"))]
+fn realistic_stills(_: Intrinsics, _: &Target, _: f64) -> Result<(Box<dyn MomentSource>, String)> {
+    anyhow::bail!("--realistic needs the simulator: build with the default feature `sim`")
 }

@@ -7,7 +7,7 @@ mod realistic;
 
 pub use cpu::CpuRenderer;
 pub use gpu::{ADAPTER_PACKAGES, GpuRenderer};
-pub use realistic::{RawFrame, RealisticCamera};
+pub use realistic::{RawFrame, RealisticCamera, StillFrames};
 
 use image::GrayImage;
 use moment_servo_core::camera::{CameraError, Intrinsics};

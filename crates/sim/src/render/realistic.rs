@@ -454,6 +454,28 @@ impl RealisticCamera {
         Ok((f, region))
     }
 
+    /// The moments of one still frame at c_T_o, independent of every call
+    /// before it: frame number `frame` (its noise), no motion blur, and the
+    /// target acquired afresh by a fresh pipeline seeded with its projected
+    /// centre, as [`MomentSource::moments`] acquires a new view. The
+    /// camera's tracking state is left as it was.
+    pub fn still_moments(&self, target: &Target, c_t_o: &Isometry3<f64>, order: usize, frame: u64) -> Result<Moments, SourceError> {
+        let mut p = self.state.lock().map_err(|_| SourceError::Frame("the camera state lock is poisoned".into()))?.pipeline.clone();
+        p.reset();
+        let c = c_t_o.translation.vector;
+        if c.z > MIN_DEPTH_M {
+            let q = self.model.distortion.project(&self.cam, NormalizedPoint::new(c.x / c.z, c.y / c.z));
+            p.seed((q.u, q.v));
+        }
+        p.config.band_px = self.band_px(c_t_o);
+        let f = self.render(target, &[*c_t_o], None, frame)?;
+        match p.process(&f.view(), order) {
+            Ok((m, _)) => Ok(m),
+            Err(SegmentError::BadFrame(e)) => Err(SourceError::Frame(e)),
+            Err(e) => Err(SourceError::LostTarget(e.to_string())),
+        }
+    }
+
     /// The sub-pixel band of the pipeline at the target's depth: the blur's
     /// 3 sigma, at least 2 pixels (the simulator knows the depth; a
     /// hardware pipeline is configured for its lens).
@@ -510,5 +532,34 @@ impl MomentSource for RealisticCamera {
 impl ImageSource for RealisticCamera {
     fn image(&self, target: &Target, c_t_o: &Isometry3<f64>) -> Result<GrayImage, SourceError> {
         Ok(self.render(target, &[*c_t_o], None, 0)?.to_gray8())
+    }
+}
+
+/// The realistic camera taking one still frame per call
+/// ([`RealisticCamera::still_moments`]): no motion and no tracking from
+/// call to call, and each frame's noise drawn from the pose itself (a hash
+/// of its coordinates), so that a grid rendered in parallel is the same
+/// whatever the thread schedule and two views never share their noise.
+/// The source of training grids rendered through the camera model.
+#[derive(Debug)]
+pub struct StillFrames(pub RealisticCamera);
+
+impl StillFrames {
+    /// The frame number of a view at c_T_o: SplitMix64 over the bits of
+    /// its translation and unit quaternion.
+    pub fn frame_of(c_t_o: &Isometry3<f64>) -> u64 {
+        let q = c_t_o.rotation.coords;
+        let t = c_t_o.translation.vector;
+        [t.x, t.y, t.z, q.x, q.y, q.z, q.w].iter().fold(0x9E37_79B9_7F4A_7C15u64, |h, v| SplitMix64::new(h ^ v.to_bits()).next_u64())
+    }
+}
+
+impl MomentSource for StillFrames {
+    fn moments(&self, target: &Target, c_t_o: &Isometry3<f64>, order: usize) -> Result<Moments, SourceError> {
+        self.0.still_moments(target, c_t_o, order, Self::frame_of(c_t_o))
+    }
+
+    fn intrinsics(&self) -> &Intrinsics {
+        &self.0.cam
     }
 }

@@ -8,7 +8,7 @@ use moment_servo_core::servo::log::{CsvLog, header};
 use moment_servo_core::servo::{FreeCamera, Method, Plant, Servo, StopReason};
 use moment_servo_core::source::{ExactCamera, MomentSource, SourceError};
 use moment_servo_core::target::Target;
-use moment_servo_sim::render::RealisticCamera;
+use moment_servo_sim::render::{RealisticCamera, StillFrames};
 use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
 
 fn central(src: &dyn MomentSource, t: &Target, p: &Isometry3<f64>) -> CentralMoments {
@@ -36,6 +36,30 @@ fn pipeline_moments_are_near_the_exact_ones_at_the_defaults() {
         assert!(da < 1e-3, "tilt {tilt}: area off by {da:.2e}");
         assert!(dc < 0.05, "tilt {tilt}: centroid off by {dc:.3} px");
     }
+}
+
+/// The training grid's still frames: each view's moments depend on its pose
+/// alone (the same in any call order, and unchanged by the camera tracking
+/// another view), two views draw different noise, and the moments stay
+/// near the exact polygon's (area within 1e-3, centroid within 0.05 px).
+#[test]
+fn still_frames_depend_on_the_pose_alone() {
+    let sc = Scene::shipped("task1").unwrap();
+    let stills = StillFrames(RealisticCamera::new(sc.camera, SensorModel::default(), sc.period_s, &sc.target).unwrap());
+    let exact = ExactCamera { cam: sc.camera };
+    let pose = |tilt_deg: f64| {
+        Isometry3::from_parts(Translation3::new(0.0, 0.0, 0.1), UnitQuaternion::from_axis_angle(&Vector3::x_axis(), tilt_deg.to_radians()))
+    };
+    let (p, q) = (pose(10.0), pose(-10.0));
+    let a = stills.moments(&sc.target, &p, 3).unwrap();
+    let _ = stills.moments(&sc.target, &q, 3).unwrap();
+    stills.0.moments(&sc.target, &q, 3).unwrap();
+    let b = stills.moments(&sc.target, &p, 3).unwrap();
+    assert_eq!(a, b, "the same pose gives the same frame");
+    assert_ne!(StillFrames::frame_of(&p), StillFrames::frame_of(&q));
+    let (e, r) = (central(&exact, &sc.target, &p), CentralMoments::from_raw(&a).unwrap());
+    assert!((r.area() / e.area() - 1.0).abs() < 1e-3);
+    assert!(((r.xg() - e.xg()) * sc.camera.px).hypot((r.yg() - e.yg()) * sc.camera.py) < 0.05);
 }
 
 /// In a cluttered frame (distractors brighter and larger than the target
