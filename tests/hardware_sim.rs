@@ -60,7 +60,7 @@ fn a_task_through_the_hardware_backend_converges_like_the_in_process_run() {
     let served = serve_sim(&scene, &SimServeConfig { key, ..SimServeConfig::default() }).unwrap();
     let out = Command::new(env!("CARGO_BIN_EXE_moment-servo"))
         .current_dir(root)
-        .args(["run", "scenes/task1.toml", "--method", "nn", "--backend", "hardware", "--key"])
+        .args(["run", "scenes/task1.toml", "--ideal-camera", "--method", "nn", "--backend", "hardware", "--key"])
         .arg(&key_path)
         .args(["--arm", &format!("udp://{}", served.arm.addr()), "--camera", &format!("sim://{}", served.camera.addr())])
         // This VM deschedules processes for tens of ms even when idle (35 ms
@@ -78,7 +78,7 @@ fn a_task_through_the_hardware_backend_converges_like_the_in_process_run() {
 
     let out = Command::new(env!("CARGO_BIN_EXE_moment-servo"))
         .current_dir(root)
-        .args(["run", "scenes/task1.toml", "--method", "nn", "--renderer", "cpu", "--out"])
+        .args(["run", "scenes/task1.toml", "--ideal-camera", "--method", "nn", "--renderer", "cpu", "--out"])
         .arg(&dir_sim)
         .output()
         .unwrap();
@@ -128,7 +128,7 @@ fn a_controller_without_the_arms_key_is_refused_without_motion() {
     let q0 = served.arm.wait_for(std::time::Duration::from_secs(2), |_| true).unwrap().state.q_rad;
     let attempt = |key: Option<&Path>| {
         let mut cmd = Command::new(env!("CARGO_BIN_EXE_moment-servo"));
-        cmd.current_dir(root).args(["run", "scenes/task1.toml", "--method", "nn", "--backend", "hardware"]);
+        cmd.current_dir(root).args(["run", "scenes/task1.toml", "--ideal-camera", "--method", "nn", "--backend", "hardware"]);
         cmd.args(["--arm", &format!("udp://{}", served.arm.addr()), "--camera", &format!("sim://{}", served.camera.addr())]);
         if let Some(k) = key {
             cmd.arg("--key").arg(k);
@@ -173,7 +173,18 @@ fn a_killed_controller_stops_the_simulated_arm_within_the_stop_bound() {
     let bound = cfg.safety(&robot).stop_bound();
     let mut child = Command::new(env!("CARGO_BIN_EXE_moment-servo"))
         .current_dir(root)
-        .args(["run", "scenes/task1.toml", "--method", "nn", "--backend", "hardware", "--link-timeout-ms", "500", "--key"])
+        .args([
+            "run",
+            "scenes/task1.toml",
+            "--ideal-camera",
+            "--method",
+            "nn",
+            "--backend",
+            "hardware",
+            "--link-timeout-ms",
+            "500",
+            "--key",
+        ])
         .arg(&key_path)
         .args(["--arm", &format!("udp://{}", served.arm.addr()), "--camera", &format!("sim://{}", served.camera.addr())])
         .arg("--out")

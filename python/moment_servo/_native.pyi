@@ -200,6 +200,7 @@ def run(
     renderer: MomentRenderer = "auto",
     supersample: int = 15,
     net: PathOrStr | TiltEstimator | None = None,
+    ideal_camera: bool = False,
 ) -> tuple[dict[str, F64Array], dict[str, Any]]: ...
 def sweep(
     target: TargetSpec | None = None,

@@ -9,12 +9,13 @@ use moment_servo_core::camera::Intrinsics;
 use moment_servo_core::estimator::{NetFile, NnTilt};
 use moment_servo_core::robot::se3;
 use moment_servo_core::scene::{Scene, desired_c_t_o};
+use moment_servo_core::sensor::CameraModel;
 use moment_servo_core::servo::log::{Summary, header, row};
 use moment_servo_core::servo::{Method, Plant, Servo, Step};
 use moment_servo_core::source::{ExactCamera, MomentSource};
 use moment_servo_core::sweep::{RunRow, SweepSpec, initial_pose, parse_runs_csv, run_one, runs_csv, servo_for, stats, summary_md};
 use moment_servo_core::target::Target;
-use moment_servo_sim::render::{RenderError, Renderer, RendererKind};
+use moment_servo_sim::render::{RealisticCamera, RenderError, Renderer, RendererKind};
 use moment_servo_sim::world::{RobotPlant, SimConfig, SimWorld};
 use numpy::{IntoPyArray, PyArray2};
 use pyo3::prelude::*;
@@ -162,7 +163,10 @@ type RunOut = (Vec<String>, Vec<Vec<f64>>, String);
 ///
 /// `scene`: `"task1"` .. `"task4"` (the shipped scenes/taskN.toml) or a
 /// scene file's path. `net`: the tilt network (a name, a path or a
-/// `TiltEstimator`); default the scene's nets/TARGET.json.
+/// `TiltEstimator`); default the scene's nets/TARGET.json. A scene whose
+/// `[camera]` sets `model = "jai"` (the four tasks) images through the
+/// realistic camera model unless `renderer` is `"exact"` or `ideal_camera`
+/// is true (`--ideal-camera`: the ideal camera, the ablation).
 ///
 /// Returns `(log, summary)`: `log` a dict of 1-D arrays, one per column of
 /// the run's log.csv (t_s, s_1..s_6, s_star_*, e_*, u_*, joints, camera
@@ -170,7 +174,7 @@ type RunOut = (Vec<String>, Vec<Vec<f64>>, String);
 /// in degrees where the name says `_deg`), and `summary` the dict of its
 /// summary.json. A run that does not converge is a result, not an error.
 #[pyfunction]
-#[pyo3(signature = (scene = PathBuf::from("task1"), method = "nn", renderer = "auto", supersample = 15, net = None))]
+#[pyo3(signature = (scene = PathBuf::from("task1"), method = "nn", renderer = "auto", supersample = 15, net = None, ideal_camera = false))]
 fn run<'py>(
     py: Python<'py>,
     scene: PathBuf,
@@ -178,6 +182,7 @@ fn run<'py>(
     renderer: &str,
     supersample: u32,
     net: Option<&Bound<'py, PyAny>>,
+    ideal_camera: bool,
 ) -> PyResult<(Bound<'py, PyDict>, Bound<'py, PyAny>)> {
     let m = self::method(method)?;
     let scene = py.detach(|| Scene::open(&scene)).map_err(value)?;
@@ -190,7 +195,13 @@ fn run<'py>(
     let renderer = renderer.to_string();
     let (columns, rows, summary): RunOut = py.detach(move || -> PyResult<RunOut> {
         let est = run_estimator(m, &scene, net)?;
-        let src = moment_source(&renderer, scene.camera, supersample)?;
+        let src: Box<dyn MomentSource> = match scene.camera_model {
+            CameraModel::Realistic(model) if renderer != "exact" && !ideal_camera => {
+                renderer_kind(&renderer)?;
+                Box::new(RealisticCamera::new(scene.camera, model, scene.period_s, &scene.target).map_err(render_err)?)
+            }
+            _ => moment_source(&renderer, scene.camera, supersample)?,
+        };
         let estimator = est.as_ref().map(|e| e as &dyn moment_servo_core::servo::TiltEstimator);
         let servo = Servo::new(scene.servo_config(m), &scene.target, src.as_ref(), estimator, &scene.desired.c_t_o).map_err(value)?;
         let world = SimWorld::for_scene(&scene, SimConfig::default()).map_err(value)?;

@@ -29,6 +29,11 @@ pub struct Args {
     /// How the camera images the target (`exact`: the outline's moments, no pixels).
     #[arg(long, value_enum, default_value = "auto")]
     renderer: RendererArg,
+    /// Image through the ideal camera (the rasterizer's coverage, or the
+    /// exact outline with `--renderer exact`) even where the scene sets the
+    /// realistic one: the ablation of the camera model.
+    #[arg(long)]
+    ideal_camera: bool,
     /// Samples per pixel side of the rasterizers.
     #[arg(long, default_value_t = SERVO_SUPERSAMPLE)]
     supersample: u32,
@@ -57,7 +62,7 @@ fn one(scene_path: &Path, method: Method, args: &Args) -> (Cell, Vec<Step>) {
     let dir = out.join(format!("{name}_{}", method.name()));
     let result = (|| -> Result<(Summary, Vec<Step>)> {
         let scene = Scene::open(scene_path)?;
-        let (src, _) = scene_source(renderer, &scene, supersample)?;
+        let (src, _) = scene_source(renderer, &scene, supersample, args.ideal_camera)?;
         let est = estimator(method, &scene, None)?;
         let servo = Servo::new(scene.servo_config(method), &scene.target, src.as_ref(), est.as_deref(), &scene.desired.c_t_o)?;
         let mut plant = RobotPlant::new(SimWorld::for_scene(&scene, SimConfig::default())?);

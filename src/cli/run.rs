@@ -26,6 +26,11 @@ pub struct Args {
     /// How the camera images the target.
     #[arg(long, value_enum, default_value = "auto")]
     pub renderer: RendererArg,
+    /// Image through the ideal camera (the rasterizer's coverage, or the
+    /// exact outline with `--renderer exact`) even where the scene sets the
+    /// realistic one: the ablation of the camera model.
+    #[arg(long)]
+    pub ideal_camera: bool,
     /// Samples per pixel side of the rasterizers (1: binary image; at most 15 on wgpu).
     #[arg(long, default_value_t = super::source::SERVO_SUPERSAMPLE)]
     pub supersample: u32,
@@ -101,7 +106,7 @@ pub fn default_net(scene: &Scene) -> Result<(String, NetFile)> {
 
 pub fn run(args: Args) -> Result<()> {
     let scene = Scene::open(&args.scene)?;
-    let (src, images_desc) = scene_source(args.renderer, &scene, args.supersample)?;
+    let (src, images_desc) = scene_source(args.renderer, &scene, args.supersample, args.ideal_camera)?;
     let est = estimator(args.method, &scene, args.net.as_deref())?;
     let servo = Servo::new(scene.servo_config(args.method), &scene.target, src.as_ref(), est.as_deref(), &scene.desired.c_t_o)?;
     let images = report_images(&scene)?;

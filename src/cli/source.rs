@@ -60,11 +60,16 @@ fn raster(r: RendererArg, _: Intrinsics, _: u32) -> Result<(Box<dyn MomentSource
 }
 
 /// The moment source of a scene: its realistic camera where the scene's
-/// `[camera]` table sets `model = "jai"` (and the renderer is not `exact`),
-/// else [`make_source`].
-pub fn scene_source(r: RendererArg, scene: &moment_servo_core::scene::Scene, supersample: u32) -> Result<(Box<dyn MomentSource>, String)> {
+/// `[camera]` table sets `model = "jai"` (unless `ideal`, the ablation, or
+/// the renderer is `exact`), else [`make_source`].
+pub fn scene_source(
+    r: RendererArg,
+    scene: &moment_servo_core::scene::Scene,
+    supersample: u32,
+    ideal: bool,
+) -> Result<(Box<dyn MomentSource>, String)> {
     match scene.camera_model {
-        moment_servo_core::sensor::CameraModel::Realistic(m) if r != RendererArg::Exact => realistic(scene, m),
+        moment_servo_core::sensor::CameraModel::Realistic(m) if r != RendererArg::Exact && !ideal => realistic(scene, m),
         _ => make_source(r, scene.camera, supersample),
     }
 }

@@ -1,8 +1,8 @@
-//! CI regression of the realistic camera: the paper's method on Task 1 and
-//! Task 3 on the simulated arm, imaged by the JAI CM-030 GE model
-//! (scenes/examples/task1_jai.toml, task3_jai.toml: blur, distortion,
-//! vignetting, shot and read noise, quantization, motion blur and clutter,
-//! segmented by the pipeline), against committed golden outcomes
+//! CI regression of the realistic camera: the paper's method on the four
+//! tasks on the simulated arm, imaged as the task scenes set it, by the JAI
+//! CM-030 GE model (blur, distortion, vignetting, shot and read noise,
+//! quantization, motion blur and clutter, segmented by the pipeline),
+//! against committed golden outcomes
 //! (tests/golden/servo/outcomes_jai.json; tests/golden/README.md gives the
 //! command). A change to the camera model, the pipeline or the loop that
 //! breaks convergence, ends the run for another reason, or bends its path
@@ -22,7 +22,7 @@ use rayon::prelude::*;
 
 fn run(scene_name: &str, method: Method) -> Summary {
     let root = moment_servo_core::data_dir();
-    let scene = Scene::load(&root.join(format!("scenes/examples/{scene_name}.toml"))).unwrap();
+    let scene = Scene::load(&root.join(format!("scenes/{scene_name}.toml"))).unwrap();
     let CameraModel::Realistic(model) = scene.camera_model else { panic!("{scene_name} has no realistic camera") };
     let src = RealisticCamera::new(scene.camera, model, scene.period_s, &scene.target).unwrap();
     let net: Option<Box<dyn TiltEstimator>> = method.needs_estimator().then(|| {
@@ -35,9 +35,9 @@ fn run(scene_name: &str, method: Method) -> Summary {
 }
 
 #[test]
-fn tasks_1_and_3_with_the_realistic_camera_match_their_golden_outcomes() {
+fn the_four_tasks_with_the_realistic_camera_match_their_golden_outcomes() {
     let golden = read_golden("outcomes_jai.json");
-    assert_eq!(golden.len(), 2);
+    assert_eq!(golden.len(), 4);
     let results: Vec<Summary> = golden.par_iter().map(|g| run(&g.scene, g.method)).collect();
     // The realistic camera's bound on the final pose: the sweep's success
     // bound, 1 mm and 1 deg.
