@@ -51,6 +51,29 @@ fn a_lost_target_ends_the_run_with_its_reason_and_an_intact_log() {
     assert!(Path::new(&dir.join("images.png")).exists());
 }
 
+/// A simulated run writes its camera as a ROS camera_info YAML that the
+/// calibration reader reads back: the realistic model's distortion where it
+/// imaged the run, none for the ideal camera.
+#[test]
+fn a_run_writes_its_camera_as_camera_info() {
+    use moment_servo_core::calib::Calibration;
+    use moment_servo_core::lens::Distortion;
+    use moment_servo_core::scene::Scene;
+    use moment_servo_core::sensor::{CameraModel, SensorModel};
+    let scene = Scene::load(&Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes/task1.toml")).unwrap();
+    assert_eq!(scene.camera_model, CameraModel::Realistic(SensorModel::default()), "the task scenes set the JAI model");
+    for (name, extra, distortion) in
+        [("info_real", &[][..], SensorModel::default().distortion), ("info_ideal", &["--renderer", "exact"][..], Distortion::NONE)]
+    {
+        let dir = tmp(name);
+        let out = bin().args(["run", "scenes/task1.toml", "--method", "tahri2005"]).args(extra).arg("--out").arg(&dir).output().unwrap();
+        assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+        let c = Calibration::from_file(&dir.join("camera_info.yaml")).unwrap();
+        assert_eq!(c.intrinsics, scene.camera, "{name}");
+        assert_eq!(c.distortion, distortion, "{name}");
+    }
+}
+
 /// After any end the arm is commanded to zero velocity and comes to rest: under
 /// the command the run leaves held, its joints do not move over the next 0.2 s
 /// and report zero velocity (rapier puts the resting arm to sleep and keeps

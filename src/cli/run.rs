@@ -116,7 +116,9 @@ pub fn run(args: Args) -> Result<()> {
                 bail!("--arm, --camera, --key and --insecure need --backend hardware");
             }
             eprintln!("images: {images_desc}");
-            sim::run(&servo, &scene, args.method, images.as_deref(), &args.out, args.mcap.as_deref())?
+            let done = sim::run(&servo, &scene, args.method, images.as_deref(), &args.out, args.mcap.as_deref())?;
+            write_camera_info(&scene, args.renderer != RendererArg::Exact && !args.ideal_camera, &args.out)?;
+            done
         }
         Backend::Hardware => {
             if args.mcap.is_some() {
@@ -151,6 +153,22 @@ pub fn run(args: Args) -> Result<()> {
         eprintln!("the run ended without convergence: see {}", args.out.join("summary.json").display());
     }
     Ok(())
+}
+
+/// Writes `camera_info.yaml` in `out`: the simulated camera as a ROS
+/// camera_info (K from the scene's intrinsics; the plumb_bob distortion of
+/// its realistic model where that imaged the run, else none).
+fn write_camera_info(scene: &Scene, realistic: bool, out: &Path) -> Result<()> {
+    use moment_servo_core::calib::Calibration;
+    use moment_servo_core::lens::Distortion;
+    use moment_servo_core::sensor::CameraModel;
+    let distortion = match scene.camera_model {
+        CameraModel::Realistic(m) if realistic => m.distortion,
+        _ => Distortion::NONE,
+    };
+    let path = out.join("camera_info.yaml");
+    let text = Calibration { intrinsics: scene.camera, distortion }.to_camera_info_yaml(&scene.name);
+    std::fs::write(&path, text).with_context(|| format!("cannot write {}", path.display()))
 }
 
 /// The renderer of the report's initial, desired and final views (the CPU
