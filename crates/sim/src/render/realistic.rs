@@ -461,18 +461,21 @@ impl RealisticCamera {
     /// camera's tracking state is left as it was.
     pub fn still_moments(&self, target: &Target, c_t_o: &Isometry3<f64>, order: usize, frame: u64) -> Result<Moments, SourceError> {
         let mut p = self.state.lock().map_err(|_| SourceError::Frame("the camera state lock is poisoned".into()))?.pipeline.clone();
+        self.acquire_anew(&mut p, c_t_o);
+        p.config.band_px = self.band_px(c_t_o);
+        let f = self.render(target, &[*c_t_o], None, frame)?;
+        p.process(&f.view(), order).map(|(m, _)| m).map_err(source_error)
+    }
+
+    /// Makes `p` acquire the target anew in its next frame, seeded with the
+    /// target's projected centre at c_T_o (as an operator's selection of the
+    /// target would be): a new view placed by the simulator.
+    fn acquire_anew(&self, p: &mut Pipeline, c_t_o: &Isometry3<f64>) {
         p.reset();
         let c = c_t_o.translation.vector;
         if c.z > MIN_DEPTH_M {
             let q = self.model.distortion.project(&self.cam, NormalizedPoint::new(c.x / c.z, c.y / c.z));
             p.seed((q.u, q.v));
-        }
-        p.config.band_px = self.band_px(c_t_o);
-        let f = self.render(target, &[*c_t_o], None, frame)?;
-        match p.process(&f.view(), order) {
-            Ok((m, _)) => Ok(m),
-            Err(SegmentError::BadFrame(e)) => Err(SourceError::Frame(e)),
-            Err(e) => Err(SourceError::LostTarget(e.to_string())),
         }
     }
 
@@ -491,14 +494,7 @@ impl MomentSource for RealisticCamera {
             .last_pose
             .is_none_or(|l| (l.translation.vector - c_t_o.translation.vector).norm() > 0.02 || l.rotation.angle_to(&c_t_o.rotation) > 0.2);
         if jump {
-            // A new view placed by the simulator: acquire anew, seeded with
-            // the target's projected centre (an operator's selection).
-            st.pipeline.reset();
-            let c = c_t_o.translation.vector;
-            if c.z > MIN_DEPTH_M {
-                let p = self.model.distortion.project(&self.cam, NormalizedPoint::new(c.x / c.z, c.y / c.z));
-                st.pipeline.seed((p.u, p.v));
-            }
+            self.acquire_anew(&mut st.pipeline, c_t_o);
         }
         let poses = self.exposure_poses(c_t_o, if jump { None } else { st.last_pose.as_ref() });
         let frame = st.frame;
@@ -512,10 +508,10 @@ impl MomentSource for RealisticCamera {
                 st.last_region = Some(region);
                 Ok(m)
             }
-            Err(SegmentError::BadFrame(e)) => Err(SourceError::Frame(e)),
+            Err(e @ SegmentError::BadFrame(_)) => Err(source_error(e)),
             Err(e) => {
                 st.last_region = None;
-                Err(SourceError::LostTarget(e.to_string()))
+                Err(source_error(e))
             }
         }
     }
@@ -532,6 +528,15 @@ impl MomentSource for RealisticCamera {
 impl ImageSource for RealisticCamera {
     fn image(&self, target: &Target, c_t_o: &Isometry3<f64>) -> Result<GrayImage, SourceError> {
         Ok(self.render(target, &[*c_t_o], None, 0)?.to_gray8())
+    }
+}
+
+/// A segmentation failure as the loop sees it: a frame that does not fit
+/// the camera, or a lost target (the `lost_target` stop).
+fn source_error(e: SegmentError) -> SourceError {
+    match e {
+        SegmentError::BadFrame(e) => SourceError::Frame(e),
+        e => SourceError::LostTarget(e.to_string()),
     }
 }
 
