@@ -1,7 +1,7 @@
 //! The sim crate's integration tests, one binary: the arm's kinematics
 //! against rapier, joint tracking, the scenes, and the closed loop on the
 //! simulated PUMA 260 (every task and method against its golden outcome,
-//! and Task 1 and Task 3 with the realistic camera against theirs).
+//! and the four tasks with the realistic camera against theirs).
 
 #[path = "../../../core/tests/common/mod.rs"]
 mod common;

@@ -12,6 +12,7 @@ use moment_servo_core::estimator::{NetFile, NnTilt, TiltEstimator};
 use moment_servo_core::scene::Scene;
 use moment_servo_core::servo::log::Summary;
 use moment_servo_core::servo::{Method, Servo};
+use moment_servo_core::source::MomentSource;
 use moment_servo_sim::render::{Renderer, RendererKind, SERVO_SUPERSAMPLE};
 use moment_servo_sim::world::{RobotPlant, SimConfig, SimWorld};
 use rayon::prelude::*;
@@ -74,18 +75,30 @@ pub fn differences(golden: &[Golden], results: &[Summary], max_deg: f64) -> Vec<
     failures
 }
 
-fn run(task: &str, method: Method) -> Summary {
+/// The task scene `scenes/TASK.toml`.
+pub fn task_scene(task: &str) -> Scene {
+    Scene::load(&moment_servo_core::data_dir().join(format!("scenes/{task}.toml"))).unwrap()
+}
+
+/// `method` on the simulated arm from the scene's start, imaged by `src`,
+/// with the shipped network of the scene's target.
+pub fn run_on_arm(scene: &Scene, task: &str, method: Method, src: &dyn MomentSource) -> Summary {
     let root = moment_servo_core::data_dir();
-    let scene = Scene::load(&root.join(format!("scenes/{task}.toml"))).unwrap();
-    let src = Renderer::new(RendererKind::Cpu, scene.camera, SERVO_SUPERSAMPLE).unwrap();
     let net: Option<Box<dyn TiltEstimator>> = method.needs_estimator().then(|| {
         Box::new(NnTilt::new(NetFile::read(&root.join(format!("scenes/nets/{}.json", scene.target.name))).unwrap()).unwrap())
             as Box<dyn TiltEstimator>
     });
-    let config = scene.servo_config(method);
-    let servo = Servo::new(config, &scene.target, &src, net.as_deref(), &scene.desired.c_t_o).unwrap();
-    let mut plant = RobotPlant::new(SimWorld::for_scene(&scene, SimConfig::default()).unwrap());
+    let servo = Servo::new(scene.servo_config(method), &scene.target, src, net.as_deref(), &scene.desired.c_t_o).unwrap();
+    let mut plant = RobotPlant::new(SimWorld::for_scene(scene, SimConfig::default()).unwrap());
     common::run_summarised(&servo, &mut plant, task, &scene.desired.c_t_o, |_| {}).0
+}
+
+/// The task through the ideal camera: the CPU rasterizer at the servo's
+/// samples per pixel, whatever camera the scene sets.
+fn run(task: &str, method: Method) -> Summary {
+    let scene = task_scene(task);
+    let src = Renderer::new(RendererKind::Cpu, scene.camera, SERVO_SUPERSAMPLE).unwrap();
+    run_on_arm(&scene, task, method, &src)
 }
 
 #[test]
@@ -96,13 +109,12 @@ fn every_task_and_method_matches_its_golden_outcome() {
     // other forms are measured by `compare` (docs/results.md).
     assert_eq!(golden.len(), 4 * 6);
     assert!(Method::ALL[..6].iter().all(|m| golden.iter().filter(|g| g.method == *m).count() == 4));
-    let results: Vec<(String, Summary)> = golden.par_iter().map(|g| (g.scene.clone(), run(&g.scene, g.method))).collect();
-    let summaries: Vec<Summary> = results.iter().map(|(_, s)| s.clone()).collect();
-    let mut failures = differences(&golden, &summaries, 0.1);
+    let results: Vec<Summary> = golden.par_iter().map(|g| run(&g.scene, g.method)).collect();
+    let mut failures = differences(&golden, &results, 0.1);
     // The bar for the paper's method: converged on every task,
     // within 1 mm and 0.1 deg (checked above), on a path at most 1.1 times
     // the straight line.
-    for (g, (_, s)) in golden.iter().zip(&results) {
+    for (g, s) in golden.iter().zip(&results) {
         if g.method == Method::Nn && !(s.reason == moment_servo_core::servo::StopReason::Converged && s.path_ratio <= 1.1) {
             failures.push(format!("{} nn: {:?}, path ratio {:.3} (must converge, path ratio <= 1.1)", g.scene, s.reason, s.path_ratio));
         }

@@ -8,30 +8,19 @@
 //! breaks convergence, ends the run for another reason, or bends its path
 //! fails.
 
-use crate::common;
-use crate::servo_golden::{differences, read_golden};
+use crate::servo_golden::{differences, read_golden, run_on_arm, task_scene};
 
-use moment_servo_core::estimator::{NetFile, NnTilt, TiltEstimator};
-use moment_servo_core::scene::Scene;
 use moment_servo_core::sensor::CameraModel;
+use moment_servo_core::servo::Method;
 use moment_servo_core::servo::log::Summary;
-use moment_servo_core::servo::{Method, Servo};
 use moment_servo_sim::render::RealisticCamera;
-use moment_servo_sim::world::{RobotPlant, SimConfig, SimWorld};
 use rayon::prelude::*;
 
-fn run(scene_name: &str, method: Method) -> Summary {
-    let root = moment_servo_core::data_dir();
-    let scene = Scene::load(&root.join(format!("scenes/{scene_name}.toml"))).unwrap();
-    let CameraModel::Realistic(model) = scene.camera_model else { panic!("{scene_name} has no realistic camera") };
+fn run(task: &str, method: Method) -> Summary {
+    let scene = task_scene(task);
+    let CameraModel::Realistic(model) = scene.camera_model else { panic!("{task} has no realistic camera") };
     let src = RealisticCamera::new(scene.camera, model, scene.period_s, &scene.target).unwrap();
-    let net: Option<Box<dyn TiltEstimator>> = method.needs_estimator().then(|| {
-        Box::new(NnTilt::new(NetFile::read(&root.join(format!("scenes/nets/{}.json", scene.target.name))).unwrap()).unwrap())
-            as Box<dyn TiltEstimator>
-    });
-    let servo = Servo::new(scene.servo_config(method), &scene.target, &src, net.as_deref(), &scene.desired.c_t_o).unwrap();
-    let mut plant = RobotPlant::new(SimWorld::for_scene(&scene, SimConfig::default()).unwrap());
-    common::run_summarised(&servo, &mut plant, scene_name, &scene.desired.c_t_o, |_| {}).0
+    run_on_arm(&scene, task, method, &src)
 }
 
 #[test]
