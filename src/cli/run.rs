@@ -3,7 +3,7 @@
 //! behind the hardware interfaces (`--backend hardware --arm udp://HOST:PORT
 //! --camera URI`: a real cell, or `moment-servo serve-sim`).
 
-use super::source::{RendererArg, scene_source};
+use super::source::{RendererArg, realistic_model, scene_source};
 use anyhow::{Context, Result, bail};
 use moment_servo_core::estimator::{NetFile, NnTilt};
 use moment_servo_core::scene::Scene;
@@ -117,7 +117,8 @@ pub fn run(args: Args) -> Result<()> {
             }
             eprintln!("images: {images_desc}");
             let done = sim::run(&servo, &scene, args.method, images.as_deref(), &args.out, args.mcap.as_deref())?;
-            write_camera_info(&scene, args.renderer != RendererArg::Exact && !args.ideal_camera, &args.out)?;
+            let distortion = realistic_model(args.renderer, &scene, args.ideal_camera).map(|m| m.distortion);
+            write_camera_info(&scene, distortion, &args.out)?;
             done
         }
         Backend::Hardware => {
@@ -156,16 +157,11 @@ pub fn run(args: Args) -> Result<()> {
 }
 
 /// Writes `camera_info.yaml` in `out`: the simulated camera as a ROS
-/// camera_info (K from the scene's intrinsics; the plumb_bob distortion of
-/// its realistic model where that imaged the run, else none).
-fn write_camera_info(scene: &Scene, realistic: bool, out: &Path) -> Result<()> {
+/// camera_info (K from the scene's intrinsics; the plumb_bob `distortion`
+/// of its realistic model where that imaged the run, else none).
+fn write_camera_info(scene: &Scene, distortion: Option<moment_servo_core::lens::Distortion>, out: &Path) -> Result<()> {
     use moment_servo_core::calib::Calibration;
-    use moment_servo_core::lens::Distortion;
-    use moment_servo_core::sensor::CameraModel;
-    let distortion = match scene.camera_model {
-        CameraModel::Realistic(m) if realistic => m.distortion,
-        _ => Distortion::NONE,
-    };
+    let distortion = distortion.unwrap_or(moment_servo_core::lens::Distortion::NONE);
     let path = out.join("camera_info.yaml");
     let text = Calibration { intrinsics: scene.camera, distortion }.to_camera_info_yaml(&scene.name);
     std::fs::write(&path, text).with_context(|| format!("cannot write {}", path.display()))

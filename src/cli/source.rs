@@ -59,18 +59,31 @@ fn raster(r: RendererArg, _: Intrinsics, _: u32) -> Result<(Box<dyn MomentSource
     anyhow::bail!("--renderer {} needs the simulator's renderers: build with the default feature `sim`", r.name())
 }
 
-/// The moment source of a scene: its realistic camera where the scene's
-/// `[camera]` table sets `model = "jai"` (unless `ideal`, the ablation, or
-/// the renderer is `exact`), else [`make_source`].
+/// The scene's realistic camera model where it images the run: the scene's
+/// `[camera]` table sets `model = "jai"`, the renderer is not `exact` and
+/// `ideal` (the ablation) is not asked for.
+pub fn realistic_model(
+    r: RendererArg,
+    scene: &moment_servo_core::scene::Scene,
+    ideal: bool,
+) -> Option<moment_servo_core::sensor::SensorModel> {
+    match scene.camera_model {
+        moment_servo_core::sensor::CameraModel::Realistic(m) if r != RendererArg::Exact && !ideal => Some(m),
+        _ => None,
+    }
+}
+
+/// The moment source of a scene: its realistic camera where that images the
+/// run ([`realistic_model`]), else [`make_source`].
 pub fn scene_source(
     r: RendererArg,
     scene: &moment_servo_core::scene::Scene,
     supersample: u32,
     ideal: bool,
 ) -> Result<(Box<dyn MomentSource>, String)> {
-    match scene.camera_model {
-        moment_servo_core::sensor::CameraModel::Realistic(m) if r != RendererArg::Exact && !ideal => realistic(scene, m),
-        _ => make_source(r, scene.camera, supersample),
+    match realistic_model(r, scene, ideal) {
+        Some(m) => realistic(scene, m),
+        None => make_source(r, scene.camera, supersample),
     }
 }
 
