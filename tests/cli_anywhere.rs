@@ -3,7 +3,14 @@
 //! networks are found by name, and nothing is written but what was asked for.
 
 use std::path::{Path, PathBuf};
-use std::process::Command;
+use std::process::{Command, Output, Stdio};
+use std::sync::RwLock;
+
+/// Copies of the binary are written under this lock for writing, and
+/// children spawned under it for reading. A child forked while another
+/// test's copy is open for writing holds that file open until it execs, and
+/// running the copy then fails with ETXTBSY ("Text file busy").
+static EXEC: RwLock<()> = RwLock::new(());
 
 /// An empty directory holding a copy of the built binary.
 fn sandbox(name: &str) -> (PathBuf, PathBuf) {
@@ -11,12 +18,22 @@ fn sandbox(name: &str) -> (PathBuf, PathBuf) {
     let _ = std::fs::remove_dir_all(&dir);
     std::fs::create_dir_all(&dir).unwrap();
     let bin = dir.join("moment-servo");
+    let _copying = EXEC.write().unwrap_or_else(|e| e.into_inner());
     std::fs::copy(env!("CARGO_BIN_EXE_moment-servo"), &bin).unwrap();
     (dir, bin)
 }
 
+/// `cmd.output()`, spawned under [`EXEC`].
+fn output(cmd: &mut Command) -> Output {
+    let child = {
+        let _spawning = EXEC.read().unwrap_or_else(|e| e.into_inner());
+        cmd.stdin(Stdio::null()).stdout(Stdio::piped()).stderr(Stdio::piped()).spawn().unwrap()
+    };
+    child.wait_with_output().unwrap()
+}
+
 fn run(bin: &Path, dir: &Path, args: &[&str]) -> String {
-    let out = Command::new(bin).args(args).current_dir(dir).output().unwrap();
+    let out = output(Command::new(bin).args(args).current_dir(dir));
     let err = String::from_utf8_lossy(&out.stderr).into_owned();
     assert!(out.status.success(), "{args:?}: {err}");
     err
@@ -60,16 +77,12 @@ fn a_file_overrides_the_shipped_scene_of_the_same_name() {
     let text = text.replace("urdf = \"../robots/puma260.urdf\"", "urdf = \"robot.urdf\"").replace("name = \"task1\"", "name = \"mine\"");
     std::fs::write(dir.join("task1"), text).unwrap();
     std::fs::copy(Path::new(env!("CARGO_MANIFEST_DIR")).join("robots/puma260.urdf"), dir.join("robot.urdf")).unwrap();
-    let out = Command::new(&bin)
-        .args(["run", "task1", "--method", "nn", "--renderer", "exact", "--out", "r"])
-        .current_dir(&dir)
-        .output()
-        .unwrap();
+    let out = output(Command::new(&bin).args(["run", "task1", "--method", "nn", "--renderer", "exact", "--out", "r"]).current_dir(&dir));
     let err = String::from_utf8_lossy(&out.stderr);
     // No nets/ beside the file: the shipped star network is used.
     assert!(out.status.success(), "{err}");
     assert!(err.contains("mine nn converged"), "{err}");
-    let out = Command::new(&bin).args(["run", "task9"]).current_dir(&dir).output().unwrap();
+    let out = output(Command::new(&bin).args(["run", "task9"]).current_dir(&dir));
     let err = String::from_utf8_lossy(&out.stderr);
     assert_eq!(out.status.code(), Some(2));
     assert!(err.contains("no shipped scene") && err.contains("task1, task2, task3, task4"), "{err}");
