@@ -287,37 +287,30 @@ mod tests {
 
     #[test]
     fn bad_files_say_why() {
-        let err = |r: Result<Calibration, String>| r.unwrap_err();
-        assert!(err(Calibration::from_yaml("image_width: 656\n")).contains("image_height"));
-        let e = err(Calibration::from_yaml(&OST.replace("plumb_bob", "equidistant")));
-        assert!(e.contains("equidistant"), "{e}");
-        let e = err(Calibration::from_yaml(&INFO.replace("[1081.50713, 0, 327.21548, 0, 1080.93741, 246.80133, 0, 0, 1]", "[1, 2, 3]")));
-        assert!(e.contains("camera_matrix"), "{e}");
-        let e = err(Calibration::from_yaml("camera_matrix: [1, 2"));
-        assert!(e.contains("not YAML"), "{e}");
-        let e = err(Calibration::from_yaml(&INFO.replace("image_width: 656", "image_width: \"656\"")));
-        assert!(e.contains("image_width"), "{e}");
-        let e = err(Calibration::from_yaml(&CV_YAML.replace("fisheye_model: 0", "fisheye_model: 1")));
-        assert!(e.contains("fisheye"), "{e}");
-        let e = err(Calibration::from_yaml(&CV_YAML.replace("rows: 5", "rows: 4")));
-        assert!(e.contains("distortion_coefficients"), "{e}");
-        let e = err(Calibration::from_yaml(&OST.replace("0.079863", "nope")));
-        assert!(e.contains("`distortion_coefficients` element 2"), "{e}");
-        let e = err(Calibration::from_yaml("- 1\n- 2\n"));
-        assert!(e.contains("mapping"), "{e}");
-        // XML.
-        let e = err(Calibration::from_xml(&CV_XML.replace("</opencv_storage>", "")));
-        assert!(e.contains("not XML"), "{e}");
-        let e = err(Calibration::from_xml(&CV_XML.replace("opencv_storage", "storage")));
-        assert!(e.contains("opencv_storage"), "{e}");
-        let e = err(Calibration::from_xml(&CV_XML.replace("1.0809374100000000e+03", "x")));
-        assert!(e.contains("camera_matrix") && e.contains("`x`"), "{e}");
-        let e = err(Calibration::from_xml(&CV_XML.replace("<image_height>494</image_height>", "")));
-        assert!(e.contains("image_height"), "{e}");
-        let e = err(Calibration::from_xml(&CV_XML.replace(" 0. 0. 1.</data>", " 0. 1.</data>")));
-        assert!(e.contains("camera_matrix"), "{e}");
-        let e = err(Calibration::from_xml(&CV_XML.replace("<fisheye_model>0", "<fisheye_model>1")));
-        assert!(e.contains("fisheye"), "{e}");
+        let yaml = |t: String| Calibration::from_yaml(&t);
+        let xml = |t: String| Calibration::from_xml(&t);
+        // (the result of a bad file, what its error must name)
+        let cases: [(Result<Calibration, String>, &[&str]); 15] = [
+            (yaml("image_width: 656\n".into()), &["image_height"]),
+            (yaml(OST.replace("plumb_bob", "equidistant")), &["equidistant"]),
+            (yaml(INFO.replace("[1081.50713, 0, 327.21548, 0, 1080.93741, 246.80133, 0, 0, 1]", "[1, 2, 3]")), &["camera_matrix"]),
+            (yaml("camera_matrix: [1, 2".into()), &["not YAML"]),
+            (yaml(INFO.replace("image_width: 656", "image_width: \"656\"")), &["image_width"]),
+            (yaml(CV_YAML.replace("fisheye_model: 0", "fisheye_model: 1")), &["fisheye"]),
+            (yaml(CV_YAML.replace("rows: 5", "rows: 4")), &["distortion_coefficients"]),
+            (yaml(OST.replace("0.079863", "nope")), &["`distortion_coefficients` element 2"]),
+            (yaml("- 1\n- 2\n".into()), &["mapping"]),
+            (xml(CV_XML.replace("</opencv_storage>", "")), &["not XML"]),
+            (xml(CV_XML.replace("opencv_storage", "storage")), &["opencv_storage"]),
+            (xml(CV_XML.replace("1.0809374100000000e+03", "x")), &["camera_matrix", "`x`"]),
+            (xml(CV_XML.replace("<image_height>494</image_height>", "")), &["image_height"]),
+            (xml(CV_XML.replace(" 0. 0. 1.</data>", " 0. 1.</data>")), &["camera_matrix"]),
+            (xml(CV_XML.replace("<fisheye_model>0", "<fisheye_model>1")), &["fisheye"]),
+        ];
+        for (k, (r, names)) in cases.into_iter().enumerate() {
+            let e = r.expect_err(&format!("case {k} is refused"));
+            assert!(names.iter().all(|n| e.contains(n)), "case {k}: {e} does not name {names:?}");
+        }
         assert!(matches!(Calibration::from_file(Path::new("/nonexistent/calib.yaml")), Err(CameraError::Io { .. })));
     }
 }
