@@ -8,10 +8,10 @@
 //! I/O thread waking, decoding, answering, encoding, send, receipt, decode).
 
 use criterion::{Criterion, criterion_group, criterion_main};
-use moment_servo_arm::key::ArmKey;
-use moment_servo_arm::protocol::{self, ChallengeMsg, Envelope, LinkFlags, MacKey, Message, RequestResult, SessionLink, StateMsg};
 use moment_servo_arm::udp_arm::{UdpArm, UdpArmConfig};
 use moment_servo_arm::{Arm, ArmCounters, ArmStatus};
+use moment_servo_link::key::ArmKey;
+use moment_servo_link::protocol::{self, ChallengeMsg, Envelope, LinkFlags, MacKey, Message, RequestResult, SessionLink, StateMsg};
 use std::net::UdpSocket;
 use std::time::Duration;
 

@@ -5,12 +5,12 @@
 
 use criterion::{Criterion, criterion_group, criterion_main};
 use moment_servo_core::camera::Intrinsics;
-use moment_servo_core::estimator::grid::{GridSpec, generate};
 use moment_servo_core::estimator::pose::view_pose;
 use moment_servo_core::estimator::{NetFile, NnTilt, Tilt, TiltEstimator, View};
 use moment_servo_core::moments::CentralMoments;
 use moment_servo_core::source::{ExactCamera, MomentSource};
 use moment_servo_core::target::Target;
+use moment_servo_workbench::grid::{GridSpec, generate};
 use std::hint::black_box;
 use std::path::Path;
 

@@ -10,11 +10,12 @@
 
 #[path = "../crates/core/tests/common/mod.rs"]
 mod common;
+use moment_servo_vision::{Density, GrayView, ImageMoments};
 
 use common::rasterize;
 use criterion::{Criterion, black_box, criterion_group, criterion_main};
 use moment_servo_core::camera::{Intrinsics, NormalizedPoint};
-use moment_servo_core::moments::{Density, GrayView, Moments};
+use moment_servo_core::moments::Moments;
 
 /// A 5-point star of outer radius `r` (normalized), inner radius 0.45 r.
 fn star(r: f64) -> Vec<NormalizedPoint> {

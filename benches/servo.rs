@@ -13,11 +13,11 @@
 
 use criterion::{Criterion, criterion_group, criterion_main};
 use moment_servo_core::estimator::{NetFile, NnTilt};
-use moment_servo_core::scene::Scene;
 use moment_servo_core::servo::{Method, Servo, StopReason};
 use moment_servo_core::source::{ExactCamera, MomentSource};
 use moment_servo_sim::render::{Renderer, RendererKind, SERVO_SUPERSAMPLE};
 use moment_servo_sim::world::{RobotPlant, SimConfig, SimWorld};
+use moment_servo_workbench::scene::Scene;
 use std::path::Path;
 use std::time::Instant;
 

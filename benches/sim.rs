@@ -11,8 +11,8 @@
 
 use criterion::{Criterion, black_box, criterion_group, criterion_main};
 use moment_servo_core::robot::DiffIk;
-use moment_servo_core::scene::Scene;
 use moment_servo_sim::world::{SimConfig, SimWorld};
+use moment_servo_workbench::scene::Scene;
 use nalgebra::{DVector, Vector6};
 use std::path::Path;
 

@@ -6,14 +6,14 @@
 use image::{Rgb, RgbImage};
 use moment_servo_core::estimator::{NetFile, NnTilt, TiltEstimator, View, pose};
 use moment_servo_core::moments::CentralMoments;
-use moment_servo_core::scene::Scene;
-use moment_servo_core::sensor::SensorModel;
 use moment_servo_core::source::{ExactCamera, MomentSource};
 use moment_servo_sim::render::{RawFrame, RealisticCamera};
+use moment_servo_vision::sensor::SensorModel;
+use moment_servo_workbench::scene::Scene;
 use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
 use std::path::PathBuf;
 
-fn overlay(f: &RawFrame, region: Option<&moment_servo_core::segment::Region>) -> RgbImage {
+fn overlay(f: &RawFrame, region: Option<&moment_servo_vision::segment::Region>) -> RgbImage {
     let g = f.to_gray8();
     let mut out = RgbImage::from_fn(g.width(), g.height(), |x, y| {
         let v = g.get_pixel(x, y)[0];

@@ -5,9 +5,9 @@
 //! (examples/alpha_range.rs).
 use moment_servo_core::camera::Intrinsics;
 use moment_servo_core::robot::se3;
-use moment_servo_core::scene::{FeaturesPx, desired_c_t_o, solve_initial_pose};
 use moment_servo_core::target::Target;
 use moment_servo_core::target::view_margin_px;
+use moment_servo_workbench::scene::{FeaturesPx, desired_c_t_o, solve_initial_pose};
 fn main() {
     let cam = Intrinsics::default();
     let tasks = [

@@ -1,9 +1,9 @@
 //! Tilt-estimate error from rendered images at the desired and initial views of Tasks 1 and 3, over 20 sub-pixel shifts, for the exact camera and each sample count (`cargo run --release --example noise_diag`).
 use moment_servo_core::estimator::{NetFile, NnTilt, TiltEstimator, View, pose};
 use moment_servo_core::moments::CentralMoments;
-use moment_servo_core::scene::Scene;
 use moment_servo_core::source::{ExactCamera, MomentSource};
 use moment_servo_sim::render::{Renderer, RendererKind};
+use moment_servo_workbench::scene::Scene;
 use nalgebra::{Isometry3, Translation3};
 fn main() {
     for k in [1, 3] {

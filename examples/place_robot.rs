@@ -7,8 +7,8 @@
 //! which checks the servo's actual camera path instead of the straight one.
 use moment_servo_core::camera::Intrinsics;
 use moment_servo_core::robot::{PoseIkOptions, Robot, puma260_urdf_path};
-use moment_servo_core::scene::{FeaturesPx, desired_c_t_o, solve_initial_pose};
 use moment_servo_core::target::Target;
+use moment_servo_workbench::scene::{FeaturesPx, desired_c_t_o, solve_initial_pose};
 use nalgebra::{DVector, Isometry3, Translation3, UnitQuaternion, Vector3};
 
 fn margin(r: &Robot, q: &DVector<f64>) -> f64 {

@@ -1,5 +1,5 @@
 //! The methods' robustness to the camera: every method from the same random
-//! initial poses (the sweep's distribution, `moment_servo_core::sweep`) on
+//! initial poses (the sweep's distribution, `moment_servo_workbench::sweep`) on
 //! the free camera, under each image condition, with the success rate's
 //! Wilson 95 % interval and the median final error; the tilt network's error
 //! against the noise level; and a task from its initial view (free camera)
@@ -19,15 +19,15 @@
 use clap::Parser;
 use moment_servo_core::Named;
 use moment_servo_core::estimator::{NetFile, NnTilt, View, pose};
-use moment_servo_core::lens::Distortion;
 use moment_servo_core::moments::CentralMoments;
-use moment_servo_core::scene::Scene;
-use moment_servo_core::sensor::SensorModel;
 use moment_servo_core::servo::log::Summary;
 use moment_servo_core::servo::{FreeCamera, Method, Plant, Servo, TiltEstimator};
 use moment_servo_core::source::{ExactCamera, MomentSource};
-use moment_servo_core::sweep::{RunRow, SweepSpec, initial_pose, run_one, servo_for, wilson};
 use moment_servo_sim::render::RealisticCamera;
+use moment_servo_vision::lens::Distortion;
+use moment_servo_vision::sensor::SensorModel;
+use moment_servo_workbench::scene::Scene;
+use moment_servo_workbench::sweep::{RunRow, SweepSpec, initial_pose, run_one, servo_for, wilson};
 use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
 use rayon::prelude::*;
 
@@ -155,7 +155,7 @@ fn main() {
         inverse: None,
     };
     let mut csv = String::from("condition,");
-    csv.push_str(moment_servo_core::sweep::CSV_HEADER);
+    csv.push_str(moment_servo_workbench::sweep::CSV_HEADER);
     csv.push('\n');
     println!("## robustness, {}, {n} initial poses (sweep seed 1), free camera\n", sc.target.name);
     println!("| condition | method | success | 95% interval | median final error mm | outcomes |");

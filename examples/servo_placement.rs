@@ -16,10 +16,10 @@
 use moment_servo_core::control::Law;
 use moment_servo_core::control::tahri::InvariantPair;
 use moment_servo_core::robot::{PoseIkOptions, Robot, puma260_urdf_path, se3};
-use moment_servo_core::scene::{FeaturesPx, solve_initial_pose};
 use moment_servo_core::servo::{FreeCamera, Method, Servo, ServoConfig, StopRules};
 use moment_servo_core::source::ExactCamera;
 use moment_servo_core::target::Target;
+use moment_servo_workbench::scene::{FeaturesPx, solve_initial_pose};
 use nalgebra::{DVector, Isometry3, Translation3, UnitQuaternion, Vector3};
 
 /// The tasks' initial features as the scene files ask for them.
@@ -134,7 +134,7 @@ fn deg(q: &DVector<f64>) -> String {
 /// Scores the layout of scene files along their servo paths.
 fn check_scenes(files: &[String]) {
     for f in files {
-        let scene = moment_servo_core::scene::Scene::load(std::path::Path::new(f)).unwrap();
+        let scene = moment_servo_workbench::scene::Scene::load(std::path::Path::new(f)).unwrap();
         let (path, what) = servo_path(&scene.target, &scene.initial.c_t_o);
         match track(&scene.robot, &scene.w_t_b, &scene.w_t_o, &path, &scene.initial.q, 1) {
             Some(t) => println!(

@@ -1,8 +1,8 @@
 //! tahri2005 from small displacements on the free camera with the analytic camera (`cargo run --release --example tahri_small`): the star's c4, c6 rows are singular at its symmetric desired view.
 use moment_servo_core::servo::Method;
 use moment_servo_core::source::ExactCamera;
-use moment_servo_core::sweep::{InitialPose, SweepSpec, run_one, servo_for};
 use moment_servo_core::target::Target;
+use moment_servo_workbench::sweep::{InitialPose, SweepSpec, run_one, servo_for};
 use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
 fn main() {
     let cam = moment_servo_core::camera::Intrinsics::default();

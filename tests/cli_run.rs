@@ -56,10 +56,10 @@ fn a_lost_target_ends_the_run_with_its_reason_and_an_intact_log() {
 /// imaged the run, none for the ideal camera.
 #[test]
 fn a_run_writes_its_camera_as_camera_info() {
-    use moment_servo_core::calib::Calibration;
-    use moment_servo_core::lens::Distortion;
-    use moment_servo_core::scene::Scene;
-    use moment_servo_core::sensor::{CameraModel, SensorModel};
+    use moment_servo_vision::calib::Calibration;
+    use moment_servo_vision::lens::Distortion;
+    use moment_servo_vision::sensor::{CameraModel, SensorModel};
+    use moment_servo_workbench::scene::Scene;
     let scene = Scene::load(&Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes/task1.toml")).unwrap();
     assert_eq!(scene.camera_model, CameraModel::Realistic(SensorModel::default()), "the task scenes set the JAI model");
     for (name, extra, distortion) in
@@ -82,10 +82,10 @@ fn a_run_writes_its_camera_as_camera_info() {
 fn the_arm_is_stopped_after_a_failed_run() {
     use moment_servo_core::control::Law;
     use moment_servo_core::control::tahri::InvariantPair;
-    use moment_servo_core::scene::Scene;
     use moment_servo_core::servo::{Method, Plant, Servo, ServoConfig, StopReason, StopRules};
     use moment_servo_core::source::ExactCamera;
     use moment_servo_sim::world::{RobotPlant, SimConfig, SimWorld};
+    use moment_servo_workbench::scene::Scene;
     let scene = Scene::load(&Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes/task2.toml")).unwrap();
     let src = ExactCamera { cam: scene.camera };
     let config = ServoConfig {
@@ -123,12 +123,12 @@ fn a_nan_in_the_loop_is_a_safe_stop() {
     use moment_servo_core::camera::Intrinsics;
     use moment_servo_core::estimator::{EstimateError, Tilt, TiltEstimator, TrueTilt, View};
     use moment_servo_core::moments::Moments;
-    use moment_servo_core::scene::Scene;
     use moment_servo_core::servo::{Method, Plant, Servo, StopReason};
     use moment_servo_core::source::SourceError;
     use moment_servo_core::source::{ExactCamera, MomentSource};
     use moment_servo_core::target::Target;
     use moment_servo_sim::world::{RobotPlant, SimConfig, SimWorld};
+    use moment_servo_workbench::scene::Scene;
     use nalgebra::Isometry3;
     use std::sync::atomic::{AtomicUsize, Ordering};
 

@@ -7,9 +7,9 @@
 //! mid-run, the simulated arm at rest within its stop bound.
 #![cfg(feature = "hardware")]
 
-use moment_servo_arm::key::ArmKey;
-use moment_servo_core::scene::Scene;
-use moment_servo_sim::serve::{SimServeConfig, serve_sim};
+use moment_servo::cell::{SimServeConfig, serve_sim};
+use moment_servo_link::key::ArmKey;
+use moment_servo_workbench::scene::Scene;
 use nalgebra::{Quaternion, UnitQuaternion, Vector3};
 use std::path::Path;
 use std::process::Command;
@@ -194,7 +194,7 @@ fn a_killed_controller_stops_the_simulated_arm_within_the_stop_bound() {
         .unwrap();
     // Mid-run: 2 s of accepted commands at 500 Hz, the arm moving.
     let moving = served.arm.wait_for(Duration::from_secs(30), |s| s.state.counters.commands_accepted > 1000);
-    let speed = |s: &moment_servo_arm::arm_server::ServerSnapshot| s.state.qd_rad_s.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+    let speed = |s: &moment_servo_link::arm_server::ServerSnapshot| s.state.qd_rad_s.iter().fold(0.0f64, |m, v| m.max(v.abs()));
     let moving = moving.expect("the run never got going");
     assert!(speed(&moving) > 1e-3, "the arm is not moving: {:?}", moving.state.qd_rad_s);
     child.kill().unwrap();
@@ -236,9 +236,9 @@ fn a_killed_controller_stops_the_simulated_arm_within_the_stop_bound() {
 #[ignore = "10 minutes; run by hand (see its doc)"]
 fn soak_through_the_fault_proxy() {
     use moment_servo_arm::Arm;
-    use moment_servo_arm::arm_server::ArmClock;
-    use moment_servo_arm::proxy::{FaultProxy, LinkFaults, ProxyConfig};
     use moment_servo_arm::udp_arm::{UdpArm, UdpArmConfig};
+    use moment_servo_link::arm_server::ArmClock;
+    use moment_servo_link::proxy::{FaultProxy, LinkFaults, ProxyConfig};
     use std::time::{Duration, Instant};
     let _one = serial();
     let secs: f64 = std::env::var("MS_SOAK_S").ok().and_then(|s| s.parse().ok()).unwrap_or(600.0);

@@ -4,6 +4,7 @@
 
 #[path = "../crates/core/tests/common/mod.rs"]
 mod common;
+use moment_servo_vision::{Density, GrayView, ImageMoments};
 
 use common::Rng;
 use moment_servo_core::camera::Intrinsics;
@@ -189,8 +190,8 @@ fn mask_targets_render_alike_on_both_renderers() {
 /// Figs. 10, 14, 18, 22); their moments are the scene's features.
 #[test]
 fn render_draws_each_tasks_views() {
-    use moment_servo_core::moments::{Density, GrayView, Moments};
-    use moment_servo_core::scene::Scene;
+    use moment_servo_core::moments::Moments;
+    use moment_servo_workbench::scene::Scene;
     let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
     let dir = std::env::temp_dir().join(format!("moment-servo-views-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();

@@ -4,8 +4,8 @@
 
 use moment_servo_core::camera::Intrinsics;
 use moment_servo_core::servo::border_distance_px;
-use moment_servo_core::sweep::{MARGIN_PX, initial_pose, wilson};
 use moment_servo_core::target::Target;
+use moment_servo_workbench::sweep::{MARGIN_PX, initial_pose, wilson};
 use std::path::{Path, PathBuf};
 use std::process::Command;
 

@@ -5,11 +5,11 @@ use crate::arrays::{self, matrix};
 use crate::errors::{bad, value};
 use crate::moments::{Camera, Region, camera_or_default, density, image_moments};
 use crate::sim::moment_source;
-use moment_servo_core::estimator::fit::{add_table, fit_grid};
-use moment_servo_core::estimator::grid::{Grid as CoreGrid, GridSpec, generate, sha256_hex};
-use moment_servo_core::estimator::train::TrainConfig;
 use moment_servo_core::estimator::{EstimateError, Feature, NetFile, NnTilt, TiltEstimator as _, View};
 use moment_servo_core::moments::MomentError;
+use moment_servo_workbench::fit::{add_table, fit_grid};
+use moment_servo_workbench::grid::{Grid as CoreGrid, GridSpec, generate, sha256_hex};
+use moment_servo_workbench::train::TrainConfig;
 use numpy::PyArray2;
 use pyo3::exceptions::PyUserWarning;
 use pyo3::prelude::*;
@@ -35,7 +35,7 @@ pub fn open_net(spec: &str) -> PyResult<(NetFile, String)> {
     if !p.exists()
         && p.extension().is_none()
         && p.components().count() == 1
-        && let Some((path, text)) = moment_servo_core::shipped::net(spec)
+        && let Some((path, text)) = moment_servo_workbench::shipped::net(spec)
     {
         let shown = format!("{path} (shipped)");
         return NetFile::from_json(text, &shown).map(|n| (n, shown)).map_err(value);
@@ -47,7 +47,7 @@ pub fn open_net(spec: &str) -> PyResult<(NetFile, String)> {
 /// The paper's tilt estimator: (beta, gamma), the camera's rotation about
 /// the x and y axes of the desired frame (cd_R_c = Rz(alpha) Ry(gamma)
 /// Rx(beta)), from an image's moments by the network of a network file,
-/// reading rolled and off-centre views (docs/estimator.md).
+/// reading rolled and off-centre views (docs/explanation/estimator.md).
 #[pyclass(frozen, module = "moment_servo")]
 pub struct TiltEstimator {
     pub nn: NnTilt,

@@ -1,15 +1,16 @@
 //! Moments, invariants and interaction matrices: `Camera`, `Region`, and the
 //! functions on them.
+use moment_servo_vision::{Density, GrayView, ImageMoments};
 
 use crate::arrays::{self, matrix, vector};
 use crate::errors::{bad, value};
 use moment_servo_core::camera::{DEFAULT_FOCAL_M, Intrinsics, JAI_CM030_PIXEL_M};
 use moment_servo_core::control::{paper_features, paper_interaction, tahri};
-use moment_servo_core::inspect::Report;
 use moment_servo_core::moments::interaction::{self, Row};
-use moment_servo_core::moments::{CentralMoments, Density, GrayView, Invariants, MomentError, Moments, triangle_index};
+use moment_servo_core::moments::{CentralMoments, Invariants, MomentError, Moments, triangle_index};
 use moment_servo_core::source::{ExactCamera, MomentSource};
 use moment_servo_core::target::{Target, image_polygon};
+use moment_servo_workbench::inspect::Report;
 use numpy::{PyArray1, PyArray2};
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
@@ -132,7 +133,7 @@ pub fn density(name: &str, threshold: u8) -> PyResult<Density> {
     }
 }
 
-/// Raw moments of an 8-bit image (core `Moments::from_image`).
+/// Raw moments of an 8-bit image (the vision crate's `Moments::from_image`).
 pub fn image_moments(image: &Bound<'_, PyAny>, camera: Option<&Camera>, dens: Density, order: usize) -> PyResult<Moments> {
     check_order(order)?;
     let (w, h, pixels) = arrays::image(image)?;

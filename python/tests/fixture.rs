@@ -3,21 +3,22 @@
 //! in `tests/data/rust_values.json` (floats written to round-trip exactly).
 //! This test fails when the file no longer matches what the crates compute;
 //! `MS_BLESS=1 cargo test -p moment-servo-py --test fixture` rewrites it.
+use moment_servo_vision::{Density, GrayView, ImageMoments};
 
 use moment_servo_core::camera::Intrinsics;
 use moment_servo_core::control::{paper_features, paper_interaction, tahri};
 use moment_servo_core::estimator::{NetFile, NnTilt, TiltEstimator, View};
-use moment_servo_core::inspect::Report;
-use moment_servo_core::moments::{CentralMoments, Density, GrayView, Moments};
+use moment_servo_core::moments::{CentralMoments, Moments};
 use moment_servo_core::plane::Plane;
 use moment_servo_core::robot::se3;
-use moment_servo_core::scene::Scene;
 use moment_servo_core::servo::log::{Summary, header, row};
 use moment_servo_core::servo::{Method, Plant, Servo};
 use moment_servo_core::source::{ExactCamera, MomentSource};
 use moment_servo_core::target::{Target, image_polygon};
 use moment_servo_sim::render::CpuRenderer;
 use moment_servo_sim::world::{RobotPlant, SimConfig, SimWorld};
+use moment_servo_workbench::inspect::Report;
+use moment_servo_workbench::scene::Scene;
 use nalgebra::{Isometry3, Matrix4};
 use serde_json::{Value, json};
 
@@ -84,7 +85,7 @@ fn image_section() -> Value {
         "target": "whale",
         "c_T_o": rows(&m),
         "supersample": 4,
-        "sha256": moment_servo_core::estimator::grid::sha256_hex(img.as_raw()),
+        "sha256": moment_servo_workbench::grid::sha256_hex(img.as_raw()),
         "grey": report(Density::Grey),
         "binary": report(Density::Binary { threshold: 127 }),
         "estimate_whale_grey": [t.beta, t.gamma],

@@ -3,9 +3,9 @@
 use super::source::{RendererArg, SUPERSAMPLE, make_source};
 use anyhow::{Context, Result};
 use indicatif::{ProgressBar, ProgressStyle};
-use moment_servo_core::estimator::eval::{ErrorStats, Placement, evaluate, half_step_axis, points_csv};
 use moment_servo_core::estimator::{NnTilt, TiltEstimator};
 use moment_servo_core::target::Target;
+use moment_servo_workbench::eval::{ErrorStats, Placement, evaluate, half_step_axis, points_csv};
 use std::path::PathBuf;
 
 #[derive(clap::Args)]

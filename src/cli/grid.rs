@@ -4,9 +4,9 @@ use super::source::{RendererArg, SUPERSAMPLE, make_source};
 use anyhow::{Context, Result};
 use indicatif::{ProgressBar, ProgressStyle};
 use moment_servo_core::camera::Intrinsics;
-use moment_servo_core::estimator::grid::{GridSpec, generate};
 use moment_servo_core::source::MomentSource;
 use moment_servo_core::target::Target;
+use moment_servo_workbench::grid::{GridSpec, generate};
 use std::path::PathBuf;
 
 #[derive(clap::Args)]
@@ -117,8 +117,8 @@ pub fn run(args: Args) -> Result<()> {
 /// the JAI defaults with the noise scaled by `noise_scale`.
 #[cfg(feature = "sim")]
 fn realistic_stills(cam: Intrinsics, target: &Target, noise_scale: f64) -> Result<(Box<dyn MomentSource>, String)> {
-    use moment_servo_core::sensor::SensorModel;
     use moment_servo_sim::render::{RealisticCamera, StillFrames};
+    use moment_servo_vision::sensor::SensorModel;
     anyhow::ensure!(noise_scale.is_finite() && noise_scale >= 0.0, "--noise-scale must be finite and >= 0, got {noise_scale}");
     let m = SensorModel { noise_scale, ..SensorModel::default() };
     // The period only sets motion blur, which still frames do not have.

@@ -1,11 +1,12 @@
 //! `moment-servo inspect`: the user's window into what the controller sees.
+use moment_servo_vision::{Density, GrayView, ImageMoments};
 
 use anyhow::{Context, Result, bail};
 use moment_servo_core::camera::{Intrinsics, NormalizedPoint};
-use moment_servo_core::inspect::{REPORT_ORDER, Report};
-use moment_servo_core::moments::{Density, GrayView, Moments};
+use moment_servo_core::moments::Moments;
 use moment_servo_core::plane::Plane;
 use moment_servo_core::polyfile;
+use moment_servo_workbench::inspect::{REPORT_ORDER, Report};
 use std::path::{Path, PathBuf};
 
 #[derive(clap::Args)]

@@ -4,7 +4,7 @@
 //! arm's server) and to its controllers (`run --backend hardware --key`).
 
 use anyhow::Result;
-use moment_servo_arm::key::ArmKey;
+use moment_servo_link::key::ArmKey;
 use std::path::PathBuf;
 
 #[derive(clap::Args)]

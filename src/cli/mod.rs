@@ -21,7 +21,7 @@ use clap::builder::{PossibleValue, PossibleValuesParser, TypedValueParser};
 use clap::{Parser, Subcommand};
 use moment_servo_core::Named;
 use moment_servo_core::estimator::NetFile;
-use moment_servo_core::shipped;
+use moment_servo_workbench::shipped;
 use std::path::Path;
 use std::process::ExitCode;
 
@@ -149,7 +149,7 @@ mod tests {
     /// text once, in order.
     #[test]
     fn an_error_line_states_each_cause_once() {
-        let e = moment_servo_core::scene::Scene::load(std::path::Path::new("/nonexistent/x.toml")).unwrap_err();
+        let e = moment_servo_workbench::scene::Scene::load(std::path::Path::new("/nonexistent/x.toml")).unwrap_err();
         let e = anyhow::Error::new(e).context("running x");
         let line = super::error_line(&e);
         assert_eq!(line.matches("os error").count(), 1, "{line}");

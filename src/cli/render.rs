@@ -83,7 +83,7 @@ pub fn pose(translation: [f64; 3], rotation_deg: [f64; 3]) -> Isometry3<f64> {
 
 pub fn run(args: Args) -> Result<()> {
     let (cam, target, c_t_o) = if let Some(path) = &args.scene {
-        let scene = moment_servo_core::scene::Scene::open(path)?;
+        let scene = moment_servo_workbench::scene::Scene::open(path)?;
         let pose = match args.at {
             Some(At::Initial) => scene.initial.c_t_o,
             _ => scene.desired.c_t_o,

@@ -6,9 +6,9 @@
 use super::source::{RendererArg, realistic_model, scene_source};
 use anyhow::{Context, Result, bail};
 use moment_servo_core::estimator::{NetFile, NnTilt};
-use moment_servo_core::scene::Scene;
 use moment_servo_core::servo::{Method, Servo, TiltEstimator};
 use moment_servo_core::source::ImageSource;
+use moment_servo_workbench::scene::Scene;
 use std::path::{Path, PathBuf};
 
 #[derive(clap::Args)]
@@ -48,7 +48,7 @@ pub struct Args {
     /// The camera: aravis://[DEVICE], v4l2:///dev/videoN or sim://HOST:PORT (with `--backend hardware`).
     #[arg(long, value_name = "URI")]
     pub camera: Option<String>,
-    /// Also write the run as an MCAP file (Foxglove schemas; docs/formats.md):
+    /// Also write the run as an MCAP file (Foxglove schemas; docs/reference/formats.md):
     /// each step's camera image, calibration, frames, joints and the servo's numbers.
     #[arg(long, value_name = "FILE.mcap")]
     pub mcap: Option<PathBuf>,
@@ -159,9 +159,9 @@ pub fn run(args: Args) -> Result<()> {
 /// Writes `camera_info.yaml` in `out`: the simulated camera as a ROS
 /// camera_info (K from the scene's intrinsics; the plumb_bob `distortion`
 /// of its realistic model where that imaged the run, else none).
-fn write_camera_info(scene: &Scene, distortion: Option<moment_servo_core::lens::Distortion>, out: &Path) -> Result<()> {
-    use moment_servo_core::calib::Calibration;
-    let distortion = distortion.unwrap_or(moment_servo_core::lens::Distortion::NONE);
+fn write_camera_info(scene: &Scene, distortion: Option<moment_servo_vision::lens::Distortion>, out: &Path) -> Result<()> {
+    use moment_servo_vision::calib::Calibration;
+    let distortion = distortion.unwrap_or(moment_servo_vision::lens::Distortion::NONE);
     let path = out.join("camera_info.yaml");
     let text = Calibration { intrinsics: scene.camera, distortion }.to_camera_info_yaml(&scene.name);
     std::fs::write(&path, text).with_context(|| format!("cannot write {}", path.display()))
@@ -233,9 +233,9 @@ mod hardware {
     use moment_servo_arm::arm_plant::ArmPlant;
     use moment_servo_arm::camera_uri::open_camera;
     use moment_servo_arm::frame_source::FrameSource;
-    use moment_servo_arm::key::ArmKey;
     use moment_servo_arm::udp_arm::{UdpArm, UdpArmConfig};
     use moment_servo_core::servo::log::Summary;
+    use moment_servo_link::key::ArmKey;
     use std::net::{SocketAddr, ToSocketAddrs};
 
     /// The desired features come from the scene's model (rendered at the

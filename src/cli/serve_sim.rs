@@ -3,10 +3,10 @@
 //! and the simulator's camera (TCP). Prints the two addresses, then serves
 //! until killed or for `--duration-s`.
 
+use crate::cell::{SimServeConfig, serve_sim};
 use anyhow::{Context, Result};
-use moment_servo_arm::key::ArmKey;
-use moment_servo_core::scene::Scene;
-use moment_servo_sim::serve::{SimServeConfig, serve_sim};
+use moment_servo_link::key::ArmKey;
+use moment_servo_workbench::scene::Scene;
 use std::io::Write;
 use std::net::{IpAddr, SocketAddr};
 use std::path::PathBuf;

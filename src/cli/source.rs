@@ -28,7 +28,7 @@ impl RendererArg {
 }
 
 /// Samples per pixel side of the rasterizers: 4 x 4 anti-aliasing, read as
-/// grey-level (coverage) moments (several times cleaner than binary: docs/paper.md, "Anti-aliased images").
+/// grey-level (coverage) moments (several times cleaner than binary: docs/explanation/paper.md, "Anti-aliased images").
 pub const SUPERSAMPLE: u32 = 4;
 
 pub use moment_servo_core::source::SERVO_SUPERSAMPLE;
@@ -64,11 +64,11 @@ fn raster(r: RendererArg, _: Intrinsics, _: u32) -> Result<(Box<dyn MomentSource
 /// `ideal` (the ablation) is not asked for.
 pub fn realistic_model(
     r: RendererArg,
-    scene: &moment_servo_core::scene::Scene,
+    scene: &moment_servo_workbench::scene::Scene,
     ideal: bool,
-) -> Option<moment_servo_core::sensor::SensorModel> {
+) -> Option<moment_servo_vision::sensor::SensorModel> {
     match scene.camera_model {
-        moment_servo_core::sensor::CameraModel::Realistic(m) if r != RendererArg::Exact && !ideal => Some(m),
+        moment_servo_vision::sensor::CameraModel::Realistic(m) if r != RendererArg::Exact && !ideal => Some(m),
         _ => None,
     }
 }
@@ -77,7 +77,7 @@ pub fn realistic_model(
 /// run ([`realistic_model`]), else [`make_source`].
 pub fn scene_source(
     r: RendererArg,
-    scene: &moment_servo_core::scene::Scene,
+    scene: &moment_servo_workbench::scene::Scene,
     supersample: u32,
     ideal: bool,
 ) -> Result<(Box<dyn MomentSource>, String)> {
@@ -89,14 +89,17 @@ pub fn scene_source(
 
 #[cfg(feature = "sim")]
 fn realistic(
-    scene: &moment_servo_core::scene::Scene,
-    m: moment_servo_core::sensor::SensorModel,
+    scene: &moment_servo_workbench::scene::Scene,
+    m: moment_servo_vision::sensor::SensorModel,
 ) -> Result<(Box<dyn MomentSource>, String)> {
     let c = moment_servo_sim::render::RealisticCamera::new(scene.camera, m, scene.period_s, &scene.target)?;
     Ok((Box::new(c), format!("realistic JAI CM-030 GE model (f/{}, {} bits, seed {})", m.f_number, m.bit_depth, m.seed)))
 }
 
 #[cfg(not(feature = "sim"))]
-fn realistic(_: &moment_servo_core::scene::Scene, _: moment_servo_core::sensor::SensorModel) -> Result<(Box<dyn MomentSource>, String)> {
+fn realistic(
+    _: &moment_servo_workbench::scene::Scene,
+    _: moment_servo_vision::sensor::SensorModel,
+) -> Result<(Box<dyn MomentSource>, String)> {
     anyhow::bail!("the scene's realistic camera needs the simulator: build with the default feature `sim`")
 }

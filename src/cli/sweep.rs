@@ -1,5 +1,5 @@
 //! `moment-servo sweep` and `moment-servo merge`: a method's basin of
-//! convergence over random initial poses (`moment_servo_core::sweep`), sharded for
+//! convergence over random initial poses (`moment_servo_workbench::sweep`), sharded for
 //! clusters.
 
 use super::source::{RendererArg, SERVO_SUPERSAMPLE, make_source};
@@ -7,8 +7,8 @@ use anyhow::{Context, Result, bail, ensure};
 use indicatif::{ProgressBar, ProgressStyle};
 use moment_servo_core::estimator::NnTilt;
 use moment_servo_core::servo::{Method, TiltEstimator};
-use moment_servo_core::sweep::{RunRow, SweepSpec, initial_pose, run_one};
 use moment_servo_core::target::Target;
+use moment_servo_workbench::sweep::{RunRow, SweepSpec, initial_pose, run_one};
 use rayon::prelude::*;
 use std::path::{Path, PathBuf};
 
@@ -94,18 +94,18 @@ fn write(path: &Path, text: &str) -> Result<()> {
 fn write_results(dir: &Path, spec: &SweepSpec, rows: &[RunRow], shard: Option<(usize, usize)>) -> Result<()> {
     std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
     write(&dir.join("spec.json"), &serde_json::to_string_pretty(spec)?)?;
-    let text = moment_servo_core::sweep::runs_csv(spec, rows);
+    let text = moment_servo_workbench::sweep::runs_csv(spec, rows);
     write(&dir.join("runs.csv"), &text)?;
     // Everything else from the rows as written: a merge reads them back from
     // the shards' text, and must give the same bytes.
-    let rows = &moment_servo_core::sweep::parse_runs_csv(&text).map_err(|e| anyhow::anyhow!("re-reading runs.csv: {e}"))?;
+    let rows = &moment_servo_workbench::sweep::parse_runs_csv(&text).map_err(|e| anyhow::anyhow!("re-reading runs.csv: {e}"))?;
     if let Some((k, n)) = shard {
         write(&dir.join("shard.json"), &serde_json::to_string(&ShardInfo { k, n })?)?;
         return Ok(());
     }
-    let stats = moment_servo_core::sweep::stats(spec, rows);
+    let stats = moment_servo_workbench::sweep::stats(spec, rows);
     write(&dir.join("summary.json"), &serde_json::to_string_pretty(&stats)?)?;
-    let md = moment_servo_core::sweep::summary_md(spec, &stats);
+    let md = moment_servo_workbench::sweep::summary_md(spec, &stats);
     write(&dir.join("summary.md"), &md)?;
     let cam = moment_servo_core::camera::Intrinsics::default();
     for &m in &spec.methods {
@@ -145,7 +145,7 @@ pub fn run(args: Args) -> Result<()> {
     ensure!(spec.border_margin_px.is_finite(), "--border-margin-px must be a finite number of pixels");
     let shard = args.shard.as_deref().map(parse_shard).transpose()?;
     let indices: Vec<usize> = match shard {
-        Some((k, n)) => moment_servo_core::sweep::shard_indices(args.n, k, n).collect(),
+        Some((k, n)) => moment_servo_workbench::sweep::shard_indices(args.n, k, n).collect(),
         None => (0..args.n).collect(),
     };
     eprintln!(
@@ -163,7 +163,7 @@ pub fn run(args: Args) -> Result<()> {
     );
     let est = nn.as_ref().map(|n| n as &dyn TiltEstimator);
     let servos: Vec<_> =
-        spec.methods.iter().map(|&m| (m, moment_servo_core::sweep::servo_for(&spec, m, &target, source.as_ref(), est))).collect();
+        spec.methods.iter().map(|&m| (m, moment_servo_workbench::sweep::servo_for(&spec, m, &target, source.as_ref(), est))).collect();
     let t0 = std::time::Instant::now();
     let rows: Vec<RunRow> = indices
         .par_iter()
@@ -200,7 +200,7 @@ pub fn merge(args: MergeArgs) -> Result<()> {
         }
         seen_shards.push((sh.k, sh.n));
         rows.extend(
-            moment_servo_core::sweep::parse_runs_csv(&read("runs.csv")?)
+            moment_servo_workbench::sweep::parse_runs_csv(&read("runs.csv")?)
                 .map_err(|e| anyhow::anyhow!("{}: runs.csv: {e}", dir.display()))?,
         );
     }

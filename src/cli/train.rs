@@ -2,10 +2,10 @@
 
 use anyhow::{Context, Result, bail};
 use moment_servo_core::estimator::Feature;
-use moment_servo_core::estimator::fit::{self, fit_grid};
-use moment_servo_core::estimator::grid::Grid;
 use moment_servo_core::estimator::netfile::NetFile;
-use moment_servo_core::estimator::train::TrainConfig;
+use moment_servo_workbench::fit::{self, fit_grid};
+use moment_servo_workbench::grid::Grid;
+use moment_servo_workbench::train::TrainConfig;
 use std::path::{Path, PathBuf};
 
 #[derive(clap::Args)]
@@ -39,7 +39,7 @@ pub struct Args {
     #[arg(long, default_value_t = 50.0)]
     time_limit_s: f64,
     /// Spacing of the reference table stored with the network (the
-    /// estimator's roll reference over its reading: docs/estimator.md),
+    /// estimator's roll reference over its reading: docs/explanation/estimator.md),
     /// degrees; 0 stores none (the estimator then computes it exactly, 14-58
     /// times slower).
     #[arg(long, default_value_t = 1.0)]

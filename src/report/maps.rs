@@ -5,7 +5,7 @@
 use super::plots::{FAMILY, register_font};
 use super::text::Glyphs;
 use moment_servo_core::servo::Method;
-use moment_servo_core::sweep::RunRow;
+use moment_servo_workbench::sweep::RunRow;
 use plotters::prelude::*;
 use std::path::Path;
 

@@ -45,7 +45,7 @@ pub fn run_to_dir(
 
 /// The fixed part of a scene's MCAP: its camera, target, frames and robot,
 /// and the method's feature names.
-pub fn mcap_scene(scene: &moment_servo_core::scene::Scene, method: Method) -> mcap::McapScene<'_> {
+pub fn mcap_scene(scene: &moment_servo_workbench::scene::Scene, method: Method) -> mcap::McapScene<'_> {
     let (names, scale, units) = feature_axes(method, scene.camera.px, scene.camera.py);
     mcap::McapScene {
         cam: scene.camera,

@@ -1,6 +1,6 @@
 //! Camera frames as the loop's [`MomentSource`]: each call takes the next
 //! frame and segments it with the image pipeline the simulator's realistic
-//! camera uses ([`moment_servo_core::segment`]: threshold, components, the
+//! camera uses ([`moment_servo_vision::segment`]: threshold, components, the
 //! target's region tracked by continuity, holes filled, sub-pixel edges,
 //! moments in undistorted normalized coordinates through the camera's
 //! calibration). The pose argument is ignored: the image is whatever the
@@ -11,11 +11,11 @@
 
 use crate::{BackendError, Camera, Frame, Pixels};
 use moment_servo_core::camera::Intrinsics;
-use moment_servo_core::lens::Distortion;
 use moment_servo_core::moments::Moments;
-use moment_servo_core::segment::{FrameView, Pipeline, PipelineConfig, SegmentError};
 use moment_servo_core::source::{MomentSource, SourceError};
 use moment_servo_core::target::Target;
+use moment_servo_vision::lens::Distortion;
+use moment_servo_vision::segment::{FrameView, Pipeline, PipelineConfig, SegmentError};
 use nalgebra::Isometry3;
 use std::sync::Mutex;
 

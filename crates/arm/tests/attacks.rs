@@ -10,13 +10,13 @@
 //! under a flood of forged datagrams at 10 kHz: same outcome, no watchdog trip.
 #![cfg(feature = "client")]
 
-use moment_servo_arm::arm_server::{ArmServer, ArmServerConfig, ArmServerHandle};
-use moment_servo_arm::driver::KinematicDriver;
-use moment_servo_arm::key::ArmKey;
-use moment_servo_arm::protocol::{self, Envelope, Handshake, Kind, MacKey, Message, RequestAction, RequestMsg, SessionLink};
-use moment_servo_arm::safety::SafetyConfig;
 use moment_servo_arm::udp_arm::{UdpArm, UdpArmConfig};
 use moment_servo_arm::{Arm, ArmCounters, BackendError};
+use moment_servo_link::arm_server::{ArmServer, ArmServerConfig, ArmServerHandle};
+use moment_servo_link::driver::KinematicDriver;
+use moment_servo_link::key::ArmKey;
+use moment_servo_link::protocol::{self, Envelope, Handshake, Kind, MacKey, Message, RequestAction, RequestMsg, SessionLink};
+use moment_servo_link::safety::SafetyConfig;
 use std::net::{SocketAddr, UdpSocket};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Mutex, MutexGuard};

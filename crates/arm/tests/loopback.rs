@@ -6,14 +6,14 @@
 //! disturb each other on a small machine.
 #![cfg(feature = "client")]
 
-use moment_servo_arm::arm_server::{ArmServer, ArmServerConfig, ArmServerHandle, ServerSnapshot, TraceSample};
-use moment_servo_arm::driver::{EStopInput, KinematicDriver};
-use moment_servo_arm::key::ArmKey;
-use moment_servo_arm::protocol::{self, CommandMsg, Handshake, Message, RequestAction, RequestMsg, RequestResult, SessionLink, StateMsg};
-use moment_servo_arm::proxy::{FaultProxy, LinkFaults, ProxyConfig};
-use moment_servo_arm::safety::SafetyConfig;
 use moment_servo_arm::udp_arm::{UdpArm, UdpArmConfig};
 use moment_servo_arm::{Arm, BackendError, FaultCode};
+use moment_servo_link::arm_server::{ArmServer, ArmServerConfig, ArmServerHandle, ServerSnapshot, TraceSample};
+use moment_servo_link::driver::{EStopInput, KinematicDriver};
+use moment_servo_link::key::ArmKey;
+use moment_servo_link::protocol::{self, CommandMsg, Handshake, Message, RequestAction, RequestMsg, RequestResult, SessionLink, StateMsg};
+use moment_servo_link::proxy::{FaultProxy, LinkFaults, ProxyConfig};
+use moment_servo_link::safety::SafetyConfig;
 use std::net::{SocketAddr, UdpSocket};
 use std::sync::{Mutex, MutexGuard};
 use std::time::{Duration, Instant};

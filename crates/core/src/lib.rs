@@ -12,24 +12,16 @@
 //! a [`servo::Plant`]; [`scene`] reads a task, [`sweep`] runs many;
 //! [`shipped`] holds the data files compiled in.
 
-pub mod calib;
 pub mod camera;
 pub mod control;
 pub mod estimator;
-pub mod inspect;
-pub mod lens;
 pub mod moments;
 pub mod plane;
 pub mod polyfile;
 pub mod rng;
 pub mod robot;
-pub mod scene;
-pub mod segment;
-pub mod sensor;
 pub mod servo;
-pub mod shipped;
 pub mod source;
-pub mod sweep;
 pub mod target;
 
 /// The project's data folder (robots/, scenes/), at the workspace root.

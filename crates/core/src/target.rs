@@ -68,7 +68,7 @@ pub fn targets_dir() -> PathBuf {
 
 impl Target {
     /// The paper's star: scenes/targets/star.poly (centrally symmetric,
-    /// elongated so alpha is defined: docs/paper.md, "Rotation invariants cannot read the star" and "The star is stretched").
+    /// elongated so alpha is defined: docs/explanation/paper.md, "Rotation invariants cannot read the star" and "The star is stretched").
     pub fn star() -> Result<Self, TargetError> {
         Self::shipped("star")
     }
@@ -78,17 +78,21 @@ impl Target {
         Self::shipped("whale")
     }
 
-    /// The shipped outline scenes/targets/NAME.poly, compiled into the
-    /// library ([`crate::shipped`]), so it needs no file at run time.
+    /// The paper's outline scenes/targets/NAME.poly, compiled into the
+    /// library, so it needs no file at run time.
     fn shipped(name: &str) -> Result<Self, TargetError> {
         let path = format!("scenes/targets/{name}.poly");
-        let text = crate::shipped::file(&path).ok_or_else(|| TargetError::Unknown(name.into()))?;
+        let text = match name {
+            "star" => include_str!("../../../scenes/targets/star.poly"),
+            "whale" => include_str!("../../../scenes/targets/whale.poly"),
+            _ => return Err(TargetError::Unknown(name.into())),
+        };
         let pts = polyfile::parse_xy(text, &path)?.into_iter().map(|[x, y]| Point2::new(x, y)).collect();
         Self::from_polygon(name, pts)
     }
 
-    /// `star`, `whale`, a polygon file, or `MASK.png:WIDTH_M:HEIGHT_M`... see
-    /// [`Target::from_mask_png`] for masks.
+    /// `star`, `whale`, or a polygon file (`.poly` or `.txt`); masks are
+    /// read by [`Target::from_mask_png`].
     pub fn by_name(spec: &str) -> Result<Self, TargetError> {
         match spec {
             "star" => Self::star(),

@@ -2,11 +2,14 @@
 //!
 //! - [`world`]: the rapier world (the PUMA 260 from its URDF, the table and
 //!   the target card) and the arm as the loop's [`moment_servo_core::servo::Plant`];
-//! - [`render`]: the camera's images, from wgpu or its CPU twin, as a
-//!   [`moment_servo_core::source::MomentSource`];
-//! - [`serve`]: the simulated cell behind the real arm's interfaces (the arm
-//!   server of `moment_servo_arm` over a rapier joint driver, and a TCP camera).
+//! - [`render`]: the camera's images, from wgpu or its CPU twin, and the
+//!   realistic camera (the sensor model of `moment_servo_vision::sensor`
+//!   rendered, then segmented as a real frame), each a
+//!   [`moment_servo_core::source::MomentSource`].
+//!
+//! The simulated cell behind the real arm's interfaces (`serve-sim`) is the
+//! binary's, so that this crate, which the Python package links, carries no
+//! arm link.
 
 pub mod render;
-pub mod serve;
 pub mod world;

@@ -21,7 +21,7 @@ use nalgebra::{Matrix6, Vector6};
 ///
 /// **Deviation from the paper**: its eq. 18 gives these rows as c_x and c_y
 /// times the first two rows of R_xyz, which is not the derivative of the
-/// angles (docs/paper.md, "The tilt rows of the interaction matrix"); the two agree only at beta = gamma = 0 (eq. 19).
+/// angles (docs/explanation/paper.md, "The tilt rows of the interaction matrix"); the two agree only at beta = gamma = 0 (eq. 19).
 /// These rows are checked against finite differences in the tests.
 pub fn interaction_tilt_rows(beta: f64, gamma: f64, cx: f64, cy: f64) -> (Row, Row) {
     let (sb, cb, tg) = (beta.sin(), beta.cos(), gamma.tan());

@@ -69,7 +69,7 @@ pub fn scaled_condition_number(j: &Matrix6<f64>, tol: &Vector6<f64>) -> f64 {
 }
 
 /// The conditioning of one step: cond(J) in raw units (logged, as in
-/// docs/paper.md) and of J scaled by the tolerances (the stop rule).
+/// docs/explanation/paper.md) and of J scaled by the tolerances (the stop rule).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Conditioning {
     pub raw: f64,

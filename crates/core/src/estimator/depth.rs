@@ -1,7 +1,7 @@
 //! Depth and object plane from the area and the tilt (the paper's Section 4,
 //! corrected).
 //!
-//! - Eq. 23 corrected (docs/paper.md, "Eq. 23 is inverted"): area falls as 1/Z^2, so the depth
+//! - Eq. 23 corrected (docs/explanation/paper.md, "Eq. 23 is inverted"): area falls as 1/Z^2, so the depth
 //!   of the target's centre is Z_g = Z_d sqrt(a_d / a_c), not sqrt(a_c / a_d).
 //! - Tilt-corrected (trap 2): the tilted view's area is a_d r(beta, gamma)
 //!   (Z_d / Z_g)^2, with r the area ratio to the fronto-parallel view that the
@@ -48,27 +48,12 @@ pub struct RatioTable {
 }
 
 impl RatioTable {
-    /// From the grid's beta_deg, gamma_deg, area_ratio at Z_d (rows
-    /// beta-major, as the grid writes them).
-    pub fn from_grid(grid: &super::Grid) -> Option<Self> {
-        let axis = grid.spec.axis_deg().ok()?;
-        let n = axis.len();
-        let (kb, kg, kz, kr) = (
-            grid.column_index("beta_deg")?,
-            grid.column_index("gamma_deg")?,
-            grid.column_index("depth_m")?,
-            grid.column_index("area_ratio")?,
-        );
-        let rows: Vec<&Vec<f64>> = grid.rows.iter().filter(|r| r[kz] == grid.spec.depth_m).collect();
-        if rows.len() != n * n {
-            return None;
-        }
-        for (k, r) in rows.iter().enumerate() {
-            if r[kb] != axis[k / n] || r[kg] != axis[k % n] {
-                return None;
-            }
-        }
-        Some(Self { axis_deg: axis, r: rows.iter().map(|r| r[kr]).collect() })
+    /// The table of r over the square grid `axis_deg` x `axis_deg`
+    /// (ascending), `r[b * n + g]` at (beta = axis[b], gamma = axis[g]).
+    /// None unless there are n^2 values.
+    pub fn new(axis_deg: Vec<f64>, r: Vec<f64>) -> Option<Self> {
+        let n = axis_deg.len();
+        (n > 0 && r.len() == n * n).then_some(Self { axis_deg, r })
     }
 
     /// r at a tilt.

@@ -14,14 +14,14 @@
 //!   principal axis stays within +-90 degrees of the image x axis: choosing
 //!   alpha in (-pi/2, pi/2] fixes the sign of the odd moments, which is what
 //!   tells (beta, gamma) from (-beta, -gamma) for a centrally symmetric target
-//!   (docs/paper.md, "Rotation invariants cannot read the star"; every rotation invariant is blind to it).
+//!   (docs/explanation/paper.md, "Rotation invariants cannot read the star"; every rotation invariant is blind to it).
 //! - `pdIJ` (I + J = 3 or 5): `paIJ` with the perspective cue scaled back to
 //!   the training depth: eta'_ij (a_d / a)^(1/2),
 //!   where a_d is the area of the fronto-parallel view at Z_d (from the
 //!   network's provenance). The odd moments of a tilted plane's image are, to
 //!   first order, the perspective term, proportional to the target's angular
 //!   size L/Z; (a_d / a)^(1/2) = (Z / Z_d) (a_d,00 / a_d,βγ)^(1/2) (area as 1/Z^2,
-//!   docs/paper.md, "Eq. 23 is inverted") cancels the 1/Z, and the tilt factor is the same on
+//!   docs/explanation/paper.md, "Eq. 23 is inverted") cancels the 1/Z, and the tilt factor is the same on
 //!   the grid and off it, so a network trained at Z_d alone reads other
 //!   depths to first order in L/Z. Exact to that order only for a centrally
 //!   symmetric target, whose odd moments are all perspective; a target with

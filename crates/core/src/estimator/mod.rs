@@ -11,10 +11,8 @@
 //! ```
 
 pub mod depth;
-pub mod eval;
 pub mod features;
-pub mod fit;
-pub mod grid;
+
 pub mod mlp;
 pub mod netfile;
 pub mod nn;
@@ -22,14 +20,14 @@ pub mod pose;
 pub mod recentre;
 pub mod reference;
 pub mod separability;
-pub mod train;
+pub mod spec;
 
 pub use features::{Feature, FeatureError};
-pub use grid::{Grid, GridError, GridSpec};
 pub use mlp::Mlp;
 pub use netfile::{NetError, NetFile};
 pub use nn::{NnTilt, NnTiltError};
 pub use pose::Tilt;
+pub use spec::{GridSpec, SpecError, TrainConfig, TrainReport};
 
 use crate::moments::CentralMoments;
 use nalgebra::Isometry3;

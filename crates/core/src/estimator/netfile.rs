@@ -13,10 +13,9 @@
 //! ```
 
 use super::features::Feature;
-use super::grid::GridSpec;
 use super::mlp::Mlp;
 use super::reference::ReferenceTable;
-use super::train::{TrainConfig, TrainReport};
+use super::spec::{GridSpec, TrainConfig, TrainReport};
 use serde::{Deserialize, Serialize};
 use std::path::Path;
 use thiserror::Error;
@@ -79,7 +78,7 @@ pub struct NetFile {
     pub training: Training,
     /// The estimator's reference quantities over the reading
     /// ([`ReferenceTable`]), written by `train`. Optional: without it the
-    /// estimator computes them exactly, 14-58 times slower (BENCHMARKS.md).
+    /// estimator computes them exactly, 14-58 times slower (results/benchmarks.md).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub reference: Option<ReferenceTable>,
 }

@@ -41,7 +41,7 @@ impl Tilt {
     }
 
     /// The opposite tilt (-beta, -gamma): the view a centrally symmetric target
-    /// cannot be told from by rotation invariants (docs/paper.md, "Rotation invariants cannot read the star").
+    /// cannot be told from by rotation invariants (docs/explanation/paper.md, "Rotation invariants cannot read the star").
     pub fn opposite(self) -> Self {
         Self { beta: -self.beta, gamma: -self.gamma }
     }

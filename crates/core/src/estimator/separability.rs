@@ -4,7 +4,7 @@
 //!
 //! - the *sign gap*: for every view (beta, gamma) != 0, the distance between
 //!   its inputs and those of (-beta, -gamma). Rotation invariants of a
-//!   centrally symmetric target have gap 0 up to rounding (docs/paper.md, "Rotation invariants cannot read the star"):
+//!   centrally symmetric target have gap 0 up to rounding (docs/explanation/paper.md, "Rotation invariants cannot read the star"):
 //!   its image at (-beta, -gamma) is the one at (beta, gamma) turned by 180
 //!   degrees.
 //! - the *worst confusion*: the pair of views at least `min_apart_deg` apart

@@ -13,7 +13,7 @@ pub const ALPHA_MIN_ECCENTRICITY: f64 = 1e-3;
 /// The orientation of the principal axis, or why it has none.
 #[derive(Debug, Clone, Copy, PartialEq, Error)]
 pub enum Alpha {
-    /// The principal axes are (numerically) undefined: docs/paper.md, "The star is stretched".
+    /// The principal axes are (numerically) undefined: docs/explanation/paper.md, "The star is stretched".
     #[error("alpha is ill-defined: eccentricity {eccentricity:.3e} < {min:.0e} (disc-like or k-fold symmetric shape)")]
     IllDefined { eccentricity: f64, min: f64 },
 }

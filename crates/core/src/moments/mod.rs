@@ -6,7 +6,7 @@
 //! quantities are types, so the compute order is fixed by the compiler:
 //!
 //! ```text
-//! polygon | image --> Moments (m_ij) --> CentralMoments (mu_ij, x_g, y_g, a)
+//! polygon --> Moments (m_ij) --> CentralMoments (mu_ij, x_g, y_g, a)
 //!                                            |--> alpha
 //!                                            '--> Invariants (I_1..I_15, c_1..c_10)
 //! interaction::*  L of m_ij, mu_ij, x_g, y_g, a, alpha, c_k for a Plane
@@ -20,14 +20,12 @@
 mod alpha;
 mod central;
 pub mod dual;
-mod image;
 pub mod interaction;
 mod invariants;
 mod raw;
 
 pub use alpha::{ALPHA_MIN_ECCENTRICITY, Alpha, FullTurnReference};
 pub use central::CentralMoments;
-pub use image::{Density, GrayView};
 pub use invariants::{Invariants, symmetric_invariants, symmetric_invariants_of};
 pub use raw::Moments;
 pub(crate) use raw::binomials;
@@ -58,7 +56,7 @@ pub enum MomentError {
 }
 
 /// Number of moments m_ij with i + j <= order: (order + 1)(order + 2) / 2.
-pub(crate) const fn triangle_len(order: usize) -> usize {
+pub const fn triangle_len(order: usize) -> usize {
     (order + 1) * (order + 2) / 2
 }
 

@@ -386,7 +386,7 @@ pub fn border_distance_px(target: &Target, cam: &Intrinsics, c_t_o: &Isometry3<f
 ///
 /// n = (-sin gamma, sin beta cos gamma, cos beta cos gamma) from the tilt.
 /// Without the tilt (n·g = 1) it is the paper's eq. 23 corrected
-/// (docs/paper.md, "Eq. 23 is inverted"), which the `nn` method uses as d; on the grid (centred, n·g =
+/// (docs/explanation/paper.md, "Eq. 23 is inverted"), which the `nn` method uses as d; on the grid (centred, n·g =
 /// cos beta cos gamma) it is the grid's area-ratio correction with the
 /// affine ratio ([`crate::estimator::depth::depth_from_area_tilted`]).
 pub fn tilt_corrected_depth(beta: f64, gamma: f64, mu: &CentralMoments, a_star: f64, z_d: f64) -> (f64, f64) {
@@ -498,7 +498,7 @@ impl<'a> Servo<'a> {
 
     fn measure(&self, mu: &CentralMoments, truth: &Truth, c_t_o: &Isometry3<f64>) -> Result<Measurement, StepFailure> {
         let cfg = &self.config;
-        // Depth from the area, the paper's eq. 23 corrected (docs/paper.md, "Eq. 23 is inverted"):
+        // Depth from the area, the paper's eq. 23 corrected (docs/explanation/paper.md, "Eq. 23 is inverted"):
         // area scales as 1/Z^2, so Z_i = Z_d sqrt(a* / a).
         let z_area = depth_from_area(mu.area(), self.a_star, cfg.z_d);
         let est = |mu: &CentralMoments| -> Result<(f64, f64), StepFailure> {

@@ -7,11 +7,12 @@ mod realistic;
 
 pub use cpu::CpuRenderer;
 pub use gpu::{ADAPTER_PACKAGES, GpuRenderer};
+use moment_servo_vision::{Density, GrayView, ImageMoments};
 pub use realistic::{RawFrame, RealisticCamera, StillFrames};
 
 use image::GrayImage;
 use moment_servo_core::camera::{CameraError, Intrinsics};
-use moment_servo_core::moments::{Density, GrayView, MomentError, Moments};
+use moment_servo_core::moments::{MomentError, Moments};
 use moment_servo_core::source::{ImageSource, MomentSource, SourceError};
 use moment_servo_core::target::{Target, TargetError};
 use nalgebra::{Isometry3, Matrix3};

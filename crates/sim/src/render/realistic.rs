@@ -1,6 +1,6 @@
 //! The realistic camera: frames as the JAI CM-030 GE would take them
 //! ([`SensorModel`]), segmented by the same pipeline as a hardware camera's
-//! ([`moment_servo_core::segment`]).
+//! ([`moment_servo_vision::segment`]).
 //!
 //! A frame is made in the order light takes:
 //!
@@ -44,10 +44,10 @@ use image::GrayImage;
 use moment_servo_core::camera::{Intrinsics, NormalizedPoint, PixelPoint};
 use moment_servo_core::moments::Moments;
 use moment_servo_core::rng::SplitMix64;
-use moment_servo_core::segment::{FrameView, Pipeline, PipelineConfig, Region, SegmentError};
-use moment_servo_core::sensor::SensorModel;
 use moment_servo_core::source::{ImageSource, MomentSource, SourceError};
 use moment_servo_core::target::{MIN_DEPTH_M, Target, TargetError};
+use moment_servo_vision::segment::{FrameView, Pipeline, PipelineConfig, Region, SegmentError};
+use moment_servo_vision::sensor::SensorModel;
 use nalgebra::{Isometry3, Point2, Point3, Vector3};
 use std::sync::Mutex;
 

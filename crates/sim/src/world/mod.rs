@@ -32,7 +32,7 @@ pub use plant::RobotPlant;
 pub use convert::{iso_from_pose, pose_from_iso};
 
 use moment_servo_core::robot::{Robot, RobotError};
-use moment_servo_core::scene::Scene;
+use moment_servo_workbench::scene::Scene;
 use nalgebra::{DVector, Isometry3};
 use rapier3d::dynamics::{JointAxis, Multibody, MultibodyIndex, RigidBodyBuilder, RigidBodyHandle};
 use rapier3d::geometry::{ColliderBuilder, ColliderHandle};

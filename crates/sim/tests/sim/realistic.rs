@@ -2,13 +2,13 @@
 //! polygon, in clutter, and a servo run that loses its target.
 
 use moment_servo_core::moments::CentralMoments;
-use moment_servo_core::scene::Scene;
-use moment_servo_core::sensor::SensorModel;
 use moment_servo_core::servo::log::{CsvLog, header};
 use moment_servo_core::servo::{FreeCamera, Method, Plant, Servo, StopReason};
 use moment_servo_core::source::{ExactCamera, MomentSource, SourceError};
 use moment_servo_core::target::Target;
 use moment_servo_sim::render::{RealisticCamera, StillFrames};
+use moment_servo_vision::sensor::SensorModel;
+use moment_servo_workbench::scene::Scene;
 use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
 
 fn central(src: &dyn MomentSource, t: &Target, p: &Isometry3<f64>) -> CentralMoments {

@@ -3,9 +3,9 @@
 //! robot's joint angles give, against Tables 3-4; reachability; bad scenes.
 
 use moment_servo_core::robot::se3;
-use moment_servo_core::scene::{Features, FeaturesPx, Scene, SceneError};
 use moment_servo_core::source::ExactCamera;
 use moment_servo_sim::world::{SimConfig, SimWorld};
+use moment_servo_workbench::scene::{Features, FeaturesPx, Scene, SceneError};
 use nalgebra::{DVector, Isometry3, Translation3};
 use std::path::PathBuf;
 
@@ -25,7 +25,7 @@ struct Paper {
 }
 
 const PAPER: [Paper; 4] = [
-    // y_g = 275 px is outside a 494-px-high image (docs/paper.md, "The initial centroids lie outside the image").
+    // y_g = 275 px is outside a 494-px-high image (docs/explanation/paper.md, "The initial centroids lie outside the image").
     Paper { file: "task1.toml", initial: [-152.0, 275.0, 495.0, -30.0, 36.0, -43.6], desired_a_px2: 10138.0, deviations: &[(1, 217.0)] },
     // alpha = -70.4 deg: reachable with the 1.7x star.
     Paper { file: "task2.toml", initial: [156.0, -164.0, 235.0, 38.0, -36.0, -70.4], desired_a_px2: 10138.0, deviations: &[] },

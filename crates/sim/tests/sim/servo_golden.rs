@@ -9,12 +9,12 @@
 use crate::common;
 
 use moment_servo_core::estimator::{NetFile, NnTilt, TiltEstimator};
-use moment_servo_core::scene::Scene;
 use moment_servo_core::servo::log::Summary;
 use moment_servo_core::servo::{Method, Servo};
 use moment_servo_core::source::MomentSource;
 use moment_servo_sim::render::{Renderer, RendererKind, SERVO_SUPERSAMPLE};
 use moment_servo_sim::world::{RobotPlant, SimConfig, SimWorld};
+use moment_servo_workbench::scene::Scene;
 use rayon::prelude::*;
 
 /// One golden outcome: a run's stop reason and time, and for a converged
@@ -106,7 +106,7 @@ fn every_task_and_method_matches_its_golden_outcome() {
     let golden = read_golden("outcomes.json");
     // The golden file covers the paper's method, its ablations and the
     // baseline as the paper runs it (the first six methods); the baseline's
-    // other forms are measured by `compare` (docs/results.md).
+    // other forms are measured by `compare` (results/tasks.md).
     assert_eq!(golden.len(), 4 * 6);
     assert!(Method::ALL[..6].iter().all(|m| golden.iter().filter(|g| g.method == *m).count() == 4));
     let results: Vec<Summary> = golden.par_iter().map(|g| run(&g.scene, g.method)).collect();

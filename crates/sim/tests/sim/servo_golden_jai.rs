@@ -10,10 +10,10 @@
 
 use crate::servo_golden::{differences, read_golden, run_on_arm, task_scene};
 
-use moment_servo_core::sensor::CameraModel;
 use moment_servo_core::servo::Method;
 use moment_servo_core::servo::log::Summary;
 use moment_servo_sim::render::RealisticCamera;
+use moment_servo_vision::sensor::CameraModel;
 use rayon::prelude::*;
 
 fn run(task: &str, method: Method) -> Summary {

@@ -2,11 +2,11 @@
 
 use crate::common;
 
-use moment_servo_core::scene::Scene;
 use moment_servo_core::servo::log::Summary;
 use moment_servo_core::servo::{Method, Servo, StopReason};
 use moment_servo_core::source::ExactCamera;
 use moment_servo_sim::world::{RobotPlant, SimConfig, SimWorld};
+use moment_servo_workbench::scene::Scene;
 use nalgebra::DVector;
 
 /// A run's summary and the smallest singular value of the arm's camera

@@ -56,7 +56,7 @@ fn a_constant_camera_twist_for_one_second_moves_the_camera_as_predicted() {
 fn an_approach_from_a_task_start_moves_the_camera_as_predicted() {
     // Task 2's initial configuration (camera 0.53 m from the target, tilted):
     // 10 cm along the optical axis while turning about x and y.
-    let scene = moment_servo_core::scene::Scene::load(&moment_servo_core::data_dir().join("scenes/task2.toml")).unwrap();
+    let scene = moment_servo_workbench::scene::Scene::load(&moment_servo_core::data_dir().join("scenes/task2.toml")).unwrap();
     let twist = Vector6::new(0.0, 0.0, 0.1, 0.05, 0.05, 0.0);
     let (dp, dr, _) = track(&scene.initial.q, &twist, 20);
     println!("approach from task 2's start for 1 s: worst gap {:.3} mm, {:.4} deg", dp * 1e3, dr.to_degrees());

@@ -1,0 +1,15 @@
+//! moment-servo-vision: what a real camera's frames need before the method
+//! sees them. [`segment`] finds the target in a grey frame (threshold,
+//! components, tracking, sub-pixel edges) and gives its moments;
+//! [`image_moments`] integrates the moments of an 8-bit image exactly;
+//! [`lens`] is the lens distortion and its inverse; [`sensor`] the model of
+//! a real camera's sensor and optics; [`calib`] reads calibration files (ROS
+//! camera_info, OpenCV FileStorage).
+
+pub mod calib;
+pub mod image_moments;
+pub mod lens;
+pub mod segment;
+pub mod sensor;
+
+pub use image_moments::{Density, GrayView, ImageMoments};

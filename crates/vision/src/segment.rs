@@ -1,0 +1,896 @@
+//! The image pipeline for real frames: from a camera's grey frame (any bit
+//! depth, a dark level, noise, blur, clutter around the target) to the
+//! moments of the target's region, in undistorted normalized coordinates.
+//! The simulator's realistic camera and the hardware camera sources both use
+//! it.
+//!
+//! Per frame:
+//!
+//! 1. **Threshold**: to acquire, Otsu's (the grey level t that maximizes
+//!    the between-class variance w0 w1 (mu0 - mu1)^2 of the histogram of the
+//!    searched pixels); while tracking, the midpoint (fg + bg)/2 of the last
+//!    region's levels (step 5); or a calibrated level throughout.
+//! 2. **Connected components** of the pixels beyond t (8-connected).
+//! 3. **The target's region**: while tracking, the component whose centroid
+//!    is nearest the prediction (the last centroid plus the last motion),
+//!    within the centroid gate, with a pixel count within the area gate of
+//!    the predicted count; none is a lost target ([`SegmentError::Lost`]).
+//!    The predicted count is n_k g_k: n_k the last region's pixels beyond the
+//!    threshold this frame uses (counted in the last frame, so that the switch
+//!    from Otsu's threshold to the midpoint changes nothing), g_k = A_k /
+//!    A_(k-1) the last frame's growth of the sub-pixel area A (step 5), clamped
+//!    to the gate: the area of a target the camera approaches grows by a
+//!    factor per frame that the prediction follows (1 after an acquisition). To acquire (the
+//!    first frame, or after a reset), the components that do not touch the
+//!    image border and the one nearest a seed where one is given
+//!    ([`Pipeline::seed`]), else, once a template is set, the one whose rotation- and
+//!    scale-invariant shape numbers (phi_1 = eta20 + eta02 and
+//!    psi_4 = eta40 + 2 eta22 + eta04, eta_pq = mu_pq / mu00^((p+q)/2+1))
+//!    are nearest the template's, else the largest.
+//! 4. **Holes filled**: background pixels the region encloses join it.
+//! 5. **Sub-pixel edges**: the region's interior level fg (fitted over its
+//!    pixels deeper than the band) and the surrounding level bg (fitted over
+//!    a ring just beyond the band), each a quadratic over the image (shading
+//!    and vignetting vary them across the region), make each pixel within `band_px` of the
+//!    region's boundary a coverage w = (I - bg) / (fg - bg), unclipped, so
+//!    noise averages out instead of biasing the area; deeper pixels weigh 1.
+//!    For any symmetric blur this keeps m00 and the centroid of the sharp
+//!    region (the blurred image's integral is the sharp one's).
+//! 6. **Moments in undistorted normalized coordinates**: each pixel's square
+//!    maps, through the inverse of the lens distortion, to a small
+//!    parallelogram with centre c and edge vectors a, b (the columns of the
+//!    inverse Jacobian over px, py); its moment is, to second order,
+//!    ∬ x^i y^j = |a x b| (f(c) + (1/24) (a^T H a + b^T H b)), H the Hessian of
+//!    f = x^i y^j (exact for a square and i + j <= 3).
+
+use crate::lens::Distortion;
+use moment_servo_core::camera::{Intrinsics, NormalizedPoint, PixelPoint};
+use moment_servo_core::moments::{Moments, triangle_index, triangle_len};
+use std::sync::OnceLock;
+use thiserror::Error;
+
+/// Errors of the pipeline.
+#[derive(Debug, Clone, PartialEq, Error)]
+pub enum SegmentError {
+    /// The tracked region is not in this frame (no component within the gates).
+    #[error("lost the target: {0}")]
+    Lost(String),
+    /// No candidate region to acquire.
+    #[error("no target region in the frame: {0}")]
+    NoRegion(String),
+    /// The frame does not match the camera.
+    #[error("bad frame: {0}")]
+    BadFrame(String),
+}
+
+/// How the threshold is chosen.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Threshold {
+    /// Otsu's threshold of the searched pixels.
+    Otsu,
+    /// A calibrated level, DN above the dark level.
+    Fixed(f64),
+}
+
+/// Whether the target is brighter or darker than what surrounds it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Polarity {
+    Bright,
+    Dark,
+}
+
+/// The pipeline's settings.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PipelineConfig {
+    pub threshold: Threshold,
+    pub polarity: Polarity,
+    /// Subtracted from every pixel, DN.
+    pub dark_level: f64,
+    /// Largest value a pixel can take, DN (2^bits - 1).
+    pub max_value: f64,
+    /// Smallest component that can be the target, pixels.
+    pub min_area_px: usize,
+    /// Centroid gate: the region's centroid within max(gate_px, sqrt(area)/2)
+    /// of its prediction, pixels.
+    pub gate_px: f64,
+    /// Area gate: the region's pixel count within [1/g, g] times its
+    /// prediction (module doc, step 3).
+    pub area_gate: f64,
+    /// Half-width of the sub-pixel edge band, pixels.
+    pub band_px: usize,
+    /// The lens' distortion.
+    pub distortion: Distortion,
+    /// Whether moments are taken in undistorted coordinates.
+    pub correct_distortion: bool,
+}
+
+impl PipelineConfig {
+    /// Otsu, a bright target, the gates of a 20 Hz loop at the law's saturation (60 px, 1.5 x), a
+    /// 3-pixel band; no distortion.
+    pub fn new(dark_level: f64, max_value: f64) -> Self {
+        Self {
+            threshold: Threshold::Otsu,
+            polarity: Polarity::Bright,
+            dark_level,
+            max_value,
+            min_area_px: 12,
+            gate_px: 60.0,
+            area_gate: 1.5,
+            band_px: 3,
+            distortion: Distortion::NONE,
+            correct_distortion: true,
+        }
+    }
+}
+
+/// A grey frame, or a window of one: `pixels` (row-major, w x h) are the
+/// pixels x0..x0+w, y0..y0+h of a `width` x `height` sensor.
+#[derive(Debug, Clone, Copy)]
+pub struct FrameView<'a> {
+    pub width: usize,
+    pub height: usize,
+    pub x0: usize,
+    pub y0: usize,
+    pub w: usize,
+    pub h: usize,
+    pub pixels: &'a [u16],
+}
+
+impl<'a> FrameView<'a> {
+    /// A whole frame.
+    pub fn full(width: usize, height: usize, pixels: &'a [u16]) -> Self {
+        Self { width, height, x0: 0, y0: 0, w: width, h: height, pixels }
+    }
+}
+
+/// The target's region in one frame.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Region {
+    /// Pixels of the filled binary region.
+    pub pixels: usize,
+    /// Its centroid, pixels.
+    pub centroid_px: (f64, f64),
+    /// Its bounding box x0, y0, x1, y1 (inclusive), sensor pixels.
+    pub bbox: [usize; 4],
+    /// The threshold, the interior and surrounding levels, DN above dark.
+    pub threshold: f64,
+    pub fg: f64,
+    pub bg: f64,
+    /// Smallest distance from the region to the image border, pixels.
+    pub border_px: f64,
+    /// Number of components beyond the threshold in the searched area.
+    pub components: usize,
+    /// Each pixel's weight in the moments, over the bounding box grown by
+    /// the band (row-major, `weights_box`), for drawing the segmentation.
+    pub weights: Vec<f32>,
+    pub weights_box: [usize; 4],
+}
+
+/// What the tracker remembers between frames.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Track {
+    centroid: (f64, f64),
+    motion: (f64, f64),
+    /// The region's pixels beyond the next frame's threshold.
+    pixels: usize,
+    /// The region's sub-pixel area (the sum of its weights), pixels.
+    area: f64,
+    /// A_k / A_(k-1), clamped to the area gate (1 after an acquisition).
+    growth: f64,
+    bbox: [usize; 4],
+    /// (fg + bg) / 2 of the region: the next frame's threshold.
+    mid: f64,
+}
+
+/// Per-pixel geometry: undistorted centre and edge vectors (normalized).
+type Geom = [f64; 6];
+
+/// The pipeline with its tracking state.
+#[derive(Debug)]
+pub struct Pipeline {
+    pub config: PipelineConfig,
+    cam: Intrinsics,
+    track: Option<Track>,
+    template: Option<[f64; 2]>,
+    seed: Option<(f64, f64)>,
+    geometry: OnceLock<Vec<Geom>>,
+}
+
+impl Clone for Pipeline {
+    fn clone(&self) -> Self {
+        Self { config: self.config, cam: self.cam, track: self.track, template: self.template, seed: self.seed, geometry: OnceLock::new() }
+    }
+}
+
+/// A candidate component's statistics.
+#[derive(Debug, Clone, Default)]
+struct Comp {
+    n: usize,
+    sums: [f64; 15],
+    bbox: [usize; 4],
+    touches: bool,
+}
+
+impl Comp {
+    fn centroid(&self) -> (f64, f64) {
+        (self.sums[1] / self.n as f64, self.sums[2] / self.n as f64)
+    }
+
+    /// (phi_1, psi_4) of the module doc, from the binary moments.
+    fn shape(&self) -> [f64; 2] {
+        let s = &self.sums;
+        let n = self.n as f64;
+        let (cx, cy) = self.centroid();
+        // Raw sums: 0:1 1:x 2:y 3:xx 4:xy 5:yy 6:xxx 7:xxy 8:xyy 9:yyy 10:x4 11:x3y 12:x2y2 13:xy3 14:y4.
+        let mu20 = s[3] - n * cx * cx;
+        let mu02 = s[5] - n * cy * cy;
+        let e = |k: usize| s[k] / n;
+        // Fourth-order central moments from raw ones (binomial expansion).
+        let mu40 = n * (e(10) - 4.0 * cx * e(6) + 6.0 * cx * cx * e(3) - 3.0 * cx.powi(4));
+        let mu04 = n * (e(14) - 4.0 * cy * e(9) + 6.0 * cy * cy * e(5) - 3.0 * cy.powi(4));
+        let mu22 = n
+            * (e(12) - 2.0 * cy * e(7) - 2.0 * cx * e(8) + cy * cy * e(3) + cx * cx * e(5) + 4.0 * cx * cy * e(4)
+                - 3.0 * cx * cx * cy * cy);
+        [(mu20 + mu02) / (n * n), (mu40 + 2.0 * mu22 + mu04) / n.powi(3)]
+    }
+}
+
+fn find(parent: &mut [u32], mut x: u32) -> u32 {
+    while parent[x as usize] != x {
+        parent[x as usize] = parent[parent[x as usize] as usize];
+        x = parent[x as usize];
+    }
+    x
+}
+
+/// Otsu's threshold of integer levels (the histogram of `values` rounded
+/// down): the t maximizing w0(t) w1(t) (mu0(t) - mu1(t))^2, class 0 the
+/// levels <= t. Returns the level between the classes, t + 1/2.
+pub fn otsu(values: &[f64]) -> Option<f64> {
+    let (lo, hi) = values.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &v| (a.min(v), b.max(v)));
+    if !(hi > lo) {
+        return None;
+    }
+    let lo = lo.floor();
+    let bins = ((hi.floor() - lo) as usize + 1).min(1 << 16);
+    let scale = if bins == 1 << 16 { (bins - 1) as f64 / (hi - lo) } else { 1.0 };
+    let mut hist = vec![0f64; bins];
+    for &v in values {
+        hist[(((v - lo) * scale) as usize).min(bins - 1)] += 1.0;
+    }
+    let total: f64 = hist.iter().sum();
+    let sum_all: f64 = hist.iter().enumerate().map(|(i, &c)| i as f64 * c).sum();
+    let (mut w0, mut s0, mut best, mut best_t) = (0.0, 0.0, -1.0, 0usize);
+    for (t, &c) in hist.iter().enumerate().take(bins - 1) {
+        w0 += c;
+        s0 += t as f64 * c;
+        let w1 = total - w0;
+        if w0 == 0.0 || w1 == 0.0 {
+            continue;
+        }
+        let (m0, m1) = (s0 / w0, (sum_all - s0) / w1);
+        let var = w0 * w1 * (m0 - m1) * (m0 - m1);
+        if var > best {
+            best = var;
+            best_t = t;
+        }
+    }
+    Some(lo + (best_t as f64 + 0.5) / scale)
+}
+
+/// A level over the image: c0 + c1 x + c2 y + c3 x^2 + c4 x y + c5 y^2, fitted
+/// by least squares to samples (x, y, level), refitted once without the
+/// samples more than 3 median absolute deviations off (a distractor's edge,
+/// a dust speck); a constant (the median) below 30 samples.
+#[derive(Debug, Clone, Copy)]
+struct LevelFit {
+    c: [f64; 6],
+}
+
+impl LevelFit {
+    fn constant(v: f64) -> Self {
+        Self { c: [v, 0.0, 0.0, 0.0, 0.0, 0.0] }
+    }
+
+    fn at(&self, x: f64, y: f64) -> f64 {
+        let c = &self.c;
+        c[0] + c[1] * x + c[2] * y + c[3] * x * x + c[4] * x * y + c[5] * y * y
+    }
+
+    fn fit(samples: &[(f64, f64, f64)]) -> Option<Self> {
+        let mut levels: Vec<f64> = samples.iter().map(|s| s.2).collect();
+        let med = median(&mut levels)?;
+        if samples.len() < 30 {
+            return Some(Self::constant(med));
+        }
+        let solve = |keep: &dyn Fn(&(f64, f64, f64)) -> bool| -> Option<LevelFit> {
+            let mut a = nalgebra::Matrix6::<f64>::zeros();
+            let mut b = nalgebra::Vector6::<f64>::zeros();
+            for s in samples.iter().filter(|s| keep(s)) {
+                let r = nalgebra::Vector6::new(1.0, s.0, s.1, s.0 * s.0, s.0 * s.1, s.1 * s.1);
+                a += r * r.transpose();
+                b += r * s.2;
+            }
+            let c = a.cholesky()?.solve(&b);
+            Some(LevelFit { c: [c[0], c[1], c[2], c[3], c[4], c[5]] })
+        };
+        let first = solve(&|_| true).unwrap_or(Self::constant(med));
+        let mut dev: Vec<f64> = samples.iter().map(|s| (s.2 - first.at(s.0, s.1)).abs()).collect();
+        let mad = median(&mut dev)?.max(1e-9);
+        Some(solve(&|s| (s.2 - first.at(s.0, s.1)).abs() <= 3.0 * 1.4826 * mad).unwrap_or(first))
+    }
+}
+
+fn median(v: &mut [f64]) -> Option<f64> {
+    if v.is_empty() {
+        return None;
+    }
+    let k = v.len() / 2;
+    v.select_nth_unstable_by(k, f64::total_cmp);
+    Some(v[k])
+}
+
+/// Chessboard distance to the nearest pixel where `inside` is false (0 on
+/// such pixels), two passes over a w x h grid; beyond the grid counts as false
+/// when `edge_false`, else as true.
+fn chessboard(inside: &[bool], w: usize, h: usize, edge_false: bool) -> Vec<u32> {
+    let big = (w + h) as u32;
+    let mut d: Vec<u32> = inside.iter().map(|&b| if b { big } else { 0 }).collect();
+    let edge = if edge_false { 0 } else { big };
+    let at = |d: &[u32], x: isize, y: isize| -> u32 {
+        if x < 0 || y < 0 || x >= w as isize || y >= h as isize { edge } else { d[y as usize * w + x as usize] }
+    };
+    for y in 0..h as isize {
+        for x in 0..w as isize {
+            let i = y as usize * w + x as usize;
+            if d[i] == 0 {
+                continue;
+            }
+            let m = at(&d, x - 1, y).min(at(&d, x - 1, y - 1)).min(at(&d, x, y - 1)).min(at(&d, x + 1, y - 1));
+            d[i] = d[i].min(m.saturating_add(1));
+        }
+    }
+    for y in (0..h as isize).rev() {
+        for x in (0..w as isize).rev() {
+            let i = y as usize * w + x as usize;
+            if d[i] == 0 {
+                continue;
+            }
+            let m = at(&d, x + 1, y).min(at(&d, x + 1, y + 1)).min(at(&d, x, y + 1)).min(at(&d, x - 1, y + 1));
+            d[i] = d[i].min(m.saturating_add(1));
+        }
+    }
+    d
+}
+
+impl Pipeline {
+    /// A pipeline for frames of the camera `cam`.
+    pub fn new(config: PipelineConfig, cam: Intrinsics) -> Self {
+        Self { config, cam, track: None, template: None, seed: None, geometry: OnceLock::new() }
+    }
+
+    /// The intrinsics the pipeline maps pixels with.
+    pub fn intrinsics(&self) -> &Intrinsics {
+        &self.cam
+    }
+
+    /// Forgets the tracked region (the next frame acquires anew); the shape
+    /// template stays.
+    pub fn reset(&mut self) {
+        self.track = None;
+    }
+
+    /// Whether a region is being tracked.
+    pub fn tracking(&self) -> bool {
+        self.track.is_some()
+    }
+
+    /// Seeds the next acquisition with where the target is (pixels): an
+    /// operator's selection. The component nearest it is taken, whatever
+    /// the template says; the seed is used once.
+    pub fn seed(&mut self, centroid_px: (f64, f64)) {
+        self.seed = Some(centroid_px);
+    }
+
+    /// Sets the acquisition template to the shape of `region`'s binary mask
+    /// as the last frame segmented it.
+    pub fn set_template(&mut self, shape: [f64; 2]) {
+        self.template = Some(shape);
+    }
+
+    /// The template's shape numbers, if set.
+    pub fn template(&self) -> Option<[f64; 2]> {
+        self.template
+    }
+
+    /// The window the next frame's region is searched in while tracking
+    /// (x0, y0, x1, y1 inclusive): the last region's box, moved by its last
+    /// motion and grown by the gate and the band; `None` when not tracking
+    /// (the whole frame is searched).
+    pub fn search_window(&self) -> Option<[usize; 4]> {
+        let t = self.track?;
+        let (w, h) = (self.cam.width as f64, self.cam.height as f64);
+        let g = self.gate(&t) + (2 * self.config.band_px + 4) as f64 + t.motion.0.abs().max(t.motion.1.abs());
+        let b = t.bbox;
+        let (mx, my) = t.motion;
+        let x0 = (b[0] as f64 + mx.min(0.0) - g).max(0.0) as usize;
+        let y0 = (b[1] as f64 + my.min(0.0) - g).max(0.0) as usize;
+        let x1 = (b[2] as f64 + mx.max(0.0) + g).min(w - 1.0) as usize;
+        let y1 = (b[3] as f64 + my.max(0.0) + g).min(h - 1.0) as usize;
+        Some([x0, y0, x1, y1])
+    }
+
+    fn gate(&self, t: &Track) -> f64 {
+        self.config.gate_px.max((t.pixels as f64).sqrt() / 2.0)
+    }
+
+    fn geometry(&self) -> &[Geom] {
+        self.geometry.get_or_init(|| {
+            let (w, h) = (self.cam.width as usize, self.cam.height as usize);
+            let d = self.config.distortion;
+            let mut g = Vec::with_capacity(w * h);
+            for v in 0..h {
+                for u in 0..w {
+                    g.push(pixel_geometry(&self.cam, &d, u as f64, v as f64));
+                }
+            }
+            g
+        })
+    }
+
+    /// Segments one frame and returns the target region's moments (order
+    /// `order`, normalized, undistorted when configured) and the region.
+    pub fn process(&mut self, f: &FrameView, order: usize) -> Result<(Moments, Region), SegmentError> {
+        let cfg = self.config;
+        if (f.width, f.height) != (self.cam.width as usize, self.cam.height as usize) {
+            return Err(SegmentError::BadFrame(format!(
+                "a {} x {} frame from a camera calibrated at {} x {}",
+                f.width, f.height, self.cam.width, self.cam.height
+            )));
+        }
+        if f.w == 0 || f.h == 0 || f.x0 + f.w > f.width || f.y0 + f.h > f.height || f.pixels.len() < f.w * f.h {
+            return Err(SegmentError::BadFrame(format!("window {}+{} x {}+{} outside the frame or short", f.x0, f.w, f.y0, f.h)));
+        }
+        // The searched rectangle, in window coordinates.
+        let (sx0, sy0, sx1, sy1) = match self.search_window() {
+            Some([x0, y0, x1, y1]) if x0 >= f.x0 && y0 >= f.y0 && x1 < f.x0 + f.w && y1 < f.y0 + f.h => {
+                (x0 - f.x0, y0 - f.y0, x1 - f.x0, y1 - f.y0)
+            }
+            _ => (0, 0, f.w - 1, f.h - 1),
+        };
+        let (sw, sh) = (sx1 - sx0 + 1, sy1 - sy0 + 1);
+        // Target-ness: the value above dark (bright target) or below full scale (dark).
+        let level = |p: u16| -> f64 {
+            let v = f64::from(p) - cfg.dark_level;
+            match cfg.polarity {
+                Polarity::Bright => v,
+                Polarity::Dark => cfg.max_value - cfg.dark_level - v,
+            }
+        };
+        let mut s = Vec::with_capacity(sw * sh);
+        for y in sy0..=sy1 {
+            s.extend(f.pixels[y * f.w + sx0..y * f.w + sx1 + 1].iter().map(|&p| level(p)));
+        }
+        let t = match (cfg.threshold, self.track) {
+            (Threshold::Fixed(t), _) => t,
+            (Threshold::Otsu, Some(tr)) => tr.mid,
+            (Threshold::Otsu, None) => otsu(&s).ok_or_else(|| SegmentError::NoRegion("a uniform frame".into()))?,
+        };
+        // Components, two-pass union-find, 8-connected.
+        let mut label = vec![u32::MAX; sw * sh];
+        let mut parent: Vec<u32> = Vec::new();
+        for y in 0..sh {
+            for x in 0..sw {
+                let i = y * sw + x;
+                if !(s[i] > t) {
+                    continue;
+                }
+                let mut l = u32::MAX;
+                let nb = [
+                    (x > 0).then(|| i - 1),
+                    (y > 0 && x > 0).then(|| i - sw - 1),
+                    (y > 0).then(|| i - sw),
+                    (y > 0 && x + 1 < sw).then(|| i - sw + 1),
+                ];
+                for j in nb.into_iter().flatten() {
+                    let lj = label[j];
+                    if lj == u32::MAX {
+                        continue;
+                    }
+                    if l == u32::MAX {
+                        l = find(&mut parent, lj);
+                    } else {
+                        let (a, b) = (find(&mut parent, l), find(&mut parent, lj));
+                        if a != b {
+                            parent[a.max(b) as usize] = a.min(b);
+                            l = a.min(b);
+                        }
+                    }
+                }
+                if l == u32::MAX {
+                    l = parent.len() as u32;
+                    parent.push(l);
+                }
+                label[i] = l;
+            }
+        }
+        let mut comps: Vec<Comp> = vec![Comp::default(); parent.len()];
+        let (fw, fh) = (f.width, f.height);
+        for y in 0..sh {
+            for x in 0..sw {
+                let i = y * sw + x;
+                if label[i] == u32::MAX {
+                    continue;
+                }
+                let r = find(&mut parent, label[i]);
+                label[i] = r;
+                let c = &mut comps[r as usize];
+                let (u, v) = (f.x0 + sx0 + x, f.y0 + sy0 + y);
+                if c.n == 0 {
+                    c.bbox = [u, v, u, v];
+                }
+                c.n += 1;
+                c.bbox = [c.bbox[0].min(u), c.bbox[1].min(v), c.bbox[2].max(u), c.bbox[3].max(v)];
+                c.touches |= u == 0 || v == 0 || u + 1 == fw || v + 1 == fh;
+                let (xf, yf) = (u as f64, v as f64);
+                let (x2, y2) = (xf * xf, yf * yf);
+                let terms = [
+                    1.0,
+                    xf,
+                    yf,
+                    x2,
+                    xf * yf,
+                    y2,
+                    x2 * xf,
+                    x2 * yf,
+                    xf * y2,
+                    y2 * yf,
+                    x2 * x2,
+                    x2 * xf * yf,
+                    x2 * y2,
+                    xf * y2 * yf,
+                    y2 * y2,
+                ];
+                for (a, b) in c.sums.iter_mut().zip(terms) {
+                    *a += b;
+                }
+            }
+        }
+        let roots: Vec<usize> = (0..comps.len()).filter(|&k| comps[k].n >= cfg.min_area_px).collect();
+        let n_comps = roots.len();
+        let chosen = match self.track {
+            Some(tr) => {
+                let pred = (tr.centroid.0 + tr.motion.0, tr.centroid.1 + tr.motion.1);
+                let gate = self.gate(&tr);
+                let best = roots
+                    .iter()
+                    .map(|&k| {
+                        let c = comps[k].centroid();
+                        (k, ((c.0 - pred.0).powi(2) + (c.1 - pred.1).powi(2)).sqrt())
+                    })
+                    .filter(|&(k, d)| {
+                        let ratio = comps[k].n as f64 / (tr.pixels as f64 * tr.growth);
+                        d <= gate && ratio <= cfg.area_gate && ratio >= 1.0 / cfg.area_gate
+                    })
+                    .min_by(|a, b| a.1.total_cmp(&b.1));
+                match best {
+                    Some((k, _)) => k,
+                    None => {
+                        self.track = None;
+                        return Err(SegmentError::Lost(format!(
+                            "no region within {gate:.1} px of ({:.1}, {:.1}) px with {:.0} px +- {:.0}% ({n_comps} components beyond {t:.1} DN)",
+                            pred.0,
+                            pred.1,
+                            tr.pixels as f64 * tr.growth,
+                            (cfg.area_gate - 1.0) * 100.0
+                        )));
+                    }
+                }
+            }
+            None => {
+                let free: Vec<usize> = roots.iter().copied().filter(|&k| !comps[k].touches).collect();
+                let seed = self.seed.take();
+                let pick = match (seed, self.template) {
+                    (Some(p), _) => free.iter().copied().min_by(|&a, &b| {
+                        let d = |k: usize| {
+                            let c = comps[k].centroid();
+                            (c.0 - p.0).hypot(c.1 - p.1)
+                        };
+                        d(a).total_cmp(&d(b))
+                    }),
+                    (None, Some(tpl)) => free.iter().copied().min_by(|&a, &b| {
+                        let d = |k: usize| {
+                            let sh = comps[k].shape();
+                            (sh[0] / tpl[0]).ln().abs() + (sh[1] / tpl[1]).ln().abs()
+                        };
+                        d(a).total_cmp(&d(b))
+                    }),
+                    (None, None) => free.iter().copied().max_by_key(|&k| comps[k].n),
+                };
+                pick.ok_or_else(|| {
+                    SegmentError::NoRegion(format!("none of {n_comps} components beyond {t:.1} DN is clear of the image border"))
+                })?
+            }
+        };
+        let comp = comps[chosen].clone();
+        // The region's box grown by the band and the ring, within the window.
+        let band = cfg.band_px;
+        let grow = band + 3;
+        let bx0 = comp.bbox[0].saturating_sub(grow).max(f.x0);
+        let by0 = comp.bbox[1].saturating_sub(grow).max(f.y0);
+        let bx1 = (comp.bbox[2] + grow).min(f.x0 + f.w - 1);
+        let by1 = (comp.bbox[3] + grow).min(f.y0 + f.h - 1);
+        let (bw, bh) = (bx1 - bx0 + 1, by1 - by0 + 1);
+        let lab_at = |u: usize, v: usize| -> bool {
+            // Pixels outside the searched rectangle are not the region.
+            let (x, y) = (u as isize - (f.x0 + sx0) as isize, v as isize - (f.y0 + sy0) as isize);
+            x >= 0 && y >= 0 && (x as usize) < sw && (y as usize) < sh && label[y as usize * sw + x as usize] == chosen as u32
+        };
+        let mut region: Vec<bool> = (0..bw * bh).map(|i| lab_at(bx0 + i % bw, by0 + i / bw)).collect();
+        // Fill holes: background reachable from the box's edge (4-connected) stays.
+        let mut outside = vec![false; bw * bh];
+        let mut stack: Vec<usize> =
+            (0..bw * bh).filter(|&i| (i % bw == 0 || i % bw == bw - 1 || i / bw == 0 || i / bw == bh - 1) && !region[i]).collect();
+        for &i in &stack {
+            outside[i] = true;
+        }
+        while let Some(i) = stack.pop() {
+            let (x, y) = (i % bw, i / bw);
+            let nb = [(x > 0).then(|| i - 1), (x + 1 < bw).then(|| i + 1), (y > 0).then(|| i - bw), (y + 1 < bh).then(|| i + bw)];
+            for j in nb.into_iter().flatten() {
+                if !region[j] && !outside[j] {
+                    outside[j] = true;
+                    stack.push(j);
+                }
+            }
+        }
+        for i in 0..bw * bh {
+            if !outside[i] {
+                region[i] = true;
+            }
+        }
+        let d_in = chessboard(&region, bw, bh, true);
+        let not_region: Vec<bool> = region.iter().map(|&b| !b).collect();
+        let d_out = chessboard(&not_region, bw, bh, false);
+        let val = |i: usize| level(f.pixels[(by0 + i / bw - f.y0) * f.w + (bx0 + i % bw - f.x0)]);
+        let (uc, vc) = comp.centroid();
+        let scale = ((bw.max(bh)) as f64 / 2.0).max(1.0);
+        let (mut fgs, mut bgs, mut all) = (Vec::new(), Vec::new(), Vec::new());
+        for i in 0..bw * bh {
+            let (x, y) = (((bx0 + i % bw) as f64 - uc) / scale, ((by0 + i / bw) as f64 - vc) / scale);
+            if region[i] {
+                all.push(val(i));
+                if d_in[i] as usize > band {
+                    fgs.push((x, y, val(i)));
+                }
+            } else if (d_out[i] as usize) > band && (d_out[i] as usize) <= band + 2 {
+                bgs.push((x, y, val(i)));
+            }
+        }
+        let bg_fit =
+            LevelFit::fit(&bgs).ok_or_else(|| SegmentError::NoRegion("the region fills its window: no background around it".into()))?;
+        let fg_fit = match LevelFit::fit(&fgs) {
+            Some(v) => v,
+            None => {
+                let k = (all.len() * 9 / 10).min(all.len() - 1);
+                all.select_nth_unstable_by(k, f64::total_cmp);
+                LevelFit::constant(all[k])
+            }
+        };
+        let (fg, bg) = (fg_fit.at(0.0, 0.0), bg_fit.at(0.0, 0.0));
+        if !(fg > bg) {
+            return Err(SegmentError::NoRegion(format!("the region's level {fg:.1} DN is not above its surroundings' {bg:.1} DN")));
+        }
+        // Weights and moments.
+        let n = triangle_len(order);
+        let mut m = vec![0.0; n];
+        let mut weights = vec![0f32; bw * bh];
+        let plain = cfg.distortion.is_none() || !cfg.correct_distortion;
+        let geom = if plain { None } else { Some(self.geometry()) };
+        let mut px = vec![0.0; order + 1];
+        let mut py = vec![0.0; order + 1];
+        let mut cnt = 0usize;
+        let (mut cu, mut cv) = (0.0, 0.0);
+        // The next frame's threshold, and this region's pixels beyond it.
+        let next_t = match cfg.threshold {
+            Threshold::Fixed(t) => t,
+            Threshold::Otsu => (fg + bg) / 2.0,
+        };
+        let (mut n_next, mut area) = (0usize, 0.0);
+        for i in 0..bw * bh {
+            let w = if region[i] && d_in[i] as usize > band {
+                1.0
+            } else if (region[i] && d_in[i] as usize <= band) || (!region[i] && d_out[i] as usize <= band) {
+                let (x, y) = (((bx0 + i % bw) as f64 - uc) / scale, ((by0 + i / bw) as f64 - vc) / scale);
+                let (f1, b1) = (fg_fit.at(x, y), bg_fit.at(x, y));
+                if f1 > b1 { (val(i) - b1) / (f1 - b1) } else { (val(i) - bg) / (fg - bg) }
+            } else {
+                continue;
+            };
+            if region[i] {
+                cnt += 1;
+                cu += (bx0 + i % bw) as f64;
+                cv += (by0 + i / bw) as f64;
+            }
+            if val(i) > next_t {
+                n_next += 1;
+            }
+            area += w;
+            weights[i] = w as f32;
+            let (u, v) = (bx0 + i % bw, by0 + i / bw);
+            let g = match geom {
+                Some(g) => g[v * fw + u],
+                None => pixel_geometry(&self.cam, &Distortion::NONE, u as f64, v as f64),
+            };
+            accumulate(&mut m, order, w, &g, &mut px, &mut py);
+        }
+        let centroid = (cu / cnt as f64, cv / cnt as f64);
+        let motion = self.track.map_or((0.0, 0.0), |tr| (centroid.0 - tr.centroid.0, centroid.1 - tr.centroid.1));
+        let growth = match self.track {
+            Some(tr) if tr.area > 0.0 && area > 0.0 => (area / tr.area).clamp(1.0 / cfg.area_gate, cfg.area_gate),
+            _ => 1.0,
+        };
+        self.track = Some(Track { centroid, motion, pixels: n_next.max(1), area, growth, bbox: comp.bbox, mid: (fg + bg) / 2.0 });
+        if self.template.is_none() {
+            self.template = Some(comp.shape());
+        }
+        let b = comp.bbox;
+        let border = (b[0].min(b[1]).min(fw - 1 - b[2]).min(fh - 1 - b[3])) as f64;
+        let region = Region {
+            pixels: cnt,
+            centroid_px: centroid,
+            bbox: b,
+            threshold: t,
+            fg,
+            bg,
+            border_px: border,
+            components: n_comps,
+            weights,
+            weights_box: [bx0, by0, bx1, by1],
+        };
+        Ok((Moments::from_data(order, m), region))
+    }
+}
+
+/// Undistorted centre (x, y) of pixel (u, v) and its edge vectors a, b: the
+/// columns of J^-1 diag(1/px, 1/py), J the distortion's Jacobian there.
+fn pixel_geometry(cam: &Intrinsics, d: &Distortion, u: f64, v: f64) -> Geom {
+    let nd = cam.normalize(PixelPoint { u, v });
+    if d.is_none() {
+        return [nd.x, nd.y, 1.0 / cam.px, 0.0, 0.0, 1.0 / cam.py];
+    }
+    let p = d.undistort(nd).unwrap_or(NormalizedPoint::new(f64::NAN, f64::NAN));
+    let inv = d.jacobian(p).try_inverse().unwrap_or(nalgebra::Matrix2::from_element(f64::NAN));
+    [p.x, p.y, inv[(0, 0)] / cam.px, inv[(1, 0)] / cam.px, inv[(0, 1)] / cam.py, inv[(1, 1)] / cam.py]
+}
+
+/// Adds one pixel's weighted moments (module doc, step 6).
+fn accumulate(m: &mut [f64], order: usize, w: f64, g: &Geom, px: &mut [f64], py: &mut [f64]) {
+    let [x, y, ax, ay, bx, by] = *g;
+    if !(x.is_finite() && y.is_finite()) {
+        return;
+    }
+    let area = (ax * by - ay * bx).abs() * w;
+    let (cxx, cxy, cyy) = ((ax * ax + bx * bx) / 24.0, (ax * ay + bx * by) / 12.0, (ay * ay + by * by) / 24.0);
+    px[0] = 1.0;
+    py[0] = 1.0;
+    for k in 1..=order {
+        px[k] = px[k - 1] * x;
+        py[k] = py[k - 1] * y;
+    }
+    for nn in 0..=order {
+        for j in 0..=nn {
+            let i = nn - j;
+            let mut f = px[i] * py[j];
+            if i >= 2 {
+                f += cxx * (i * (i - 1)) as f64 * px[i - 2] * py[j];
+            }
+            if j >= 2 {
+                f += cyy * (j * (j - 1)) as f64 * px[i] * py[j - 2];
+            }
+            if i >= 1 && j >= 1 {
+                f += cxy * (i * j) as f64 * px[i - 1] * py[j - 1];
+            }
+            m[triangle_index(i, j)] += area * f;
+        }
+    }
+}
+
+/// The shape numbers (phi_1, psi_4) of the module doc of a region given as a
+/// binary mask (row-major, w wide): what [`Pipeline::set_template`] takes.
+pub fn mask_shape(mask: &[bool], w: usize) -> Option<[f64; 2]> {
+    let mut c = Comp::default();
+    for (i, _) in mask.iter().enumerate().filter(|(_, b)| **b) {
+        let (xf, yf) = ((i % w) as f64, (i / w) as f64);
+        let (x2, y2) = (xf * xf, yf * yf);
+        let terms =
+            [1.0, xf, yf, x2, xf * yf, y2, x2 * xf, x2 * yf, xf * y2, y2 * yf, x2 * x2, x2 * xf * yf, x2 * y2, xf * y2 * yf, y2 * y2];
+        for (a, b) in c.sums.iter_mut().zip(terms) {
+            *a += b;
+        }
+        c.n += 1;
+    }
+    (c.n > 0).then(|| c.shape())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::image_moments::{Density, GrayView, ImageMoments};
+
+    fn disc(w: usize, h: usize, cx: f64, cy: f64, r: f64, fg: u16, bg: u16) -> Vec<u16> {
+        (0..w * h)
+            .map(|i| {
+                let (x, y) = ((i % w) as f64 - cx, (i / w) as f64 - cy);
+                if x * x + y * y <= r * r { fg } else { bg }
+            })
+            .collect()
+    }
+
+    #[test]
+    fn otsu_splits_two_levels() {
+        let v: Vec<f64> = (0..100).map(|i| if i < 70 { 10.0 } else { 200.0 }).collect();
+        let t = otsu(&v).unwrap();
+        assert!(t > 10.0 && t < 200.0, "{t}");
+        assert!(otsu(&[5.0; 10]).is_none());
+    }
+
+    #[test]
+    fn clean_binary_frame_gives_the_binary_moments() {
+        let cam = Intrinsics { width: 120, height: 90, px: 100.0, py: 100.0, u0: 59.5, v0: 44.5 };
+        let img = disc(120, 90, 50.0, 40.0, 15.0, 220, 20);
+        let mut p = Pipeline::new(PipelineConfig::new(0.0, 255.0), cam);
+        let (m, r) = p.process(&FrameView::full(120, 90, &img), 4).unwrap();
+        // The binary image's own exact moments.
+        let bin: Vec<u8> = img.iter().map(|&x| if x > 100 { 255 } else { 0 }).collect();
+        let want = Moments::from_image(&GrayView::new(120, 90, &bin).unwrap(), &cam, Density::Binary { threshold: 127 }, 4).unwrap();
+        for (a, b) in m.data().iter().zip(want.data()) {
+            assert!((a - b).abs() <= 1e-5 * b.abs() + 1e-9 * want.m(0, 0), "{a} vs {b}");
+        }
+        assert_eq!(r.components, 1);
+        assert!((r.centroid_px.0 - 50.0).abs() < 1e-9);
+    }
+
+    #[test]
+    fn tracking_loses_a_jumped_target_and_holes_are_filled() {
+        let cam = Intrinsics { width: 120, height: 90, px: 100.0, py: 100.0, u0: 59.5, v0: 44.5 };
+        let mut img = disc(120, 90, 50.0, 40.0, 15.0, 220, 20);
+        img[40 * 120 + 50] = 20; // a dark hole inside
+        let mut p = Pipeline::new(PipelineConfig::new(0.0, 255.0), cam);
+        let (m, _) = p.process(&FrameView::full(120, 90, &img), 2).unwrap();
+        let full = disc(120, 90, 50.0, 40.0, 15.0, 220, 20);
+        let (m2, _) = Pipeline::new(PipelineConfig::new(0.0, 255.0), cam).process(&FrameView::full(120, 90, &full), 2).unwrap();
+        assert!((m.m(0, 0) - m2.m(0, 0)).abs() < 1e-12, "the hole is filled");
+        let far = disc(120, 90, 95.0, 60.0, 10.0, 220, 20);
+        assert!(matches!(p.process(&FrameView::full(120, 90, &far), 2), Err(SegmentError::Lost(_))));
+        // Lost: the next frame acquires anew.
+        assert!(p.process(&FrameView::full(120, 90, &far), 2).is_ok());
+    }
+
+    #[test]
+    fn the_area_gate_follows_a_growing_target() {
+        let cam = Intrinsics { width: 120, height: 90, px: 100.0, py: 100.0, u0: 59.5, v0: 44.5 };
+        let frame = |r: f64| disc(120, 90, 60.0, 45.0, r, 220, 20);
+        // Areas x1.4, then x1.9: beyond the 1.5 x gate of the last area, within
+        // it of the prediction (the last area times the last growth).
+        let radii = [10.0, 10.0 * 1.4f64.sqrt(), 10.0 * (1.4f64 * 1.9).sqrt()];
+        let mut p = Pipeline::new(PipelineConfig::new(0.0, 255.0), cam);
+        for r in radii {
+            let (_, reg) = p.process(&FrameView::full(120, 90, &frame(r)), 2).unwrap();
+            let want = std::f64::consts::PI * r * r;
+            assert!((reg.pixels as f64 / want - 1.0).abs() < 0.1, "{} vs {want}", reg.pixels);
+        }
+        // Without the growth of the last frame the same jump is a lost target.
+        let mut q = Pipeline::new(PipelineConfig::new(0.0, 255.0), cam);
+        q.process(&FrameView::full(120, 90, &frame(radii[1])), 2).unwrap();
+        assert!(matches!(q.process(&FrameView::full(120, 90, &frame(radii[2])), 2), Err(SegmentError::Lost(_))));
+    }
+
+    #[test]
+    fn bad_frame_is_an_error() {
+        let cam = Intrinsics { width: 10, height: 10, px: 10.0, py: 10.0, u0: 4.5, v0: 4.5 };
+        let mut p = Pipeline::new(PipelineConfig::new(0.0, 255.0), cam);
+        assert!(matches!(p.process(&FrameView::full(8, 10, &[0; 80]), 2), Err(SegmentError::BadFrame(_))));
+        assert!(matches!(p.process(&FrameView::full(10, 10, &[7; 100]), 2), Err(SegmentError::NoRegion(_))));
+    }
+}

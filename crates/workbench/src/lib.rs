@@ -1,0 +1,18 @@
+//! moment-servo-workbench: what a researcher runs around the method. [`scene`]
+//! reads a task file (target, camera, robot base, poses, gains) and solves
+//! its joint configurations; [`sweep`] runs many starts and scores them;
+//! [`grid`], [`train`], [`fit`] and [`eval`] regenerate the tilt network's
+//! training grid, train the network, wrap it in a network file and evaluate
+//! it; [`inspect`] reports what the
+//! controller sees of a region; [`shipped`] holds the data files compiled in.
+
+pub mod eval;
+pub mod fit;
+pub mod grid;
+pub mod inspect;
+pub mod scene;
+pub mod shipped;
+pub mod sweep;
+pub mod train;
+
+pub use grid::{Grid, GridError, GridSpec};

@@ -1,0 +1,802 @@
+//! Scenes: a task of the paper as a TOML file (target, camera, robot base
+//! placement, desired and initial camera poses, gains), validated and resolved
+//! into poses and joint configurations.
+//!
+//! Frames: w the world (table top, z up), b the robot base, o the target
+//! (its plane z_o = 0, z_o pointing into the table), c the camera, cd the
+//! desired camera.
+//!
+//! The desired pose is the paper's: target fronto-parallel and centred at
+//! depth Z_d, cd_T_o = (I, (0, 0, Z_d)) (target axes along the image axes).
+//! The initial pose is given by the features it must produce, in the paper's
+//! units (Tables 3-4): x_g, y_g (pixels from the principal point), a (pixels^2),
+//! m_x = beta, m_y = gamma (degrees) and alpha (degrees), where
+//! cd_R_c = Rz(psi) Ry(gamma) Rx(beta) is the current camera's rotation relative
+//! to the desired one and alpha = 1/2 atan2(2 mu11, mu20 - mu02) the image
+//! orientation. The loader solves for the pose that produces them
+//! ([`solve_initial_pose`]), then for the joint angles that reach both poses.
+//!
+//! File format (every length in metres, every angle in degrees, as named):
+//!
+//! ```toml
+//! name = "task1"
+//! [target]
+//! shape = "star"                  # star | whale | a .poly file, relative to this file
+//! xyz_m = [0.0, 0.0, 0.002]       # pose of o in w; rpy = URDF's roll, pitch, yaw
+//! rpy_deg = [180.0, 0.0, 0.0]
+//! [camera]                        # optional: default JAI CM-030 GE + 8 mm lens
+//! width = 656                     # and height, px, py, u0, v0 (all or none)
+//! model = "ideal"                 # ideal | jai (the realistic camera, docs/explanation/camera.md)
+//! [robot]
+//! urdf = "../robots/puma260.urdf" # relative to this file
+//! camera_link = "camera"
+//! base_xyz_m = [-0.3, 0.0, 0.0]   # pose of b in w
+//! base_rpy_deg = [0.0, 0.0, 0.0]
+//! [desired]
+//! depth_m = 0.1
+//! q_seed_deg = [0, 30, -120, 0, 60, 0]   # IK seed: picks the arm's branch
+//! [initial]
+//! x_g_px = -152.0
+//! y_g_px = 200.0
+//! a_px2 = 495.0
+//! m_x_deg = -30.0
+//! m_y_deg = 36.0
+//! alpha_deg = -43.6
+//! q_seed_deg = [0, 30, -120, 0, 60, 0]
+//! [control]
+//! gain = 0.6
+//! period_s = 0.05
+//! ```
+
+use moment_servo_core::camera::Intrinsics;
+use moment_servo_core::moments::{CentralMoments, Moments};
+use moment_servo_core::robot::{PoseIkOptions, Robot, RobotError, se3};
+use moment_servo_core::target::{Target, TargetError, project_polygon, view_margin_px};
+use moment_servo_vision::lens::Distortion;
+use moment_servo_vision::sensor::{CameraModel, SensorModel};
+use nalgebra::{DVector, Isometry3, Matrix4, Rotation3, Translation3, UnitQuaternion, Vector3, Vector4};
+use std::path::{Path, PathBuf};
+use thiserror::Error;
+
+/// Errors of scene files. Every variant names the file and the field.
+#[derive(Debug, Error)]
+pub enum SceneError {
+    #[error("cannot read scene {path}: {source}")]
+    Io { path: String, source: std::io::Error },
+    #[error("no scene file `{path}`, and no shipped scene of that name (shipped: {names})")]
+    NotFound { path: String, names: String },
+    #[error("scene {path} is not valid TOML: {message}")]
+    Syntax { path: String, message: String },
+    #[error("scene {path}: missing field `{field}` ({expected})")]
+    Missing { path: String, field: String, expected: &'static str },
+    #[error("scene {path}: field `{field}` must be {expected}")]
+    Invalid { path: String, field: String, expected: String },
+    #[error("scene {path}: missing field `{field}`; found `{found}`, a typo?")]
+    Misspelt { path: String, field: String, found: String },
+    #[error("scene {path}: unknown field `{field}` (a typo?)")]
+    Unknown { path: String, field: String },
+    #[error("scene {path}: field `{field}`: {source}")]
+    Target { path: String, field: String, source: Box<TargetError> },
+    #[error("scene {path}: field `{field}`: {source}")]
+    Robot { path: String, field: String, source: Box<RobotError> },
+    #[error("scene {path}: the {pose} pose is unreachable (field `{field}`): {source}")]
+    Unreachable { path: String, pose: &'static str, field: String, source: Box<RobotError> },
+    #[error("scene {path}: target out of view at the {pose} pose (field `{field}`): {detail}")]
+    OutOfView { path: String, pose: &'static str, field: String, detail: String },
+    #[error("scene {path}: no pose produces the initial features (field `{field}`): {detail}")]
+    NoPose { path: String, field: String, detail: String },
+    #[error("scene {path}: the image: {source}")]
+    Image { path: String, source: Box<moment_servo_core::source::SourceError> },
+    #[error("scene {path}: the target's orientation alpha is undefined in this view: {detail}")]
+    AlphaUndefined { path: String, detail: String },
+}
+
+/// The paper's image features s = (x_g, y_g, a, m_x, m_y, alpha), in
+/// normalized image units and radians (c_x = c_y = 1: m_x = beta, m_y = gamma).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Features {
+    /// Centroid, normalized: x_g = m10/m00, y_g = m01/m00.
+    pub x_g: f64,
+    pub y_g: f64,
+    /// Area m00, normalized units.
+    pub a: f64,
+    /// beta, gamma: cd_R_c = Rz(psi) Ry(gamma) Rx(beta), rad.
+    pub m_x: f64,
+    pub m_y: f64,
+    /// 1/2 atan2(2 mu11, mu20 - mu02), rad (Chaumette 2004, eq. 25).
+    pub alpha: f64,
+}
+
+/// The features in the paper's units: pixels, pixels^2, degrees.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct FeaturesPx {
+    pub x_g_px: f64,
+    pub y_g_px: f64,
+    pub a_px2: f64,
+    pub m_x_deg: f64,
+    pub m_y_deg: f64,
+    pub alpha_deg: f64,
+}
+
+impl Features {
+    /// From the image's central moments and the camera's rotation relative to
+    /// the desired camera, cd_R_c. `None` when alpha is undefined.
+    pub fn new(mu: &CentralMoments, cd_r_c: &UnitQuaternion<f64>) -> Option<Self> {
+        let se3::Zyx { beta, gamma, .. } = se3::Zyx::of_quaternion(cd_r_c);
+        Some(Self { x_g: mu.xg(), y_g: mu.yg(), a: mu.area(), m_x: beta, m_y: gamma, alpha: mu.alpha().ok()? })
+    }
+
+    /// Pixel and degree values: x_g px, y_g py, a px py (offsets from the principal point).
+    pub fn to_px(&self, cam: &Intrinsics) -> FeaturesPx {
+        FeaturesPx {
+            x_g_px: self.x_g * cam.px,
+            y_g_px: self.y_g * cam.py,
+            a_px2: self.a * cam.px * cam.py,
+            m_x_deg: self.m_x.to_degrees(),
+            m_y_deg: self.m_y.to_degrees(),
+            alpha_deg: self.alpha.to_degrees(),
+        }
+    }
+}
+
+impl FeaturesPx {
+    /// Back to normalized units and radians.
+    pub fn to_normalized(&self, cam: &Intrinsics) -> Features {
+        Features {
+            x_g: self.x_g_px / cam.px,
+            y_g: self.y_g_px / cam.py,
+            a: self.a_px2 / (cam.px * cam.py),
+            m_x: self.m_x_deg.to_radians(),
+            m_y: self.m_y_deg.to_radians(),
+            alpha: self.alpha_deg.to_radians(),
+        }
+    }
+}
+
+/// The desired pose cd_T_o: fronto-parallel, centred, at depth `z_d_m`.
+pub fn desired_c_t_o(z_d_m: f64) -> Isometry3<f64> {
+    Isometry3::from_parts(Translation3::new(0.0, 0.0, z_d_m), UnitQuaternion::identity())
+}
+
+/// Exact central moments (order 2) of the target's unclipped image at c_T_o.
+fn image_moments(target: &Target, c_t_o: &Isometry3<f64>) -> Result<CentralMoments, String> {
+    let outline = target.polygon().ok_or("a mask target has no outline")?;
+    let img = project_polygon(c_t_o, outline).map_err(|e| e.to_string())?;
+    let m = Moments::from_polygon(&img, 2).map_err(|e| e.to_string())?;
+    CentralMoments::from_raw(&m).map_err(|e| e.to_string())
+}
+
+/// The camera pose relative to the target, c_T_o, whose image features are
+/// `want` (beta and gamma exactly; x_g, y_g, a, alpha by Newton's method on the
+/// exact moments of the projected outline), with the desired pose at depth
+/// `z_d_m`. The unknowns are psi (the rotation about the optical axis in
+/// cd_R_c = Rz(psi) Ry(gamma) Rx(beta)) and the target's position in the
+/// camera frame. Start: the centroid's direction (x_g, y_g, 1), its distance
+/// from the area of a small tilted patch, a = A |n . d| / (D^2 d_z^3) (d the
+/// unit direction, n the target's normal), and psi from a sweep.
+pub fn solve_initial_pose(target: &Target, want: &Features, z_d_m: f64) -> Result<Isometry3<f64>, String> {
+    let cd_t_o = desired_c_t_o(z_d_m);
+    let rot = |psi: f64| UnitQuaternion::from_rotation_matrix(&Rotation3::from_euler_angles(want.m_x, want.m_y, psi));
+    // c_T_o for unknowns x = (psi, P): c_R_o = cd_R_c^T cd_R_o, c_t_o = P.
+    let pose = |x: &Vector4<f64>| {
+        let c_r_o = rot(x[0]).inverse() * cd_t_o.rotation;
+        Isometry3::from_parts(Translation3::new(x[1], x[2], x[3]), c_r_o)
+    };
+    let residual = |x: &Vector4<f64>| -> Result<Vector4<f64>, String> {
+        let mu = image_moments(target, &pose(x))?;
+        let alpha = mu.alpha().map_err(|e| e.to_string())?;
+        // alpha is defined modulo pi: wrap the difference to (-pi/2, pi/2].
+        let mut da = alpha - want.alpha;
+        while da > std::f64::consts::FRAC_PI_2 {
+            da -= std::f64::consts::PI;
+        }
+        while da <= -std::f64::consts::FRAC_PI_2 {
+            da += std::f64::consts::PI;
+        }
+        // Scale so each entry is relative: centroid / area in log.
+        Ok(Vector4::new(da, mu.xg() - want.x_g, mu.yg() - want.y_g, (mu.area() / want.a).ln()))
+    };
+    if !(want.a > 0.0 && z_d_m > 0.0) {
+        return Err(format!("area must be > 0 (got {}) and depth > 0 (got {z_d_m})", want.a));
+    }
+    let area_o = target.area_m2();
+    let start_for = |psi: f64| {
+        let d = Vector3::new(want.x_g, want.y_g, 1.0).normalize();
+        let n = (rot(psi).inverse() * cd_t_o.rotation) * Vector3::z();
+        let dist = (area_o * n.dot(&d).abs().max(0.05) / (want.a * d.z.powi(3))).sqrt();
+        let p = d * dist;
+        Vector4::new(psi, p.x, p.y, p.z)
+    };
+    // Starts: a sweep of psi; Newton from the best few. Several poses can
+    // give the same features (alpha is an axis, defined modulo pi, and a
+    // centrally symmetric target looks the same turned by pi): of the
+    // solutions take the one with the smallest |psi|, the least turn about
+    // the optical axis from the desired pose.
+    let mut starts: Vec<(Vector4<f64>, f64)> = (0..72)
+        .map(|k| start_for(-std::f64::consts::PI + k as f64 * std::f64::consts::PI / 36.0))
+        .filter_map(|x| residual(&x).ok().map(|r| (x, r.norm())))
+        .collect();
+    if starts.is_empty() {
+        return Err("no start pose sees the target".into());
+    }
+    starts.sort_by(|a, b| a.1.total_cmp(&b.1));
+    let newton = |mut x: Vector4<f64>| -> Result<Vector4<f64>, String> {
+        for _ in 0..100 {
+            let r = residual(&x)?;
+            if r.amax() < 1e-13 {
+                return Ok(x);
+            }
+            let mut j = Matrix4::zeros();
+            for k in 0..4 {
+                let h = if k == 0 { 1e-7 } else { 1e-7 * x[3].abs().max(1e-3) };
+                let mut xp = x;
+                xp[k] += h;
+                let mut xm = x;
+                xm[k] -= h;
+                let col = (residual(&xp)? - residual(&xm)?) / (2.0 * h);
+                j.set_column(k, &col);
+            }
+            let dx = j.lu().solve(&(-r)).ok_or("the features do not determine the pose (singular Jacobian)")?;
+            // Damped: keep the depth positive and the residual falling.
+            let mut t = 1.0;
+            while t > 1e-4 {
+                let xn = x + dx * t;
+                if xn[3] > 0.0 && residual(&xn).map(|rn| rn.norm() < r.norm()).unwrap_or(false) {
+                    x = xn;
+                    break;
+                }
+                t *= 0.5;
+            }
+            if t <= 1e-4 {
+                break;
+            }
+        }
+        let r = residual(&x)?;
+        if r.amax() < 1e-9 { Ok(x) } else { Err(format!("Newton's method stopped with residual {:.3e} (alpha, x_g, y_g, ln a)", r.amax())) }
+    };
+    let wrap = |a: f64| (a + std::f64::consts::PI).rem_euclid(std::f64::consts::TAU) - std::f64::consts::PI;
+    let mut best: Option<Vector4<f64>> = None;
+    let mut last_err = String::new();
+    for (x0, _) in starts.iter().take(12) {
+        match newton(*x0) {
+            Ok(mut x) => {
+                x[0] = wrap(x[0]);
+                if best.is_none_or(|b| x[0].abs() < b[0].abs() - 1e-9) {
+                    best = Some(x);
+                }
+            }
+            Err(e) => last_err = e,
+        }
+    }
+    best.map(|x| pose(&x)).ok_or(last_err)
+}
+
+/// One resolved camera pose of a task.
+#[derive(Debug, Clone)]
+pub struct TaskPose {
+    /// The target in the camera frame.
+    pub c_t_o: Isometry3<f64>,
+    /// The camera in the world.
+    pub w_t_c: Isometry3<f64>,
+    /// Joint angles that put the camera there, rad.
+    pub q: DVector<f64>,
+    /// The features seen there (exact polygon moments; beta, gamma from the pose).
+    pub features: Features,
+}
+
+/// A loaded, validated task.
+#[derive(Debug, Clone)]
+pub struct Scene {
+    pub name: String,
+    /// The file it was read from (for a shipped scene, its name).
+    pub path: PathBuf,
+    /// Compiled into the library ([`crate::shipped`]) rather than read from disk.
+    pub shipped: bool,
+    pub target: Target,
+    /// The target frame in the world.
+    pub w_t_o: Isometry3<f64>,
+    pub camera: Intrinsics,
+    /// How the camera images: the ideal camera or the realistic JAI model.
+    pub camera_model: CameraModel,
+    /// The robot's URDF: its path (relative to the repository for a shipped
+    /// scene) and its text.
+    pub urdf: PathBuf,
+    pub urdf_text: String,
+    pub robot: Robot,
+    /// The robot base in the world.
+    pub w_t_b: Isometry3<f64>,
+    /// Desired depth Z_d, m.
+    pub depth_m: f64,
+    pub desired: TaskPose,
+    pub initial: TaskPose,
+    /// The initial features the file asks for.
+    pub initial_asked: FeaturesPx,
+    /// Proportional gain K of u = -K J^-1 (s - s*).
+    pub gain: f64,
+    /// Control period, s.
+    pub period_s: f64,
+}
+
+/// Reads typed fields out of a TOML table, naming `section.field` in errors.
+struct Fields<'a> {
+    path: &'a str,
+    prefix: String,
+    table: &'a toml::Table,
+    used: std::cell::RefCell<Vec<String>>,
+}
+
+impl<'a> Fields<'a> {
+    fn new(path: &'a str, prefix: &str, table: &'a toml::Table) -> Self {
+        Self { path, prefix: prefix.into(), table, used: Default::default() }
+    }
+
+    fn name(&self, key: &str) -> String {
+        if self.prefix.is_empty() { key.into() } else { format!("{}.{key}", self.prefix) }
+    }
+
+    fn get(&self, key: &str) -> Option<&'a toml::Value> {
+        self.used.borrow_mut().push(key.into());
+        self.table.get(key)
+    }
+
+    fn missing(&self, key: &str, expected: &'static str) -> SceneError {
+        // A key one or two edits away is most likely this one misspelt.
+        if let Some(typo) = self.table.keys().find(|k| k.as_str() != key && edit_distance(k, key) <= 2) {
+            return SceneError::Misspelt { path: self.path.into(), field: self.name(key), found: self.name(typo) };
+        }
+        SceneError::Missing { path: self.path.into(), field: self.name(key), expected }
+    }
+
+    fn invalid(&self, key: &str, expected: impl Into<String>) -> SceneError {
+        SceneError::Invalid { path: self.path.into(), field: self.name(key), expected: expected.into() }
+    }
+
+    fn sub(&self, key: &str) -> Result<Fields<'a>, SceneError> {
+        match self.get(key) {
+            Some(toml::Value::Table(t)) => Ok(Fields::new(self.path, &self.name(key), t)),
+            Some(_) => Err(self.invalid(key, "a table")),
+            None => Err(self.missing(key, "a table")),
+        }
+    }
+
+    fn opt_sub(&self, key: &str) -> Result<Option<Fields<'a>>, SceneError> {
+        if self.table.contains_key(key) { self.sub(key).map(Some) } else { Ok(None) }
+    }
+
+    fn number(v: &toml::Value) -> Option<f64> {
+        match v {
+            toml::Value::Float(f) => Some(*f),
+            toml::Value::Integer(i) => Some(*i as f64),
+            _ => None,
+        }
+    }
+
+    fn f64(&self, key: &str, expected: &'static str) -> Result<f64, SceneError> {
+        let v = self.get(key).ok_or_else(|| self.missing(key, expected))?;
+        let x = Self::number(v).ok_or_else(|| self.invalid(key, expected))?;
+        if !x.is_finite() {
+            return Err(self.invalid(key, format!("{expected}, finite (got {x})")));
+        }
+        Ok(x)
+    }
+
+    fn positive(&self, key: &str, expected: &'static str) -> Result<f64, SceneError> {
+        let x = self.f64(key, expected)?;
+        if !(x > 0.0) {
+            return Err(self.invalid(key, format!("{expected}, > 0 (got {x})")));
+        }
+        Ok(x)
+    }
+
+    fn str(&self, key: &str, expected: &'static str) -> Result<&'a str, SceneError> {
+        match self.get(key) {
+            Some(toml::Value::String(s)) => Ok(s),
+            Some(_) => Err(self.invalid(key, expected)),
+            None => Err(self.missing(key, expected)),
+        }
+    }
+
+    fn vec(&self, key: &str, n: usize, expected: &'static str) -> Result<Vec<f64>, SceneError> {
+        let v = self.get(key).ok_or_else(|| self.missing(key, expected))?;
+        let arr = v.as_array().ok_or_else(|| self.invalid(key, expected))?;
+        if n > 0 && arr.len() != n {
+            return Err(self.invalid(key, format!("{expected} ({n} numbers, got {})", arr.len())));
+        }
+        arr.iter()
+            .map(|x| Self::number(x).filter(|x| x.is_finite()))
+            .collect::<Option<Vec<f64>>>()
+            .ok_or_else(|| self.invalid(key, format!("{expected} (finite numbers)")))
+    }
+
+    fn vec3(&self, key: &str, expected: &'static str) -> Result<[f64; 3], SceneError> {
+        let v = self.vec(key, 3, expected)?;
+        Ok([v[0], v[1], v[2]])
+    }
+
+    /// Errors on any key not read.
+    fn finish(&self) -> Result<(), SceneError> {
+        let used = self.used.borrow();
+        for k in self.table.keys() {
+            if !used.contains(k) {
+                return Err(SceneError::Unknown { path: self.path.into(), field: self.name(k) });
+            }
+        }
+        Ok(())
+    }
+}
+
+/// Levenshtein distance between two short strings.
+fn edit_distance(a: &str, b: &str) -> usize {
+    let (a, b): (Vec<char>, Vec<char>) = (a.chars().collect(), b.chars().collect());
+    let mut prev: Vec<usize> = (0..=b.len()).collect();
+    for i in 1..=a.len() {
+        let mut cur = vec![i; b.len() + 1];
+        for j in 1..=b.len() {
+            let sub = prev[j - 1] + usize::from(a[i - 1] != b[j - 1]);
+            cur[j] = sub.min(prev[j] + 1).min(cur[j - 1] + 1);
+        }
+        prev = cur;
+    }
+    prev[b.len()]
+}
+
+fn pose_deg(xyz: [f64; 3], rpy_deg: [f64; 3]) -> Isometry3<f64> {
+    se3::pose_from_xyz_rpy(xyz, [rpy_deg[0].to_radians(), rpy_deg[1].to_radians(), rpy_deg[2].to_radians()])
+}
+
+/// Smallest margin, in pixels, the target's outline must keep from the
+/// image border at the initial and desired poses.
+pub const VIEW_MARGIN_PX: f64 = 0.0;
+
+impl Scene {
+    /// The loop's configuration for this scene ([`moment_servo_core::servo::ServoConfig::new`]
+    /// with its gain, period, desired depth and target).
+    pub fn servo_config(&self, method: moment_servo_core::servo::Method) -> moment_servo_core::servo::ServoConfig {
+        moment_servo_core::servo::ServoConfig::new(method, self.gain, self.period_s, self.depth_m, &self.target.name)
+    }
+
+    /// Reads, validates and resolves a scene file.
+    pub fn load(path: &Path) -> Result<Self, SceneError> {
+        let shown = path.display().to_string();
+        let text = std::fs::read_to_string(path).map_err(|source| SceneError::Io { path: shown.clone(), source })?;
+        Self::from_str(&text, path)
+    }
+
+    /// A scene file, or where no file of that name exists, the shipped scene
+    /// of that name (`task1`..`task4`, [`crate::shipped::SCENES`]): a file
+    /// always takes precedence.
+    pub fn open(spec: &Path) -> Result<Self, SceneError> {
+        // A bare word (no directory, no extension) that names no file.
+        if !spec.exists()
+            && let Some(name) = spec.to_str()
+            && spec.extension().is_none()
+            && spec.components().count() == 1
+        {
+            if crate::shipped::scene(name).is_some() {
+                return Self::shipped(name);
+            }
+            return Err(SceneError::NotFound { path: name.into(), names: crate::shipped::SCENES.join(", ") });
+        }
+        Self::load(spec)
+    }
+
+    /// The shipped scene `name` (`task1`..`task4`). Its relative references
+    /// (the URDF, a .poly target) resolve among the shipped files.
+    pub fn shipped(name: &str) -> Result<Self, SceneError> {
+        let (_, text) = crate::shipped::scene(name)
+            .ok_or_else(|| SceneError::NotFound { path: name.into(), names: crate::shipped::SCENES.join(", ") })?;
+        Self::parse(text, Path::new(name), true)
+    }
+
+    /// Parses scene text; `path` names it in errors and anchors relative paths.
+    pub fn from_str(text: &str, path: &Path) -> Result<Self, SceneError> {
+        Self::parse(text, path, false)
+    }
+
+    /// Reads a file the scene refers to: relative to the scene's directory
+    /// on disk, or among the shipped files (relative to scenes/).
+    fn read_ref(dir: &Path, rel: &str, shipped: bool) -> Result<(PathBuf, String), std::io::Error> {
+        if !shipped {
+            let f = dir.join(rel);
+            let text = std::fs::read_to_string(&f)?;
+            return Ok((f, text));
+        }
+        let not_shipped = || std::io::Error::new(std::io::ErrorKind::NotFound, format!("`{rel}` is not a shipped file"));
+        let path = crate::shipped::resolve("scenes", rel).ok_or_else(not_shipped)?;
+        let text = crate::shipped::file(&path).ok_or_else(not_shipped)?;
+        Ok((PathBuf::from(path), text.to_string()))
+    }
+
+    fn parse(text: &str, path: &Path, shipped: bool) -> Result<Self, SceneError> {
+        let shown = if shipped { format!("{} (shipped)", path.display()) } else { path.display().to_string() };
+        let p = shown.as_str();
+        let doc: toml::Table = toml::from_str(text).map_err(|e| SceneError::Syntax { path: shown.clone(), message: e.to_string() })?;
+        let dir = path.parent().unwrap_or(Path::new("."));
+        let top = Fields::new(p, "", &doc);
+        let name = top.str("name", "a string")?.to_string();
+
+        // Target.
+        let t = top.sub("target")?;
+        let shape = t.str("shape", "star, whale or a .poly file")?;
+        let target = match shape {
+            "star" => Target::star(),
+            "whale" => Target::whale(),
+            file if shipped => {
+                let stem = Path::new(file).file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default();
+                Self::read_ref(dir, file, true)
+                    .map_err(|source| TargetError::File(moment_servo_core::polyfile::PolyFileError::Io { path: file.into(), source }))
+                    .and_then(|(f, text)| {
+                        let pts = moment_servo_core::polyfile::parse_xy(&text, &f.display().to_string())?;
+                        Target::from_polygon(&stem, pts.into_iter().map(|[x, y]| nalgebra::Point2::new(x, y)).collect())
+                    })
+            }
+            file => {
+                let f = dir.join(file);
+                let stem = f.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default();
+                Target::from_polygon_file(&f, &stem)
+            }
+        }
+        .map_err(|source| SceneError::Target { path: p.into(), field: "target.shape".into(), source: Box::new(source) })?;
+        if target.polygon().is_none() {
+            return Err(t.invalid("shape", "a polygon target (star, whale, .poly)"));
+        }
+        let w_t_o = pose_deg(t.vec3("xyz_m", "the target's position, m")?, t.vec3("rpy_deg", "roll, pitch, yaw, degrees")?);
+        t.finish()?;
+
+        // Camera.
+        let (camera, camera_model) = match top.opt_sub("camera")? {
+            None => (Intrinsics::default(), CameraModel::Ideal),
+            Some(c) => {
+                let int = |k: &str| -> Result<u32, SceneError> {
+                    let x = c.positive(k, "a positive whole number of pixels")?;
+                    if x.fract() != 0.0 || x > u32::MAX as f64 {
+                        return Err(c.invalid(k, "a positive whole number of pixels"));
+                    }
+                    Ok(x as u32)
+                };
+                let has = |k: &str| c.table.contains_key(k);
+                let cam = if ["width", "height", "px", "py", "u0", "v0"].iter().any(|k| has(k)) {
+                    Intrinsics {
+                        width: int("width")?,
+                        height: int("height")?,
+                        px: c.positive("px", "focal length / pixel width, px")?,
+                        py: c.positive("py", "focal length / pixel height, px")?,
+                        u0: c.f64("u0", "principal point column, px")?,
+                        v0: c.f64("v0", "principal point row, px")?,
+                    }
+                } else {
+                    Intrinsics::default()
+                };
+                let model = if has("model") { c.str("model", "`ideal` or `jai` (the realistic JAI CM-030 GE)")? } else { "ideal" };
+                let sensor_keys = [
+                    "f_number",
+                    "focus_m",
+                    "distortion",
+                    "vignetting_power",
+                    "full_well_e",
+                    "read_noise_e",
+                    "dark_level_dn",
+                    "bit_depth",
+                    "exposure_s",
+                    "exposure_fill",
+                    "noise_scale",
+                    "blur_scale",
+                    "clutter",
+                    "correct_distortion",
+                    "seed",
+                ];
+                let cm = match model {
+                    "ideal" => {
+                        if let Some(k) = sensor_keys.iter().find(|k| has(k)) {
+                            return Err(c.invalid(k, "set only with model = \"jai\" (the ideal camera has no sensor)"));
+                        }
+                        CameraModel::Ideal
+                    }
+                    "jai" => {
+                        let mut m = SensorModel::default();
+                        let num = |k: &str, d: f64| -> Result<f64, SceneError> { if has(k) { c.f64(k, "a number") } else { Ok(d) } };
+                        let flag = |k: &str, d: bool| -> Result<bool, SceneError> {
+                            match c.get(k) {
+                                None => Ok(d),
+                                Some(toml::Value::Boolean(b)) => Ok(*b),
+                                Some(_) => Err(c.invalid(k, "true or false")),
+                            }
+                        };
+                        m.f_number = num("f_number", m.f_number)?;
+                        m.focus_m = num("focus_m", m.focus_m)?;
+                        if has("distortion") {
+                            let d = c.vec("distortion", 5, "[k1, k2, p1, p2, k3], OpenCV's order")?;
+                            m.distortion = Distortion::from_opencv(&d).map_err(|e| c.invalid("distortion", e))?;
+                        }
+                        m.vignetting_power = num("vignetting_power", m.vignetting_power)?;
+                        m.full_well_e = num("full_well_e", m.full_well_e)?;
+                        m.read_noise_e = num("read_noise_e", m.read_noise_e)?;
+                        m.dark_level_dn = num("dark_level_dn", m.dark_level_dn)?;
+                        let bits = num("bit_depth", f64::from(m.bit_depth))?;
+                        if !(bits.fract() == 0.0 && (8.0..=16.0).contains(&bits)) {
+                            return Err(c.invalid("bit_depth", "a whole number of bits, 8 to 16"));
+                        }
+                        m.bit_depth = bits as u32;
+                        m.exposure_s = num("exposure_s", m.exposure_s)?;
+                        m.exposure_fill = num("exposure_fill", m.exposure_fill)?;
+                        m.noise_scale = num("noise_scale", m.noise_scale)?;
+                        m.blur_scale = num("blur_scale", m.blur_scale)?;
+                        m.clutter = flag("clutter", m.clutter)?;
+                        m.correct_distortion = flag("correct_distortion", m.correct_distortion)?;
+                        let seed = num("seed", m.seed as f64)?;
+                        if !(seed >= 0.0 && seed.fract() == 0.0 && seed < 9.0e15) {
+                            return Err(c.invalid("seed", "a whole number >= 0"));
+                        }
+                        m.seed = seed as u64;
+                        m.validate().map_err(|e| c.invalid("model", e))?;
+                        CameraModel::Realistic(m)
+                    }
+                    other => return Err(c.invalid("model", format!("`ideal` or `jai`, got `{other}`"))),
+                };
+                c.finish()?;
+                (cam, cm)
+            }
+        };
+
+        // Robot.
+        let r = top.sub("robot")?;
+        let urdf_rel = r.str("urdf", "the robot's URDF file, relative to the scene")?;
+        let camera_link = r.str("camera_link", "the URDF link of the camera frame")?;
+        let robot_err = |source| SceneError::Robot { path: p.into(), field: "robot.urdf".into(), source: Box::new(source) };
+        let (urdf, urdf_text) = Self::read_ref(dir, urdf_rel, shipped)
+            .map_err(|source| robot_err(RobotError::Io { path: dir.join(urdf_rel).display().to_string(), source }))?;
+        let model = moment_servo_core::robot::RobotModel::from_urdf_str(&urdf_text, &urdf.display().to_string()).map_err(robot_err)?;
+        let robot = Robot::new(model, camera_link).map_err(robot_err)?;
+        let w_t_b = pose_deg(r.vec3("base_xyz_m", "the base's position, m")?, r.vec3("base_rpy_deg", "roll, pitch, yaw, degrees")?);
+        r.finish()?;
+
+        let seed = |f: &Fields, key: &str| -> Result<DVector<f64>, SceneError> {
+            let v = f.vec(key, robot.dof(), "joint angles, degrees")?;
+            Ok(DVector::from_iterator(v.len(), v.into_iter().map(f64::to_radians)))
+        };
+        let reach = |w_t_c: &Isometry3<f64>, seed: &DVector<f64>, pose: &'static str, field: String| {
+            robot
+                .inverse_kinematics(&(w_t_b.inverse() * w_t_c), seed, &PoseIkOptions::default())
+                .map_err(|source| SceneError::Unreachable { path: p.into(), pose, field, source: Box::new(source) })
+        };
+        let in_view =
+            |c_t_o: &Isometry3<f64>, pose: &'static str, field: &dyn Fn(&str) -> String| match view_margin_px(&target, &camera, c_t_o)
+                .map_err(|e| e.to_string())
+            {
+                Ok((m, _)) if m >= VIEW_MARGIN_PX => Ok(()),
+                Ok((m, axis)) => Err(SceneError::OutOfView {
+                    path: p.into(),
+                    pose,
+                    field: field(axis),
+                    detail: format!(
+                        "the outline comes {:.1} px {} the image border ({} axis)",
+                        m.abs(),
+                        if m < 0.0 { "outside" } else { "inside" },
+                        axis
+                    ),
+                }),
+                Err(detail) => Err(SceneError::OutOfView { path: p.into(), pose, field: field("u"), detail }),
+            };
+
+        // Desired pose.
+        let d = top.sub("desired")?;
+        let depth_m = d.positive("depth_m", "the desired depth Z_d, m")?;
+        let cd_t_o = desired_c_t_o(depth_m);
+        in_view(&cd_t_o, "desired", &|_| "desired.depth_m".into())?;
+        let w_t_cd = w_t_o * cd_t_o.inverse();
+        let q_d = reach(&w_t_cd, &seed(&d, "q_seed_deg")?, "desired", "desired.q_seed_deg".into())?;
+        d.finish()?;
+        let mu_d = image_moments(&target, &cd_t_o).map_err(|detail| SceneError::OutOfView {
+            path: p.into(),
+            pose: "desired",
+            field: "desired.depth_m".into(),
+            detail,
+        })?;
+        let features_d = Features::new(&mu_d, &UnitQuaternion::identity())
+            .ok_or_else(|| d.invalid("depth_m", "a depth where the target's orientation alpha is defined"))?;
+        let desired = TaskPose { c_t_o: cd_t_o, w_t_c: w_t_cd, q: q_d, features: features_d };
+
+        // Initial pose, from its features.
+        let i = top.sub("initial")?;
+        let asked = FeaturesPx {
+            x_g_px: i.f64("x_g_px", "the centroid's column offset from the principal point, px")?,
+            y_g_px: i.f64("y_g_px", "the centroid's row offset from the principal point, px")?,
+            a_px2: i.positive("a_px2", "the target's image area, px^2")?,
+            m_x_deg: i.f64("m_x_deg", "beta, degrees")?,
+            m_y_deg: i.f64("m_y_deg", "gamma, degrees")?,
+            alpha_deg: i.f64("alpha_deg", "the image orientation alpha, degrees")?,
+        };
+        for (k, v) in [("m_x_deg", asked.m_x_deg), ("m_y_deg", asked.m_y_deg)] {
+            if v.abs() >= 89.0 {
+                return Err(i.invalid(k, format!("within (-89, 89) degrees (got {v})")));
+            }
+        }
+        // A centroid outside the image cannot be seen: say which field.
+        let (xg_u, yg_v) = (camera.u0 + asked.x_g_px, camera.v0 + asked.y_g_px);
+        if !(xg_u > -0.5 && xg_u < camera.width as f64 - 0.5) {
+            return Err(SceneError::OutOfView {
+                path: p.into(),
+                pose: "initial",
+                field: "initial.x_g_px".into(),
+                detail: format!("the centroid's column {xg_u:.1} is outside the {}-px-wide image", camera.width),
+            });
+        }
+        if !(yg_v > -0.5 && yg_v < camera.height as f64 - 0.5) {
+            return Err(SceneError::OutOfView {
+                path: p.into(),
+                pose: "initial",
+                field: "initial.y_g_px".into(),
+                detail: format!("the centroid's row {yg_v:.1} is outside the {}-px-high image", camera.height),
+            });
+        }
+        let want = asked.to_normalized(&camera);
+        let c_t_o = solve_initial_pose(&target, &want, depth_m).map_err(|detail| SceneError::NoPose {
+            path: p.into(),
+            field: "initial".into(),
+            detail,
+        })?;
+        in_view(&c_t_o, "initial", &|axis| if axis == "u" { "initial.x_g_px".into() } else { "initial.y_g_px".into() })?;
+        let w_t_c = w_t_o * c_t_o.inverse();
+        let q_i = reach(&w_t_c, &seed(&i, "q_seed_deg")?, "initial", "initial.q_seed_deg".into())?;
+        i.finish()?;
+        let mu_i =
+            image_moments(&target, &c_t_o).map_err(|detail| SceneError::NoPose { path: p.into(), field: "initial".into(), detail })?;
+        let cd_r_c = (w_t_cd.inverse() * w_t_c).rotation;
+        let features_i = Features::new(&mu_i, &cd_r_c).ok_or_else(|| SceneError::NoPose {
+            path: p.into(),
+            field: "initial.alpha_deg".into(),
+            detail: "alpha undefined".into(),
+        })?;
+        let initial = TaskPose { c_t_o, w_t_c, q: q_i, features: features_i };
+
+        // Control.
+        let c = top.sub("control")?;
+        let gain = c.positive("gain", "the proportional gain K")?;
+        let period_s = c.positive("period_s", "the control period, s")?;
+        c.finish()?;
+        top.finish()?;
+
+        Ok(Self {
+            name,
+            path: path.to_path_buf(),
+            shipped,
+            target,
+            w_t_o,
+            camera,
+            camera_model,
+            urdf,
+            urdf_text,
+            robot,
+            w_t_b,
+            depth_m,
+            desired,
+            initial,
+            initial_asked: asked,
+            gain,
+            period_s,
+        })
+    }
+
+    /// The scene's path as errors show it (a shipped scene's name, marked so).
+    pub fn shown(&self) -> String {
+        if self.shipped { format!("{} (shipped)", self.path.display()) } else { self.path.display().to_string() }
+    }
+
+    /// The features seen at camera pose w_T_c through `source` (image
+    /// moments) and the true rotation relative to the desired pose (beta, gamma).
+    pub fn features_at(
+        &self,
+        source: &dyn moment_servo_core::source::MomentSource,
+        w_t_c: &Isometry3<f64>,
+    ) -> Result<Features, SceneError> {
+        let path = self.shown();
+        let c_t_o = w_t_c.inverse() * self.w_t_o;
+        let m =
+            source.moments(&self.target, &c_t_o, 2).map_err(|source| SceneError::Image { path: path.clone(), source: Box::new(source) })?;
+        let mu = CentralMoments::from_raw(&m)
+            .map_err(|e| SceneError::Image { path: path.clone(), source: Box::new(moment_servo_core::source::SourceError::Moments(e)) })?;
+        let cd_r_c = (self.desired.w_t_c.inverse() * w_t_c).rotation;
+        Features::new(&mu, &cd_r_c)
+            .ok_or_else(|| SceneError::AlphaUndefined { path, detail: format!("eccentricity {:.2e}", mu.eccentricity()) })
+    }
+}

@@ -1,0 +1,121 @@
+//! `serve-sim`: the rapier simulation of a scene behind the same interfaces a
+//! real cell has: the arm server (protocol v2 over UDP, keyed sessions, every safety rule on
+//! the arm side) over a [`SimDriver`], and the simulator's camera over TCP
+//! ([`camera`]), both sharing one world.
+
+pub mod camera;
+pub mod driver;
+
+use camera::{SimCameraHandle, sim_camera_renderer, spawn_sim_camera};
+use driver::SimDriver;
+use moment_servo_arm::BackendError;
+use moment_servo_link::arm_server::{ArmClock, ArmServer, ArmServerConfig, ArmServerHandle, ServerError};
+use moment_servo_link::driver::DriverError;
+use moment_servo_link::key::ArmKey;
+use moment_servo_link::safety::SafetyConfig;
+use moment_servo_sim::world::{SimConfig, SimError, SimWorld};
+use moment_servo_workbench::scene::Scene;
+use std::net::SocketAddr;
+use std::sync::{Arc, Mutex};
+use std::time::Duration;
+
+/// Where and how to serve.
+#[derive(Debug, Clone)]
+pub struct SimServeConfig {
+    pub arm_bind: SocketAddr,
+    pub camera_bind: SocketAddr,
+    /// The arm's servo period (2 ms: 500 Hz).
+    pub period: Duration,
+    /// Samples per pixel side of the camera images.
+    pub supersample: u32,
+    /// The arm's watchdog. 100 ms by default, not a real arm's 20 ms
+    /// ([`SafetyConfig::puma260`]): the simulator shares the machine with the
+    /// controller and with rapier and the renderer, and on a loaded 2-core
+    /// machine the controller's I/O thread was starved past 20 ms within 2 s
+    /// of a run (the server itself overran its cycle 7 times in 12 s).
+    pub watchdog: Duration,
+    /// The arm link's pre-shared key ([`ArmKey::UNKEYED`]: none, loopback only).
+    pub key: ArmKey,
+    /// Without a key, serve beyond loopback all the same.
+    pub insecure: bool,
+    /// The clock of the arm's safety rules: [`ArmClock::Cycles`] by default (a
+    /// stalled simulation freezes its watchdog with it); [`ArmClock::Wall`] to
+    /// measure round trips in wall time.
+    pub clock: ArmClock,
+}
+
+impl Default for SimServeConfig {
+    fn default() -> Self {
+        let lo = |port| SocketAddr::from(([127, 0, 0, 1], port));
+        Self {
+            arm_bind: lo(0),
+            camera_bind: lo(0),
+            period: Duration::from_millis(2),
+            supersample: moment_servo_sim::render::SERVO_SUPERSAMPLE,
+            watchdog: Duration::from_millis(100),
+            key: ArmKey::UNKEYED,
+            insecure: false,
+            clock: ArmClock::Cycles,
+        }
+    }
+}
+
+impl SimServeConfig {
+    /// The arm server's safety rules for `robot`: the URDF's limits
+    /// ([`SafetyConfig::from_joint_ranges`]) at this period, with this watchdog.
+    pub fn safety(&self, robot: &moment_servo_core::robot::Robot) -> SafetyConfig {
+        SafetyConfig {
+            watchdog: self.watchdog,
+            max_validity: self.watchdog.max(Duration::from_millis(100)),
+            ..SafetyConfig::from_joint_ranges(&joint_ranges(robot), self.period)
+        }
+    }
+}
+
+/// A robot's joint ranges as the link takes them: `[lower, upper,
+/// velocity]` per joint, from its URDF.
+pub fn joint_ranges(robot: &moment_servo_core::robot::Robot) -> Vec<[f64; 3]> {
+    robot.limits().iter().map(|l| [l.lower, l.upper, l.velocity]).collect()
+}
+
+#[derive(Debug, thiserror::Error)]
+pub enum ServeSimError {
+    #[error(transparent)]
+    Sim(#[from] SimError),
+    #[error("the simulated joint driver: {0}")]
+    Driver(#[from] DriverError),
+    #[error("the arm server: {0}")]
+    Server(#[from] ServerError),
+    #[error("the sim camera: {0}")]
+    Camera(#[from] BackendError),
+    #[error("the sim camera's renderer: {0}")]
+    Render(#[from] moment_servo_sim::render::RenderError),
+}
+
+/// A running simulated cell. Dropping it stops both servers.
+pub struct SimServe {
+    pub arm: ArmServerHandle,
+    pub camera: SimCameraHandle,
+    pub world: Arc<Mutex<SimWorld>>,
+}
+
+/// Serves `scene`: the arm at the scene's initial configuration, limits from
+/// its URDF ([`SafetyConfig::from_joint_ranges`]), remote enable/home/reset allowed
+/// (a simulator has no pendant), safety on `cfg.clock` (the cycle clock by default).
+pub fn serve_sim(scene: &Scene, cfg: &SimServeConfig) -> Result<SimServe, ServeSimError> {
+    let world = SimWorld::for_scene(scene, SimConfig::default())?;
+    let safety = cfg.safety(&world.robot);
+    let world = Arc::new(Mutex::new(world));
+    let driver = SimDriver::new(world.clone(), cfg.period)?;
+    let server = ArmServerConfig {
+        bind: cfg.arm_bind,
+        clock: cfg.clock,
+        key: cfg.key.clone(),
+        insecure: cfg.insecure,
+        ..ArmServerConfig::loopback(safety)
+    };
+    let arm = ArmServer::new(driver, server)?.spawn()?;
+    let camera =
+        spawn_sim_camera(world.clone(), scene.target.clone(), sim_camera_renderer(scene.camera, cfg.supersample)?, cfg.camera_bind)?;
+    Ok(SimServe { arm, camera, world })
+}
