@@ -77,7 +77,7 @@ fn frame(c: &mut Criterion) {
         FrameSource::new(Box::new(Replay(Frame::new(w, h, Pixels::Mono8(img.into_raw()), 8, Instant::now(), 1).unwrap())), scene.camera);
     let exact = ExactCamera { cam: scene.camera };
     let stop = StopRules { timeout_s: STEPS as f64 * scene.period_s, divergence_factor: f64::INFINITY, ..StopRules::default() };
-    let config = ServoConfig { stop, ..scene.servo_config(Method::Nn) };
+    let config = ServoConfig { stop, ..scene.servo_config(Method::NN) };
     let mut g = c.benchmark_group("frame");
     g.sample_size(10);
     for (name, src) in [("frame_to_command", &frames as &dyn MomentSource), ("pose_to_command", &exact)] {

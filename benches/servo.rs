@@ -22,7 +22,7 @@ use std::path::Path;
 use std::time::Instant;
 
 fn one_run(scene: &Scene, src: &dyn MomentSource, nn: &NnTilt) -> f64 {
-    let config = scene.servo_config(Method::Nn);
+    let config = scene.servo_config(Method::NN);
     let servo = Servo::new(config, &scene.target, src, Some(nn), &scene.desired.c_t_o).unwrap();
     let mut plant = RobotPlant::new(SimWorld::for_scene(scene, SimConfig::default()).unwrap());
     let out = servo.run(&mut plant, |_| {});

@@ -17,7 +17,6 @@
 //! deterministic (run i's noise and clutter seed is 1 + i); rayon spreads
 //! them over `RAYON_NUM_THREADS` threads.
 use clap::Parser;
-use moment_servo_core::Named;
 use moment_servo_core::estimator::{NetFile, NnTilt, View, pose};
 use moment_servo_core::moments::CentralMoments;
 use moment_servo_core::servo::log::Summary;
@@ -168,8 +167,8 @@ fn main() {
                 .map(|i| {
                     let src = source(sc.camera, *model, sc.period_s, &sc.target, 1 + i as u64);
                     let pose = initial_pose(spec.seed, i, &sc.target, &sc.camera);
-                    let servo = servo_for(&spec, method, &sc.target, src.as_ref(), est);
-                    run_one(&spec, method, servo.as_ref(), &pose)
+                    let servo = servo_for(&spec, method, &sc.target, src.as_ref(), est).expect("the loop sets up");
+                    run_one(&spec, method, &servo, &pose)
                 })
                 .collect();
             for r in &runs {

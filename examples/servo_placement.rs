@@ -40,7 +40,7 @@ fn servo_path(target: &Target, c_t_o0: &Isometry3<f64>) -> (Vec<Isometry3<f64>>,
     let src = ExactCamera { cam };
     let pair = if target.name == "star" { InvariantPair::STAR } else { InvariantPair::WHALE };
     let config = ServoConfig {
-        method: Method::TrueAngles,
+        method: Method::TRUE_ANGLES,
         law: Law { gain: 0.6, ..Law::default() },
         period_s: PERIOD,
         z_d: Z_D,

@@ -11,7 +11,7 @@ fn main() {
         let t = Target::by_name(name).unwrap();
         let spec = SweepSpec {
             target: name.into(),
-            methods: vec![Method::Tahri2005],
+            methods: vec![Method::TAHRI2005],
             n: 1,
             seed: 0,
             images: "exact".into(),
@@ -34,8 +34,8 @@ fn main() {
                 * UnitQuaternion::from_axis_angle(&Vector3::x_axis(), tilt.to_radians());
             let c_t_o = Isometry3::from_parts(Translation3::new(dx, 0.0, z), r.inverse());
             let pose = InitialPose { index: 0, depth_m: z, tilt_deg: tilt, tilt_dir_deg: 0.0, roll_deg: roll, u_px: 0.0, v_px: 0.0, c_t_o };
-            let servo = servo_for(&spec, Method::Tahri2005, &t, &src, None);
-            let row = run_one(&spec, Method::Tahri2005, servo.as_ref(), &pose);
+            let servo = servo_for(&spec, Method::TAHRI2005, &t, &src, None).expect("the loop sets up");
+            let row = run_one(&spec, Method::TAHRI2005, &servo, &pose);
             println!(
                 "{name} tilt {tilt} z {z} dx {dx} roll {roll}: {:?} at {:.2} s, {:.3} mm {:.3} deg",
                 row.reason, row.time_s, row.pose_error_mm, row.pose_error_deg

@@ -89,7 +89,7 @@ fn the_arm_is_stopped_after_a_failed_run() {
     let scene = Scene::load(&Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes/task2.toml")).unwrap();
     let src = ExactCamera { cam: scene.camera };
     let config = ServoConfig {
-        method: Method::Tahri2005,
+        method: Method::TAHRI2005,
         law: Law::default(),
         period_s: 0.05,
         z_d: scene.depth_m,
@@ -169,13 +169,13 @@ fn a_nan_in_the_loop_is_a_safe_stop() {
     let cases: [(&str, Servo, StopReason, &str); 2] = [
         (
             "camera",
-            Servo::new(config(Method::TrueAngles), &scene.target, &broken_camera, None, &scene.desired.c_t_o).unwrap(),
+            Servo::new(config(Method::TRUE_ANGLES), &scene.target, &broken_camera, None, &scene.desired.c_t_o).unwrap(),
             StopReason::BadImage,
             "bad_image",
         ),
         (
             "network",
-            Servo::new(config(Method::Nn), &scene.target, &exact, Some(&failing), &scene.desired.c_t_o).unwrap(),
+            Servo::new(config(Method::NN), &scene.target, &exact, Some(&failing), &scene.desired.c_t_o).unwrap(),
             StopReason::EstimatorFailure,
             "estimator_failure",
         ),

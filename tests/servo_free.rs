@@ -65,7 +65,7 @@ fn run_from(method: Method, target: &Target, pair: InvariantPair, c_t_o: Isometr
 #[test]
 fn true_angles_converge_straight() {
     for t in [Target::star().unwrap(), Target::whale().unwrap()] {
-        let s = run(Method::TrueAngles, &t, InvariantPair::STAR);
+        let s = run(Method::TRUE_ANGLES, &t, InvariantPair::STAR);
         assert_eq!(s.reason, StopReason::Converged);
         assert!(s.final_pose_error_mm < 1.0 && s.final_pose_error_deg < 0.1);
     }
@@ -82,7 +82,7 @@ fn a_run_writes_its_files() {
     let c_t_o = Isometry3::from_parts(Translation3::new(0.01, -0.01, 0.2), rzyx(0.3, 0.2, -0.25).inverse());
     let mut plant = FreeCamera { b_t_c: Isometry3::identity(), b_t_o: c_t_o };
     let config = ServoConfig {
-        method: Method::TrueAngles,
+        method: Method::TRUE_ANGLES,
         law: Law::default(),
         period_s: 0.05,
         z_d: 0.1,
@@ -111,7 +111,7 @@ fn a_run_writes_its_files() {
 fn tahri_baseline_converges_near_the_goal() {
     let cd_r_c = rzyx(15f64.to_radians(), 6f64.to_radians(), (-8f64).to_radians());
     let c_t_o = Isometry3::from_parts(Translation3::new(0.01, -0.005, 0.12), cd_r_c.inverse());
-    let s = run_from(Method::Tahri2005, &Target::whale().unwrap(), InvariantPair::WHALE, c_t_o);
+    let s = run_from(Method::TAHRI2005, &Target::whale().unwrap(), InvariantPair::WHALE, c_t_o);
     assert_eq!(s.reason, StopReason::Converged, "{}", s.detail);
     assert!(
         s.final_pose_error_mm < 1.0 && s.final_pose_error_deg < 1.0,

@@ -109,7 +109,7 @@ fn run_section() -> Value {
     let scene = Scene::load(&moment_servo_core::data_dir().join("scenes/task1.toml")).unwrap();
     let est = net("star");
     let src = ExactCamera { cam: scene.camera };
-    let servo = Servo::new(scene.servo_config(Method::Nn), &scene.target, &src, Some(&est), &scene.desired.c_t_o).unwrap();
+    let servo = Servo::new(scene.servo_config(Method::NN), &scene.target, &src, Some(&est), &scene.desired.c_t_o).unwrap();
     let mut plant = RobotPlant::new(SimWorld::for_scene(&scene, SimConfig::default()).unwrap());
     let n_joints = plant.joints().map_or(0, |(q, _)| q.len());
     let (mut steps, mut norms, mut log) = (Vec::new(), Vec::new(), Vec::new());
@@ -118,7 +118,7 @@ fn run_section() -> Value {
         norms.push(servo.scaled(&s.e).norm());
         steps.push(s.clone());
     });
-    let summary = Summary::new(Method::Nn, &scene.name, &outcome, &steps, &plant.c_t_o(), &scene.desired.c_t_o, &norms);
+    let summary = Summary::new(Method::NN, &scene.name, &outcome, &steps, &plant.c_t_o(), &scene.desired.c_t_o, &norms);
     json!({
         "scene": "task1",
         "method": "nn",

@@ -5,7 +5,7 @@
 //! with the straight line (Figs. 13, 17, 21, 25).
 
 use super::feature_axes;
-use super::plots::{CameraPaths, FAMILY, Figure, PALETTE, Panel, Panels, PlotResult, Series, feature_error_panels, save};
+use super::plots::{CameraPaths, FAMILY, Figure, Panel, Panels, PlotError, PlotResult, Series, feature_error_panels, save};
 use moment_servo_core::camera::Intrinsics;
 use moment_servo_core::moments::{CentralMoments, Moments};
 use moment_servo_core::servo::{Method, Step};
@@ -81,13 +81,13 @@ impl Figure for Views<'_> {
 
 /// Writes the figure set of `scene` into `dir` as NAME.png and NAME.svg;
 /// returns the files written. `runs` are the methods' runs of the scene.
-pub fn write_task_figures(dir: &Path, scene: &Scene, runs: &[MethodRun]) -> Result<Vec<PathBuf>, String> {
-    std::fs::create_dir_all(dir).map_err(|e| format!("creating {}: {e}", dir.display()))?;
+pub fn write_task_figures(dir: &Path, scene: &Scene, runs: &[MethodRun]) -> Result<Vec<PathBuf>, PlotError> {
+    std::fs::create_dir_all(dir).map_err(|source| PlotError::Dir { dir: dir.into(), source })?;
     let mut written = Vec::new();
     let mut both = |name: &str, fig: &dyn Fn(&Path) -> PlotResult| -> PlotResult {
         for ext in ["png", "svg"] {
             let path = dir.join(format!("{name}.{ext}"));
-            fig(&path).map_err(|e| format!("{}: {e}", path.display()))?;
+            fig(&path).map_err(|e| PlotError::File { path: path.clone(), source: Box::new(e) })?;
             written.push(path);
         }
         Ok(())
@@ -104,14 +104,17 @@ pub fn write_task_figures(dir: &Path, scene: &Scene, runs: &[MethodRun]) -> Resu
     };
     both("views", &|p| save(p, &views))?;
 
-    let color = |k: usize| PALETTE[k % PALETTE.len()];
+    let color = |m: Method| {
+        let [r, g, b] = m.color();
+        RGBColor(r, g, b)
+    };
     let mut depth = Panel { title: "centroid depth Z".into(), y_desc: "Z (mm)".into(), t: Vec::new(), series: Vec::new() };
-    for (k, r) in runs.iter().enumerate() {
+    for r in runs {
         depth.t.push(r.steps.iter().map(|s| s.t_s).collect());
         depth.series.push(Series {
             label: format!("{} estimate", r.method.name()),
             values: r.steps.iter().map(|s| s.z_est * 1e3).collect(),
-            color: color(k),
+            color: color(r.method),
             thin: false,
         });
     }
@@ -133,11 +136,11 @@ pub fn write_task_figures(dir: &Path, scene: &Scene, runs: &[MethodRun]) -> Resu
     };
     both("depth", &|p| save(p, &depth))?;
 
-    for (k, r) in runs.iter().enumerate() {
+    for r in runs {
         let (names, scale, units) = feature_axes(r.method, scene.camera.px, scene.camera.py);
         let fig = feature_error_panels(
             &format!("{task}, {}: feature errors s - s*", r.method.name()),
-            &[(r.method.name().to_string(), color(k), r.steps)],
+            &[(r.method.name().to_string(), color(r.method), r.steps)],
             names,
             scale,
             units,
@@ -148,7 +151,7 @@ pub fn write_task_figures(dir: &Path, scene: &Scene, runs: &[MethodRun]) -> Resu
     let g = scene.desired.w_t_c.translation.vector;
     let paths = CameraPaths {
         title: format!("{task}: camera paths of every method (world frame)"),
-        paths: runs.iter().enumerate().map(|(k, r)| (r.method.name().to_string(), color(k), CameraPaths::positions(r.steps))).collect(),
+        paths: runs.iter().map(|r| (r.method.name().to_string(), color(r.method), CameraPaths::positions(r.steps))).collect(),
         goal: [g.x, g.y, g.z],
     };
     both("camera_paths", &|p| save(p, &paths))?;

@@ -33,10 +33,26 @@ pub(crate) fn register_font() {
     });
 }
 
-pub type PlotResult = Result<(), String>;
+/// Why a figure was not written.
+#[derive(Debug, thiserror::Error)]
+pub enum PlotError {
+    /// The plotting library or the image encoder failed; its message (the
+    /// error's type depends on the drawing backend).
+    #[error("{0}")]
+    Draw(String),
+    /// The directory of the figures could not be created.
+    #[error("creating {}: {source}", dir.display())]
+    Dir { dir: std::path::PathBuf, source: std::io::Error },
+    /// One figure's file: which, and why.
+    #[error("{}: {source}", path.display())]
+    File { path: std::path::PathBuf, source: Box<PlotError> },
+}
 
-fn err<E: std::fmt::Display>(e: E) -> String {
-    e.to_string()
+/// A figure drawn, or why not.
+pub type PlotResult = Result<(), PlotError>;
+
+pub(crate) fn err<E: std::fmt::Display>(e: E) -> PlotError {
+    PlotError::Draw(e.to_string())
 }
 
 /// Something drawn on a drawing area of any backend.
@@ -80,16 +96,6 @@ pub struct Panel {
     pub t: Vec<Vec<f64>>,
     pub series: Vec<Series>,
 }
-
-/// The colours of the methods in the figures, in `Method::ALL` order, then repeating.
-pub const PALETTE: [RGBColor; 6] = [
-    RGBColor(31, 119, 180),
-    RGBColor(214, 39, 40),
-    RGBColor(44, 160, 44),
-    RGBColor(148, 103, 189),
-    RGBColor(255, 127, 14),
-    RGBColor(23, 190, 207),
-];
 
 fn draw_panel<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, p: &Panel) -> PlotResult {
     let all = p.series.iter().flat_map(|s| s.values.iter().copied()).filter(|v| v.is_finite());

@@ -158,12 +158,26 @@ pub fn desired_c_t_o(z_d_m: f64) -> Isometry3<f64> {
     Isometry3::from_parts(Translation3::new(0.0, 0.0, z_d_m), UnitQuaternion::identity())
 }
 
+/// Why a target's exact image gives no moments ([`image_moments`]).
+#[derive(Debug, Error)]
+enum ImageMomentsError {
+    /// The target is a mask, not a polygon: it has no outline to project.
+    #[error("a mask target has no outline")]
+    NoOutline,
+    /// The outline does not project (a vertex behind the camera).
+    #[error(transparent)]
+    Project(#[from] TargetError),
+    /// The projected outline gives no moments (a degenerate image).
+    #[error(transparent)]
+    Moments(#[from] moment_servo_core::moments::MomentError),
+}
+
 /// Exact central moments (order 2) of the target's unclipped image at c_T_o.
-fn image_moments(target: &Target, c_t_o: &Isometry3<f64>) -> Result<CentralMoments, String> {
-    let outline = target.polygon().ok_or("a mask target has no outline")?;
-    let img = project_polygon(c_t_o, outline).map_err(|e| e.to_string())?;
-    let m = Moments::from_polygon(&img, 2).map_err(|e| e.to_string())?;
-    CentralMoments::from_raw(&m).map_err(|e| e.to_string())
+fn image_moments(target: &Target, c_t_o: &Isometry3<f64>) -> Result<CentralMoments, ImageMomentsError> {
+    let outline = target.polygon().ok_or(ImageMomentsError::NoOutline)?;
+    let img = project_polygon(c_t_o, outline)?;
+    let m = Moments::from_polygon(&img, 2)?;
+    Ok(CentralMoments::from_raw(&m)?)
 }
 
 /// The camera pose relative to the target, c_T_o, whose image features are
@@ -183,7 +197,7 @@ pub fn solve_initial_pose(target: &Target, want: &Features, z_d_m: f64) -> Resul
         Isometry3::from_parts(Translation3::new(x[1], x[2], x[3]), c_r_o)
     };
     let residual = |x: &Vector4<f64>| -> Result<Vector4<f64>, String> {
-        let mu = image_moments(target, &pose(x))?;
+        let mu = image_moments(target, &pose(x)).map_err(|e| e.to_string())?;
         let alpha = mu.alpha().map_err(|e| e.to_string())?;
         // alpha is defined modulo pi: wrap the difference to (-pi/2, pi/2].
         let mut da = alpha - want.alpha;
@@ -452,7 +466,7 @@ impl Scene {
     /// The loop's configuration for this scene ([`moment_servo_core::servo::ServoConfig::new`]
     /// with its gain, period, desired depth and target).
     pub fn servo_config(&self, method: moment_servo_core::servo::Method) -> moment_servo_core::servo::ServoConfig {
-        moment_servo_core::servo::ServoConfig::new(method, self.gain, self.period_s, self.depth_m, &self.target.name)
+        moment_servo_core::servo::ServoConfig::new(method, self.gain, self.period_s, self.depth_m, &self.target)
     }
 
     /// Reads, validates and resolves a scene file.
@@ -606,7 +620,7 @@ impl Scene {
                         m.focus_m = num("focus_m", m.focus_m)?;
                         if has("distortion") {
                             let d = c.vec("distortion", 5, "[k1, k2, p1, p2, k3], OpenCV's order")?;
-                            m.distortion = Distortion::from_opencv(&d).map_err(|e| c.invalid("distortion", e))?;
+                            m.distortion = Distortion::from_opencv(&d).map_err(|e| c.invalid("distortion", e.to_string()))?;
                         }
                         m.vignetting_power = num("vignetting_power", m.vignetting_power)?;
                         m.full_well_e = num("full_well_e", m.full_well_e)?;
@@ -628,7 +642,7 @@ impl Scene {
                             return Err(c.invalid("seed", "a whole number >= 0"));
                         }
                         m.seed = seed as u64;
-                        m.validate().map_err(|e| c.invalid("model", e))?;
+                        m.validate().map_err(|e| c.invalid("model", e.to_string()))?;
                         CameraModel::Realistic(m)
                     }
                     other => return Err(c.invalid("model", format!("`ideal` or `jai`, got `{other}`"))),
@@ -686,11 +700,11 @@ impl Scene {
         let w_t_cd = w_t_o * cd_t_o.inverse();
         let q_d = reach(&w_t_cd, &seed(&d, "q_seed_deg")?, "desired", "desired.q_seed_deg".into())?;
         d.finish()?;
-        let mu_d = image_moments(&target, &cd_t_o).map_err(|detail| SceneError::OutOfView {
+        let mu_d = image_moments(&target, &cd_t_o).map_err(|e| SceneError::OutOfView {
             path: p.into(),
             pose: "desired",
             field: "desired.depth_m".into(),
-            detail,
+            detail: e.to_string(),
         })?;
         let features_d = Features::new(&mu_d, &UnitQuaternion::identity())
             .ok_or_else(|| d.invalid("depth_m", "a depth where the target's orientation alpha is defined"))?;
@@ -739,8 +753,11 @@ impl Scene {
         let w_t_c = w_t_o * c_t_o.inverse();
         let q_i = reach(&w_t_c, &seed(&i, "q_seed_deg")?, "initial", "initial.q_seed_deg".into())?;
         i.finish()?;
-        let mu_i =
-            image_moments(&target, &c_t_o).map_err(|detail| SceneError::NoPose { path: p.into(), field: "initial".into(), detail })?;
+        let mu_i = image_moments(&target, &c_t_o).map_err(|e| SceneError::NoPose {
+            path: p.into(),
+            field: "initial".into(),
+            detail: e.to_string(),
+        })?;
         let cd_r_c = (w_t_cd.inverse() * w_t_c).rotation;
         let features_i = Features::new(&mu_i, &cd_r_c).ok_or_else(|| SceneError::NoPose {
             path: p.into(),

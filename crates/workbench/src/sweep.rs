@@ -35,7 +35,7 @@ use crate::scene::desired_c_t_o;
 use moment_servo_core::camera::Intrinsics;
 use moment_servo_core::rng::SplitMix64;
 use moment_servo_core::servo::log::{Summary, pose_error};
-use moment_servo_core::servo::{FreeCamera, Method, Plant, Servo, ServoConfig, StopReason, TiltEstimator, border_distance_px};
+use moment_servo_core::servo::{FreeCamera, Method, Plant, Servo, ServoConfig, ServoError, StopReason, TiltEstimator, border_distance_px};
 use moment_servo_core::source::MomentSource;
 use moment_servo_core::target::Target;
 use nalgebra::{Isometry3, Translation3, Unit, UnitQuaternion, Vector3};
@@ -124,6 +124,41 @@ pub struct RunRow {
     pub success: bool,
 }
 
+/// Why a line of runs.csv is not a run ([`RunRow::from_csv`]); fields are
+/// numbered from 1.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+pub enum RowError {
+    /// The line has not the 14 fields of [`CSV_HEADER`].
+    #[error("expected 14 fields, got {0}")]
+    FieldCount(usize),
+    /// The index is not a whole number.
+    #[error("bad index `{0}`")]
+    Index(String),
+    /// A numeric field is not a number.
+    #[error("field {field} `{text}` is not a number")]
+    NotNumber { field: usize, text: String },
+    /// The method is not one of [`Method`]'s names.
+    #[error("unknown method `{0}`")]
+    Method(String),
+    /// The reason is not one of [`StopReason`]'s names.
+    #[error("unknown reason `{0}`")]
+    Reason(String),
+    /// `success` is neither `true` nor `false`.
+    #[error("field 14 `{0}` is not true or false")]
+    Success(String),
+}
+
+/// Why a text is not a sweep's runs.csv ([`parse_runs_csv`]).
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+pub enum RunsCsvError {
+    /// The first line is not [`CSV_HEADER`].
+    #[error("not a sweep runs.csv (header differs)")]
+    Header,
+    /// A row (numbered as lines, the header line 1) is not a run.
+    #[error("row {line}: {error}")]
+    Row { line: usize, error: RowError },
+}
+
 /// The CSV header of [`RunRow`].
 pub const CSV_HEADER: &str =
     "index,method,depth_m,tilt_deg,tilt_dir_deg,roll_deg,u_px,v_px,reason,time_s,pose_error_mm,pose_error_deg,path_ratio,success";
@@ -162,18 +197,18 @@ impl RunRow {
 
     /// Parses a row written by [`RunRow::to_csv`] (the pose is redrawn from
     /// the spec by the caller when needed; here only its recorded numbers).
-    pub fn from_csv(line: &str) -> Result<Self, String> {
+    pub fn from_csv(line: &str) -> Result<Self, RowError> {
         let f: Vec<&str> = line.split(',').collect();
         if f.len() != 14 {
-            return Err(format!("expected 14 fields, got {}", f.len()));
+            return Err(RowError::FieldCount(f.len()));
         }
-        let num =
-            |i: usize| -> Result<f64, String> { f[i].parse::<f64>().map_err(|_| format!("field {} `{}` is not a number", i + 1, f[i])) };
-        let method: Method =
-            serde_json::from_value(serde_json::Value::String(f[1].into())).map_err(|_| format!("unknown method `{}`", f[1]))?;
+        let num = |i: usize| -> Result<f64, RowError> {
+            f[i].parse::<f64>().map_err(|_| RowError::NotNumber { field: i + 1, text: f[i].into() })
+        };
+        let method: Method = serde_json::from_value(serde_json::Value::String(f[1].into())).map_err(|_| RowError::Method(f[1].into()))?;
         let reason: StopReason =
-            serde_json::from_value(serde_json::Value::String(f[8].into())).map_err(|_| format!("unknown reason `{}`", f[8]))?;
-        let index = f[0].parse::<usize>().map_err(|_| format!("bad index `{}`", f[0]))?;
+            serde_json::from_value(serde_json::Value::String(f[8].into())).map_err(|_| RowError::Reason(f[8].into()))?;
+        let index = f[0].parse::<usize>().map_err(|_| RowError::Index(f[0].into()))?;
         Ok(RunRow {
             pose: InitialPose {
                 index,
@@ -191,22 +226,23 @@ impl RunRow {
             pose_error_mm: num(10)?,
             pose_error_deg: num(11)?,
             path_ratio: num(12)?,
-            success: f[13].parse::<bool>().map_err(|_| format!("field 14 `{}` is not true or false", f[13]))?,
+            success: f[13].parse::<bool>().map_err(|_| RowError::Success(f[13].into()))?,
         })
     }
 }
 
 /// The loop of one method of a sweep (its desired view rendered once, for
-/// every run). `None` when the desired view gives no features: every run of
-/// the method then ends `estimator_failure`.
+/// every run). Errs where the loop cannot be set up (a method that needs an
+/// estimator without one, a desired view that gives no features): the
+/// sweep then fails before any run.
 pub fn servo_for<'a>(
     spec: &SweepSpec,
     method: Method,
     target: &'a Target,
     source: &'a dyn MomentSource,
     estimator: Option<&'a dyn TiltEstimator>,
-) -> Option<Servo<'a>> {
-    let mut config = ServoConfig::new(method, spec.gain, spec.period_s, spec.z_d_m, &spec.target);
+) -> Result<Servo<'a>, ServoError> {
+    let mut config = ServoConfig::new(method, spec.gain, spec.period_s, spec.z_d_m, target);
     if spec.unsaturated {
         config.law = config.law.unsaturated();
     }
@@ -214,23 +250,12 @@ pub fn servo_for<'a>(
     if let Some(inverse) = spec.inverse {
         config.law.inverse = inverse;
     }
-    Servo::new(config, target, source, estimator, &desired_c_t_o(spec.z_d_m)).ok()
+    Servo::new(config, target, source, estimator, &desired_c_t_o(spec.z_d_m))
 }
 
 /// Runs `method`'s loop ([`servo_for`]) from one initial pose on the free camera.
-pub fn run_one(spec: &SweepSpec, method: Method, servo: Option<&Servo>, pose: &InitialPose) -> RunRow {
+pub fn run_one(spec: &SweepSpec, method: Method, servo: &Servo, pose: &InitialPose) -> RunRow {
     let cd_t_o = desired_c_t_o(spec.z_d_m);
-    let failed = |reason| RunRow {
-        pose: *pose,
-        method,
-        reason,
-        time_s: 0.0,
-        pose_error_mm: f64::NAN,
-        pose_error_deg: f64::NAN,
-        path_ratio: f64::NAN,
-        success: false,
-    };
-    let Some(servo) = servo else { return failed(StopReason::EstimatorFailure) };
     let target = servo.target;
     let mut plant = FreeCamera { b_t_c: Isometry3::identity(), b_t_o: pose.c_t_o };
     let mut steps = Vec::new();
@@ -371,10 +396,10 @@ pub fn runs_csv(spec: &SweepSpec, rows: &[RunRow]) -> String {
 }
 
 /// Parses runs.csv.
-pub fn parse_runs_csv(text: &str) -> Result<Vec<RunRow>, String> {
+pub fn parse_runs_csv(text: &str) -> Result<Vec<RunRow>, RunsCsvError> {
     let mut lines = text.lines();
     if lines.next() != Some(CSV_HEADER) {
-        return Err("not a sweep runs.csv (header differs)".into());
+        return Err(RunsCsvError::Header);
     }
-    lines.enumerate().map(|(i, l)| RunRow::from_csv(l).map_err(|e| format!("row {}: {e}", i + 2))).collect()
+    lines.enumerate().map(|(i, l)| RunRow::from_csv(l).map_err(|error| RunsCsvError::Row { line: i + 2, error })).collect()
 }

@@ -21,6 +21,7 @@ use super::ControlError;
 use crate::moments::interaction::{Row, l_alpha, l_area, l_c, l_symmetric, l_xg, l_yg};
 use crate::moments::{CentralMoments, Invariants, symmetric_invariants_of};
 use crate::plane::Plane;
+use crate::target::Target;
 use nalgebra::{Matrix6, Vector6};
 
 /// Which two invariants serve for w_x, w_y: 1-based indices into ViSP's
@@ -37,10 +38,11 @@ impl InvariantPair {
     /// S_x, S_y: \[5\]'s invariants for centrally symmetric objects.
     pub const SXSY: Self = Self(11, 12);
 
-    /// The paper's pair for a target: the star's, or else the whale's (for
-    /// targets of the user's, the pair of the non-symmetric one).
-    pub fn for_target(name: &str) -> Self {
-        if name == "star" { Self::STAR } else { Self::WHALE }
+    /// The paper's pair for a target, by its symmetry: the star's c4, c6
+    /// for a centrally symmetric outline ([`Target::is_centrally_symmetric`]),
+    /// the whale's c9, c10 for any other.
+    pub fn for_target(target: &Target) -> Self {
+        if target.is_centrally_symmetric() { Self::STAR } else { Self::WHALE }
     }
 
     fn check(self) -> Result<(), ControlError> {

@@ -3,15 +3,16 @@
 //! a log row per step and one named reason at the end.
 
 pub mod log;
+pub mod method;
 pub mod plant;
+
+pub use method::{AlphaRange, DepthSource, Method, PRESETS, Preset, TiltSource, UnknownMethod};
 
 pub use plant::{FreeCamera, Plant, PlantError, joint_velocity_for};
 
 use crate::camera::Intrinsics;
 use crate::control::tahri::{self, InvariantPair};
-use crate::control::{
-    Conditioning, ControlError, Inverse, Law, condition_number, paper_features, paper_interaction, scaled_condition_number, slot,
-};
+use crate::control::{Conditioning, ControlError, Law, condition_number, paper_features, paper_interaction, scaled_condition_number, slot};
 use crate::estimator::Tilt;
 pub use crate::estimator::TiltEstimator;
 use crate::estimator::View;
@@ -24,161 +25,13 @@ use crate::target::{Target, view_margin_px};
 use nalgebra::{Isometry3, Vector3, Vector6};
 use serde::{Deserialize, Serialize};
 
-/// The servoing methods, all run by the same loop.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
-#[serde(rename_all = "kebab-case")]
-pub enum Method {
-    /// The paper's: NN tilt, depth from the area, plane from both.
-    Nn,
-    /// As `nn`, with the depth from the area corrected for the tilt
-    /// ([`tilt_corrected_depth`]).
-    NnTiltDepth,
-    /// The paper's features with the depth fixed at Z_d and A = B = 0.
-    NnConstantDepth,
-    /// Tahri-Chaumette 2005: x_n, y_n, a_n, two invariants, alpha; current L,
-    /// desired plane; J inverted as ViSP's vpServo does ([`Method::inverse`]).
-    Tahri2005,
-    /// Ablation: NN tilt, true plane from the simulation.
-    NnTrueDepth,
-    /// Ablation: true tilt angles, depth from the area.
-    TrueAngles,
-    /// `tahri2005` with the constant L* of the desired view (\[5\]'s experiments).
-    Tahri2005Desired,
-    /// `tahri2005` with (L + L*)/2, L on the desired plane.
-    Tahri2005Mean,
-    /// Ablation: `tahri2005` with the true plane in L (ViSP's examples).
-    Tahri2005TruePlane,
-    /// `tahri2005` with S_x, S_y for the two invariants.
-    Tahri2005Sxsy,
-    /// `tahri2005-sxsy` with the constant L*.
-    Tahri2005SxsyDesired,
-    /// `tahri2005-sxsy` with (L + L*)/2.
-    Tahri2005SxsyMean,
-    /// Ablation: `tahri2005-sxsy` with the true plane in L.
-    Tahri2005SxsyTruePlane,
-    /// As `nn`, with alpha over a full turn for targets that are not
-    /// centrally symmetric ([`CentralMoments::alpha_full_turn`]).
-    NnFullTurn,
-}
-
-impl Method {
-    pub const ALL: [Method; 14] = [
-        Method::Nn,
-        Method::NnTiltDepth,
-        Method::NnConstantDepth,
-        Method::Tahri2005,
-        Method::NnTrueDepth,
-        Method::TrueAngles,
-        Method::Tahri2005Desired,
-        Method::Tahri2005Mean,
-        Method::Tahri2005TruePlane,
-        Method::Tahri2005Sxsy,
-        Method::Tahri2005SxsyDesired,
-        Method::Tahri2005SxsyMean,
-        Method::Tahri2005SxsyTruePlane,
-        Method::NnFullTurn,
-    ];
-
-    /// Whether the method needs a tilt estimator.
-    pub fn needs_estimator(self) -> bool {
-        matches!(self, Method::Nn | Method::NnTiltDepth | Method::NnConstantDepth | Method::NnTrueDepth | Method::NnFullTurn)
-    }
-
-    /// Whether alpha runs over a full turn on targets that are not centrally
-    /// symmetric: `nn-full-turn`, and every form of the baseline, as ViSP's
-    /// vpMomentCommon does with its reference third-order moments.
-    pub fn full_turn_alpha(self) -> bool {
-        self == Method::NnFullTurn || self.tahri().is_some()
-    }
-
-    /// Whether the method reads the truth of the simulation (an oracle
-    /// ablation, not a method a real camera can run).
-    pub fn is_oracle(self) -> bool {
-        matches!(self, Method::NnTrueDepth | Method::TrueAngles | Method::Tahri2005TruePlane | Method::Tahri2005SxsyTruePlane)
-    }
-
-    /// The form of the Tahri-Chaumette baseline, for its methods.
-    pub fn tahri(self) -> Option<tahri::Variant> {
-        use tahri::{Interaction as I, InvariantChoice as V, PlaneChoice as P};
-        let (interaction, plane, invariants) = match self {
-            Method::Tahri2005 => (I::Current, P::Desired, V::Paper),
-            Method::Tahri2005Desired => (I::Desired, P::Desired, V::Paper),
-            Method::Tahri2005Mean => (I::Mean, P::Desired, V::Paper),
-            Method::Tahri2005TruePlane => (I::Current, P::True, V::Paper),
-            Method::Tahri2005Sxsy => (I::Current, P::Desired, V::Symmetric),
-            Method::Tahri2005SxsyDesired => (I::Desired, P::Desired, V::Symmetric),
-            Method::Tahri2005SxsyMean => (I::Mean, P::Desired, V::Symmetric),
-            Method::Tahri2005SxsyTruePlane => (I::Current, P::True, V::Symmetric),
-            _ => return None,
-        };
-        Some(tahri::Variant { interaction, plane, invariants })
-    }
-
-    /// How the method's law inverts J: every form of the Tahri-Chaumette
-    /// baseline as ViSP's vpServo does (the pseudo-inverse without singular
-    /// values below 1e-6 of the largest, [`Inverse::VISP`]), the paper's
-    /// methods by J^-1 (eq. 29).
-    pub fn inverse(self) -> Inverse {
-        if self.tahri().is_some() { Inverse::VISP } else { Inverse::Exact }
-    }
-
-    /// The name on the command line and in files.
-    pub fn name(self) -> &'static str {
-        match self {
-            Method::Nn => "nn",
-            Method::NnTiltDepth => "nn-tilt-depth",
-            Method::NnConstantDepth => "nn-constant-depth",
-            Method::Tahri2005 => "tahri2005",
-            Method::NnTrueDepth => "nn-true-depth",
-            Method::TrueAngles => "true-angles",
-            Method::Tahri2005Desired => "tahri2005-desired",
-            Method::Tahri2005Mean => "tahri2005-mean",
-            Method::Tahri2005TruePlane => "tahri2005-true-plane",
-            Method::Tahri2005Sxsy => "tahri2005-sxsy",
-            Method::Tahri2005SxsyDesired => "tahri2005-sxsy-desired",
-            Method::Tahri2005SxsyMean => "tahri2005-sxsy-mean",
-            Method::Tahri2005SxsyTruePlane => "tahri2005-sxsy-true-plane",
-            Method::NnFullTurn => "nn-full-turn",
-        }
-    }
-}
-
-impl crate::Named for Method {
-    const ALL: &'static [Self] = &Method::ALL;
-
-    fn name(self) -> &'static str {
-        Method::name(self)
-    }
-
-    fn help(self) -> &'static str {
-        match self {
-            Method::Nn => "the paper's: NN tilt, depth from the area, plane from both",
-            Method::NnTiltDepth => "as nn, with the depth from the area corrected for the tilt",
-            Method::NnConstantDepth => "the paper's features with the depth fixed at Z_d and A = B = 0",
-            Method::Tahri2005 => {
-                "Tahri-Chaumette 2005: x_n, y_n, a_n, the paper's two invariants, alpha; current L, desired plane; J^+ as ViSP's vpServo (every tahri2005 form)"
-            }
-            Method::NnTrueDepth => "ablation: NN tilt, the true plane from the simulation",
-            Method::TrueAngles => "ablation: the true tilt angles, depth from the area",
-            Method::Tahri2005Desired => "tahri2005 with the constant L* of the desired view ([5]'s experiments)",
-            Method::Tahri2005Mean => "tahri2005 with (L + L*)/2, L on the desired plane",
-            Method::Tahri2005TruePlane => "ablation: tahri2005 with the true plane in L (as ViSP's examples)",
-            Method::Tahri2005Sxsy => "tahri2005 with S_x, S_y ([5]'s invariants for centrally symmetric objects)",
-            Method::Tahri2005SxsyDesired => "tahri2005-sxsy with the constant L*",
-            Method::Tahri2005SxsyMean => "tahri2005-sxsy with (L + L*)/2",
-            Method::Tahri2005SxsyTruePlane => "ablation: tahri2005-sxsy with the true plane in L",
-            Method::NnFullTurn => "as nn, with alpha over a full turn (sign of an odd moment) for targets without central symmetry",
-        }
-    }
-}
-
 /// Thresholds that end a run. These are the loop's only stop rules, and
 /// every method runs under the same ones. Each step, in this order:
 ///
 /// 1. the image is read and the features measured; a step without features
 ///    ends the run (`left_field_of_view` when the outline is within
 ///    `border_margin_px` of the border or no image of it is usable,
-///    `estimator_failure`, `bad_image`);
+///    `estimator_failure`, `control_failure`, `bad_image`);
 /// 2. **convergence first**: every component of e = s - s*, in units of its
 ///    tolerance ([`Servo::tolerances`]), below 1 for `settle_steps`
 ///    consecutive steps ends the run `converged`, whatever else this step
@@ -245,6 +98,8 @@ pub enum StopReason {
     IllConditioned,
     Diverged,
     Timeout,
+    /// The tilt estimator gave no estimate (a network that refuses the view, a
+    /// non-finite tilt, no tilt-corrected depth).
     EstimatorFailure,
     /// The image gave non-finite moments (a broken camera or renderer).
     BadImage,
@@ -253,6 +108,18 @@ pub enum StopReason {
     /// The simulated arm touched the table or the target card.
     Collision,
     PlantFailure,
+    /// The features or the law could not be computed from the image's
+    /// moments: an undefined orientation, a feature or an interaction matrix
+    /// that is not finite ([`ControlError`]; an ill-conditioned J is
+    /// `ill_conditioned`).
+    ControlFailure,
+}
+
+/// The summary name ([`StopReason::name`]): `converged`, `left_field_of_view`.
+impl std::fmt::Display for StopReason {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(&self.name())
+    }
 }
 
 impl StopReason {
@@ -283,12 +150,12 @@ pub struct ServoConfig {
 }
 
 impl ServoConfig {
-    /// The paper's loop for `method` on the target named `target`: gain
+    /// The paper's loop for `method` on `target`: gain
     /// `gain`, period `period_s`, desired depth `z_d`, c_x = c_y = 1, the
     /// paper's invariants for the target ([`InvariantPair::for_target`]) and
     /// the default stop rules. The law inverts J as the method's authors
     /// do ([`Method::inverse`]).
-    pub fn new(method: Method, gain: f64, period_s: f64, z_d: f64, target: &str) -> Self {
+    pub fn new(method: Method, gain: f64, period_s: f64, z_d: f64, target: &Target) -> Self {
         Self {
             method,
             law: Law { gain, inverse: method.inverse(), ..Law::default() },
@@ -513,34 +380,31 @@ impl<'a> Servo<'a> {
             Ok((b, g))
         };
         let (beta, gamma, plane, z_est) = match cfg.method {
-            Method::Nn | Method::NnFullTurn => {
-                let (b, g) = est(mu)?;
-                (b, g, plane_paper(Tilt::new(b, g), z_area), z_area)
-            }
-            Method::NnTiltDepth => {
-                let (b, g) = est(mu)?;
-                let (z, d) = tilt_corrected_depth(b, g, mu, self.a_star, cfg.z_d);
-                if !(z.is_finite() && z > 0.0) {
-                    return Err(StepFailure::Estimator(format!(
-                        "no tilt-corrected depth: the plane of the estimated tilt (beta {:.1} deg, gamma {:.1} deg) does not face the centroid's ray",
-                        b.to_degrees(),
-                        g.to_degrees()
-                    )));
+            Method::Features { tilt, depth, .. } => {
+                let (b, g) = match tilt {
+                    TiltSource::Estimator => est(mu)?,
+                    TiltSource::Truth => (truth.beta, truth.gamma),
+                };
+                match depth {
+                    DepthSource::Area => (b, g, plane_paper(Tilt::new(b, g), z_area), z_area),
+                    DepthSource::AreaTiltCorrected => {
+                        let (z, d) = tilt_corrected_depth(b, g, mu, self.a_star, cfg.z_d);
+                        if !(z.is_finite() && z > 0.0) {
+                            return Err(StepFailure::Estimator(format!(
+                                "no tilt-corrected depth: the plane of the estimated tilt (beta {:.1} deg, gamma {:.1} deg) does not face the centroid's ray",
+                                b.to_degrees(),
+                                g.to_degrees()
+                            )));
+                        }
+                        (b, g, plane_paper(Tilt::new(b, g), d), z)
+                    }
+                    DepthSource::Constant => (b, g, Plane::fronto_parallel(cfg.z_d), cfg.z_d),
+                    DepthSource::Truth => (b, g, truth.plane, 1.0 / truth.plane.inverse_depth(mu.xg(), mu.yg())),
                 }
-                (b, g, plane_paper(Tilt::new(b, g), d), z)
             }
-            Method::TrueAngles => (truth.beta, truth.gamma, plane_paper(Tilt::new(truth.beta, truth.gamma), z_area), z_area),
-            Method::NnConstantDepth => {
-                let (b, g) = est(mu)?;
-                (b, g, Plane::fronto_parallel(cfg.z_d), cfg.z_d)
-            }
-            Method::NnTrueDepth => {
-                let (b, g) = est(mu)?;
-                (b, g, truth.plane, 1.0 / truth.plane.inverse_depth(mu.xg(), mu.yg()))
-            }
-            m => match m.tahri().map(|v| v.plane) {
-                Some(tahri::PlaneChoice::True) => (f64::NAN, f64::NAN, truth.plane, 1.0 / truth.plane.inverse_depth(mu.xg(), mu.yg())),
-                _ => (f64::NAN, f64::NAN, Plane::fronto_parallel(cfg.z_d), cfg.z_d),
+            Method::Tahri(v) => match v.plane {
+                tahri::PlaneChoice::True => (f64::NAN, f64::NAN, truth.plane, 1.0 / truth.plane.inverse_depth(mu.xg(), mu.yg())),
+                tahri::PlaneChoice::Desired => (f64::NAN, f64::NAN, Plane::fronto_parallel(cfg.z_d), cfg.z_d),
             },
         };
         let (mut s, j) = if let Some(v) = cfg.method.tahri() {
@@ -645,7 +509,7 @@ impl<'a> Servo<'a> {
                 Ok(m) => m,
                 Err(_) if left => return end(StopReason::LeftFieldOfView, left_msg(), k),
                 Err(StepFailure::Estimator(s)) => return end(StopReason::EstimatorFailure, s, k),
-                Err(StepFailure::Control(e)) => return end(StopReason::EstimatorFailure, e.to_string(), k),
+                Err(StepFailure::Control(e)) => return end(StopReason::ControlFailure, e.to_string(), k),
             };
             let e = self.error(&m.s);
             let tol = self.tolerances();
@@ -694,7 +558,7 @@ impl<'a> Servo<'a> {
                 Err(ControlError::IllConditioned { cond, max }) => {
                     return end(StopReason::IllConditioned, format!("cond(J scaled by the tolerances) = {cond:.3e} > {max:.1e}"), k);
                 }
-                Err(err) => return end(StopReason::EstimatorFailure, err.to_string(), k),
+                Err(err) => return end(StopReason::ControlFailure, err.to_string(), k),
             }
             if norm > cfg.stop.divergence_factor * start.max(1.0) {
                 return end(StopReason::Diverged, format!("scaled error {norm:.3e} > {} x its start", cfg.stop.divergence_factor), k);

@@ -112,7 +112,7 @@ fn a_lost_target_ends_the_run_with_its_stop_and_an_intact_log() {
     )
     .unwrap();
     let src = Occluded { cam: &cam, after: 6, calls: 0.into(), other: small };
-    let servo = Servo::new(sc.servo_config(Method::TrueAngles), &sc.target, &src, None, &sc.desired.c_t_o).unwrap();
+    let servo = Servo::new(sc.servo_config(Method::TRUE_ANGLES), &sc.target, &src, None, &sc.desired.c_t_o).unwrap();
     let mut plant = FreeCamera { b_t_c: Isometry3::identity(), b_t_o: sc.initial.c_t_o };
     let dir = std::env::temp_dir().join(format!("lost_target_{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();

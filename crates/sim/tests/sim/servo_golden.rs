@@ -115,7 +115,7 @@ fn every_task_and_method_matches_its_golden_outcome() {
     // within 1 mm and 0.1 deg (checked above), on a path at most 1.1 times
     // the straight line.
     for (g, s) in golden.iter().zip(&results) {
-        if g.method == Method::Nn && !(s.reason == moment_servo_core::servo::StopReason::Converged && s.path_ratio <= 1.1) {
+        if g.method == Method::NN && !(s.reason == moment_servo_core::servo::StopReason::Converged && s.path_ratio <= 1.1) {
             failures.push(format!("{} nn: {:?}, path ratio {:.3} (must converge, path ratio <= 1.1)", g.scene, s.reason, s.path_ratio));
         }
     }

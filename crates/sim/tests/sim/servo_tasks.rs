@@ -65,7 +65,7 @@ fn tasks() -> Vec<String> {
 #[test]
 fn true_angles_converge_on_every_task() {
     for task in tasks() {
-        let (s, sigma) = run(&task, Method::TrueAngles);
+        let (s, sigma) = run(&task, Method::TRUE_ANGLES);
         assert_eq!(s.reason, StopReason::Converged, "{task}: {}", s.detail);
         assert!(
             s.final_pose_error_mm <= 1.0 && s.final_pose_error_deg <= 0.1,
@@ -91,7 +91,7 @@ fn true_angles_converge_on_every_task() {
 fn a_run_into_the_table_ends_in_collision() {
     let scene = Scene::load(&moment_servo_core::data_dir().join("scenes/examples/collide.toml")).unwrap();
     let src = ExactCamera { cam: scene.camera };
-    let servo = Servo::new(scene.servo_config(Method::TrueAngles), &scene.target, &src, None, &scene.desired.c_t_o).unwrap();
+    let servo = Servo::new(scene.servo_config(Method::TRUE_ANGLES), &scene.target, &src, None, &scene.desired.c_t_o).unwrap();
     let mut plant = RobotPlant::new(SimWorld::for_scene(&scene, SimConfig::default()).unwrap());
     let start = plant.sim.clearance().expect("the arm has collision geometry");
     assert!(start.distance_m > 0.1, "the run starts clear of the table: {start:?}");

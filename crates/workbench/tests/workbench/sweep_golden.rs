@@ -50,12 +50,12 @@ fn a_ci_sweep_matches_its_golden_success_counts() {
         let src = ExactCamera { cam };
         let nn = net(&target);
         let est = Some(&nn as &dyn TiltEstimator);
-        let servos: Vec<_> = methods.iter().map(|&m| (m, servo_for(&spec, m, &target, &src, est))).collect();
+        let servos: Vec<_> = methods.iter().map(|&m| (m, servo_for(&spec, m, &target, &src, est).unwrap())).collect();
         let rows: Vec<_> = (0..n)
             .into_par_iter()
             .flat_map_iter(|i| {
                 let pose = initial_pose(spec.seed, i, &target, &cam);
-                servos.iter().map(|(m, s)| run_one(&spec, *m, s.as_ref(), &pose)).collect::<Vec<_>>()
+                servos.iter().map(|(m, s)| run_one(&spec, *m, s, &pose)).collect::<Vec<_>>()
             })
             .collect();
         for (m, want) in counts {
@@ -76,14 +76,14 @@ fn a_run_ending_within_the_success_bound_is_never_a_failure() {
     let target = Target::whale().unwrap();
     let cam = moment_servo_core::camera::Intrinsics::default();
     let src = ExactCamera { cam };
-    let spec = spec("whale", vec![Method::Tahri2005], 1);
-    let mut config = ServoConfig::new(Method::Tahri2005, 0.6, 0.05, 0.1, "whale");
+    let spec = spec("whale", vec![Method::TAHRI2005], 1);
+    let mut config = ServoConfig::new(Method::TAHRI2005, 0.6, 0.05, 0.1, &target);
     config.stop.timeout_s = 0.0;
     let servo = Servo::new(config, &target, &src, None, &desired_c_t_o(0.1)).unwrap();
     for (dx_m, ok) in [(5e-5, true), (5e-3, false)] {
         let c_t_o = Isometry3::from_parts(Translation3::new(dx_m, 0.0, 0.1), UnitQuaternion::from_axis_angle(&Vector3::z_axis(), 1e-3));
         let pose = InitialPose { index: 0, depth_m: 0.1, tilt_deg: 0.0, tilt_dir_deg: 0.0, roll_deg: 0.0, u_px: 0.0, v_px: 0.0, c_t_o };
-        let row = run_one(&spec, Method::Tahri2005, Some(&servo), &pose);
+        let row = run_one(&spec, Method::TAHRI2005, &servo, &pose);
         assert_eq!(row.reason, StopReason::Timeout, "dx {dx_m}");
         assert_eq!(row.success, ok, "dx {dx_m}: {} mm, {} deg", row.pose_error_mm, row.pose_error_deg);
         assert_eq!(row.success, within_success_bound(row.pose_error_mm, row.pose_error_deg));
