@@ -462,6 +462,10 @@ fn pose_deg(xyz: [f64; 3], rpy_deg: [f64; 3]) -> Isometry3<f64> {
 /// image border at the initial and desired poses.
 pub const VIEW_MARGIN_PX: f64 = 0.0;
 
+/// The keys of a `[camera]` table that are the intrinsics; the others are
+/// the sensor's.
+const INTRINSIC_KEYS: [&str; 6] = ["width", "height", "px", "py", "u0", "v0"];
+
 impl Scene {
     /// The loop's configuration for this scene ([`moment_servo_core::servo::ServoConfig::new`]
     /// with its gain, period, desired depth and target).
@@ -569,7 +573,8 @@ impl Scene {
                     Ok(x as u32)
                 };
                 let has = |k: &str| c.table.contains_key(k);
-                let cam = if ["width", "height", "px", "py", "u0", "v0"].iter().any(|k| has(k)) {
+                let explicit = INTRINSIC_KEYS.iter().any(|k| has(k));
+                let cam = if explicit {
                     Intrinsics {
                         width: int("width")?,
                         height: int("height")?,
@@ -582,70 +587,56 @@ impl Scene {
                     Intrinsics::default()
                 };
                 let model = if has("model") { c.str("model", "`ideal` or `jai` (the realistic JAI CM-030 GE)")? } else { "ideal" };
-                let sensor_keys = [
-                    "f_number",
-                    "focus_m",
-                    "distortion",
-                    "vignetting_power",
-                    "full_well_e",
-                    "read_noise_e",
-                    "dark_level_dn",
-                    "bit_depth",
-                    "exposure_s",
-                    "exposure_fill",
-                    "noise_scale",
-                    "blur_scale",
-                    "clutter",
-                    "correct_distortion",
-                    "seed",
-                ];
+                // Every other key of the table is the sensor's ([`SensorModel`]).
+                let mut sensor = toml::Table::new();
+                for (k, v) in c.table.iter().filter(|(k, _)| !INTRINSIC_KEYS.contains(&k.as_str()) && k.as_str() != "model") {
+                    sensor.insert(k.clone(), v.clone());
+                }
                 let cm = match model {
                     "ideal" => {
-                        if let Some(k) = sensor_keys.iter().find(|k| has(k)) {
+                        if let Some(k) = sensor.keys().next() {
                             return Err(c.invalid(k, "set only with model = \"jai\" (the ideal camera has no sensor)"));
                         }
                         CameraModel::Ideal
                     }
                     "jai" => {
-                        let mut m = SensorModel::default();
-                        let num = |k: &str, d: f64| -> Result<f64, SceneError> { if has(k) { c.f64(k, "a number") } else { Ok(d) } };
-                        let flag = |k: &str, d: bool| -> Result<bool, SceneError> {
-                            match c.get(k) {
-                                None => Ok(d),
-                                Some(toml::Value::Boolean(b)) => Ok(*b),
-                                Some(_) => Err(c.invalid(k, "true or false")),
-                            }
-                        };
-                        m.f_number = num("f_number", m.f_number)?;
-                        m.focus_m = num("focus_m", m.focus_m)?;
-                        if has("distortion") {
+                        for k in sensor.keys() {
+                            let _ = c.get(k);
+                        }
+                        // The lens's coefficients in OpenCV's order, as calibration files give them.
+                        if sensor.contains_key("distortion") {
                             let d = c.vec("distortion", 5, "[k1, k2, p1, p2, k3], OpenCV's order")?;
-                            m.distortion = Distortion::from_opencv(&d).map_err(|e| c.invalid("distortion", e.to_string()))?;
+                            let d = Distortion::from_opencv(&d).map_err(|e| c.invalid("distortion", e.to_string()))?;
+                            let table = toml::Table::try_from(d).expect("a distortion is a table of numbers");
+                            sensor.insert("distortion".into(), toml::Value::Table(table));
                         }
-                        m.vignetting_power = num("vignetting_power", m.vignetting_power)?;
-                        m.full_well_e = num("full_well_e", m.full_well_e)?;
-                        m.read_noise_e = num("read_noise_e", m.read_noise_e)?;
-                        m.dark_level_dn = num("dark_level_dn", m.dark_level_dn)?;
-                        let bits = num("bit_depth", f64::from(m.bit_depth))?;
-                        if !(bits.fract() == 0.0 && (8.0..=16.0).contains(&bits)) {
-                            return Err(c.invalid("bit_depth", "a whole number of bits, 8 to 16"));
+                        let focal_set = sensor.contains_key("focal_m") || sensor.contains_key("pixel_m");
+                        let mut m: SensorModel = toml::Value::Table(sensor)
+                            .try_into()
+                            .map_err(|e: toml::de::Error| c.invalid("model", format!("the JAI sensor's keys: {}", e.message())))?;
+                        // The focal length lives in one place: the intrinsics' px
+                        // is focal_m / pixel_m, given as either and checked where
+                        // both are.
+                        if explicit {
+                            let px = m.focal_m / m.pixel_m;
+                            if focal_set && (cam.px - px).abs() > 1e-6 * px {
+                                return Err(c.invalid(
+                                    "px",
+                                    format!("focal_m / pixel_m = {px:.3} px, the sensor's focal length (px = {} px here)", cam.px),
+                                ));
+                            }
+                            m.focal_m = cam.px * m.pixel_m;
                         }
-                        m.bit_depth = bits as u32;
-                        m.exposure_s = num("exposure_s", m.exposure_s)?;
-                        m.exposure_fill = num("exposure_fill", m.exposure_fill)?;
-                        m.noise_scale = num("noise_scale", m.noise_scale)?;
-                        m.blur_scale = num("blur_scale", m.blur_scale)?;
-                        m.clutter = flag("clutter", m.clutter)?;
-                        m.correct_distortion = flag("correct_distortion", m.correct_distortion)?;
-                        let seed = num("seed", m.seed as f64)?;
-                        if !(seed >= 0.0 && seed.fract() == 0.0 && seed < 9.0e15) {
-                            return Err(c.invalid("seed", "a whole number >= 0"));
-                        }
-                        m.seed = seed as u64;
                         m.validate().map_err(|e| c.invalid("model", e.to_string()))?;
                         CameraModel::Realistic(m)
                     }
                     other => return Err(c.invalid("model", format!("`ideal` or `jai`, got `{other}`"))),
+                };
+                let cam = if explicit || !matches!(cm, CameraModel::Realistic(_)) {
+                    cam
+                } else {
+                    let CameraModel::Realistic(m) = cm else { unreachable!() };
+                    Intrinsics::from_sensor(cam.width, cam.height, m.pixel_m, m.focal_m)
                 };
                 c.finish()?;
                 (cam, cm)
@@ -815,5 +806,59 @@ impl Scene {
         let cd_r_c = (self.desired.w_t_c.inverse() * w_t_c).rotation;
         Features::new(&mu, &cd_r_c)
             .ok_or_else(|| SceneError::AlphaUndefined { path, detail: format!("eccentricity {:.2e}", mu.eccentricity()) })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Task 1 with `extra` appended to its `[camera]` table (model = "jai").
+    fn task1_with(extra: &str) -> Result<Scene, SceneError> {
+        let (_, text) = crate::shipped::scene("task1").unwrap();
+        let text = text.replacen("model = \"jai\"", &format!("model = \"jai\"\n{extra}"), 1);
+        Scene::parse(&text, Path::new("task1"), true)
+    }
+
+    #[test]
+    fn the_sensor_table_is_read_with_its_defaults() {
+        let s = task1_with("").unwrap();
+        let CameraModel::Realistic(m) = s.camera_model else { panic!("task1 images through the JAI") };
+        assert_eq!(m, SensorModel::default());
+        assert_eq!(s.camera, Intrinsics::default());
+    }
+
+    #[test]
+    fn the_sensor_sets_every_figure_and_the_focal_length_sets_px() {
+        let s = task1_with("pixel_m = 3.7e-6\nfocal_m = 0.0041\nwavelength_m = 600e-9\nf_number = 8\ndistortion = [-0.1, 0.0, 0.0, 0.0, 0.0]\nbit_depth = 10")
+            .unwrap();
+        let CameraModel::Realistic(m) = s.camera_model else { panic!() };
+        assert_eq!((m.pixel_m, m.focal_m, m.wavelength_m, m.f_number, m.bit_depth), (3.7e-6, 0.0041, 600e-9, 8.0, 10));
+        assert_eq!(m.distortion.k1, -0.1);
+        assert!((s.camera.px - 0.0041 / 3.7e-6).abs() < 1e-9, "px {}", s.camera.px);
+    }
+
+    #[test]
+    fn an_unknown_sensor_key_is_refused_by_name() {
+        let e = task1_with("full_wel_e = 1000.0").unwrap_err().to_string();
+        assert!(e.contains("full_wel_e"), "{e}");
+    }
+
+    #[test]
+    fn intrinsics_and_a_disagreeing_focal_length_are_refused() {
+        let intr = "width = 656\nheight = 494\npx = 1081.08\npy = 1081.08\nu0 = 327.5\nv0 = 246.5";
+        let ok = task1_with(intr).unwrap();
+        let CameraModel::Realistic(m) = ok.camera_model else { panic!() };
+        assert!((m.focal_m - 1081.08 * m.pixel_m).abs() < 1e-15, "focal from px: {}", m.focal_m);
+        let e = task1_with(&format!("{intr}\nfocal_m = 0.012")).unwrap_err().to_string();
+        assert!(e.contains("px") && e.contains("focal"), "{e}");
+    }
+
+    #[test]
+    fn the_ideal_camera_takes_no_sensor_key() {
+        let (_, text) = crate::shipped::scene("task1").unwrap();
+        let text = text.replacen("model = \"jai\"", "model = \"ideal\"\nf_number = 8", 1);
+        let e = Scene::parse(&text, Path::new("task1"), true).unwrap_err().to_string();
+        assert!(e.contains("f_number") && e.contains("model = \"jai\""), "{e}");
     }
 }
