@@ -15,7 +15,7 @@
 
 use criterion::{Criterion, criterion_group, criterion_main};
 use moment_servo_arm::frame_source::FrameSource;
-use moment_servo_arm::{BackendError, Camera, Frame, Pixels};
+use moment_servo_arm::{Camera, CameraError, Frame, Pixels};
 use moment_servo_core::estimator::{NetFile, NnTilt};
 use moment_servo_core::robot::{IkOptions, Robot};
 use moment_servo_core::servo::joint_velocity_for;
@@ -32,7 +32,7 @@ const STEPS: usize = 50;
 struct Replay(Frame);
 
 impl Camera for Replay {
-    fn frame(&mut self) -> Result<Frame, BackendError> {
+    fn frame(&mut self) -> Result<Frame, CameraError> {
         Ok(self.0.clone())
     }
 }

@@ -40,7 +40,7 @@ fn a_lost_target_ends_the_run_with_its_reason_and_an_intact_log() {
     let out = bin().args(["run", "scenes/task2.toml", "--method", "tahri2005", "--renderer", "exact", "--out"]).arg(&dir).output().unwrap();
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(out.status.success(), "a failed run is a result: {err}");
-    assert!(err.contains("LeftFieldOfView"), "{err}");
+    assert!(err.contains("FAILED: left_field_of_view after"), "{err}");
     let summary: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(dir.join("summary.json")).unwrap()).unwrap();
     assert_eq!(summary["reason"], "left_field_of_view");
     assert_eq!(summary["outcome"], "failed");

@@ -86,3 +86,30 @@ fn the_star_is_centrally_symmetric_and_the_whale_is_not() {
     assert!(Target::star().unwrap().is_centrally_symmetric());
     assert!(!Target::whale().unwrap().is_centrally_symmetric());
 }
+
+/// A method whose loop cannot be set up (a square's desired view has no
+/// orientation alpha, so tahri2005 has no s*) fails the sweep before any
+/// run, with exit status 2 and the reason, rather than a runs.csv of
+/// `estimator_failure` rows.
+#[test]
+fn a_sweep_whose_setup_fails_exits_2_and_writes_no_rows() {
+    let dir = tmp("setup");
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    let square = dir.join("square.poly");
+    std::fs::write(&square, "# a square, metres\n-0.02 -0.02\n0.02 -0.02\n0.02 0.02\n-0.02 0.02\n").unwrap();
+    let out = dir.join("out");
+    let o = bin()
+        .args(["sweep", "--target"])
+        .arg(&square)
+        .args(["--methods", "tahri2005", "--n", "3", "--renderer", "exact", "--out"])
+        .arg(&out)
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(err.contains("error: sweep: method tahri2005: the desired view gives no features"), "{err}");
+    assert!(!err.contains("runs in"), "runs were made: {err}");
+    assert!(!out.join("runs.csv").exists(), "a runs.csv was written");
+    let _ = std::fs::remove_dir_all(&dir);
+}

@@ -334,7 +334,7 @@ fn train(
     let trained_by = format!("moment-servo {} (Python)", env!("CARGO_PKG_VERSION"));
     let (file, table_err) = py.detach(|| -> PyResult<(NetFile, Option<String>)> {
         let mut file = fit_grid(g, &shown, &file, &sha, inputs, &cfg, &trained_by).map_err(value)?;
-        let err = if table_step_deg > 0.0 { add_table(&mut file, table_step_deg).err() } else { None };
+        let err = if table_step_deg > 0.0 { add_table(&mut file, table_step_deg).err().map(|e| e.to_string()) } else { None };
         Ok((file, err))
     })?;
     if let Some(e) = table_err {

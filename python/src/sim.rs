@@ -24,10 +24,10 @@ use rayon::prelude::*;
 use std::path::{Path, PathBuf};
 
 /// A renderer error: `RuntimeError` when no renderer could be made or it
-/// failed (no adapter, a wgpu error), else the input's `ValueError`.
+/// failed (no adapter, a wgpu error, a poisoned lock), else the input's `ValueError`.
 fn render_err(e: RenderError) -> PyErr {
     match e {
-        RenderError::NoAdapter(_) | RenderError::Gpu(_) => runtime(e.to_string()),
+        RenderError::NoAdapter(_) | RenderError::Gpu(_) | RenderError::Poisoned(_) => runtime(e.to_string()),
         e => value(e),
     }
 }
@@ -284,16 +284,24 @@ fn sweep<'py>(
             inverse: None,
         };
         let est = nn.as_ref().map(|e| e as &dyn moment_servo_core::servo::TiltEstimator);
-        let servos: Vec<_> = spec.methods.iter().map(|&m| (m, servo_for(&spec, m, &target, source.as_ref(), est))).collect();
+        // Every method's loop set up before any run: one that cannot be is
+        // the caller's error, not rows of failures.
+        let servos = spec
+            .methods
+            .iter()
+            .map(|&m| {
+                servo_for(&spec, m, &target, source.as_ref(), est).map(|s| (m, s)).map_err(|e| bad(format!("method {}: {e}", m.name())))
+            })
+            .collect::<PyResult<Vec<_>>>()?;
         let rows: Vec<RunRow> = (0..n)
             .into_par_iter()
             .flat_map_iter(|i| {
                 let pose = initial_pose(spec.seed, i, &target, &cam);
-                servos.iter().map(|(m, servo)| run_one(&spec, *m, servo.as_ref(), &pose)).collect::<Vec<_>>()
+                servos.iter().map(|(m, servo)| run_one(&spec, *m, servo, &pose)).collect::<Vec<_>>()
             })
             .collect();
         // The rows as runs.csv writes them, and the statistics of those.
-        let rows = parse_runs_csv(&runs_csv(&spec, &rows)).map_err(runtime)?;
+        let rows = parse_runs_csv(&runs_csv(&spec, &rows)).map_err(|e| runtime(e.to_string()))?;
         let st = stats(&spec, &rows);
         let md = summary_md(&spec, &st);
         Ok((spec, rows, serde_json::to_string(&st).map_err(value)?, md))

@@ -3,7 +3,7 @@
 //! format of `moment_servo_arm::sim_camera`.
 
 use moment_servo_arm::sim_camera::{REQUEST, encode_frame};
-use moment_servo_arm::{BackendError, Frame, Pixels};
+use moment_servo_arm::{CameraError, Frame, Pixels};
 use moment_servo_core::camera::Intrinsics;
 use moment_servo_core::source::MomentSource;
 use moment_servo_core::target::Target;
@@ -45,8 +45,8 @@ pub fn spawn_sim_camera(
     target: Target,
     renderer: Renderer,
     bind: SocketAddr,
-) -> Result<SimCameraHandle, BackendError> {
-    let io = |context| move |source| BackendError::Io { context, source };
+) -> Result<SimCameraHandle, CameraError> {
+    let io = |context| move |source| CameraError::Io { context, source };
     let listener = TcpListener::bind(bind).map_err(io("binding the sim camera"))?;
     listener.set_nonblocking(true).map_err(io("configuring the sim camera listener"))?;
     let addr = listener.local_addr().map_err(io("reading the sim camera's address"))?;

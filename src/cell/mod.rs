@@ -8,7 +8,7 @@ pub mod driver;
 
 use camera::{SimCameraHandle, sim_camera_renderer, spawn_sim_camera};
 use driver::SimDriver;
-use moment_servo_arm::BackendError;
+use moment_servo_arm::CameraError;
 use moment_servo_link::arm_server::{ArmClock, ArmServer, ArmServerConfig, ArmServerHandle, ServerError};
 use moment_servo_link::driver::DriverError;
 use moment_servo_link::key::ArmKey;
@@ -87,7 +87,7 @@ pub enum ServeSimError {
     #[error("the arm server: {0}")]
     Server(#[from] ServerError),
     #[error("the sim camera: {0}")]
-    Camera(#[from] BackendError),
+    Camera(#[from] CameraError),
     #[error("the sim camera's renderer: {0}")]
     Render(#[from] moment_servo_sim::render::RenderError),
 }

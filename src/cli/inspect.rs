@@ -43,17 +43,31 @@ enum DensityArg {
     Grey,
 }
 
+/// Why a `--plane` is not `A,B,C`.
+#[derive(Debug, thiserror::Error)]
+pub enum PlaneArgError {
+    /// Not three comma-separated parts.
+    #[error("expected three numbers `A,B,C`, got `{0}`")]
+    Count(String),
+    /// A part is not a number.
+    #[error("{name} = `{text}` is not a number")]
+    NotNumber { name: &'static str, text: String },
+    /// A part is NaN or infinite.
+    #[error("{name} = `{text}` is not finite")]
+    NotFinite { name: &'static str, text: String },
+}
+
 /// Parses `A,B,C`: three finite numbers.
-pub fn parse_plane(s: &str) -> Result<Plane, String> {
+pub fn parse_plane(s: &str) -> Result<Plane, PlaneArgError> {
     let parts: Vec<&str> = s.split(',').map(str::trim).collect();
     if parts.len() != 3 {
-        return Err(format!("expected three numbers `A,B,C`, got `{s}`"));
+        return Err(PlaneArgError::Count(s.into()));
     }
     let mut v = [0.0; 3];
-    for (k, (name, p)) in ["A", "B", "C"].iter().zip(&parts).enumerate() {
-        let x: f64 = p.parse().map_err(|_| format!("{name} = `{p}` is not a number"))?;
+    for (k, (&name, p)) in ["A", "B", "C"].iter().zip(&parts).enumerate() {
+        let x: f64 = p.parse().map_err(|_| PlaneArgError::NotNumber { name, text: p.to_string() })?;
         if !x.is_finite() {
-            return Err(format!("{name} = `{p}` is not finite"));
+            return Err(PlaneArgError::NotFinite { name, text: p.to_string() });
         }
         v[k] = x;
     }

@@ -50,24 +50,38 @@ pub struct Args {
     out: PathBuf,
 }
 
-fn numbers(s: &str, n: usize) -> Result<Vec<f64>, String> {
+/// Why an argument is not its comma-separated numbers.
+#[derive(Debug, thiserror::Error)]
+enum NumbersError {
+    /// A part is not a number.
+    #[error("`{0}` is not a number")]
+    NotNumber(String),
+    /// Not the number of parts the argument takes.
+    #[error("expected {n} comma-separated numbers, got `{text}`")]
+    Count { n: usize, text: String },
+    /// A part is NaN or infinite.
+    #[error("`{0}` is not finite")]
+    NotFinite(f64),
+}
+
+fn numbers(s: &str, n: usize) -> Result<Vec<f64>, NumbersError> {
     let v: Vec<f64> =
-        s.split(',').map(|p| p.trim().parse::<f64>().map_err(|_| format!("`{}` is not a number", p.trim()))).collect::<Result<_, _>>()?;
+        s.split(',').map(|p| p.trim().parse::<f64>().map_err(|_| NumbersError::NotNumber(p.trim().into()))).collect::<Result<_, _>>()?;
     if v.len() != n {
-        return Err(format!("expected {n} comma-separated numbers, got `{s}`"));
+        return Err(NumbersError::Count { n, text: s.into() });
     }
     if let Some(x) = v.iter().find(|x| !x.is_finite()) {
-        return Err(format!("`{x}` is not finite"));
+        return Err(NumbersError::NotFinite(*x));
     }
     Ok(v)
 }
 
-fn parse_triple(s: &str) -> Result<[f64; 3], String> {
+fn parse_triple(s: &str) -> Result<[f64; 3], NumbersError> {
     let v = numbers(s, 3)?;
     Ok([v[0], v[1], v[2]])
 }
 
-fn parse_pair(s: &str) -> Result<(f64, f64), String> {
+fn parse_pair(s: &str) -> Result<(f64, f64), NumbersError> {
     let v = numbers(s, 2)?;
     Ok((v[0], v[1]))
 }

@@ -134,7 +134,7 @@ pub fn run(args: Args) -> Result<()> {
     }
     let verdict = if summary.reason.is_success() { "converged" } else { "FAILED" };
     eprintln!(
-        "{} {} {}: {:?} after {:.2} s ({}); final pose error {:.3} mm, {:.3} deg; path ratio {:.3}",
+        "{} {} {}: {} after {:.2} s ({}); final pose error {:.3} mm, {:.3} deg; path ratio {:.3}",
         scene.name,
         args.method.name(),
         verdict,
@@ -270,7 +270,7 @@ mod hardware {
                 first = udp.wait_state(first.sequence, std::time::Duration::from_secs(2)).context("waiting for the arm to home")?;
             }
         }
-        eprintln!("arm at {addr}: {} joints, status {:?}; camera {camera}", first.joint_count(), first.status);
+        eprintln!("arm at {addr}: {} joints, status {}; camera {camera}", first.joint_count(), first.status);
         if args.key.is_none() {
             eprintln!("warning: the arm link has no key: anyone who can reach the arm's port can command it");
         }

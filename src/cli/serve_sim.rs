@@ -77,7 +77,7 @@ pub fn run(args: Args) -> Result<()> {
         }
     }
     if let Some(s) = served.arm.snapshot() {
-        eprintln!("arm: {:?}\ncounters: {:?}", s.state.status, s.state.counters);
+        eprintln!("arm: {}\ncounters: {}", s.state.status, s.state.counters);
     }
     Ok(())
 }

@@ -98,7 +98,7 @@ fn write_results(dir: &Path, spec: &SweepSpec, rows: &[RunRow], shard: Option<(u
     write(&dir.join("runs.csv"), &text)?;
     // Everything else from the rows as written: a merge reads them back from
     // the shards' text, and must give the same bytes.
-    let rows = &moment_servo_workbench::sweep::parse_runs_csv(&text).map_err(|e| anyhow::anyhow!("re-reading runs.csv: {e}"))?;
+    let rows = &moment_servo_workbench::sweep::parse_runs_csv(&text).context("re-reading runs.csv")?;
     if let Some((k, n)) = shard {
         write(&dir.join("shard.json"), &serde_json::to_string(&ShardInfo { k, n })?)?;
         return Ok(());
@@ -109,7 +109,7 @@ fn write_results(dir: &Path, spec: &SweepSpec, rows: &[RunRow], shard: Option<(u
     write(&dir.join("summary.md"), &md)?;
     let cam = moment_servo_core::camera::Intrinsics::default();
     for &m in &spec.methods {
-        crate::report::maps::write_map(dir, m, rows, cam.width, cam.height).map_err(|e| anyhow::anyhow!("the map of {}: {e}", m.name()))?;
+        crate::report::maps::write_map(dir, m, rows, cam.width, cam.height).with_context(|| format!("the map of {}", m.name()))?;
     }
     print!("{md}");
     Ok(())
@@ -162,14 +162,23 @@ pub fn run(args: Args) -> Result<()> {
             .unwrap_or_else(|_| ProgressStyle::default_bar()),
     );
     let est = nn.as_ref().map(|n| n as &dyn TiltEstimator);
-    let servos: Vec<_> =
-        spec.methods.iter().map(|&m| (m, moment_servo_workbench::sweep::servo_for(&spec, m, &target, source.as_ref(), est))).collect();
+    // Every method's loop is set up before any run: one that cannot be (no
+    // estimator, a desired view without features) fails the sweep.
+    let servos = spec
+        .methods
+        .iter()
+        .map(|&m| {
+            moment_servo_workbench::sweep::servo_for(&spec, m, &target, source.as_ref(), est)
+                .map(|s| (m, s))
+                .with_context(|| format!("sweep: method {}", m.name()))
+        })
+        .collect::<Result<Vec<_>>>()?;
     let t0 = std::time::Instant::now();
     let rows: Vec<RunRow> = indices
         .par_iter()
         .flat_map_iter(|&i| {
             let pose = initial_pose(spec.seed, i, &target, &cam);
-            let out: Vec<RunRow> = servos.iter().map(|(m, servo)| run_one(&spec, *m, servo.as_ref(), &pose)).collect();
+            let out: Vec<RunRow> = servos.iter().map(|(m, servo)| run_one(&spec, *m, servo, &pose)).collect();
             bar.inc(out.len() as u64);
             out
         })
@@ -200,8 +209,7 @@ pub fn merge(args: MergeArgs) -> Result<()> {
         }
         seen_shards.push((sh.k, sh.n));
         rows.extend(
-            moment_servo_workbench::sweep::parse_runs_csv(&read("runs.csv")?)
-                .map_err(|e| anyhow::anyhow!("{}: runs.csv: {e}", dir.display()))?,
+            moment_servo_workbench::sweep::parse_runs_csv(&read("runs.csv")?).with_context(|| format!("{}: runs.csv", dir.display()))?,
         );
     }
     let spec = spec.context("no shards")?;

@@ -123,7 +123,7 @@ pub fn run(args: Args) -> Result<()> {
     if args.table_step_deg > 0.0 {
         // The trained weights are not lost to a table that cannot be made.
         if let Err(e) = add_table(&mut file, args.table_step_deg) {
-            eprintln!("warning: writing the network without a reference table: {e:#}");
+            eprintln!("warning: writing the network without a reference table: {}", super::error_line(&e));
         }
     }
     write(&file, out)
@@ -138,7 +138,7 @@ fn write(file: &NetFile, out: &Path) -> Result<()> {
 /// Tabulates the estimator's reference values at `step_deg` into the file.
 fn add_table(file: &mut NetFile, step_deg: f64) -> Result<()> {
     let t0 = std::time::Instant::now();
-    fit::add_table(file, step_deg).map_err(anyhow::Error::msg)?;
+    fit::add_table(file, step_deg)?;
     let table = file.reference.as_ref().expect("add_table stores a table");
     eprintln!(
         "reference table: {} x {} nodes over +-{} deg at {} deg, {:.2} s",

@@ -36,7 +36,7 @@ impl Figure for Views<'_> {
         (1400, 600)
     }
     fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> PlotResult {
-        let err = |e: DrawingAreaErrorKind<DB::ErrorType>| e.to_string();
+        let err = |e: DrawingAreaErrorKind<DB::ErrorType>| PlotError::Draw(e.to_string());
         let root = root.titled(&self.title, (FAMILY, 20)).map_err(err)?;
         let (w, h) = (self.cam.width as f64, self.cam.height as f64);
         for (area, (name, pose)) in root.split_evenly((1, 2)).iter().zip(&self.poses) {
@@ -57,8 +57,8 @@ impl Figure for Views<'_> {
                 .draw()
                 .map_err(err)?;
             chart.draw_series([Rectangle::new([(0.0, 0.0), (w, h)], RGBColor(40, 40, 40).filled())]).map_err(err)?;
-            let outline = self.target.polygon().ok_or("a mask target has no outline")?;
-            let poly = project_polygon(pose, outline).map_err(|e| e.to_string())?;
+            let outline = self.target.polygon().ok_or(PlotError::NoOutline)?;
+            let poly = project_polygon(pose, outline)?;
             let px: Vec<(f64, f64)> = poly
                 .iter()
                 .map(|p| {

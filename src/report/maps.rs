@@ -2,21 +2,17 @@
 //! run a dot at its initial (tilt, depth), (tilt, roll) and image position,
 //! green where it succeeded (converged at the desired pose), red where not.
 
-use super::plots::{FAMILY, register_font};
+use super::plots::{FAMILY, PlotError, err, register_font};
 use super::text::Glyphs;
 use moment_servo_core::servo::Method;
 use moment_servo_workbench::sweep::RunRow;
 use plotters::prelude::*;
 use std::path::Path;
 
-fn err<E: std::fmt::Display>(e: E) -> String {
-    e.to_string()
-}
-
 type Axis = (&'static str, std::ops::Range<f64>, fn(&RunRow) -> f64);
 
 /// Writes `map_<method>.png` into `dir`: three scatter panels.
-pub fn write_map(dir: &Path, method: Method, rows: &[RunRow], width: u32, height: u32) -> Result<std::path::PathBuf, String> {
+pub fn write_map(dir: &Path, method: Method, rows: &[RunRow], width: u32, height: u32) -> Result<std::path::PathBuf, PlotError> {
     register_font();
     let path = dir.join(format!("map_{}.png", method.name()));
     let root = Glyphs(BitMapBackend::new(&path, (1500, 540))).into_drawing_area();

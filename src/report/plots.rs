@@ -40,6 +40,12 @@ pub enum PlotError {
     /// error's type depends on the drawing backend).
     #[error("{0}")]
     Draw(String),
+    /// A figure of the target's outline for a mask target, which has none.
+    #[error("a mask target has no outline")]
+    NoOutline,
+    /// The target's outline does not project at a pose of the figure.
+    #[error(transparent)]
+    Target(#[from] moment_servo_core::target::TargetError),
     /// The directory of the figures could not be created.
     #[error("creating {}: {source}", dir.display())]
     Dir { dir: std::path::PathBuf, source: std::io::Error },
@@ -392,14 +398,14 @@ pub fn side_by_side(path: &Path, title: &str, views: &[(String, RgbImage)]) -> P
             root.draw_text(caption, &(FAMILY, 15).into_font().color(&BLACK), (x0 as i32, (head + 2) as i32)).map_err(err)?;
             root.draw(
                 &plotters::element::BitMapElement::with_ref((x0 as i32, (head + cap) as i32), (v.width(), v.height()), v.as_raw())
-                    .ok_or("bad view buffer")?,
+                    .ok_or_else(|| PlotError::Draw("bad view buffer".into()))?,
             )
             .map_err(err)?;
             x0 += v.width() + gap;
         }
         root.present().map_err(err)?;
     }
-    let img = RgbImage::from_raw(w, h, buf).ok_or("bad image buffer")?;
+    let img = RgbImage::from_raw(w, h, buf).ok_or_else(|| PlotError::Draw("bad image buffer".into()))?;
     img.save(path).map_err(err)
 }
 

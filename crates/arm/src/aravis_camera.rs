@@ -12,7 +12,7 @@
 //! clock (`timestamp`); the first is mapped onto [`Instant`] through the
 //! difference of the two host clocks, the second is kept as is.
 
-use crate::{BackendError, Camera, Frame, Pixels};
+use crate::{Camera, CameraError, Frame, Pixels};
 use aravis::prelude::*;
 use aravis::{Buffer, BufferStatus, PixelFormat};
 use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
@@ -49,8 +49,8 @@ impl AravisConfig {
     }
 }
 
-fn err(context: &str, e: impl std::fmt::Display) -> BackendError {
-    BackendError::Camera(format!("{context}: {e}"))
+fn err(context: &str, e: impl std::fmt::Display) -> CameraError {
+    CameraError::Device { camera: "aravis", message: format!("{context}: {e}") }
 }
 
 /// An open, streaming aravis camera.
@@ -65,7 +65,7 @@ pub struct AravisCamera {
 
 impl AravisCamera {
     /// Opens the camera, sets the format, and starts acquisition.
-    pub fn open(cfg: &AravisConfig) -> Result<Self, BackendError> {
+    pub fn open(cfg: &AravisConfig) -> Result<Self, CameraError> {
         let camera = aravis::Camera::new(cfg.device.as_deref()).map_err(|e| err("opening the camera", e))?;
         match cfg.format {
             MonoFormat::Mono8 => camera.set_pixel_format(PixelFormat::MONO_8),
@@ -88,18 +88,18 @@ impl AravisCamera {
     }
 
     /// The camera's model name.
-    pub fn model(&self) -> Result<String, BackendError> {
+    pub fn model(&self) -> Result<String, CameraError> {
         self.camera.model_name().map(|s| s.to_string()).map_err(|e| err("reading the model name", e))
     }
 
-    fn frame_from(&mut self, b: &Buffer) -> Result<Frame, BackendError> {
+    fn frame_from(&mut self, b: &Buffer) -> Result<Frame, CameraError> {
         let (w, h) = (b.image_width(), b.image_height());
         let (width, height) = (u32::try_from(w).unwrap_or(0), u32::try_from(h).unwrap_or(0));
         let n = width as usize * height as usize;
         let data = b.image_data();
         let format = b.image_pixel_format();
         let (pixels, bits) = if format == PixelFormat::MONO_8 {
-            let px = data.get(..n).ok_or(BackendError::FrameSize { width, height, pixels: data.len() })?.to_vec();
+            let px = data.get(..n).ok_or(CameraError::FrameSize { width, height, pixels: data.len() })?.to_vec();
             (Pixels::Mono8(px), 8)
         } else {
             let bits = if format == PixelFormat::MONO_16 {
@@ -109,12 +109,13 @@ impl AravisCamera {
             } else if format == PixelFormat::MONO_12 {
                 12
             } else {
-                return Err(BackendError::Camera(format!(
-                    "unsupported pixel format 0x{:08x} (want Mono8, Mono10, Mono12 or Mono16)",
-                    format.raw()
-                )));
+                return Err(CameraError::PixelFormat {
+                    camera: "aravis".into(),
+                    format: format!("0x{:08x}", format.raw()),
+                    want: "Mono8, Mono10, Mono12 or Mono16",
+                });
             };
-            let bytes = data.get(..2 * n).ok_or(BackendError::FrameSize { width, height, pixels: data.len() / 2 })?;
+            let bytes = data.get(..2 * n).ok_or(CameraError::FrameSize { width, height, pixels: data.len() / 2 })?;
             // GigE Vision pixel data is little-endian unless the device says otherwise.
             (Pixels::Mono16(bytes.chunks_exact(2).map(|c| u16::from_le_bytes([c[0], c[1]])).collect()), bits)
         };
@@ -135,12 +136,12 @@ fn host_instant(system_ns: u64) -> Instant {
 }
 
 impl Camera for AravisCamera {
-    fn frame(&mut self) -> Result<Frame, BackendError> {
+    fn frame(&mut self) -> Result<Frame, CameraError> {
         let deadline = Instant::now() + self.timeout;
         loop {
             let left = deadline.saturating_duration_since(Instant::now());
             if left.is_zero() {
-                return Err(BackendError::Timeout { what: "a complete camera frame", after: self.timeout });
+                return Err(CameraError::Timeout { what: "a complete camera frame", after: self.timeout });
             }
             let Some(b) = self.stream.timeout_pop_buffer(u64::try_from(left.as_micros()).unwrap_or(u64::MAX)) else { continue };
             let r = if b.status() == BufferStatus::Success {

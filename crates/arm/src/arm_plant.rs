@@ -7,7 +7,7 @@
 //! (with the target where the scene says it is): on hardware they are what
 //! the logs call truth, as good as the cell's calibration.
 
-use crate::{Arm, ArmState, BackendError};
+use crate::{Arm, ArmError, ArmState};
 use moment_servo_core::robot::{IkOptions, Robot};
 use moment_servo_core::servo::joint_velocity_for;
 use moment_servo_core::servo::{Plant, PlantError};
@@ -26,16 +26,16 @@ pub struct ArmPlant {
     period_end: Option<Instant>,
 }
 
-fn plant_err(e: BackendError) -> PlantError {
+fn plant_err(e: ArmError) -> PlantError {
     PlantError::Other(format!("arm: {e}"))
 }
 
 impl ArmPlant {
     /// Reads the arm's first state and checks its joint count against the model.
-    pub fn new(mut arm: Box<dyn Arm>, robot: Robot, w_t_b: Isometry3<f64>, w_t_o: Isometry3<f64>) -> Result<Self, BackendError> {
+    pub fn new(mut arm: Box<dyn Arm>, robot: Robot, w_t_b: Isometry3<f64>, w_t_o: Isometry3<f64>) -> Result<Self, ArmError> {
         let state = arm.state()?;
         if state.joint_count() != robot.dof() {
-            return Err(BackendError::JointCount { expected: robot.dof(), found: state.joint_count() });
+            return Err(ArmError::JointCount { expected: robot.dof(), found: state.joint_count() });
         }
         Ok(Self { arm, robot, ik: IkOptions::default(), w_t_b, w_t_o, state, period_end: None })
     }
@@ -71,7 +71,7 @@ impl Plant for ArmPlant {
     fn apply(&mut self, u: &Vector6<f64>, dt_s: f64) -> Result<(), PlantError> {
         self.state = self.arm.state().map_err(plant_err)?;
         if !self.state.status.ready() {
-            return Err(PlantError::Other(format!("arm: not ready to move ({:?})", self.state.status)));
+            return Err(PlantError::Other(format!("arm: not ready to move ({})", self.state.status)));
         }
         let qd = joint_velocity_for(&self.robot, self.ik, &self.q(), u, dt_s)?;
         let dt = Duration::from_secs_f64(dt_s);

@@ -8,7 +8,7 @@
 //!
 //! Parsing is pure and always built; opening needs the camera's feature.
 
-use crate::{BackendError, Camera};
+use crate::{Camera, CameraError};
 
 /// Grey formats a URI can ask for.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -34,12 +34,12 @@ pub enum CameraUri {
     },
 }
 
-fn bad(uri: &str, reason: impl Into<String>) -> BackendError {
-    BackendError::CameraUri { uri: uri.to_string(), reason: reason.into() }
+fn bad(uri: &str, reason: impl Into<String>) -> CameraError {
+    CameraError::CameraUri { uri: uri.to_string(), reason: reason.into() }
 }
 
 /// Parses a camera URI (see the module doc).
-pub fn parse_camera_uri(uri: &str) -> Result<CameraUri, BackendError> {
+pub fn parse_camera_uri(uri: &str) -> Result<CameraUri, CameraError> {
     if let Some(rest) = uri.strip_prefix("aravis://") {
         let (device, query) = match rest.split_once('?') {
             Some((d, q)) => (d, Some(q)),
@@ -72,7 +72,7 @@ pub fn parse_camera_uri(uri: &str) -> Result<CameraUri, BackendError> {
 }
 
 /// Opens the camera a URI names.
-pub fn open_camera(uri: &str) -> Result<Box<dyn Camera>, BackendError> {
+pub fn open_camera(uri: &str) -> Result<Box<dyn Camera>, CameraError> {
     match parse_camera_uri(uri)? {
         #[cfg(feature = "camera-aravis")]
         CameraUri::Aravis { device, format } => {

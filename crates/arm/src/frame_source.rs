@@ -9,7 +9,7 @@
 //! region came to the border, which the loop takes over the projection of a
 //! pose it does not know.
 
-use crate::{BackendError, Camera, Frame, Pixels};
+use crate::{Camera, CameraError, Frame, Pixels};
 use moment_servo_core::camera::Intrinsics;
 use moment_servo_core::moments::Moments;
 use moment_servo_core::source::{MomentSource, SourceError};
@@ -60,12 +60,14 @@ impl FrameSource {
 
     /// The 8-bit image of a frame, background zeroed, and its region's
     /// border distance (-inf when it has no region).
-    pub fn to_gray(&self, f: &Frame) -> Result<(Vec<u8>, f64), BackendError> {
+    pub fn to_gray(&self, f: &Frame) -> Result<(Vec<u8>, f64), CameraError> {
         if (f.width, f.height) != (self.cam.width, self.cam.height) {
-            return Err(BackendError::Camera(format!(
-                "a {} x {} frame from a camera calibrated at {} x {}",
-                f.width, f.height, self.cam.width, self.cam.height
-            )));
+            return Err(CameraError::Calibration {
+                width: f.width,
+                height: f.height,
+                calibrated_width: self.cam.width,
+                calibrated_height: self.cam.height,
+            });
         }
         let full = f64::from((1u32 << f.significant_bits) - 1);
         let black = self.black_level;

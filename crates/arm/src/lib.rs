@@ -71,17 +71,17 @@ impl Frame {
         significant_bits: u8,
         captured_at: Instant,
         sequence: u64,
-    ) -> Result<Self, BackendError> {
+    ) -> Result<Self, CameraError> {
         let expected = width as usize * height as usize;
         let (found, container) = match &pixels {
             Pixels::Mono8(p) => (p.len(), 8),
             Pixels::Mono16(p) => (p.len(), 16),
         };
         if found != expected || expected == 0 {
-            return Err(BackendError::FrameSize { width, height, pixels: found });
+            return Err(CameraError::FrameSize { width, height, pixels: found });
         }
         if significant_bits == 0 || significant_bits > container {
-            return Err(BackendError::FrameBits { bits: significant_bits, container });
+            return Err(CameraError::FrameBits { bits: significant_bits, container });
         }
         Ok(Frame { width, height, pixels, significant_bits, captured_at, device_timestamp_ns: None, sequence })
     }
@@ -100,43 +100,103 @@ impl Frame {
     }
 }
 
-/// Errors of the backends.
+/// What failed between the controller and the arm: the link's socket, a
+/// command refused before it left, the arm's answer, the handshake, the key.
 #[derive(Debug, Error)]
-pub enum BackendError {
+pub enum ArmError {
+    /// A socket or thread operation of the link failed.
     #[error("{context}: {source}")]
     Io { context: &'static str, source: std::io::Error },
+    /// A command (or an arm) with another joint count than the arm's.
     #[error("command has {found} joint velocities, the arm has {expected} joints")]
     JointCount { expected: usize, found: usize },
+    /// A joint velocity of a command is NaN or infinite.
     #[error("joint velocity {index} is not finite ({value})")]
     NonFinite { index: usize, value: f64 },
+    /// A command's validity is zero, negative or not finite.
     #[error("validity must be positive and finite, got {0:?}")]
     BadValidity(Duration),
+    /// A message could not be put on the wire.
     #[error(transparent)]
     Encode(#[from] protocol::EncodeError),
+    /// No state has come from the arm yet.
     #[error("no state from the arm yet")]
     NoState,
+    /// The arm has been silent for longer than the link's timeout: its last
+    /// state is stale.
     #[error("no state from the arm for {silent_for:?} (link timeout {timeout:?})")]
     LinkLost { silent_for: Duration, timeout: Duration },
+    /// The arm answered a request with a refusal.
     #[error("the arm refused {action:?}: {result:?}")]
     Refused { action: protocol::RequestAction, result: protocol::RequestResult },
+    /// No answer (an acknowledgement, a new state) within the wait.
     #[error("timed out after {after:?} waiting for {what}")]
     Timeout { what: &'static str, after: Duration },
+    /// The arm did not answer the handshake: another key, or no arm there.
     #[error("no answer to the handshake from {server} within {after:?}: the arm holds another key (or none), or no arm listens there")]
     Handshake { server: std::net::SocketAddr, after: Duration },
+    /// An unkeyed link to an address beyond loopback, refused.
     #[error("refusing to talk to {0} without a key: beyond loopback give --key FILE (the arm's key), or --insecure on a network you trust")]
     UnkeyedBeyondLoopback(std::net::SocketAddr),
+    /// The link's key or randomness failed ([`key::KeyError`]).
     #[error(transparent)]
     Key(#[from] key::KeyError),
+    /// The link's I/O thread has stopped (or its lock is poisoned).
     #[error("the backend's I/O thread has stopped")]
     Disconnected,
+}
+
+/// What failed on a camera: its connection, its device, or a frame it gave.
+#[derive(Debug, Error)]
+pub enum CameraError {
+    /// A socket operation of a networked camera (`sim://`) failed.
+    #[error("{context}: {source}")]
+    Io { context: &'static str, source: std::io::Error },
+    /// A frame whose pixel count is not width x height (or zero).
     #[error("frame of {width} x {height} pixels has {pixels} pixel values")]
     FrameSize { width: u32, height: u32, pixels: usize },
+    /// A frame whose bit depth does not fit its container.
     #[error("frame with {bits} significant bits in a {container}-bit container")]
     FrameBits { bits: u8, container: u8 },
-    #[error("camera: {0}")]
-    Camera(String),
+    /// A frame of another size than the camera's calibration.
+    #[error("camera: a {width} x {height} frame from a camera calibrated at {calibrated_width} x {calibrated_height}")]
+    Calibration { width: u32, height: u32, calibrated_width: u32, calibrated_height: u32 },
+    /// A pixel format the sources do not read (not grey): the device, its
+    /// format, the formats read.
+    #[error("camera: {camera}: unsupported pixel format {format} (want {want})")]
+    PixelFormat { camera: String, format: String, want: &'static str },
+    /// A device operation failed with an I/O error (V4L2): what was done, and why.
+    #[error("camera: {context}: {source}")]
+    DeviceIo { context: String, source: std::io::Error },
+    /// The device's library failed (aravis); its message.
+    #[error("camera: {message}")]
+    Device { camera: &'static str, message: String },
+    /// A sim camera's message is malformed (magic, version, header, CRC).
+    #[error("camera: sim camera: {0}")]
+    SimStream(SimStreamError),
+    /// No complete frame within the source's timeout.
+    #[error("timed out after {after:?} waiting for {what}")]
+    Timeout { what: &'static str, after: Duration },
+    /// A camera URI that does not parse, or names a camera this build lacks.
     #[error("camera URI `{uri}`: {reason}")]
     CameraUri { uri: String, reason: String },
+}
+
+/// How a sim camera's frame message is malformed ([`sim_camera::read_frame`]).
+#[derive(Debug, Clone, PartialEq, Eq, Error)]
+pub enum SimStreamError {
+    /// The message does not start with the format's magic.
+    #[error("bad magic")]
+    Magic,
+    /// Another version of the format.
+    #[error("version {found}, expected {expected}")]
+    Version { found: u16, expected: u16 },
+    /// A container other than 8 or 16 bits, or a size of 0 or beyond 16384.
+    #[error("bad header: {container}-bit container, {width} x {height}")]
+    Header { container: u8, width: u32, height: u32 },
+    /// The CRC does not match the header and pixels.
+    #[error("bad checksum")]
+    Checksum,
 }
 
 /// The arm as the loop sees it. Object-safe, so the loop holds a `Box<dyn Arm>`
@@ -147,16 +207,16 @@ pub trait Arm: Send {
 
     /// The latest state. An error when there is none, or (for a remote arm) when
     /// the link has been silent too long: a stale state must not pass as fresh.
-    fn state(&mut self) -> Result<ArmState, BackendError>;
+    fn state(&mut self) -> Result<ArmState, ArmError>;
 
     /// Set the joint velocity (rad/s) to follow for at most `validity` from now;
     /// after that the arm stops by itself unless a newer command came. The arm
     /// enforces its own limits and may refuse the command (see its counters).
-    fn command_joint_velocity(&mut self, qd_rad_s: &[f64], validity: Duration) -> Result<(), BackendError>;
+    fn command_joint_velocity(&mut self, qd_rad_s: &[f64], validity: Duration) -> Result<(), ArmError>;
 
     /// Command zero velocity: the arm ramps down at its acceleration limit and
     /// stays enabled.
-    fn stop(&mut self) -> Result<(), BackendError>;
+    fn stop(&mut self) -> Result<(), ArmError>;
 
     /// A line on the link's health (states lost, late, round trips), for
     /// arms behind a link.
@@ -168,16 +228,16 @@ pub trait Arm: Send {
 /// A camera as the loop sees it: one call, the next frame. Object-safe.
 pub trait Camera: Send {
     /// The next frame; blocks up to the source's own timeout.
-    fn frame(&mut self) -> Result<Frame, BackendError>;
+    fn frame(&mut self) -> Result<Frame, CameraError>;
 }
 
 /// Checks a joint velocity command against a joint count: length and finiteness.
-pub fn check_joint_velocity(qd_rad_s: &[f64], joints: usize) -> Result<(), BackendError> {
+pub fn check_joint_velocity(qd_rad_s: &[f64], joints: usize) -> Result<(), ArmError> {
     if qd_rad_s.len() != joints {
-        return Err(BackendError::JointCount { expected: joints, found: qd_rad_s.len() });
+        return Err(ArmError::JointCount { expected: joints, found: qd_rad_s.len() });
     }
     if let Some((index, &value)) = qd_rad_s.iter().enumerate().find(|(_, v)| !v.is_finite()) {
-        return Err(BackendError::NonFinite { index, value });
+        return Err(ArmError::NonFinite { index, value });
     }
     Ok(())
 }
@@ -190,8 +250,8 @@ mod tests {
     fn frame_checks_size_and_depth() {
         let t = Instant::now();
         assert!(Frame::new(2, 2, Pixels::Mono8(vec![0; 4]), 8, t, 0).is_ok());
-        assert!(matches!(Frame::new(2, 2, Pixels::Mono8(vec![0; 3]), 8, t, 0), Err(BackendError::FrameSize { .. })));
-        assert!(matches!(Frame::new(2, 1, Pixels::Mono8(vec![0; 2]), 10, t, 0), Err(BackendError::FrameBits { .. })));
+        assert!(matches!(Frame::new(2, 2, Pixels::Mono8(vec![0; 3]), 8, t, 0), Err(CameraError::FrameSize { .. })));
+        assert!(matches!(Frame::new(2, 1, Pixels::Mono8(vec![0; 2]), 10, t, 0), Err(CameraError::FrameBits { .. })));
         let f = Frame::new(2, 1, Pixels::Mono16(vec![0, 1023]), 10, t, 0).unwrap();
         assert_eq!(f.intensity(1, 0), Some(1.0));
         assert_eq!(f.intensity(2, 0), None);
@@ -200,7 +260,7 @@ mod tests {
     #[test]
     fn joint_velocity_check_names_the_bad_joint() {
         assert!(check_joint_velocity(&[0.0; 6], 6).is_ok());
-        assert!(matches!(check_joint_velocity(&[0.0; 5], 6), Err(BackendError::JointCount { expected: 6, found: 5 })));
-        assert!(matches!(check_joint_velocity(&[0.0, f64::NAN], 2), Err(BackendError::NonFinite { index: 1, .. })));
+        assert!(matches!(check_joint_velocity(&[0.0; 5], 6), Err(ArmError::JointCount { expected: 6, found: 5 })));
+        assert!(matches!(check_joint_velocity(&[0.0, f64::NAN], 2), Err(ArmError::NonFinite { index: 1, .. })));
     }
 }

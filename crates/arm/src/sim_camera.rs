@@ -18,7 +18,7 @@
 //! | 32 | w h c / 8 | pixels, row-major |
 //! | end | 4 | CRC-32 of all the bytes before |
 
-use crate::{BackendError, Camera, Frame, Pixels};
+use crate::{Camera, CameraError, Frame, Pixels, SimStreamError};
 use std::io::Read;
 use std::io::Write;
 use std::net::{SocketAddr, TcpStream};
@@ -50,8 +50,8 @@ pub fn encode_frame(frame: &Frame, capture_ns: u64) -> Vec<u8> {
     out
 }
 
-fn bad(why: impl Into<String>) -> BackendError {
-    BackendError::Camera(format!("sim camera: {}", why.into()))
+fn bad(why: SimStreamError) -> CameraError {
+    CameraError::SimStream(why)
 }
 
 fn u32_at(b: &[u8], at: usize) -> u32 {
@@ -64,21 +64,21 @@ fn u64_at(b: &[u8], at: usize) -> u64 {
 
 /// Reads one frame message: header checks, then the body and the CRC.
 /// Returns the frame (captured at `captured_at`) and its capture time in ns.
-pub fn read_frame(r: &mut impl Read, captured_at: Instant) -> Result<(Frame, u64), BackendError> {
-    let io = |source| BackendError::Io { context: "reading a sim camera frame", source };
+pub fn read_frame(r: &mut impl Read, captured_at: Instant) -> Result<(Frame, u64), CameraError> {
+    let io = |source| CameraError::Io { context: "reading a sim camera frame", source };
     let mut head = [0u8; HEADER];
     r.read_exact(&mut head).map_err(io)?;
     if &head[0..4] != MAGIC {
-        return Err(bad("bad magic"));
+        return Err(bad(SimStreamError::Magic));
     }
     let version = u16::from_le_bytes([head[4], head[5]]);
     if version != VERSION {
-        return Err(bad(format!("version {version}, expected {VERSION}")));
+        return Err(bad(SimStreamError::Version { found: version, expected: VERSION }));
     }
     let (container, bits) = (head[6], head[7]);
     let (w, h) = (u32_at(&head, 8), u32_at(&head, 12));
     if !(container == 8 || container == 16) || w == 0 || h == 0 || w > 16384 || h > 16384 {
-        return Err(bad(format!("bad header: {container}-bit container, {w} x {h}")));
+        return Err(bad(SimStreamError::Header { container, width: w, height: h }));
     }
     let n = w as usize * h as usize * (container as usize / 8);
     let mut body = vec![0u8; n + 4];
@@ -87,7 +87,7 @@ pub fn read_frame(r: &mut impl Read, captured_at: Instant) -> Result<(Frame, u64
     hasher.update(&head);
     hasher.update(&body[..n]);
     if hasher.finalize() != u32_at(&body, n) {
-        return Err(bad("bad checksum"));
+        return Err(bad(SimStreamError::Checksum));
     }
     body.truncate(n);
     let pixels = if container == 8 {
@@ -108,10 +108,10 @@ pub struct SimCamera {
 
 impl SimCamera {
     /// Connects, with `timeout` on the connection and on each frame.
-    pub fn connect(addr: SocketAddr, timeout: Duration) -> Result<Self, BackendError> {
+    pub fn connect(addr: SocketAddr, timeout: Duration) -> Result<Self, CameraError> {
         let stream = TcpStream::connect_timeout(&addr, timeout)
-            .map_err(|source| BackendError::Io { context: "connecting to the sim camera", source })?;
-        let set = |e| BackendError::Io { context: "configuring the sim camera socket", source: e };
+            .map_err(|source| CameraError::Io { context: "connecting to the sim camera", source })?;
+        let set = |e| CameraError::Io { context: "configuring the sim camera socket", source: e };
         stream.set_read_timeout(Some(timeout)).map_err(set)?;
         stream.set_write_timeout(Some(timeout)).map_err(set)?;
         stream.set_nodelay(true).map_err(set)?;
@@ -120,9 +120,9 @@ impl SimCamera {
 }
 
 impl Camera for SimCamera {
-    fn frame(&mut self) -> Result<Frame, BackendError> {
+    fn frame(&mut self) -> Result<Frame, CameraError> {
         let at = Instant::now();
-        self.stream.write_all(REQUEST).map_err(|source| BackendError::Io { context: "requesting a sim camera frame", source })?;
+        self.stream.write_all(REQUEST).map_err(|source| CameraError::Io { context: "requesting a sim camera frame", source })?;
         Ok(read_frame(&mut self.stream, at)?.0)
     }
 }
@@ -146,10 +146,10 @@ mod tests {
             );
             let mut bad = bytes.clone();
             bad[HEADER] ^= 1;
-            assert!(read_frame(&mut bad.as_slice(), t).is_err());
+            assert!(matches!(read_frame(&mut bad.as_slice(), t), Err(CameraError::SimStream(SimStreamError::Checksum))));
             let mut v2 = bytes.clone();
             v2[4] = 2;
-            assert!(read_frame(&mut v2.as_slice(), t).is_err());
+            assert!(matches!(read_frame(&mut v2.as_slice(), t), Err(CameraError::SimStream(SimStreamError::Version { found: 2, .. }))));
             assert!(read_frame(&mut &bytes[..bytes.len() - 1], t).is_err());
         }
     }

@@ -19,7 +19,7 @@
 
 use crate::key::ArmKey;
 use crate::protocol::{self, CommandMsg, Handshake, LinkError, Message, RequestAction, RequestMsg, RequestResult, SessionLink};
-use crate::{Arm, ArmState, BackendError, check_joint_velocity};
+use crate::{Arm, ArmError, ArmState, check_joint_velocity};
 use std::collections::VecDeque;
 use std::io::ErrorKind;
 use std::net::{SocketAddr, UdpSocket};
@@ -139,8 +139,8 @@ struct Inner {
 
 impl Inner {
     /// Seals `message` in the session with the next counter.
-    fn seal(&mut self, message: Message, out: &mut Vec<u8>) -> Result<(), BackendError> {
-        let link = self.link.as_mut().ok_or(BackendError::NoState)?;
+    fn seal(&mut self, message: Message, out: &mut Vec<u8>) -> Result<(), ArmError> {
+        let link = self.link.as_mut().ok_or(ArmError::NoState)?;
         link.seal_into(message, out)?;
         Ok(())
     }
@@ -162,12 +162,12 @@ pub struct UdpArm {
 impl UdpArm {
     /// Binds, starts the I/O thread, runs the handshake, opens the session
     /// and waits for its acknowledgement.
-    pub fn connect(cfg: UdpArmConfig) -> Result<Self, BackendError> {
+    pub fn connect(cfg: UdpArmConfig) -> Result<Self, ArmError> {
         if cfg.joints == 0 || cfg.joints > protocol::MAX_JOINTS {
-            return Err(BackendError::JointCount { expected: protocol::MAX_JOINTS, found: cfg.joints });
+            return Err(ArmError::JointCount { expected: protocol::MAX_JOINTS, found: cfg.joints });
         }
         if cfg.key.is_unkeyed() && !cfg.insecure && !cfg.server.ip().is_loopback() {
-            return Err(BackendError::UnkeyedBeyondLoopback(cfg.server));
+            return Err(ArmError::UnkeyedBeyondLoopback(cfg.server));
         }
         let bind = cfg.bind.unwrap_or_else(|| {
             let ip = if cfg.server.ip().is_loopback() {
@@ -179,11 +179,11 @@ impl UdpArm {
             };
             SocketAddr::new(ip, 0)
         });
-        let socket = UdpSocket::bind(bind).map_err(|source| BackendError::Io { context: "binding the controller socket", source })?;
+        let socket = UdpSocket::bind(bind).map_err(|source| ArmError::Io { context: "binding the controller socket", source })?;
         socket
             .set_read_timeout(Some(Duration::from_millis(10)))
-            .map_err(|source| BackendError::Io { context: "setting the socket timeout", source })?;
-        let io_socket = socket.try_clone().map_err(|source| BackendError::Io { context: "cloning the controller socket", source })?;
+            .map_err(|source| ArmError::Io { context: "setting the socket timeout", source })?;
+        let io_socket = socket.try_clone().map_err(|source| ArmError::Io { context: "cloning the controller socket", source })?;
         let inner = Arc::new((
             Mutex::new(Inner {
                 latest: None,
@@ -208,7 +208,7 @@ impl UdpArm {
             std::thread::Builder::new()
                 .name("udp-arm".into())
                 .spawn(move || io_loop(io_socket, cfg, inner, stop))
-                .map_err(|source| BackendError::Io { context: "spawning the controller I/O thread", source })?
+                .map_err(|source| ArmError::Io { context: "spawning the controller I/O thread", source })?
         };
         let mut arm = UdpArm { cfg, socket, inner, stop, io: Some(io), next_id: 1 };
         arm.handshake()?;
@@ -218,33 +218,33 @@ impl UdpArm {
 
     /// Sends the hello (again every `request_retry`) until the I/O thread has
     /// checked the arm's challenge, at most `request_timeout`.
-    fn handshake(&mut self) -> Result<(), BackendError> {
+    fn handshake(&mut self) -> Result<(), ArmError> {
         let (lock, cv) = &*self.inner;
         let deadline = Instant::now() + self.cfg.request_timeout;
-        let mut g = lock.lock().map_err(|_| BackendError::Disconnected)?;
+        let mut g = lock.lock().map_err(|_| ArmError::Disconnected)?;
         loop {
             if g.link.is_some() {
                 return Ok(());
             }
-            let Some(hello) = g.hello.as_ref().map(Handshake::hello) else { return Err(BackendError::Disconnected) };
+            let Some(hello) = g.hello.as_ref().map(Handshake::hello) else { return Err(ArmError::Disconnected) };
             let _ = self.socket.send_to(&hello, self.cfg.server);
             let now = Instant::now();
             if now >= deadline {
-                return Err(BackendError::Handshake { server: self.cfg.server, after: self.cfg.request_timeout });
+                return Err(ArmError::Handshake { server: self.cfg.server, after: self.cfg.request_timeout });
             }
-            g = cv.wait_timeout(g, (deadline - now).min(self.cfg.request_retry)).map_err(|_| BackendError::Disconnected)?.0;
+            g = cv.wait_timeout(g, (deadline - now).min(self.cfg.request_retry)).map_err(|_| ArmError::Disconnected)?.0;
         }
     }
 
     /// Sends a request and waits for the arm's answer; an error if refused.
-    pub fn request(&mut self, action: RequestAction) -> Result<(), BackendError> {
+    pub fn request(&mut self, action: RequestAction) -> Result<(), ArmError> {
         let id = self.next_id;
         self.next_id = self.next_id.wrapping_add(1).max(1);
         let msg = RequestMsg { id, action };
         let (lock, cv) = &*self.inner;
         let mut out = Vec::with_capacity(protocol::REQUEST_LEN);
         let deadline = Instant::now() + self.cfg.request_timeout;
-        let mut g = lock.lock().map_err(|_| BackendError::Disconnected)?;
+        let mut g = lock.lock().map_err(|_| ArmError::Disconnected)?;
         g.pending = Some(msg);
         // Sent under the lock, so no command overtakes it with a later counter.
         g.seal(Message::Request(msg), &mut out)?;
@@ -252,34 +252,31 @@ impl UdpArm {
         loop {
             if let Some(result) = g.ack.filter(|(i, _)| *i == id).map(|(_, r)| r) {
                 g.pending = None;
-                return if result == RequestResult::Ok { Ok(()) } else { Err(BackendError::Refused { action, result }) };
+                return if result == RequestResult::Ok { Ok(()) } else { Err(ArmError::Refused { action, result }) };
             }
             if g.wrong_joint_count {
-                return Err(BackendError::JointCount {
-                    expected: self.cfg.joints,
-                    found: g.latest.as_ref().map_or(0, ArmState::joint_count),
-                });
+                return Err(ArmError::JointCount { expected: self.cfg.joints, found: g.latest.as_ref().map_or(0, ArmState::joint_count) });
             }
             let now = Instant::now();
             if now >= deadline {
                 g.pending = None;
-                return Err(BackendError::Timeout { what: "the arm's acknowledgement", after: self.cfg.request_timeout });
+                return Err(ArmError::Timeout { what: "the arm's acknowledgement", after: self.cfg.request_timeout });
             }
-            let (ng, _) = cv.wait_timeout(g, (deadline - now).min(self.cfg.request_retry)).map_err(|_| BackendError::Disconnected)?;
+            let (ng, _) = cv.wait_timeout(g, (deadline - now).min(self.cfg.request_retry)).map_err(|_| ArmError::Disconnected)?;
             g = ng;
         }
     }
 
-    pub fn enable(&mut self) -> Result<(), BackendError> {
+    pub fn enable(&mut self) -> Result<(), ArmError> {
         self.request(RequestAction::Enable)
     }
-    pub fn disable(&mut self) -> Result<(), BackendError> {
+    pub fn disable(&mut self) -> Result<(), ArmError> {
         self.request(RequestAction::Disable)
     }
-    pub fn home(&mut self) -> Result<(), BackendError> {
+    pub fn home(&mut self) -> Result<(), ArmError> {
         self.request(RequestAction::Home)
     }
-    pub fn reset(&mut self) -> Result<(), BackendError> {
+    pub fn reset(&mut self) -> Result<(), ArmError> {
         self.request(RequestAction::Reset)
     }
 
@@ -297,19 +294,19 @@ impl UdpArm {
     }
 
     /// Waits up to `timeout` for a state newer than `after` (a sequence).
-    pub fn wait_state(&self, after: u64, timeout: Duration) -> Result<ArmState, BackendError> {
+    pub fn wait_state(&self, after: u64, timeout: Duration) -> Result<ArmState, ArmError> {
         let (lock, cv) = &*self.inner;
         let deadline = Instant::now() + timeout;
-        let mut g = lock.lock().map_err(|_| BackendError::Disconnected)?;
+        let mut g = lock.lock().map_err(|_| ArmError::Disconnected)?;
         loop {
             if let Some(s) = g.latest.as_ref().filter(|s| s.sequence > after) {
                 return Ok(s.clone());
             }
             let now = Instant::now();
             if now >= deadline {
-                return Err(BackendError::Timeout { what: "a new arm state", after: timeout });
+                return Err(ArmError::Timeout { what: "a new arm state", after: timeout });
             }
-            g = cv.wait_timeout(g, deadline - now).map_err(|_| BackendError::Disconnected)?.0;
+            g = cv.wait_timeout(g, deadline - now).map_err(|_| ArmError::Disconnected)?.0;
         }
     }
 
@@ -347,27 +344,27 @@ impl Arm for UdpArm {
         self.cfg.joints
     }
 
-    fn state(&mut self) -> Result<ArmState, BackendError> {
-        let g = self.inner.0.lock().map_err(|_| BackendError::Disconnected)?;
-        let (Some(s), Some(rx)) = (&g.latest, g.last_rx) else { return Err(BackendError::NoState) };
+    fn state(&mut self) -> Result<ArmState, ArmError> {
+        let g = self.inner.0.lock().map_err(|_| ArmError::Disconnected)?;
+        let (Some(s), Some(rx)) = (&g.latest, g.last_rx) else { return Err(ArmError::NoState) };
         let silent_for = rx.elapsed();
         if silent_for > self.cfg.link_timeout {
-            return Err(BackendError::LinkLost { silent_for, timeout: self.cfg.link_timeout });
+            return Err(ArmError::LinkLost { silent_for, timeout: self.cfg.link_timeout });
         }
         Ok(s.clone())
     }
 
-    fn command_joint_velocity(&mut self, qd_rad_s: &[f64], validity: Duration) -> Result<(), BackendError> {
+    fn command_joint_velocity(&mut self, qd_rad_s: &[f64], validity: Duration) -> Result<(), ArmError> {
         check_joint_velocity(qd_rad_s, self.cfg.joints)?;
         if validity.is_zero() {
-            return Err(BackendError::BadValidity(validity));
+            return Err(ArmError::BadValidity(validity));
         }
-        let mut g = self.inner.0.lock().map_err(|_| BackendError::Disconnected)?;
+        let mut g = self.inner.0.lock().map_err(|_| ArmError::Disconnected)?;
         g.setpoint = Setpoint { qd_rad_s: qd_rad_s.to_vec(), until: Instant::now() + validity };
         Ok(())
     }
 
-    fn stop(&mut self) -> Result<(), BackendError> {
+    fn stop(&mut self) -> Result<(), ArmError> {
         let zeros = vec![0.0; self.cfg.joints];
         self.command_joint_velocity(&zeros, Duration::from_secs(3600))
     }

@@ -14,7 +14,7 @@
 //! Not tested against a device here: no V4L2 device (nor v4l2loopback) exists
 //! on the build machines; the pixel conversion is unit-tested.
 
-use crate::{BackendError, Camera, Frame, Pixels};
+use crate::{Camera, CameraError, Frame, Pixels};
 use std::time::{Duration, Instant};
 use v4l::buffer::Type;
 use v4l::io::mmap::Stream;
@@ -55,16 +55,16 @@ impl V4l2Format {
     }
 }
 
-fn io(context: &str, e: std::io::Error) -> BackendError {
-    BackendError::Camera(format!("{context}: {e}"))
+fn io(context: &str, e: std::io::Error) -> CameraError {
+    CameraError::DeviceIo { context: context.to_string(), source: e }
 }
 
 /// Copies a grey V4L2 buffer into pixels, dropping the line padding.
-pub fn convert(buf: &[u8], width: u32, height: u32, stride: u32, format: V4l2Format) -> Result<(Pixels, u8), BackendError> {
+pub fn convert(buf: &[u8], width: u32, height: u32, stride: u32, format: V4l2Format) -> Result<(Pixels, u8), CameraError> {
     let (w, h, stride) = (width as usize, height as usize, stride as usize);
     let bpp = if format == V4l2Format::Grey { 1 } else { 2 };
     if stride < w * bpp || h == 0 || w == 0 || buf.len() < stride * (h - 1) + w * bpp {
-        return Err(BackendError::FrameSize { width, height, pixels: buf.len() / bpp });
+        return Err(CameraError::FrameSize { width, height, pixels: buf.len() / bpp });
     }
     let rows = (0..h).map(|r| &buf[r * stride..r * stride + w * bpp]);
     let pixels = if bpp == 1 {
@@ -88,20 +88,22 @@ pub struct V4l2Camera {
 
 impl V4l2Camera {
     /// Opens the device with the grey format it is set to.
-    pub fn open(path: &str) -> Result<Self, BackendError> {
+    pub fn open(path: &str) -> Result<Self, CameraError> {
         Self::open_with(path, None)
     }
 
     /// Opens the device, asking for `format` if given.
-    pub fn open_with(path: &str, format: Option<V4l2Format>) -> Result<Self, BackendError> {
+    pub fn open_with(path: &str, format: Option<V4l2Format>) -> Result<Self, CameraError> {
         let device = Device::with_path(path).map_err(|e| io(&format!("opening {path}"), e))?;
         let mut fmt = device.format().map_err(|e| io("reading the format", e))?;
         if let Some(f) = format {
             fmt.fourcc = f.fourcc();
             fmt = device.set_format(&fmt).map_err(|e| io("setting the format", e))?;
         }
-        let format = V4l2Format::of(fmt.fourcc).ok_or_else(|| {
-            BackendError::Camera(format!("{path} gives {:?}, not a grey format (GREY, Y10, Y12, Y16)", fmt.fourcc.str().unwrap_or("?")))
+        let format = V4l2Format::of(fmt.fourcc).ok_or_else(|| CameraError::PixelFormat {
+            camera: path.to_string(),
+            format: format!("{:?}", fmt.fourcc.str().unwrap_or("?")),
+            want: "GREY, Y10, Y12 or Y16",
         })?;
         let mut stream = Stream::with_buffers(&device, Type::VideoCapture, 4).map_err(|e| io("mapping buffers", e))?;
         stream.set_timeout(Duration::from_secs(2));
@@ -110,7 +112,7 @@ impl V4l2Camera {
 }
 
 impl Camera for V4l2Camera {
-    fn frame(&mut self) -> Result<Frame, BackendError> {
+    fn frame(&mut self) -> Result<Frame, CameraError> {
         let (buf, meta) = self.stream.next().map_err(|e| io("capturing a frame", e))?;
         let received = Instant::now();
         let used = (meta.bytesused as usize).min(buf.len());

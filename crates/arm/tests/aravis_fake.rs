@@ -8,7 +8,7 @@
 
 use moment_servo_arm::aravis_camera::{AravisCamera, AravisConfig, MonoFormat};
 use moment_servo_arm::camera_uri::open_camera;
-use moment_servo_arm::{BackendError, Camera, Pixels};
+use moment_servo_arm::{Camera, CameraError, Pixels};
 use std::path::PathBuf;
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
@@ -29,7 +29,7 @@ impl Drop for FakeCamera {
     }
 }
 
-fn open_retrying(cfg: &AravisConfig) -> Result<AravisCamera, BackendError> {
+fn open_retrying(cfg: &AravisConfig) -> Result<AravisCamera, CameraError> {
     let until = Instant::now() + Duration::from_secs(10);
     loop {
         match AravisCamera::open(cfg) {

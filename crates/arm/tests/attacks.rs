@@ -11,7 +11,7 @@
 #![cfg(feature = "client")]
 
 use moment_servo_arm::udp_arm::{UdpArm, UdpArmConfig};
-use moment_servo_arm::{Arm, ArmCounters, BackendError};
+use moment_servo_arm::{Arm, ArmCounters, ArmError};
 use moment_servo_link::arm_server::{ArmServer, ArmServerConfig, ArmServerHandle};
 use moment_servo_link::driver::KinematicDriver;
 use moment_servo_link::key::ArmKey;
@@ -44,7 +44,7 @@ fn server(key: &ArmKey) -> ArmServerHandle {
     ArmServer::new(d, cfg).expect("server").spawn().expect("spawn")
 }
 
-fn controller(addr: SocketAddr, key: &ArmKey) -> Result<UdpArm, BackendError> {
+fn controller(addr: SocketAddr, key: &ArmKey) -> Result<UdpArm, ArmError> {
     let mut cfg = UdpArmConfig { key: key.clone(), ..UdpArmConfig::new(addr, 6) };
     cfg.max_wire_validity = Duration::from_millis(200);
     cfg.link_timeout = Duration::from_millis(500);
@@ -257,7 +257,7 @@ fn no_attack_without_the_key_is_accepted_or_moves_the_arm() {
         assert!(attacker.recv_from(&mut buf).is_err(), "{name}: the arm answered");
     }
     let e = controller(h.addr(), &ArmKey::generate().unwrap()).err().expect("a controller with another key connected");
-    assert!(matches!(e, BackendError::Handshake { .. }), "{e}");
+    assert!(matches!(e, ArmError::Handshake { .. }), "{e}");
 
     // The same controller reconnects under a fresh key: what it sent before is dead.
     drop(arm);

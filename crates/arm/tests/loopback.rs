@@ -7,7 +7,7 @@
 #![cfg(feature = "client")]
 
 use moment_servo_arm::udp_arm::{UdpArm, UdpArmConfig};
-use moment_servo_arm::{Arm, BackendError, FaultCode};
+use moment_servo_arm::{Arm, ArmError, FaultCode};
 use moment_servo_link::arm_server::{ArmServer, ArmServerConfig, ArmServerHandle, ServerSnapshot, TraceSample};
 use moment_servo_link::driver::{EStopInput, KinematicDriver};
 use moment_servo_link::key::ArmKey;
@@ -416,7 +416,7 @@ fn heavy_loss_stops_safely_with_a_latched_fault_and_reset_recovers() {
         assert!(c.not_ready > 0);
         // Reset after the fault: link back, reset, enable, and the arm follows again.
         proxy.set_faults(LinkFaults::NONE, LinkFaults::NONE);
-        assert!(matches!(arm.enable(), Err(BackendError::Refused { result: RequestResult::RefusedFault, .. })));
+        assert!(matches!(arm.enable(), Err(ArmError::Refused { result: RequestResult::RefusedFault, .. })));
         arm.reset().expect("reset");
         let s = arm.wait_state(0, Duration::from_secs(1)).unwrap();
         assert_eq!(s.status.fault, None);
@@ -566,7 +566,7 @@ fn no_motion_unless_enabled_and_homed() {
     let s =
         h.wait_for(Duration::from_secs(5), |s| s.state.counters.not_ready >= 50).expect("commands were not answered as not ready").state;
     assert_eq!(s.q_rad, vec![0.0; 6], "moved while disabled");
-    assert!(matches!(arm.home(), Err(BackendError::Refused { result: RequestResult::RefusedNotEnabled, .. })));
+    assert!(matches!(arm.home(), Err(ArmError::Refused { result: RequestResult::RefusedNotEnabled, .. })));
     arm.enable().unwrap();
     std::thread::sleep(Duration::from_millis(200));
     let s = h.snapshot().unwrap().state;
@@ -598,10 +598,10 @@ fn estop_is_reported_latched_and_needs_release_and_reset() {
     assert_eq!(s.state.status.fault, Some(FaultCode::EStop));
     let seen = arm.wait_state(s.state.sequence, Duration::from_secs(1)).unwrap();
     assert!(seen.status.estop, "the controller must see the e-stop");
-    assert!(matches!(arm.reset(), Err(BackendError::Refused { result: RequestResult::RefusedEStop, .. })));
+    assert!(matches!(arm.reset(), Err(ArmError::Refused { result: RequestResult::RefusedEStop, .. })));
     estop.release();
     std::thread::sleep(Duration::from_millis(20));
-    assert!(matches!(arm.enable(), Err(BackendError::Refused { result: RequestResult::RefusedFault, .. })));
+    assert!(matches!(arm.enable(), Err(ArmError::Refused { result: RequestResult::RefusedFault, .. })));
     arm.reset().unwrap();
     arm.enable().unwrap();
     at_speed(&h, &V);

@@ -34,9 +34,23 @@ pub enum KeyError {
     )]
     Permissions { path: PathBuf, mode: u32 },
     #[error("the key file {} does not hold a key: {reason} (expected 64 hexadecimal digits)", path.display())]
-    Format { path: PathBuf, reason: String },
+    Format { path: PathBuf, reason: HexKeyError },
     #[error("the system's random source failed: {0}")]
     Random(getrandom::Error),
+}
+
+/// Why a text is not a key's 64 hexadecimal digits ([`ArmKey::from_hex`]).
+#[derive(Debug, Clone, PartialEq, Eq, Error)]
+pub enum HexKeyError {
+    /// The text holds this many digits (whitespace aside), not 64.
+    #[error("{0} hexadecimal digits")]
+    Length(usize),
+    /// A character that is not a hexadecimal digit.
+    #[error("`{0}` is not a hexadecimal digit")]
+    NotHex(char),
+    /// All 64 digits are zero: the key everyone knows, [`ArmKey::UNKEYED`].
+    #[error("the all-zero key is the public key of an unkeyed arm")]
+    Unkeyed,
 }
 
 impl ArmKey {
@@ -67,19 +81,19 @@ impl ArmKey {
     }
 
     /// The key from 64 hexadecimal digits; whitespace between them is ignored.
-    pub fn from_hex(text: &str) -> Result<Self, String> {
+    pub fn from_hex(text: &str) -> Result<Self, HexKeyError> {
         let digits: Vec<u8> = text.bytes().filter(|b| !b.is_ascii_whitespace()).collect();
         if digits.len() != 2 * ArmKey::LEN {
-            return Err(format!("{} hexadecimal digits", digits.len()));
+            return Err(HexKeyError::Length(digits.len()));
         }
-        let nibble = |c: u8| (c as char).to_digit(16).map(|d| d as u8).ok_or_else(|| format!("`{}` is not a hexadecimal digit", c as char));
+        let nibble = |c: u8| (c as char).to_digit(16).map(|d| d as u8).ok_or(HexKeyError::NotHex(c as char));
         let mut k = [0u8; ArmKey::LEN];
         for (i, pair) in digits.chunks_exact(2).enumerate() {
             k[i] = nibble(pair[0])? << 4 | nibble(pair[1])?;
         }
         let key = ArmKey(k);
         if key.is_unkeyed() {
-            return Err("the all-zero key is the public key of an unkeyed arm".into());
+            return Err(HexKeyError::Unkeyed);
         }
         Ok(key)
     }
@@ -178,9 +192,12 @@ mod tests {
 
     #[test]
     fn malformed_keys_are_refused_with_their_reason() {
-        assert!(ArmKey::from_hex("abcd").unwrap_err().contains("4 hexadecimal digits"));
-        assert!(ArmKey::from_hex(&"g".repeat(64)).unwrap_err().contains("`g`"));
-        assert!(ArmKey::from_hex(&"0".repeat(64)).unwrap_err().contains("unkeyed"));
+        assert_eq!(ArmKey::from_hex("abcd").unwrap_err(), HexKeyError::Length(4));
+        assert!(ArmKey::from_hex("abcd").unwrap_err().to_string().contains("4 hexadecimal digits"));
+        assert_eq!(ArmKey::from_hex(&"g".repeat(64)).unwrap_err(), HexKeyError::NotHex('g'));
+        assert!(ArmKey::from_hex(&"g".repeat(64)).unwrap_err().to_string().contains("`g`"));
+        assert_eq!(ArmKey::from_hex(&"0".repeat(64)).unwrap_err(), HexKeyError::Unkeyed);
+        assert!(ArmKey::from_hex(&"0".repeat(64)).unwrap_err().to_string().contains("unkeyed"));
         let k = ArmKey::from_hex(&format!("{}\n{}\n", "0123456789abcdef".repeat(2), "FEDCBA9876543210".repeat(2))).unwrap();
         assert_eq!(k.bytes()[0], 0x01);
         assert_eq!(k.bytes()[31], 0x10);

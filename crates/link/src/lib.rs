@@ -89,6 +89,46 @@ pub struct ArmStatus {
     pub connected: bool,
 }
 
+/// The fault's name: `watchdog`, `e-stop`, `driver`.
+impl std::fmt::Display for FaultCode {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(match self {
+            FaultCode::Watchdog => "watchdog",
+            FaultCode::EStop => "e-stop",
+            FaultCode::Driver => "driver",
+        })
+    }
+}
+
+/// The flags in words: `enabled, homed, connected`, `disabled, not homed,
+/// fault watchdog, e-stop open`.
+impl std::fmt::Display for ArmStatus {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(if self.enabled { "enabled" } else { "disabled" })?;
+        f.write_str(if self.homed { ", homed" } else { ", not homed" })?;
+        if let Some(fault) = self.fault {
+            write!(f, ", fault {fault}")?;
+        }
+        for (set, what) in [(self.estop, "e-stop open"), (self.command_active, "following a command"), (self.soft_limited, "soft-limited")]
+        {
+            if set {
+                write!(f, ", {what}")?;
+            }
+        }
+        f.write_str(if self.connected { ", connected" } else { ", not connected" })
+    }
+}
+
+/// The counters that are not zero, `name count` each, comma-separated
+/// (`none` where all are zero).
+impl std::fmt::Display for ArmCounters {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        let set: Vec<String> = Self::NAMES.iter().zip(self.to_array()).filter(|(_, c)| *c != 0).map(|(n, c)| format!("{n} {c}")).collect();
+        f.write_str(if set.is_empty() { "none" } else { "" })?;
+        f.write_str(&set.join(", "))
+    }
+}
+
 impl ArmStatus {
     /// Whether the arm would follow a valid command now.
     pub fn ready(&self) -> bool {

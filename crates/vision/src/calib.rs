@@ -21,7 +21,91 @@
 use crate::lens::Distortion;
 use moment_servo_core::camera::{CameraError, Intrinsics};
 use std::path::Path;
+use thiserror::Error;
 use yaml_rust2::{Yaml, YamlLoader};
+
+/// Why a calibration file could not be read into a [`Calibration`]; each
+/// names the key (YAML, in backquotes) or element (XML, in angle brackets)
+/// at fault.
+#[derive(Debug, Error)]
+pub enum CalibError {
+    /// The text does not parse as YAML.
+    #[error("not YAML: {0}")]
+    Yaml(String),
+    /// The YAML text holds no document.
+    #[error("an empty YAML file")]
+    EmptyYaml,
+    /// The YAML document is not a mapping of keys (a list, a scalar).
+    #[error("the YAML file is not a mapping of keys")]
+    NotMapping,
+    /// A YAML key the calibration needs is missing.
+    #[error("no `{0}`")]
+    MissingKey(String),
+    /// A YAML value that must be a number is not one (a quoted string, a list).
+    #[error("`{key}` is not a number: {value}")]
+    NotNumber { key: String, value: String },
+    /// A YAML matrix is neither a mapping with `data` nor a list.
+    #[error("`{0}` is neither a matrix (rows, cols, data) nor a list of numbers")]
+    NotMatrix(String),
+    /// A YAML matrix mapping without its list `data`.
+    #[error("`{0}` has no list of numbers `data`")]
+    NoData(String),
+    /// An element (1-based) of a YAML matrix is not a number.
+    #[error("`{key}` element {index} is not a number: {value}")]
+    NotNumberElement { key: String, index: usize, value: String },
+    /// `distortion_model` is not a string.
+    #[error("`distortion_model` is not a name: {0}")]
+    ModelNotName(String),
+    /// The text does not parse as XML.
+    #[error("not XML: {0}")]
+    Xml(String),
+    /// The XML root element is not OpenCV's `<opencv_storage>`.
+    #[error("the XML root is <{0}>, not OpenCV's <opencv_storage>")]
+    XmlRoot(String),
+    /// An XML element the calibration needs is missing.
+    #[error("no <{0}>")]
+    MissingElement(String),
+    /// An XML element's text (or a word of it) is not a number.
+    #[error("<{element}> `{text}` is not a number")]
+    XmlNotNumber { element: String, text: String },
+    /// An XML matrix whose `type_id` is not `opencv-matrix`.
+    #[error("<{element}> has type_id `{type_id}`, not opencv-matrix")]
+    XmlType { element: String, type_id: String },
+    /// An XML matrix without its `<data>`.
+    #[error("<{0}> has no <data>")]
+    XmlNoData(String),
+    /// A matrix's stated `rows` or `cols` is not the size it must have.
+    #[error("`{key}.{field}` is {got}, expected {want}")]
+    Dimension { key: String, field: &'static str, got: f64, want: usize },
+    /// A matrix's element count disagrees with its stated rows x cols.
+    #[error("`{key}` has {count} numbers, but rows x cols = {rows} x {cols}")]
+    Shape { key: String, count: usize, rows: f64, cols: f64 },
+    /// A matrix has not the number of elements it must have.
+    #[error("`{key}` has {count} numbers, expected {want}")]
+    Count { key: String, count: usize, want: usize },
+    /// The image size is not a positive whole number of pixels.
+    #[error("image size {width} x {height} is not a positive whole number of pixels")]
+    ImageSize { width: f64, height: f64 },
+    /// K has a skew term, which the camera model lacks.
+    #[error("camera_matrix has a skew of {0}: not supported")]
+    Skew(f64),
+    /// K's last rows are not those of a pinhole camera.
+    #[error("camera_matrix's last rows are not [0 fy cy; 0 0 1]: {0:?}")]
+    LastRows(Vec<f64>),
+    /// A `distortion_model` other than `plumb_bob` (or `rational_polynomial`
+    /// with zero rational terms).
+    #[error("distortion_model `{0}`: only plumb_bob (k1, k2, p1, p2, k3) is supported")]
+    Model(String),
+    /// OpenCV's `fisheye_model` is set.
+    #[error("fisheye_model is set: only the plumb_bob model (k1, k2, p1, p2, k3) is supported")]
+    Fisheye,
+    /// The intrinsics read are not a camera's (a zero or non-finite figure).
+    #[error(transparent)]
+    Intrinsics(CameraError),
+    /// The distortion coefficients are not plumb_bob's.
+    #[error(transparent)]
+    Distortion(#[from] crate::lens::DistortionError),
+}
 
 /// A camera's calibration: intrinsics and distortion.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -54,21 +138,21 @@ fn yaml_number(y: &Yaml) -> Option<f64> {
 /// The numbers of a YAML matrix: a mapping with `data` (and optional `rows`,
 /// `cols`, checked against `rows` x `cols` where those are not 0), or a plain
 /// sequence.
-fn yaml_matrix(root: &Yaml, key: &str, rows: usize, cols: usize) -> Result<Vec<f64>, String> {
+fn yaml_matrix(root: &Yaml, key: &str, rows: usize, cols: usize) -> Result<Vec<f64>, CalibError> {
     let node = &root[key];
     let seq = match node {
-        Yaml::BadValue => return Err(format!("no `{key}`")),
+        Yaml::BadValue => return Err(CalibError::MissingKey(key.into())),
         Yaml::Array(_) => node,
         Yaml::Hash(_) => &node["data"],
-        _ => return Err(format!("`{key}` is neither a matrix (rows, cols, data) nor a list of numbers")),
+        _ => return Err(CalibError::NotMatrix(key.into())),
     };
     let data = seq
         .as_vec()
-        .ok_or_else(|| format!("`{key}` has no list of numbers `data`"))?
+        .ok_or_else(|| CalibError::NoData(key.into()))?
         .iter()
         .enumerate()
-        .map(|(i, y)| yaml_number(y).ok_or_else(|| format!("`{key}` element {} is not a number: {y:?}", i + 1)))
-        .collect::<Result<Vec<f64>, String>>()?;
+        .map(|(i, y)| yaml_number(y).ok_or_else(|| CalibError::NotNumberElement { key: key.into(), index: i + 1, value: format!("{y:?}") }))
+        .collect::<Result<Vec<f64>, CalibError>>()?;
     let dims = [("rows", &node["rows"]), ("cols", &node["cols"])].map(|(f, y)| (f, yaml_number(y)));
     check_matrix(key, &data, dims, rows, cols)?;
     Ok(data)
@@ -76,21 +160,21 @@ fn yaml_matrix(root: &Yaml, key: &str, rows: usize, cols: usize) -> Result<Vec<f
 
 /// Checks a matrix's stated `rows`, `cols` (where the file gives them) and its
 /// element count against the expected rows x cols (0: any).
-fn check_matrix(key: &str, data: &[f64], dims: [(&str, Option<f64>); 2], rows: usize, cols: usize) -> Result<(), String> {
+fn check_matrix(key: &str, data: &[f64], dims: [(&'static str, Option<f64>); 2], rows: usize, cols: usize) -> Result<(), CalibError> {
     let stated: Vec<f64> = dims.iter().filter_map(|d| d.1).collect();
     for ((field, n), want) in dims.iter().zip([rows, cols]) {
         if let Some(n) = n
             && want > 0
             && *n != want as f64
         {
-            return Err(format!("`{key}.{field}` is {n}, expected {want}"));
+            return Err(CalibError::Dimension { key: key.into(), field, got: *n, want });
         }
     }
     if stated.len() == 2 && stated[0] * stated[1] != data.len() as f64 {
-        return Err(format!("`{key}` has {} numbers, but rows x cols = {} x {}", data.len(), stated[0], stated[1]));
+        return Err(CalibError::Shape { key: key.into(), count: data.len(), rows: stated[0], cols: stated[1] });
     }
     if rows * cols > 0 && data.len() != rows * cols {
-        return Err(format!("`{key}` has {} numbers, expected {}", data.len(), rows * cols));
+        return Err(CalibError::Count { key: key.into(), count: data.len(), want: rows * cols });
     }
     Ok(())
 }
@@ -101,20 +185,20 @@ fn xml_child<'a, 'i>(n: roxmltree::Node<'a, 'i>, k: &str) -> Option<roxmltree::N
 }
 
 impl Fields {
-    fn from_yaml(text: &str) -> Result<Self, String> {
+    fn from_yaml(text: &str) -> Result<Self, CalibError> {
         // OpenCV writes `%YAML:1.0`, which is not a YAML directive (`%YAML 1.x`).
         let text = match text.strip_prefix("%YAML:1.0") {
             Some(rest) => rest,
             None => text,
         };
-        let docs = YamlLoader::load_from_str(text).map_err(|e| format!("not YAML: {e}"))?;
-        let root = docs.first().ok_or("an empty YAML file")?;
+        let docs = YamlLoader::load_from_str(text).map_err(|e| CalibError::Yaml(e.to_string()))?;
+        let root = docs.first().ok_or(CalibError::EmptyYaml)?;
         if root.as_hash().is_none() {
-            return Err("the YAML file is not a mapping of keys".into());
+            return Err(CalibError::NotMapping);
         }
         let num = |k: &str| match &root[k] {
-            Yaml::BadValue => Err(format!("no `{k}`")),
-            y => yaml_number(y).ok_or_else(|| format!("`{k}` is not a number: {y:?}")),
+            Yaml::BadValue => Err(CalibError::MissingKey(k.into())),
+            y => yaml_number(y).ok_or_else(|| CalibError::NotNumber { key: k.into(), value: format!("{y:?}") }),
         };
         let (width, height, k) = (num("image_width")?, num("image_height")?, yaml_matrix(root, "camera_matrix", 3, 3)?);
         let d = match &root["distortion_coefficients"] {
@@ -124,34 +208,35 @@ impl Fields {
         let model = match &root["distortion_model"] {
             Yaml::BadValue => None,
             Yaml::String(s) => Some(s.clone()),
-            y => return Err(format!("`distortion_model` is not a name: {y:?}")),
+            y => return Err(CalibError::ModelNotName(format!("{y:?}"))),
         };
         Ok(Self { width, height, k, d, model, fisheye: yaml_number(&root["fisheye_model"]) })
     }
 
-    fn from_xml(text: &str) -> Result<Self, String> {
-        let doc = roxmltree::Document::parse(text).map_err(|e| format!("not XML: {e}"))?;
+    fn from_xml(text: &str) -> Result<Self, CalibError> {
+        let doc = roxmltree::Document::parse(text).map_err(|e| CalibError::Xml(e.to_string()))?;
         let root = doc.root_element();
         if root.tag_name().name() != "opencv_storage" {
-            return Err(format!("the XML root is <{}>, not OpenCV's <opencv_storage>", root.tag_name().name()));
+            return Err(CalibError::XmlRoot(root.tag_name().name().into()));
         }
         let child = xml_child;
         let text_of = |n: roxmltree::Node<'_, '_>| n.text().unwrap_or("").trim().to_string();
-        let parse = |k: &str, s: &str| s.parse::<f64>().map_err(|_| format!("<{k}> `{s}` is not a number"));
-        let num = |k: &str| -> Result<f64, String> {
-            let n = child(root, k).ok_or_else(|| format!("no <{k}>"))?;
+        let parse = |k: &str, s: &str| s.parse::<f64>().map_err(|_| CalibError::XmlNotNumber { element: k.into(), text: s.into() });
+        let num = |k: &str| -> Result<f64, CalibError> {
+            let n = child(root, k).ok_or_else(|| CalibError::MissingElement(k.into()))?;
             parse(k, &text_of(n))
         };
-        let matrix = |k: &str, rows: usize, cols: usize| -> Result<Vec<f64>, String> {
-            let n = child(root, k).ok_or_else(|| format!("no <{k}>"))?;
+        let matrix = |k: &str, rows: usize, cols: usize| -> Result<Vec<f64>, CalibError> {
+            let n = child(root, k).ok_or_else(|| CalibError::MissingElement(k.into()))?;
             if let Some(t) = n.attribute("type_id")
                 && t != "opencv-matrix"
             {
-                return Err(format!("<{k}> has type_id `{t}`, not opencv-matrix"));
+                return Err(CalibError::XmlType { element: k.into(), type_id: t.into() });
             }
-            let data = child(n, "data").ok_or_else(|| format!("<{k}> has no <data>"))?;
-            let v = text_of(data).split_whitespace().map(|s| parse(k, s)).collect::<Result<Vec<f64>, String>>()?;
-            let dim = |f: &str| -> Result<Option<f64>, String> { child(n, f).map(|c| parse(&format!("{k}.{f}"), &text_of(c))).transpose() };
+            let data = child(n, "data").ok_or_else(|| CalibError::XmlNoData(k.into()))?;
+            let v = text_of(data).split_whitespace().map(|s| parse(k, s)).collect::<Result<Vec<f64>, CalibError>>()?;
+            let dim =
+                |f: &str| -> Result<Option<f64>, CalibError> { child(n, f).map(|c| parse(&format!("{k}.{f}"), &text_of(c))).transpose() };
             check_matrix(k, &v, [("rows", dim("rows")?), ("cols", dim("cols")?)], rows, cols)?;
             Ok(v)
         };
@@ -166,7 +251,7 @@ impl Fields {
         })
     }
 
-    fn calibration(self) -> Result<Calibration, String> {
+    fn calibration(self) -> Result<Calibration, CalibError> {
         let (width, height) = (self.width, self.height);
         if !(width >= 1.0
             && height >= 1.0
@@ -175,44 +260,44 @@ impl Fields {
             && width <= u32::MAX as f64
             && height <= u32::MAX as f64)
         {
-            return Err(format!("image size {width} x {height} is not a positive whole number of pixels"));
+            return Err(CalibError::ImageSize { width, height });
         }
         let k = &self.k;
         if k[1] != 0.0 {
-            return Err(format!("camera_matrix has a skew of {}: not supported", k[1]));
+            return Err(CalibError::Skew(k[1]));
         }
         if [k[3], k[6], k[7]] != [0.0; 3] || k[8] != 1.0 {
-            return Err(format!("camera_matrix's last rows are not [0 fy cy; 0 0 1]: {:?}", &k[3..]));
+            return Err(CalibError::LastRows(k[3..].to_vec()));
         }
         if let Some(model) = &self.model
             && !matches!(model.as_str(), "plumb_bob" | "rational_polynomial")
         {
-            return Err(format!("distortion_model `{model}`: only plumb_bob (k1, k2, p1, p2, k3) is supported"));
+            return Err(CalibError::Model(model.clone()));
         }
         if let Some(f) = self.fisheye
             && f != 0.0
         {
-            return Err("fisheye_model is set: only the plumb_bob model (k1, k2, p1, p2, k3) is supported".into());
+            return Err(CalibError::Fisheye);
         }
         let intrinsics = Intrinsics { width: width as u32, height: height as u32, px: k[0], py: k[4], u0: k[2], v0: k[5] };
-        intrinsics.validate().map_err(|e| e.to_string())?;
+        intrinsics.validate().map_err(CalibError::Intrinsics)?;
         Ok(Calibration { intrinsics, distortion: Distortion::from_opencv(&self.d)? })
     }
 }
 
 impl Calibration {
     /// Reads a ROS camera_info YAML or an OpenCV FileStorage YAML (module doc).
-    pub fn from_yaml(text: &str) -> Result<Self, String> {
+    pub fn from_yaml(text: &str) -> Result<Self, CalibError> {
         Fields::from_yaml(text)?.calibration()
     }
 
     /// Reads an OpenCV FileStorage XML (module doc).
-    pub fn from_xml(text: &str) -> Result<Self, String> {
+    pub fn from_xml(text: &str) -> Result<Self, CalibError> {
         Fields::from_xml(text)?.calibration()
     }
 
     /// Reads either format, XML when the text starts with `<`.
-    pub fn from_text(text: &str) -> Result<Self, String> {
+    pub fn from_text(text: &str) -> Result<Self, CalibError> {
         if text.trim_start().starts_with('<') { Self::from_xml(text) } else { Self::from_yaml(text) }
     }
 
@@ -220,7 +305,7 @@ impl Calibration {
     pub fn from_file(path: &Path) -> Result<Self, CameraError> {
         let shown = path.display().to_string();
         let text = std::fs::read_to_string(path).map_err(|source| CameraError::Io { path: shown.clone(), source })?;
-        Self::from_text(&text).map_err(|message| CameraError::Parse { path: shown, message })
+        Self::from_text(&text).map_err(|e| CameraError::Parse { path: shown, message: e.to_string() })
     }
     /// The ROS camera_info YAML of this calibration (`camera_calibration`'s
     /// layout): K = [px 0 u0; 0 py v0; 0 0 1], D = (k1, k2, p1, p2, k3)
@@ -290,7 +375,7 @@ mod tests {
         let yaml = |t: String| Calibration::from_yaml(&t);
         let xml = |t: String| Calibration::from_xml(&t);
         // (the result of a bad file, what its error must name)
-        let cases: [(Result<Calibration, String>, &[&str]); 15] = [
+        let cases: [(Result<Calibration, CalibError>, &[&str]); 15] = [
             (yaml("image_width: 656\n".into()), &["image_height"]),
             (yaml(OST.replace("plumb_bob", "equidistant")), &["equidistant"]),
             (yaml(INFO.replace("[1081.50713, 0, 327.21548, 0, 1080.93741, 246.80133, 0, 0, 1]", "[1, 2, 3]")), &["camera_matrix"]),
@@ -308,7 +393,7 @@ mod tests {
             (xml(CV_XML.replace("<fisheye_model>0", "<fisheye_model>1")), &["fisheye"]),
         ];
         for (k, (r, names)) in cases.into_iter().enumerate() {
-            let e = r.expect_err(&format!("case {k} is refused"));
+            let e = r.expect_err(&format!("case {k} is refused")).to_string();
             assert!(names.iter().all(|n| e.contains(n)), "case {k}: {e} does not name {names:?}");
         }
         assert!(matches!(Calibration::from_file(Path::new("/nonexistent/calib.yaml")), Err(CameraError::Io { .. })));

@@ -15,6 +15,21 @@
 use moment_servo_core::camera::{Intrinsics, NormalizedPoint, PixelPoint};
 use nalgebra::Matrix2;
 use serde::{Deserialize, Serialize};
+use thiserror::Error;
+
+/// Why coefficients are not the plumb_bob model's ([`Distortion::from_opencv`]).
+#[derive(Debug, Clone, PartialEq, Error)]
+pub enum DistortionError {
+    /// Fewer than the four coefficients k1, k2, p1, p2.
+    #[error("distortion needs at least 4 coefficients (k1, k2, p1, p2), got {0}")]
+    TooFew(usize),
+    /// A coefficient is NaN or infinite.
+    #[error("distortion coefficient {0} is not finite")]
+    NonFinite(f64),
+    /// A rational or thin-prism coefficient (the sixth and on) is not zero.
+    #[error("only the plumb_bob model (k1, k2, p1, p2, k3) is supported: coefficients 6 and on must be 0")]
+    NotPlumbBob,
+}
 
 /// Brown-Conrady coefficients, OpenCV's order (k1, k2, p1, p2, k3).
 #[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
@@ -32,15 +47,15 @@ impl Distortion {
 
     /// From OpenCV's order [k1, k2, p1, p2, k3] (4, 5 or more numbers; the
     /// rational and thin-prism terms beyond the fifth must be zero).
-    pub fn from_opencv(d: &[f64]) -> Result<Self, String> {
+    pub fn from_opencv(d: &[f64]) -> Result<Self, DistortionError> {
         if d.len() < 4 {
-            return Err(format!("distortion needs at least 4 coefficients (k1, k2, p1, p2), got {}", d.len()));
+            return Err(DistortionError::TooFew(d.len()));
         }
         if let Some(x) = d.iter().find(|x| !x.is_finite()) {
-            return Err(format!("distortion coefficient {x} is not finite"));
+            return Err(DistortionError::NonFinite(*x));
         }
         if d.len() > 5 && d[5..].iter().any(|&x| x != 0.0) {
-            return Err("only the plumb_bob model (k1, k2, p1, p2, k3) is supported: coefficients 6 and on must be 0".into());
+            return Err(DistortionError::NotPlumbBob);
         }
         Ok(Self { k1: d[0], k2: d[1], p1: d[2], p2: d[3], k3: d.get(4).copied().unwrap_or(0.0) })
     }
@@ -153,8 +168,8 @@ mod tests {
         let d = Distortion::from_opencv(&[0.1, 0.2, 0.3, 0.4, 0.5]).unwrap();
         assert_eq!((d.k1, d.k2, d.p1, d.p2, d.k3), (0.1, 0.2, 0.3, 0.4, 0.5));
         assert_eq!(d.to_opencv(), [0.1, 0.2, 0.3, 0.4, 0.5]);
-        assert!(Distortion::from_opencv(&[0.1]).is_err());
-        assert!(Distortion::from_opencv(&[0.1, 0.0, 0.0, 0.0, 0.0, 0.3, 0.0, 0.0]).is_err());
-        assert!(Distortion::from_opencv(&[f64::NAN, 0.0, 0.0, 0.0]).is_err());
+        assert_eq!(Distortion::from_opencv(&[0.1]), Err(DistortionError::TooFew(1)));
+        assert_eq!(Distortion::from_opencv(&[0.1, 0.0, 0.0, 0.0, 0.0, 0.3, 0.0, 0.0]), Err(DistortionError::NotPlumbBob));
+        assert!(matches!(Distortion::from_opencv(&[f64::NAN, 0.0, 0.0, 0.0]), Err(DistortionError::NonFinite(_))));
     }
 }

@@ -42,6 +42,8 @@ pub struct SensorModel {
     /// Pixel pitch, m (ICX424AL: 7.4 um square cells).
     pub pixel_m: f64,
     /// Focal length, m (the 8 mm lens of [`moment_servo_core::camera::DEFAULT_FOCAL_M`]).
+    /// The intrinsics' px is `focal_m / pixel_m`: a scene gives one or the
+    /// other, and a scene that gives both must agree.
     pub focal_m: f64,
     /// Lens f-number N (aperture diameter f / N).
     pub f_number: f64,
@@ -122,9 +124,36 @@ impl Default for SensorModel {
     }
 }
 
+/// A sensor model figure out of its range ([`SensorModel::validate`]); each
+/// names the figure.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum SensorError {
+    /// A figure that must be finite and positive is not.
+    #[error("`{key}` must be finite and > 0, got {value}")]
+    NotPositive { key: &'static str, value: f64 },
+    /// A figure that must be finite and not negative is not.
+    #[error("`{key}` must be finite and >= 0, got {value}")]
+    Negative { key: &'static str, value: f64 },
+    /// A distortion coefficient is NaN or infinite.
+    #[error("`{key}` must be finite, got {value}")]
+    NonFinite { key: &'static str, value: f64 },
+    /// The bit depth is outside 8 to 16.
+    #[error("`bit_depth` must be 8 to 16, got {0}")]
+    BitDepth(u32),
+    /// The dark level takes half the output range or more.
+    #[error("`dark_level_dn` {0} leaves no room for the signal")]
+    DarkLevel(f64),
+    /// The exposure fills more than the full well.
+    #[error("`exposure_fill` must be <= 1, got {0}")]
+    ExposureFill(f64),
+    /// The lens is focused nearer than its focal length.
+    #[error("`focus_m` {focus_m} must exceed the focal length {focal_m}")]
+    Focus { focus_m: f64, focal_m: f64 },
+}
+
 impl SensorModel {
     /// Checks every figure, naming the first bad one.
-    pub fn validate(&self) -> Result<(), String> {
+    pub fn validate(&self) -> Result<(), SensorError> {
         let pos = [
             ("pixel_m", self.pixel_m),
             ("focal_m", self.focal_m),
@@ -136,7 +165,7 @@ impl SensorModel {
         ];
         for (k, v) in pos {
             if !(v.is_finite() && v > 0.0) {
-                return Err(format!("`{k}` must be finite and > 0, got {v}"));
+                return Err(SensorError::NotPositive { key: k, value: v });
             }
         }
         let nonneg = [
@@ -149,29 +178,29 @@ impl SensorModel {
         ];
         for (k, v) in nonneg {
             if !(v.is_finite() && v >= 0.0) {
-                return Err(format!("`{k}` must be finite and >= 0, got {v}"));
+                return Err(SensorError::Negative { key: k, value: v });
             }
         }
         if !(8..=16).contains(&self.bit_depth) {
-            return Err(format!("`bit_depth` must be 8 to 16, got {}", self.bit_depth));
+            return Err(SensorError::BitDepth(self.bit_depth));
         }
         if self.dark_level_dn >= self.max_dn() / 2.0 {
-            return Err(format!("`dark_level_dn` {} leaves no room for the signal", self.dark_level_dn));
+            return Err(SensorError::DarkLevel(self.dark_level_dn));
         }
         if !(self.exposure_fill <= 1.0) {
-            return Err(format!("`exposure_fill` must be <= 1, got {}", self.exposure_fill));
+            return Err(SensorError::ExposureFill(self.exposure_fill));
         }
         if !(self.focus_m > self.focal_m) {
-            return Err(format!("`focus_m` {} must exceed the focal length {}", self.focus_m, self.focal_m));
+            return Err(SensorError::Focus { focus_m: self.focus_m, focal_m: self.focal_m });
         }
         for (k, v) in [("k1", self.distortion.k1), ("k2", self.distortion.k2), ("k3", self.distortion.k3)] {
             if !v.is_finite() {
-                return Err(format!("`{k}` must be finite, got {v}"));
+                return Err(SensorError::NonFinite { key: k, value: v });
             }
         }
         for (k, v) in [("p1", self.distortion.p1), ("p2", self.distortion.p2)] {
             if !v.is_finite() {
-                return Err(format!("`{k}` must be finite, got {v}"));
+                return Err(SensorError::NonFinite { key: k, value: v });
             }
         }
         Ok(())
@@ -257,8 +286,10 @@ mod tests {
     #[test]
     fn bad_figures_are_named() {
         let s = SensorModel { f_number: 0.0, ..SensorModel::default() };
-        assert!(s.validate().unwrap_err().contains("f_number"));
+        assert_eq!(s.validate(), Err(SensorError::NotPositive { key: "f_number", value: 0.0 }));
+        assert!(s.validate().unwrap_err().to_string().contains("f_number"));
         let s = SensorModel { bit_depth: 20, ..SensorModel::default() };
-        assert!(s.validate().unwrap_err().contains("bit_depth"));
+        assert_eq!(s.validate(), Err(SensorError::BitDepth(20)));
+        assert!(s.validate().unwrap_err().to_string().contains("bit_depth"));
     }
 }

@@ -25,6 +25,20 @@ pub enum FitError {
     NoDesiredView { path: String },
 }
 
+/// Why a network file got no reference table ([`add_table`]).
+#[derive(Debug, Error)]
+pub enum AddTableError {
+    /// The table's step is not in (0, 10] degrees.
+    #[error("the table step must lie in (0, 10] degrees, got {0}")]
+    Step(f64),
+    /// The file's network does not make an estimator.
+    #[error(transparent)]
+    Estimator(moment_servo_core::estimator::NnTiltError),
+    /// The estimator could not tabulate its reference views.
+    #[error(transparent)]
+    Tabulate(moment_servo_core::estimator::reference::TableError),
+}
+
 /// Trains the network of `inputs` on `grid` and wraps it in a network file
 /// (no reference table: [`add_table`]). `path` names the grid in errors and
 /// `grid_file` in the file, `grid_sha256` is the SHA-256 of its bytes and
@@ -67,11 +81,11 @@ pub fn fit_grid(
 /// Stores in `file` its estimator's reference table at `step_deg` degrees
 /// ([`NnTilt::tabulate`]), replacing any. Errors unless 0 < step <= 10, or
 /// when the table cannot be made; the file is then left as it was.
-pub fn add_table(file: &mut NetFile, step_deg: f64) -> Result<(), String> {
+pub fn add_table(file: &mut NetFile, step_deg: f64) -> Result<(), AddTableError> {
     if !(step_deg.is_finite() && step_deg > 0.0 && step_deg <= 10.0) {
-        return Err(format!("the table step must lie in (0, 10] degrees, got {step_deg}"));
+        return Err(AddTableError::Step(step_deg));
     }
-    let nn = NnTilt::new(NetFile { reference: None, ..file.clone() }).map_err(|e| e.to_string())?;
-    file.reference = Some(nn.tabulate(step_deg).map_err(|e| e.to_string())?);
+    let nn = NnTilt::new(NetFile { reference: None, ..file.clone() }).map_err(AddTableError::Estimator)?;
+    file.reference = Some(nn.tabulate(step_deg).map_err(AddTableError::Tabulate)?);
     Ok(())
 }

@@ -10,6 +10,18 @@
 //! biases; the toolbox it used has them, and so do we.
 
 use serde::{Deserialize, Serialize};
+use thiserror::Error;
+
+/// What is wrong with a network's weights ([`Mlp::check`]).
+#[derive(Debug, Clone, PartialEq, Eq, Error)]
+pub enum MlpError {
+    /// An array does not have the size the architecture n-h-k says.
+    #[error("`{name}` has {got} numbers, a {n_in}-{n_hidden}-{n_out} network needs {want}")]
+    Size { name: &'static str, got: usize, want: usize, n_in: usize, n_hidden: usize, n_out: usize },
+    /// A weight, bias or normalization bound is NaN or infinite.
+    #[error("a weight or a normalization bound is not finite")]
+    NonFinite,
+}
 
 /// Maps [min, max] to [-1, 1] per component (mapminmax). A constant
 /// component (max = min) maps to 0.
@@ -77,7 +89,7 @@ impl Mlp {
 
     /// Whether every array has the size the architecture says and every
     /// number is finite; `Err` says what is wrong.
-    pub fn check(&self) -> Result<(), String> {
+    pub fn check(&self) -> Result<(), MlpError> {
         let (n, h, k) = (self.n_in, self.n_hidden, self.n_out);
         let sizes = [
             ("w1", self.w1.len(), h * n),
@@ -91,7 +103,7 @@ impl Mlp {
         ];
         for (name, got, want) in sizes {
             if got != want {
-                return Err(format!("`{name}` has {got} numbers, a {n}-{h}-{k} network needs {want}"));
+                return Err(MlpError::Size { name, got, want, n_in: n, n_hidden: h, n_out: k });
             }
         }
         let all = [
@@ -105,7 +117,7 @@ impl Mlp {
             &self.output_norm.max,
         ];
         if all.iter().any(|v| v.iter().any(|x| !x.is_finite())) {
-            return Err("a weight or a normalization bound is not finite".into());
+            return Err(MlpError::NonFinite);
         }
         Ok(())
     }

@@ -23,7 +23,7 @@ pub mod separability;
 pub mod spec;
 
 pub use features::{Feature, FeatureError};
-pub use mlp::Mlp;
+pub use mlp::{Mlp, MlpError};
 pub use netfile::{NetError, NetFile};
 pub use nn::{NnTilt, NnTiltError};
 pub use pose::Tilt;

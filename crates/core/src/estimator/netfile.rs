@@ -40,6 +40,9 @@ pub enum NetError {
     Version { path: String, found: String },
     #[error("network {path}: {message}")]
     Invalid { path: String, message: String },
+    /// The weights do not fit the architecture, or are not finite.
+    #[error("network {path}: {source}")]
+    Network { path: String, source: super::mlp::MlpError },
     #[error("network {path} reads inputs [{got}], expected [{expected}]")]
     Inputs { path: String, got: String, expected: String },
 }
@@ -117,7 +120,7 @@ impl NetFile {
             return Err(NetError::Version { path: p(), found: version.map_or("missing".into(), |x| x.to_string()) });
         }
         let net: NetFile = serde_json::from_value(v).map_err(|e| NetError::Invalid { path: p(), message: e.to_string() })?;
-        net.network.check().map_err(|message| NetError::Invalid { path: p(), message })?;
+        net.network.check().map_err(|source| NetError::Network { path: p(), source })?;
         if net.inputs.len() != net.network.n_in {
             return Err(NetError::Invalid {
                 path: p(),

@@ -199,7 +199,7 @@ impl NnTilt {
     /// at `step_deg`: what `train` stores in the network file.
     pub fn tabulate(&self, step_deg: f64) -> Result<ReferenceTable, TableError> {
         ReferenceTable::build(self.reading_range_deg() + RANGE_MARGIN_DEG, step_deg, 1 + self.net.inputs.len(), |b, g| {
-            self.exact_reference_values(Tilt::new(b, g)).map_err(|e| e.to_string())
+            self.exact_reference_values(Tilt::new(b, g))
         })
     }
 

@@ -106,9 +106,10 @@ impl ReferenceTable {
     /// (plus one node each side) at spacing `step_deg`, in parallel.
     /// `f` takes (beta, gamma) in radians. Fails, naming the node, where `f`
     /// fails or gives a non-finite value.
-    pub fn build<F>(range_deg: f64, step_deg: f64, width: usize, f: F) -> Result<Self, TableError>
+    pub fn build<F, E>(range_deg: f64, step_deg: f64, width: usize, f: F) -> Result<Self, TableError>
     where
-        F: Fn(f64, f64) -> Result<Vec<f64>, String> + Sync,
+        F: Fn(f64, f64) -> Result<Vec<f64>, E> + Sync,
+        E: std::fmt::Display,
     {
         use rayon::prelude::*;
         if !(range_deg.is_finite() && range_deg > 0.0 && step_deg.is_finite() && step_deg > 0.0) {
@@ -121,7 +122,7 @@ impl ReferenceTable {
             .map(|ij| {
                 let (b, g) = (node(ij / n), node(ij % n));
                 let err = |message: String| TableError::Node { beta_deg: b, gamma_deg: g, message };
-                let row = f(b.to_radians(), g.to_radians()).map_err(err)?;
+                let row = f(b.to_radians(), g.to_radians()).map_err(|e| err(e.to_string()))?;
                 if row.len() != width {
                     return Err(err(format!("{} values, expected {width}", row.len())));
                 }
@@ -219,7 +220,7 @@ mod tests {
     use super::*;
 
     /// A smooth test function with a 2 pi wrap inside the table.
-    fn f(b: f64, g: f64) -> Result<Vec<f64>, String> {
+    fn f(b: f64, g: f64) -> Result<Vec<f64>, std::convert::Infallible> {
         let phi = (3.0 + b + 0.5 * g.sin()).rem_euclid(2.0 * PI) - PI;
         Ok(vec![phi, b * b - g, (b * g).cos()])
     }
@@ -247,7 +248,7 @@ mod tests {
 
     #[test]
     fn refuses_a_jump_in_phi() {
-        let jump = |b: f64, _g: f64| Ok(vec![if b > 0.0 { 1.5 } else { -1.5 }]);
+        let jump = |b: f64, _g: f64| Ok::<_, std::convert::Infallible>(vec![if b > 0.0 { 1.5 } else { -1.5 }]);
         let t = ReferenceTable::build(10.0, 1.0, 1, jump).unwrap();
         let mut out = [0.0];
         assert!(!t.lookup(0.1f64.to_radians(), 0.0, &mut out));

@@ -87,23 +87,38 @@ pub fn pose_from_xyz_rpy(xyz: [f64; 3], rpy: [f64; 3]) -> Isometry3<f64> {
     Isometry3::from_parts(Translation3::new(xyz[0], xyz[1], xyz[2]), UnitQuaternion::from_rotation_matrix(&r))
 }
 
+/// Why a 4 x 4 matrix is not a pose ([`from_homogeneous`]).
+#[derive(Debug, Clone, Copy, PartialEq, thiserror::Error)]
+pub enum PoseMatrixError {
+    /// An entry is NaN or infinite.
+    #[error("the pose matrix has a non-finite entry ({0})")]
+    NonFinite(f64),
+    /// The last row is not (0, 0, 0, 1).
+    #[error("the pose matrix's last row must be (0, 0, 0, 1), got {0:?}")]
+    LastRow([f64; 4]),
+    /// The 3 x 3 block is not a rotation: not orthonormal within the
+    /// tolerance, or a reflection.
+    #[error("the pose matrix's 3 x 3 block is not a rotation (max |R^T R - I| = {deviation:.3e}, det = {det:.6})")]
+    NotRotation { deviation: f64, det: f64 },
+}
+
 /// The pose of a 4 x 4 homogeneous matrix T = [R t; 0 0 0 1], checked:
 /// every entry finite, the last row (0, 0, 0, 1), and R a rotation,
 /// max |R^T R - I| <= `tol` and det R > 0. The quaternion is
 /// nalgebra's of R (Shepperd's method), so the same matrix always gives
 /// the same pose, to the bit.
-pub fn from_homogeneous(m: &nalgebra::Matrix4<f64>, tol: f64) -> Result<Isometry3<f64>, String> {
+pub fn from_homogeneous(m: &nalgebra::Matrix4<f64>, tol: f64) -> Result<Isometry3<f64>, PoseMatrixError> {
     if let Some(v) = m.iter().find(|v| !v.is_finite()) {
-        return Err(format!("the pose matrix has a non-finite entry ({v})"));
+        return Err(PoseMatrixError::NonFinite(*v));
     }
     let last = [m[(3, 0)], m[(3, 1)], m[(3, 2)], m[(3, 3)]];
     if last != [0.0, 0.0, 0.0, 1.0] {
-        return Err(format!("the pose matrix's last row must be (0, 0, 0, 1), got {last:?}"));
+        return Err(PoseMatrixError::LastRow(last));
     }
     let r: Matrix3<f64> = m.fixed_view::<3, 3>(0, 0).into_owned();
     let dev = (r.transpose() * r - Matrix3::identity()).abs().max();
     if !(dev <= tol) || !(r.determinant() > 0.0) {
-        return Err(format!("the pose matrix's 3 x 3 block is not a rotation (max |R^T R - I| = {dev:.3e}, det = {:.6})", r.determinant()));
+        return Err(PoseMatrixError::NotRotation { deviation: dev, det: r.determinant() });
     }
     let q = UnitQuaternion::from_rotation_matrix(&Rotation3::from_matrix_unchecked(r));
     Ok(Isometry3::from_parts(Translation3::new(m[(0, 3)], m[(1, 3)], m[(2, 3)]), q))

@@ -613,3 +613,23 @@ pub enum ServoError {
     #[error("the desired view gives no features: {0}")]
     Desired(String),
 }
+
+#[cfg(test)]
+mod tests {
+    use super::StopReason;
+
+    /// A stop reason shows its summary name, the one summary.json and runs.csv write.
+    #[test]
+    fn a_stop_reason_displays_its_summary_name() {
+        for (r, name) in [
+            (StopReason::Converged, "converged"),
+            (StopReason::LeftFieldOfView, "left_field_of_view"),
+            (StopReason::EstimatorFailure, "estimator_failure"),
+            (StopReason::ControlFailure, "control_failure"),
+        ] {
+            assert_eq!(r.to_string(), name);
+            assert_eq!(r.name(), name);
+            assert_eq!(serde_json::from_value::<StopReason>(serde_json::Value::String(name.into())).unwrap(), r);
+        }
+    }
+}

@@ -31,6 +31,10 @@ pub enum RenderError {
     NoAdapter(String),
     #[error("wgpu: {0}")]
     Gpu(String),
+    /// A lock of the renderer's state was poisoned: a thread panicked while
+    /// holding it, and the state may be half-written.
+    #[error("the {0} lock is poisoned (a thread panicked holding it)")]
+    Poisoned(&'static str),
 }
 
 impl From<TargetError> for RenderError {

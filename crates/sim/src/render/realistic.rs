@@ -447,7 +447,7 @@ impl RealisticCamera {
     /// fresh pipeline: the frame and, where the target is found, its region.
     pub fn frame_and_region(&self, target: &Target, c_t_o: &Isometry3<f64>) -> Result<(RawFrame, Option<Region>), RenderError> {
         let f = self.render(target, &[*c_t_o], None, 0)?;
-        let mut p = self.state.lock().map_err(|_| RenderError::Gpu("camera state lock poisoned".into()))?.pipeline.clone();
+        let mut p = self.state.lock().map_err(|_| RenderError::Poisoned("camera state"))?.pipeline.clone();
         p.reset();
         p.config.band_px = self.band_px(c_t_o);
         let region = p.process(&f.view(), 2).ok().map(|(_, r)| r);
