@@ -15,6 +15,9 @@ mod serve_sim;
 mod source;
 mod sweep;
 mod train;
+mod usage;
+
+pub use usage::usage_markdown;
 
 use anyhow::Context;
 use clap::builder::{PossibleValue, PossibleValuesParser, TypedValueParser};
