@@ -1,5 +1,6 @@
-//! moment-servo-core: the maths of image-moment visual servoing of planar
-//! objects, with no renderer, physics engine or command line.
+//! moment-servo-core: the method of image-moment visual servoing of planar
+//! objects and the loop that runs it, with no frame pipeline, file format
+//! beyond the network's, renderer, physics engine or command line.
 //!
 //! The modules follow the loop, each knowing nothing of those after it:
 //! [`camera`] (intrinsics) and [`target`] (planar outlines) make an image;
@@ -9,8 +10,9 @@
 //! object plane 1/Z = A x + B y + C; [`estimator`] reads the tilt from the
 //! moments (the paper's network); [`control`] builds the features and the
 //! law; [`robot`] the arm's kinematics and IK; [`servo`] closes the loop over
-//! a [`servo::Plant`]; [`scene`] reads a task, [`sweep`] runs many;
-//! [`shipped`] holds the data files compiled in.
+//! a [`servo::Plant`], and [`servo::method`] holds the methods as data.
+//! Frames are the vision crate's, scenes, sweeps and training the
+//! workbench's.
 
 pub mod camera;
 pub mod control;

@@ -2,7 +2,6 @@
 //! exact moments as the pixels shrink.
 
 #[path = "../../core/tests/common/mod.rs"]
-#[allow(dead_code)]
 mod common;
 
 use common::rasterize;

@@ -160,7 +160,7 @@ pub fn desired_c_t_o(z_d_m: f64) -> Isometry3<f64> {
 
 /// Why a target's exact image gives no moments ([`image_moments`]).
 #[derive(Debug, Error)]
-enum ImageMomentsError {
+pub enum ImageMomentsError {
     /// The target is a mask, not a polygon: it has no outline to project.
     #[error("a mask target has no outline")]
     NoOutline,
@@ -170,6 +170,30 @@ enum ImageMomentsError {
     /// The projected outline gives no moments (a degenerate image).
     #[error(transparent)]
     Moments(#[from] moment_servo_core::moments::MomentError),
+}
+
+/// Why no camera pose shows the features a task asks for
+/// ([`solve_initial_pose`]).
+#[derive(Debug, Error)]
+pub enum PoseSolveError {
+    /// The asked area or the desired depth is not positive.
+    #[error("area must be > 0 (got {area}) and depth > 0 (got {depth_m})")]
+    BadInput { area: f64, depth_m: f64 },
+    /// No start of the sweep over psi sees the target.
+    #[error("no start pose sees the target")]
+    NoStart,
+    /// The Newton step's Jacobian is singular.
+    #[error("the features do not determine the pose (singular Jacobian)")]
+    Singular,
+    /// Newton's method stopped before the features matched.
+    #[error("Newton's method stopped with residual {0:.3e} (alpha, x_g, y_g, ln a)")]
+    Residual(f64),
+    /// A trial pose gives no image of the target.
+    #[error(transparent)]
+    View(#[from] ImageMomentsError),
+    /// A trial pose's image has no orientation.
+    #[error(transparent)]
+    Alpha(moment_servo_core::moments::Alpha),
 }
 
 /// Exact central moments (order 2) of the target's unclipped image at c_T_o.
@@ -188,7 +212,7 @@ fn image_moments(target: &Target, c_t_o: &Isometry3<f64>) -> Result<CentralMomen
 /// camera frame. Start: the centroid's direction (x_g, y_g, 1), its distance
 /// from the area of a small tilted patch, a = A |n . d| / (D^2 d_z^3) (d the
 /// unit direction, n the target's normal), and psi from a sweep.
-pub fn solve_initial_pose(target: &Target, want: &Features, z_d_m: f64) -> Result<Isometry3<f64>, String> {
+pub fn solve_initial_pose(target: &Target, want: &Features, z_d_m: f64) -> Result<Isometry3<f64>, PoseSolveError> {
     let cd_t_o = desired_c_t_o(z_d_m);
     let rot = |psi: f64| UnitQuaternion::from_rotation_matrix(&Rotation3::from_euler_angles(want.m_x, want.m_y, psi));
     // c_T_o for unknowns x = (psi, P): c_R_o = cd_R_c^T cd_R_o, c_t_o = P.
@@ -196,9 +220,9 @@ pub fn solve_initial_pose(target: &Target, want: &Features, z_d_m: f64) -> Resul
         let c_r_o = rot(x[0]).inverse() * cd_t_o.rotation;
         Isometry3::from_parts(Translation3::new(x[1], x[2], x[3]), c_r_o)
     };
-    let residual = |x: &Vector4<f64>| -> Result<Vector4<f64>, String> {
-        let mu = image_moments(target, &pose(x)).map_err(|e| e.to_string())?;
-        let alpha = mu.alpha().map_err(|e| e.to_string())?;
+    let residual = |x: &Vector4<f64>| -> Result<Vector4<f64>, PoseSolveError> {
+        let mu = image_moments(target, &pose(x))?;
+        let alpha = mu.alpha().map_err(PoseSolveError::Alpha)?;
         // alpha is defined modulo pi: wrap the difference to (-pi/2, pi/2].
         let mut da = alpha - want.alpha;
         while da > std::f64::consts::FRAC_PI_2 {
@@ -211,7 +235,7 @@ pub fn solve_initial_pose(target: &Target, want: &Features, z_d_m: f64) -> Resul
         Ok(Vector4::new(da, mu.xg() - want.x_g, mu.yg() - want.y_g, (mu.area() / want.a).ln()))
     };
     if !(want.a > 0.0 && z_d_m > 0.0) {
-        return Err(format!("area must be > 0 (got {}) and depth > 0 (got {z_d_m})", want.a));
+        return Err(PoseSolveError::BadInput { area: want.a, depth_m: z_d_m });
     }
     let area_o = target.area_m2();
     let start_for = |psi: f64| {
@@ -231,10 +255,10 @@ pub fn solve_initial_pose(target: &Target, want: &Features, z_d_m: f64) -> Resul
         .filter_map(|x| residual(&x).ok().map(|r| (x, r.norm())))
         .collect();
     if starts.is_empty() {
-        return Err("no start pose sees the target".into());
+        return Err(PoseSolveError::NoStart);
     }
     starts.sort_by(|a, b| a.1.total_cmp(&b.1));
-    let newton = |mut x: Vector4<f64>| -> Result<Vector4<f64>, String> {
+    let newton = |mut x: Vector4<f64>| -> Result<Vector4<f64>, PoseSolveError> {
         for _ in 0..100 {
             let r = residual(&x)?;
             if r.amax() < 1e-13 {
@@ -250,7 +274,7 @@ pub fn solve_initial_pose(target: &Target, want: &Features, z_d_m: f64) -> Resul
                 let col = (residual(&xp)? - residual(&xm)?) / (2.0 * h);
                 j.set_column(k, &col);
             }
-            let dx = j.lu().solve(&(-r)).ok_or("the features do not determine the pose (singular Jacobian)")?;
+            let dx = j.lu().solve(&(-r)).ok_or(PoseSolveError::Singular)?;
             // Damped: keep the depth positive and the residual falling.
             let mut t = 1.0;
             while t > 1e-4 {
@@ -266,11 +290,11 @@ pub fn solve_initial_pose(target: &Target, want: &Features, z_d_m: f64) -> Resul
             }
         }
         let r = residual(&x)?;
-        if r.amax() < 1e-9 { Ok(x) } else { Err(format!("Newton's method stopped with residual {:.3e} (alpha, x_g, y_g, ln a)", r.amax())) }
+        if r.amax() < 1e-9 { Ok(x) } else { Err(PoseSolveError::Residual(r.amax())) }
     };
     let wrap = |a: f64| (a + std::f64::consts::PI).rem_euclid(std::f64::consts::TAU) - std::f64::consts::PI;
     let mut best: Option<Vector4<f64>> = None;
-    let mut last_err = String::new();
+    let mut last_err = PoseSolveError::NoStart;
     for (x0, _) in starts.iter().take(12) {
         match newton(*x0) {
             Ok(mut x) => {
@@ -735,10 +759,10 @@ impl Scene {
             });
         }
         let want = asked.to_normalized(&camera);
-        let c_t_o = solve_initial_pose(&target, &want, depth_m).map_err(|detail| SceneError::NoPose {
+        let c_t_o = solve_initial_pose(&target, &want, depth_m).map_err(|e| SceneError::NoPose {
             path: p.into(),
             field: "initial".into(),
-            detail,
+            detail: e.to_string(),
         })?;
         in_view(&c_t_o, "initial", &|axis| if axis == "u" { "initial.x_g_px".into() } else { "initial.y_g_px".into() })?;
         let w_t_c = w_t_o * c_t_o.inverse();

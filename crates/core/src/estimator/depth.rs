@@ -49,7 +49,7 @@ pub struct RatioTable {
 
 impl RatioTable {
     /// The table of r over the square grid `axis_deg` x `axis_deg`
-    /// (ascending), `r[b * n + g]` at (beta = axis[b], gamma = axis[g]).
+    /// (ascending), `r[b * n + g]` at (beta = `axis[b]`, gamma = `axis[g]`).
     /// None unless there are n^2 values.
     pub fn new(axis_deg: Vec<f64>, r: Vec<f64>) -> Option<Self> {
         let n = axis_deg.len();

@@ -1,9 +1,11 @@
 //! The tilt estimator: beta, gamma (the camera's rotation about the x and y
 //! axes of the desired frame, [`pose`]) from the image's moments by a small
-//! MLP (the paper's Section 3), its training grid ([`grid`]), inputs
-//! ([`features`]), training ([`train`]), file format ([`netfile`]) and
-//! evaluation ([`eval`]); and an analytic twin that returns the true angles,
-//! so runs and tests can compare the two.
+//! MLP (the paper's Section 3): its inputs ([`features`]), network
+//! ([`mlp`]), file format ([`netfile`]) and the record of its training
+//! ([`spec`]); and an analytic twin that returns the true angles, so runs
+//! and tests can compare the two. The training grid, the training and the
+//! evaluation are the workbench's (`moment_servo_workbench::{grid, train,
+//! eval}`).
 //!
 //! ```text
 //! MomentSource --grid--> Grid CSV --train (LM)--> NetFile JSON --NnTilt--> Tilt

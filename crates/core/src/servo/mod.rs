@@ -49,7 +49,7 @@ use serde::{Deserialize, Serialize};
 ///
 /// How a sweep scores a run is not the loop's business: a run that ends, for
 /// whatever reason, within the success bound of the desired pose is a
-/// success ([`crate::sweep::run_one`]).
+/// success (`moment_servo_workbench::sweep::run_one`).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct StopRules {
