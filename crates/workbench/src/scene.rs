@@ -158,7 +158,7 @@ pub fn desired_c_t_o(z_d_m: f64) -> Isometry3<f64> {
     Isometry3::from_parts(Translation3::new(0.0, 0.0, z_d_m), UnitQuaternion::identity())
 }
 
-/// Why a target's exact image gives no moments ([`image_moments`]).
+/// Why a target's exact image gives no moments (its projected outline).
 #[derive(Debug, Error)]
 pub enum ImageMomentsError {
     /// The target is a mask, not a polygon: it has no outline to project.
