@@ -10,7 +10,7 @@
 
 #[path = "../crates/core/tests/common/mod.rs"]
 mod common;
-use moment_servo_vision::{Density, GrayView, ImageMoments};
+use moment_servo_vision::{Density, FrameView, ImageMoments};
 
 use common::rasterize;
 use criterion::{Criterion, black_box, criterion_group, criterion_main};
@@ -72,7 +72,7 @@ fn bench(c: &mut Criterion) {
         if let Some(png) = image::GrayImage::from_raw(cam.width, cam.height, img.clone()) {
             let _ = png.save(dir.join(format!("{name}.png")));
         }
-        let view = GrayView::new(cam.width as usize, cam.height as usize, &img).expect("buffer fits");
+        let view = FrameView::mono8(cam.width as usize, cam.height as usize, &img);
         let mut g = c.benchmark_group(format!("image_moments_order5/{name}_{count}px"));
         g.bench_function("moment-servo", |b| b.iter(|| Moments::from_image(black_box(&view), &cam, Density::Binary { threshold: 127 }, 5)));
         g.bench_function("moment-servo grey", |b| b.iter(|| Moments::from_image(black_box(&view), &cam, Density::Grey, 5)));

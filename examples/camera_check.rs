@@ -7,14 +7,15 @@ use image::{Rgb, RgbImage};
 use moment_servo_core::estimator::{NetFile, NnTilt, TiltEstimator, View, pose};
 use moment_servo_core::moments::CentralMoments;
 use moment_servo_core::source::{ExactCamera, MomentSource};
-use moment_servo_sim::render::{RawFrame, RealisticCamera};
+use moment_servo_sim::render::{RealisticCamera, gray_image};
+use moment_servo_vision::frame::Frame;
 use moment_servo_vision::sensor::SensorModel;
 use moment_servo_workbench::scene::Scene;
 use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
 use std::path::PathBuf;
 
-fn overlay(f: &RawFrame, region: Option<&moment_servo_vision::segment::Region>) -> RgbImage {
-    let g = f.to_gray8();
+fn overlay(f: &Frame, region: Option<&moment_servo_vision::segment::Region>) -> RgbImage {
+    let g = gray_image(f);
     let mut out = RgbImage::from_fn(g.width(), g.height(), |x, y| {
         let v = g.get_pixel(x, y)[0];
         Rgb([v, v, v])
@@ -46,7 +47,7 @@ fn main() {
     cam.moments(&sc.target, &sc.desired.c_t_o, 2).unwrap();
     for (name, p) in [("initial", sc.initial.c_t_o), ("desired", sc.desired.c_t_o)] {
         let (f, r) = cam.frame_and_region(&sc.target, &p).unwrap();
-        f.to_gray8().save(dir.join(format!("task1_{name}_frame.png"))).unwrap();
+        gray_image(&f).save(dir.join(format!("task1_{name}_frame.png"))).unwrap();
         overlay(&f, r.as_ref()).save(dir.join(format!("task1_{name}_segmentation.png"))).unwrap();
         match r {
             Some(r) => println!(

@@ -4,7 +4,7 @@
 
 #[path = "../crates/core/tests/common/mod.rs"]
 mod common;
-use moment_servo_vision::{Density, GrayView, ImageMoments};
+use moment_servo_vision::{Density, FrameView, ImageMoments};
 
 use common::Rng;
 use moment_servo_core::camera::Intrinsics;
@@ -209,7 +209,7 @@ fn render_draws_each_tasks_views() {
                 .unwrap();
             assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
             let img = image::open(&png).unwrap().to_luma8();
-            let view = GrayView::new(img.width() as usize, img.height() as usize, img.as_raw()).unwrap();
+            let view = FrameView::mono8(img.width() as usize, img.height() as usize, img.as_raw());
             let mu = CentralMoments::from_raw(&Moments::from_image(&view, &scene.camera, Density::Grey, 2).unwrap()).unwrap();
             let exact =
                 CentralMoments::from_raw(&ExactCamera { cam: scene.camera }.moments(&scene.target, &pose.c_t_o, 2).unwrap()).unwrap();

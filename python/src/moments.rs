@@ -1,6 +1,6 @@
 //! Moments, invariants and interaction matrices: `Camera`, `Region`, and the
 //! functions on them.
-use moment_servo_vision::{Density, GrayView, ImageMoments};
+use moment_servo_vision::{Density, FrameView, ImageMoments};
 
 use crate::arrays::{self, matrix, vector};
 use crate::errors::{bad, value};
@@ -138,7 +138,7 @@ pub fn image_moments(image: &Bound<'_, PyAny>, camera: Option<&Camera>, dens: De
     check_order(order)?;
     let (w, h, pixels) = arrays::image(image)?;
     let cam = camera_for(camera, w, h)?;
-    let view = GrayView::new(w, h, &pixels).map_err(value)?;
+    let view = FrameView::mono8(w, h, &pixels);
     image.py().detach(|| Moments::from_image(&view, &cam, dens, order)).map_err(value)
 }
 

@@ -3,7 +3,7 @@
 //! in `tests/data/rust_values.json` (floats written to round-trip exactly).
 //! This test fails when the file no longer matches what the crates compute;
 //! `MS_BLESS=1 cargo test -p moment-servo-py --test fixture` rewrites it.
-use moment_servo_vision::{Density, GrayView, ImageMoments};
+use moment_servo_vision::{Density, FrameView, ImageMoments};
 
 use moment_servo_core::camera::Intrinsics;
 use moment_servo_core::control::{paper_features, paper_interaction, tahri};
@@ -76,7 +76,7 @@ fn image_section() -> Value {
     let (m, iso) = pose([0.004, 0.003, 0.11], [-12.0, 20.0, -25.0]);
     let whale = Target::whale().unwrap();
     let img = CpuRenderer::new(cam, 4).unwrap().render(&whale, &iso).unwrap();
-    let view = GrayView::new(img.width() as usize, img.height() as usize, img.as_raw()).unwrap();
+    let view = FrameView::mono8(img.width() as usize, img.height() as usize, img.as_raw());
     let report = |d| Report::from_moments(&Moments::from_image(&view, &cam, d, 6).unwrap(), &Plane::default()).unwrap();
     let est = net("whale");
     let mi = Moments::from_image(&view, &cam, Density::Grey, est.moment_order()).unwrap();

@@ -2,13 +2,14 @@
 //! the simulated arm's pose at that moment (the CPU rasterizer), in the wire
 //! format of `moment_servo_arm::sim_camera`.
 
+use moment_servo_arm::CameraError;
 use moment_servo_arm::sim_camera::{REQUEST, encode_frame};
-use moment_servo_arm::{CameraError, Frame, Pixels};
 use moment_servo_core::camera::Intrinsics;
 use moment_servo_core::source::MomentSource;
 use moment_servo_core::target::Target;
 use moment_servo_sim::render::{RenderError, Renderer, RendererKind};
 use moment_servo_sim::world::SimWorld;
+use moment_servo_vision::frame::{Frame, Pixels};
 use std::io::{ErrorKind, Read, Write};
 use std::net::{SocketAddr, TcpListener, TcpStream};
 use std::sync::atomic::{AtomicBool, Ordering};

@@ -1,5 +1,5 @@
 //! `moment-servo inspect`: the user's window into what the controller sees.
-use moment_servo_vision::{Density, GrayView, ImageMoments};
+use moment_servo_vision::{Density, FrameView, ImageMoments};
 
 use anyhow::{Context, Result, bail};
 use moment_servo_core::camera::{Intrinsics, NormalizedPoint};
@@ -104,7 +104,7 @@ pub fn run(args: Args) -> Result<()> {
             DensityArg::Binary => Density::Binary { threshold: args.threshold },
             DensityArg::Grey => Density::Grey,
         };
-        let view = GrayView::new(w as usize, h as usize, img.as_raw())?;
+        let view = FrameView::mono8(w as usize, h as usize, img.as_raw());
         let m = Moments::from_image(&view, &cam, density, REPORT_ORDER).with_context(|| format!("image {}", path.display()))?;
         Report::from_moments(&m, &args.plane).with_context(|| format!("image {}", path.display()))?
     };

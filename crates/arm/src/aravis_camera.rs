@@ -12,7 +12,7 @@
 //! clock (`timestamp`); the first is mapped onto [`Instant`] through the
 //! difference of the two host clocks, the second is kept as is.
 
-use crate::{Camera, CameraError, Frame, Pixels};
+use crate::{Camera, CameraError, Frame, FrameError, Pixels};
 use aravis::prelude::*;
 use aravis::{Buffer, BufferStatus, PixelFormat};
 use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
@@ -99,7 +99,7 @@ impl AravisCamera {
         let data = b.image_data();
         let format = b.image_pixel_format();
         let (pixels, bits) = if format == PixelFormat::MONO_8 {
-            let px = data.get(..n).ok_or(CameraError::FrameSize { width, height, pixels: data.len() })?.to_vec();
+            let px = data.get(..n).ok_or(FrameError::FrameSize { width, height, pixels: data.len() })?.to_vec();
             (Pixels::Mono8(px), 8)
         } else {
             let bits = if format == PixelFormat::MONO_16 {
@@ -115,7 +115,7 @@ impl AravisCamera {
                     want: "Mono8, Mono10, Mono12 or Mono16",
                 });
             };
-            let bytes = data.get(..2 * n).ok_or(CameraError::FrameSize { width, height, pixels: data.len() / 2 })?;
+            let bytes = data.get(..2 * n).ok_or(FrameError::FrameSize { width, height, pixels: data.len() / 2 })?;
             // GigE Vision pixel data is little-endian unless the device says otherwise.
             (Pixels::Mono16(bytes.chunks_exact(2).map(|c| u16::from_le_bytes([c[0], c[1]])).collect()), bits)
         };

@@ -15,7 +15,7 @@ use moment_servo_core::moments::Moments;
 use moment_servo_core::source::{MomentSource, SourceError};
 use moment_servo_core::target::Target;
 use moment_servo_vision::lens::Distortion;
-use moment_servo_vision::segment::{FrameView, Pipeline, PipelineConfig, SegmentError};
+use moment_servo_vision::segment::{Pipeline, PipelineConfig, SegmentError};
 use nalgebra::Isometry3;
 use std::sync::Mutex;
 
@@ -58,8 +58,8 @@ impl FrameSource {
         *self.last.lock().expect("frame info lock")
     }
 
-    /// The 8-bit image of a frame, background zeroed, and its region's
-    /// border distance (-inf when it has no region).
+    /// The 8-bit image of a frame's window, background zeroed, and its
+    /// region's distance to the sensor's border (-inf when it has no region).
     pub fn to_gray(&self, f: &Frame) -> Result<(Vec<u8>, f64), CameraError> {
         if (f.width, f.height) != (self.cam.width, self.cam.height) {
             return Err(CameraError::Calibration {
@@ -80,11 +80,12 @@ impl FrameSource {
             Pixels::Mono16(p) => p.iter().map(|&x| to8(f64::from(x))).collect(),
         };
         let (w, h) = (f.width as usize, f.height as usize);
+        let (x0, y0, ww) = (f.x0 as usize, f.y0 as usize, f.w as usize);
         let mut border = f64::INFINITY;
-        for v in 0..h {
-            let row = &px[v * w..(v + 1) * w];
+        for (k, row) in px.chunks_exact(ww.max(1)).enumerate() {
             if let (Some(first), Some(last)) = (row.iter().position(|&x| x > 0), row.iter().rposition(|&x| x > 0)) {
-                let d = (first as f64).min((w - 1 - last) as f64).min(v as f64).min((h - 1 - v) as f64);
+                let (u0, u1, v) = (x0 + first, x0 + last, y0 + k);
+                let d = (u0 as f64).min((w - 1 - u1) as f64).min(v as f64).min((h - 1 - v) as f64);
                 border = border.min(d);
             }
         }
@@ -103,18 +104,13 @@ impl MomentSource for FrameSource {
             )));
         }
         let full = f64::from((1u32 << frame.significant_bits) - 1);
-        let px: Vec<u16> = match &frame.pixels {
-            Pixels::Mono8(p) => p.iter().map(|&x| u16::from(x)).collect(),
-            Pixels::Mono16(p) => p.clone(),
-        };
         let mut guard = self.pipeline.lock().map_err(|_| SourceError::Frame("the pipeline lock is poisoned".into()))?;
         let pipeline = guard.get_or_insert_with(|| {
             let mut cfg = PipelineConfig::new(self.black_level * full, full);
             cfg.distortion = self.distortion;
             Pipeline::new(cfg, self.cam)
         });
-        let view = FrameView::full(frame.width as usize, frame.height as usize, &px);
-        match pipeline.process(&view, order) {
+        match pipeline.process(&frame.view(), order) {
             Ok((m, region)) => {
                 *self.last.lock().expect("frame info lock") = Some(FrameInfo { sequence: frame.sequence, border_px: region.border_px });
                 Ok(m)

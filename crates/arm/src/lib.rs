@@ -32,73 +32,11 @@ pub mod v4l2_camera;
 
 pub use moment_servo_link::{ArmCounters, ArmState, ArmStatus, FaultCode};
 use moment_servo_link::{key, protocol};
-use std::time::{Duration, Instant};
+/// The frame a [`Camera`] gives: the vision crate's, which the realistic
+/// camera shares.
+pub use moment_servo_vision::frame::{Frame, FrameError, Pixels};
+use std::time::Duration;
 use thiserror::Error;
-
-/// Pixels of a grey frame, row-major, no padding.
-#[derive(Debug, Clone, PartialEq, Eq)]
-pub enum Pixels {
-    Mono8(Vec<u8>),
-    /// 16-bit containers; [`Frame::significant_bits`] tells how many are used
-    /// (10 for the JAI CM-030 GE's Mono10).
-    Mono16(Vec<u16>),
-}
-
-/// One grey camera frame. A plain value.
-#[derive(Debug, Clone, PartialEq)]
-pub struct Frame {
-    pub width: u32,
-    pub height: u32,
-    pub pixels: Pixels,
-    /// Bits used per pixel (8 for Mono8; 10, 12 or 16 in Mono16 containers).
-    pub significant_bits: u8,
-    /// Host time of the exposure, as well as the source can tell (a camera's
-    /// timestamp mapped to the host clock, or the receipt time minus a known delay).
-    pub captured_at: Instant,
-    /// The device's own timestamp, ns, where it gives one.
-    pub device_timestamp_ns: Option<u64>,
-    /// The source's frame counter.
-    pub sequence: u64,
-}
-
-impl Frame {
-    /// A frame after checking that the pixel count is width x height and that the
-    /// bit depth fits the container.
-    pub fn new(
-        width: u32,
-        height: u32,
-        pixels: Pixels,
-        significant_bits: u8,
-        captured_at: Instant,
-        sequence: u64,
-    ) -> Result<Self, CameraError> {
-        let expected = width as usize * height as usize;
-        let (found, container) = match &pixels {
-            Pixels::Mono8(p) => (p.len(), 8),
-            Pixels::Mono16(p) => (p.len(), 16),
-        };
-        if found != expected || expected == 0 {
-            return Err(CameraError::FrameSize { width, height, pixels: found });
-        }
-        if significant_bits == 0 || significant_bits > container {
-            return Err(CameraError::FrameBits { bits: significant_bits, container });
-        }
-        Ok(Frame { width, height, pixels, significant_bits, captured_at, device_timestamp_ns: None, sequence })
-    }
-
-    /// The pixel at column `u`, row `v`, scaled to [0, 1]; `None` outside.
-    pub fn intensity(&self, u: u32, v: u32) -> Option<f64> {
-        if u >= self.width || v >= self.height {
-            return None;
-        }
-        let i = v as usize * self.width as usize + u as usize;
-        let full = f64::from((1u32 << self.significant_bits) - 1);
-        match &self.pixels {
-            Pixels::Mono8(p) => p.get(i).map(|&x| f64::from(x) / full),
-            Pixels::Mono16(p) => p.get(i).map(|&x| f64::from(x) / full),
-        }
-    }
-}
 
 /// What failed between the controller and the arm: the link's socket, a
 /// command refused before it left, the arm's answer, the handshake, the key.
@@ -152,12 +90,9 @@ pub enum CameraError {
     /// A socket operation of a networked camera (`sim://`) failed.
     #[error("{context}: {source}")]
     Io { context: &'static str, source: std::io::Error },
-    /// A frame whose pixel count is not width x height (or zero).
-    #[error("frame of {width} x {height} pixels has {pixels} pixel values")]
-    FrameSize { width: u32, height: u32, pixels: usize },
-    /// A frame whose bit depth does not fit its container.
-    #[error("frame with {bits} significant bits in a {container}-bit container")]
-    FrameBits { bits: u8, container: u8 },
+    /// A frame whose pixels do not fit its size, window or bit depth.
+    #[error(transparent)]
+    Frame(#[from] FrameError),
     /// A frame of another size than the camera's calibration.
     #[error("camera: a {width} x {height} frame from a camera calibrated at {calibrated_width} x {calibrated_height}")]
     Calibration { width: u32, height: u32, calibrated_width: u32, calibrated_height: u32 },
@@ -247,14 +182,10 @@ mod tests {
     use super::*;
 
     #[test]
-    fn frame_checks_size_and_depth() {
-        let t = Instant::now();
-        assert!(Frame::new(2, 2, Pixels::Mono8(vec![0; 4]), 8, t, 0).is_ok());
-        assert!(matches!(Frame::new(2, 2, Pixels::Mono8(vec![0; 3]), 8, t, 0), Err(CameraError::FrameSize { .. })));
-        assert!(matches!(Frame::new(2, 1, Pixels::Mono8(vec![0; 2]), 10, t, 0), Err(CameraError::FrameBits { .. })));
-        let f = Frame::new(2, 1, Pixels::Mono16(vec![0, 1023]), 10, t, 0).unwrap();
-        assert_eq!(f.intensity(1, 0), Some(1.0));
-        assert_eq!(f.intensity(2, 0), None);
+    fn a_bad_frame_is_a_camera_error_with_the_frame_s_message() {
+        let e = Frame::new(2, 2, Pixels::Mono8(vec![0; 3]), 8, std::time::Instant::now(), 0).map_err(CameraError::from).unwrap_err();
+        assert!(matches!(e, CameraError::Frame(FrameError::FrameSize { width: 2, height: 2, pixels: 3 })));
+        assert_eq!(e.to_string(), "frame of 2 x 2 pixels has 3 pixel values");
     }
 
     #[test]

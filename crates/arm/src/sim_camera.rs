@@ -29,7 +29,8 @@ pub const MAGIC: &[u8; 4] = b"MSCF";
 pub const VERSION: u16 = 1;
 const HEADER: usize = 32;
 
-/// Encodes a Mono8 or Mono16 frame.
+/// Encodes a Mono8 or Mono16 frame. The format carries whole frames: a
+/// window of a sensor goes as a frame of the window's size.
 pub fn encode_frame(frame: &Frame, capture_ns: u64) -> Vec<u8> {
     let (container, body): (u8, Vec<u8>) = match &frame.pixels {
         Pixels::Mono8(p) => (8, p.clone()),
@@ -40,8 +41,8 @@ pub fn encode_frame(frame: &Frame, capture_ns: u64) -> Vec<u8> {
     out.extend_from_slice(&VERSION.to_le_bytes());
     out.push(container);
     out.push(frame.significant_bits);
-    out.extend_from_slice(&frame.width.to_le_bytes());
-    out.extend_from_slice(&frame.height.to_le_bytes());
+    out.extend_from_slice(&frame.w.to_le_bytes());
+    out.extend_from_slice(&frame.h.to_le_bytes());
     out.extend_from_slice(&frame.sequence.to_le_bytes());
     out.extend_from_slice(&capture_ns.to_le_bytes());
     out.extend_from_slice(&body);

@@ -14,7 +14,7 @@
 //! Not tested against a device here: no V4L2 device (nor v4l2loopback) exists
 //! on the build machines; the pixel conversion is unit-tested.
 
-use crate::{Camera, CameraError, Frame, Pixels};
+use crate::{Camera, CameraError, Frame, FrameError, Pixels};
 use std::time::{Duration, Instant};
 use v4l::buffer::Type;
 use v4l::io::mmap::Stream;
@@ -64,7 +64,7 @@ pub fn convert(buf: &[u8], width: u32, height: u32, stride: u32, format: V4l2For
     let (w, h, stride) = (width as usize, height as usize, stride as usize);
     let bpp = if format == V4l2Format::Grey { 1 } else { 2 };
     if stride < w * bpp || h == 0 || w == 0 || buf.len() < stride * (h - 1) + w * bpp {
-        return Err(CameraError::FrameSize { width, height, pixels: buf.len() / bpp });
+        return Err(FrameError::FrameSize { width, height, pixels: buf.len() / bpp }.into());
     }
     let rows = (0..h).map(|r| &buf[r * stride..r * stride + w * bpp]);
     let pixels = if bpp == 1 {

@@ -14,6 +14,7 @@
 //! image is read once, 32 bytes at a time, and full or empty stretches are
 //! skipped without per-pixel work.
 
+use crate::frame::{FrameView, PixelsRef};
 use moment_servo_core::camera::Intrinsics;
 use moment_servo_core::moments::{MomentError, Moments, triangle_index, triangle_len};
 
@@ -27,38 +28,14 @@ pub enum Density {
     Grey,
 }
 
-/// A borrowed 8-bit grey image, row-major, `stride` bytes between rows.
-#[derive(Debug, Clone, Copy)]
-pub struct GrayView<'a> {
-    pub width: usize,
-    pub height: usize,
-    pub stride: usize,
-    pub pixels: &'a [u8],
-}
-
-impl<'a> GrayView<'a> {
-    /// A tightly packed image (stride = width).
-    pub fn new(width: usize, height: usize, pixels: &'a [u8]) -> Result<Self, MomentError> {
-        let v = Self { width, height, stride: width, pixels };
-        v.check()?;
-        Ok(v)
+/// The 8-bit pixels of a view, after checking that they hold its window.
+fn mono8<'a>(img: &FrameView<'a>) -> Result<&'a [u8], MomentError> {
+    if !img.holds_window() {
+        return Err(MomentError::BadImageBuffer { width: img.w, height: img.h, stride: img.stride, len: img.pixels.len() });
     }
-
-    fn check(&self) -> Result<(), MomentError> {
-        let need = if self.height == 0 { 0 } else { (self.height - 1) * self.stride + self.width };
-        if self.stride < self.width || self.pixels.len() < need {
-            return Err(MomentError::BadImageBuffer {
-                width: self.width,
-                height: self.height,
-                stride: self.stride,
-                len: self.pixels.len(),
-            });
-        }
-        Ok(())
-    }
-
-    fn row(&self, v: usize) -> &'a [u8] {
-        &self.pixels[v * self.stride..v * self.stride + self.width]
+    match img.pixels {
+        PixelsRef::Mono8(p) => Ok(p),
+        PixelsRef::Mono16(_) => Err(MomentError::ImageDepth { container: 16 }),
     }
 }
 
@@ -75,11 +52,12 @@ struct Tables {
 }
 
 impl Tables {
-    fn new(width: usize, cam: &Intrinsics, order: usize) -> Self {
+    /// The tables of the columns x0..x0+width.
+    fn new(x0: usize, width: usize, cam: &Intrinsics, order: usize) -> Self {
         let n = order + 1;
         let mut edge = vec![0.0; (width + 1) * n];
         for u in 0..=width {
-            let x = (u as f64 - 0.5 - cam.u0) / cam.px;
+            let x = ((x0 + u) as f64 - 0.5 - cam.u0) / cam.px;
             let mut p = x;
             for i in 0..n {
                 edge[u * n + i] = p / (i + 1) as f64;
@@ -207,24 +185,26 @@ fn scan_row(
 /// Moments of an image: [`Moments::from_image`] for a frame, beside the
 /// polygon's `Moments::from_polygon` of the core.
 pub trait ImageMoments: Sized {
-    /// Moments of an 8-bit image in normalized coordinates (see the module
-    /// doc for the pixel model), for every i + j <= `order`.
+    /// Moments of an 8-bit image (a Mono8 view: a frame, or the window of
+    /// one whose pixels lie where the window says) in normalized coordinates
+    /// (see the module doc for the pixel model), for every i + j <= `order`.
     ///
-    /// Errors: a buffer smaller than its size says, or no object pixel.
-    fn from_image(img: &GrayView, cam: &Intrinsics, density: Density, order: usize) -> Result<Self, MomentError>;
+    /// Errors: a buffer smaller than its size says, 16-bit pixels, or no
+    /// object pixel.
+    fn from_image(img: &FrameView, cam: &Intrinsics, density: Density, order: usize) -> Result<Self, MomentError>;
 }
 
 impl ImageMoments for Moments {
-    fn from_image(img: &GrayView, cam: &Intrinsics, density: Density, order: usize) -> Result<Self, MomentError> {
-        img.check()?;
-        let t = Tables::new(img.width, cam, order);
+    fn from_image(img: &FrameView, cam: &Intrinsics, density: Density, order: usize) -> Result<Self, MomentError> {
+        let pixels = mono8(img)?;
+        let t = Tables::new(img.x0, img.w, cam, order);
         let n = order + 1;
         let mut r = vec![0.0; n];
         let mut yp = vec![0.0; n];
         let mut data = vec![0.0; triangle_len(order)];
-        for v in 0..img.height {
+        for v in 0..img.h {
             r.iter_mut().for_each(|x| *x = 0.0);
-            let row = img.row(v);
+            let row = &pixels[v * img.stride..v * img.stride + img.w];
             match density {
                 Density::Binary { threshold: th } => scan_row(&t, row, &mut r, |p| p > th, |mx| mx <= th, |mn| mn > th, |_| 0.0),
                 Density::Grey => scan_row(&t, row, &mut r, |p| p == u8::MAX, |mx| mx == 0, |mn| mn == u8::MAX, |p| p as f64 / 255.0),
@@ -233,7 +213,8 @@ impl ImageMoments for Moments {
                 continue;
             }
             // ∫ over row v of y^j dy, exactly.
-            let (y0, y1) = ((v as f64 - 0.5 - cam.v0) / cam.py, (v as f64 + 0.5 - cam.v0) / cam.py);
+            let vs = (img.y0 + v) as f64;
+            let (y0, y1) = ((vs - 0.5 - cam.v0) / cam.py, (vs + 0.5 - cam.v0) / cam.py);
             let (mut p0, mut p1) = (y0, y1);
             for (j, y) in yp.iter_mut().enumerate() {
                 *y = (p1 - p0) / (j + 1) as f64;
@@ -304,7 +285,7 @@ mod tests {
             }
         }
         for density in [Density::Binary { threshold: 127 }, Density::Grey] {
-            let fast = Moments::from_image(&GrayView::new(100, 80, &img).unwrap(), &c, density, 5).unwrap();
+            let fast = Moments::from_image(&FrameView::mono8(100, 80, &img), &c, density, 5).unwrap();
             let slow = naive(&img, &c, density, 5);
             for tot in 0..=5usize {
                 for j in 0..=tot {
@@ -320,7 +301,7 @@ mod tests {
     fn full_image_rectangle_is_exact() {
         let c = cam();
         let img = vec![255u8; 100 * 80];
-        let m = Moments::from_image(&GrayView::new(100, 80, &img).unwrap(), &c, Density::Grey, 3).unwrap();
+        let m = Moments::from_image(&FrameView::mono8(100, 80, &img), &c, Density::Grey, 3).unwrap();
         let (xa, xb) = (-0.5 - c.u0, 99.5 - c.u0);
         let poly = [
             NormalizedPoint::new(xa / c.px, (-0.5 - c.v0) / c.py),
@@ -338,8 +319,12 @@ mod tests {
     fn empty_and_short_buffers_are_errors() {
         let c = cam();
         let img = vec![0u8; 100 * 80];
-        let v = GrayView::new(100, 80, &img).unwrap();
+        let v = FrameView::mono8(100, 80, &img);
         assert_eq!(Moments::from_image(&v, &c, Density::Grey, 3), Err(MomentError::EmptyImage));
-        assert!(matches!(GrayView::new(100, 81, &img), Err(MomentError::BadImageBuffer { .. })));
+        let short = FrameView::mono8(100, 81, &img);
+        assert!(matches!(Moments::from_image(&short, &c, Density::Grey, 3), Err(MomentError::BadImageBuffer { .. })));
+        let deep = vec![0u16; 100 * 80];
+        let deep = FrameView::mono16(100, 80, &deep);
+        assert_eq!(Moments::from_image(&deep, &c, Density::Grey, 3), Err(MomentError::ImageDepth { container: 16 }));
     }
 }

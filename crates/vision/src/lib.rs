@@ -1,5 +1,6 @@
 //! moment-servo-vision: what a real camera's frames need before the method
-//! sees them. [`segment`] finds the target in a grey frame (threshold,
+//! sees them. [`frame`] holds the two frame types every camera shares, the
+//! owned [`Frame`] and the borrowed [`FrameView`]; [`segment`] finds the target in a grey frame (threshold,
 //! components, tracking, sub-pixel edges) and gives its moments;
 //! [`image_moments`] integrates the moments of an 8-bit image exactly;
 //! [`lens`] is the lens distortion and its inverse; [`sensor`] the model of
@@ -7,9 +8,11 @@
 //! camera_info, OpenCV FileStorage).
 
 pub mod calib;
+pub mod frame;
 pub mod image_moments;
 pub mod lens;
 pub mod segment;
 pub mod sensor;
 
-pub use image_moments::{Density, GrayView, ImageMoments};
+pub use frame::{Frame, FrameError, FrameView, Pixels, PixelsRef};
+pub use image_moments::{Density, ImageMoments};

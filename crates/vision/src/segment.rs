@@ -43,6 +43,7 @@
 //!    ∬ x^i y^j = |a x b| (f(c) + (1/24) (a^T H a + b^T H b)), H the Hessian of
 //!    f = x^i y^j (exact for a square and i + j <= 3).
 
+use crate::frame::FrameView;
 use crate::lens::Distortion;
 use moment_servo_core::camera::{Intrinsics, NormalizedPoint, PixelPoint};
 use moment_servo_core::moments::{Moments, triangle_index, triangle_len};
@@ -120,26 +121,6 @@ impl PipelineConfig {
             distortion: Distortion::NONE,
             correct_distortion: true,
         }
-    }
-}
-
-/// A grey frame, or a window of one: `pixels` (row-major, w x h) are the
-/// pixels x0..x0+w, y0..y0+h of a `width` x `height` sensor.
-#[derive(Debug, Clone, Copy)]
-pub struct FrameView<'a> {
-    pub width: usize,
-    pub height: usize,
-    pub x0: usize,
-    pub y0: usize,
-    pub w: usize,
-    pub h: usize,
-    pub pixels: &'a [u16],
-}
-
-impl<'a> FrameView<'a> {
-    /// A whole frame.
-    pub fn full(width: usize, height: usize, pixels: &'a [u16]) -> Self {
-        Self { width, height, x0: 0, y0: 0, w: width, h: height, pixels }
     }
 }
 
@@ -448,7 +429,7 @@ impl Pipeline {
                 f.width, f.height, self.cam.width, self.cam.height
             )));
         }
-        if f.w == 0 || f.h == 0 || f.x0 + f.w > f.width || f.y0 + f.h > f.height || f.pixels.len() < f.w * f.h {
+        if f.w == 0 || f.h == 0 || f.x0 + f.w > f.width || f.y0 + f.h > f.height || !f.holds_window() {
             return Err(SegmentError::BadFrame(format!("window {}+{} x {}+{} outside the frame or short", f.x0, f.w, f.y0, f.h)));
         }
         // The searched rectangle, in window coordinates.
@@ -469,7 +450,7 @@ impl Pipeline {
         };
         let mut s = Vec::with_capacity(sw * sh);
         for y in sy0..=sy1 {
-            s.extend(f.pixels[y * f.w + sx0..y * f.w + sx1 + 1].iter().map(|&p| level(p)));
+            f.extend_row(y, sx0..=sx1, &mut s, level);
         }
         let t = match (cfg.threshold, self.track) {
             (Threshold::Fixed(t), _) => t,
@@ -652,7 +633,7 @@ impl Pipeline {
         let d_in = chessboard(&region, bw, bh, true);
         let not_region: Vec<bool> = region.iter().map(|&b| !b).collect();
         let d_out = chessboard(&not_region, bw, bh, false);
-        let val = |i: usize| level(f.pixels[(by0 + i / bw - f.y0) * f.w + (bx0 + i % bw - f.x0)]);
+        let val = |i: usize| level(f.get(bx0 + i % bw - f.x0, by0 + i / bw - f.y0));
         let (uc, vc) = comp.centroid();
         let scale = ((bw.max(bh)) as f64 / 2.0).max(1.0);
         let (mut fgs, mut bgs, mut all) = (Vec::new(), Vec::new(), Vec::new());
@@ -816,7 +797,7 @@ pub fn mask_shape(mask: &[bool], w: usize) -> Option<[f64; 2]> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::image_moments::{Density, GrayView, ImageMoments};
+    use crate::image_moments::{Density, ImageMoments};
 
     fn disc(w: usize, h: usize, cx: f64, cy: f64, r: f64, fg: u16, bg: u16) -> Vec<u16> {
         (0..w * h)
@@ -840,10 +821,10 @@ mod tests {
         let cam = Intrinsics { width: 120, height: 90, px: 100.0, py: 100.0, u0: 59.5, v0: 44.5 };
         let img = disc(120, 90, 50.0, 40.0, 15.0, 220, 20);
         let mut p = Pipeline::new(PipelineConfig::new(0.0, 255.0), cam);
-        let (m, r) = p.process(&FrameView::full(120, 90, &img), 4).unwrap();
+        let (m, r) = p.process(&FrameView::mono16(120, 90, &img), 4).unwrap();
         // The binary image's own exact moments.
         let bin: Vec<u8> = img.iter().map(|&x| if x > 100 { 255 } else { 0 }).collect();
-        let want = Moments::from_image(&GrayView::new(120, 90, &bin).unwrap(), &cam, Density::Binary { threshold: 127 }, 4).unwrap();
+        let want = Moments::from_image(&FrameView::mono8(120, 90, &bin), &cam, Density::Binary { threshold: 127 }, 4).unwrap();
         for (a, b) in m.data().iter().zip(want.data()) {
             assert!((a - b).abs() <= 1e-5 * b.abs() + 1e-9 * want.m(0, 0), "{a} vs {b}");
         }
@@ -857,14 +838,14 @@ mod tests {
         let mut img = disc(120, 90, 50.0, 40.0, 15.0, 220, 20);
         img[40 * 120 + 50] = 20; // a dark hole inside
         let mut p = Pipeline::new(PipelineConfig::new(0.0, 255.0), cam);
-        let (m, _) = p.process(&FrameView::full(120, 90, &img), 2).unwrap();
+        let (m, _) = p.process(&FrameView::mono16(120, 90, &img), 2).unwrap();
         let full = disc(120, 90, 50.0, 40.0, 15.0, 220, 20);
-        let (m2, _) = Pipeline::new(PipelineConfig::new(0.0, 255.0), cam).process(&FrameView::full(120, 90, &full), 2).unwrap();
+        let (m2, _) = Pipeline::new(PipelineConfig::new(0.0, 255.0), cam).process(&FrameView::mono16(120, 90, &full), 2).unwrap();
         assert!((m.m(0, 0) - m2.m(0, 0)).abs() < 1e-12, "the hole is filled");
         let far = disc(120, 90, 95.0, 60.0, 10.0, 220, 20);
-        assert!(matches!(p.process(&FrameView::full(120, 90, &far), 2), Err(SegmentError::Lost(_))));
+        assert!(matches!(p.process(&FrameView::mono16(120, 90, &far), 2), Err(SegmentError::Lost(_))));
         // Lost: the next frame acquires anew.
-        assert!(p.process(&FrameView::full(120, 90, &far), 2).is_ok());
+        assert!(p.process(&FrameView::mono16(120, 90, &far), 2).is_ok());
     }
 
     #[test]
@@ -876,21 +857,21 @@ mod tests {
         let radii = [10.0, 10.0 * 1.4f64.sqrt(), 10.0 * (1.4f64 * 1.9).sqrt()];
         let mut p = Pipeline::new(PipelineConfig::new(0.0, 255.0), cam);
         for r in radii {
-            let (_, reg) = p.process(&FrameView::full(120, 90, &frame(r)), 2).unwrap();
+            let (_, reg) = p.process(&FrameView::mono16(120, 90, &frame(r)), 2).unwrap();
             let want = std::f64::consts::PI * r * r;
             assert!((reg.pixels as f64 / want - 1.0).abs() < 0.1, "{} vs {want}", reg.pixels);
         }
         // Without the growth of the last frame the same jump is a lost target.
         let mut q = Pipeline::new(PipelineConfig::new(0.0, 255.0), cam);
-        q.process(&FrameView::full(120, 90, &frame(radii[1])), 2).unwrap();
-        assert!(matches!(q.process(&FrameView::full(120, 90, &frame(radii[2])), 2), Err(SegmentError::Lost(_))));
+        q.process(&FrameView::mono16(120, 90, &frame(radii[1])), 2).unwrap();
+        assert!(matches!(q.process(&FrameView::mono16(120, 90, &frame(radii[2])), 2), Err(SegmentError::Lost(_))));
     }
 
     #[test]
     fn bad_frame_is_an_error() {
         let cam = Intrinsics { width: 10, height: 10, px: 10.0, py: 10.0, u0: 4.5, v0: 4.5 };
         let mut p = Pipeline::new(PipelineConfig::new(0.0, 255.0), cam);
-        assert!(matches!(p.process(&FrameView::full(8, 10, &[0; 80]), 2), Err(SegmentError::BadFrame(_))));
-        assert!(matches!(p.process(&FrameView::full(10, 10, &[7; 100]), 2), Err(SegmentError::NoRegion(_))));
+        assert!(matches!(p.process(&FrameView::mono16(8, 10, &[0; 80]), 2), Err(SegmentError::BadFrame(_))));
+        assert!(matches!(p.process(&FrameView::mono16(10, 10, &[7; 100]), 2), Err(SegmentError::NoRegion(_))));
     }
 }

@@ -7,7 +7,7 @@ mod common;
 use common::rasterize;
 use moment_servo_core::camera::{Intrinsics, NormalizedPoint};
 use moment_servo_core::moments::{CentralMoments, Moments};
-use moment_servo_vision::{Density, GrayView, ImageMoments};
+use moment_servo_vision::{Density, FrameView, ImageMoments};
 
 /// A non-symmetric 11-gon in normalized coordinates, about 0.25 across.
 fn shape() -> Vec<NormalizedPoint> {
@@ -33,7 +33,7 @@ fn rms_errors(poly: &[NormalizedPoint], f: f64) -> [f64; 6] {
         let c = (side as f64 - 1.0) / 2.0;
         let cam = Intrinsics { width: side, height: side, px: f, py: f, u0: c + du, v0: c + dv };
         let img = rasterize(poly, &cam);
-        let view = GrayView::new(side as usize, side as usize, &img).unwrap();
+        let view = FrameView::mono8(side as usize, side as usize, &img);
         let m = Moments::from_image(&view, &cam, Density::Binary { threshold: 127 }, 3).unwrap();
         let mu = CentralMoments::from_raw(&m).unwrap();
         let e = [

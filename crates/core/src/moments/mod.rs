@@ -50,6 +50,9 @@ pub enum MomentError {
     /// The pixel buffer does not match the stated size.
     #[error("image buffer of {len} bytes is too small for {width} x {height} with stride {stride}")]
     BadImageBuffer { width: usize, height: usize, stride: usize, len: usize },
+    /// The image's pixels are not 8-bit (the moments of an image read Mono8).
+    #[error("the moments of an image read 8-bit pixels, not {container}-bit ones")]
+    ImageDepth { container: u8 },
     /// A computation needs moments of a higher order than were computed.
     #[error("moments of order {needed} are needed, only order {have} was computed")]
     OrderTooLow { needed: usize, have: usize },

@@ -7,8 +7,8 @@ mod realistic;
 
 pub use cpu::CpuRenderer;
 pub use gpu::{ADAPTER_PACKAGES, GpuRenderer};
-use moment_servo_vision::{Density, GrayView, ImageMoments};
-pub use realistic::{RawFrame, RealisticCamera, StillFrames};
+use moment_servo_vision::{Density, FrameView, ImageMoments};
+pub use realistic::{RealisticCamera, StillFrames, gray_image};
 
 use image::GrayImage;
 use moment_servo_core::camera::{CameraError, Intrinsics};
@@ -165,7 +165,7 @@ impl Renderer {
 impl MomentSource for Renderer {
     fn moments(&self, target: &Target, c_t_o: &Isometry3<f64>, order: usize) -> Result<Moments, SourceError> {
         let img = self.render(target, c_t_o)?;
-        let view = GrayView::new(img.width() as usize, img.height() as usize, img.as_raw())?;
+        let view = FrameView::mono8(img.width() as usize, img.height() as usize, img.as_raw());
         Moments::from_image(&view, self.intrinsics(), self.density(), order).map_err(|e| match e {
             MomentError::EmptyImage => SourceError::OutOfView(e),
             e => SourceError::Moments(e),

@@ -46,10 +46,12 @@ use moment_servo_core::moments::Moments;
 use moment_servo_core::rng::SplitMix64;
 use moment_servo_core::source::{ImageSource, MomentSource, SourceError};
 use moment_servo_core::target::{MIN_DEPTH_M, Target, TargetError};
-use moment_servo_vision::segment::{FrameView, Pipeline, PipelineConfig, Region, SegmentError};
+use moment_servo_vision::frame::{Frame, Pixels};
+use moment_servo_vision::segment::{Pipeline, PipelineConfig, Region, SegmentError};
 use moment_servo_vision::sensor::SensorModel;
 use nalgebra::{Isometry3, Point2, Point3, Vector3};
 use std::sync::Mutex;
+use std::time::Instant;
 
 /// Reflectances of the scene.
 const RHO_TARGET: f64 = 0.9;
@@ -91,31 +93,9 @@ struct State {
     last_region: Option<Region>,
 }
 
-/// One rendered frame (or window of one), in DN.
-#[derive(Debug, Clone)]
-pub struct RawFrame {
-    pub width: usize,
-    pub height: usize,
-    pub x0: usize,
-    pub y0: usize,
-    pub w: usize,
-    pub h: usize,
-    pub pixels: Vec<u16>,
-    pub bit_depth: u32,
-}
-
-impl RawFrame {
-    /// The pipeline's view of it.
-    pub fn view(&self) -> FrameView<'_> {
-        FrameView { width: self.width, height: self.height, x0: self.x0, y0: self.y0, w: self.w, h: self.h, pixels: &self.pixels }
-    }
-
-    /// 8 bits (the top 8 of the bit depth).
-    pub fn to_gray8(&self) -> GrayImage {
-        let shift = self.bit_depth.saturating_sub(8);
-        let px = self.pixels.iter().map(|&p| (p >> shift).min(255) as u8).collect();
-        GrayImage::from_raw(self.w as u32, self.h as u32, px).expect("buffer matches size")
-    }
+/// 8 bits of a frame (the top 8 of its bit depth) as an image of its window.
+pub fn gray_image(f: &Frame) -> GrayImage {
+    GrayImage::from_raw(f.w, f.h, f.to_gray8()).expect("a frame's pixels fill its window")
 }
 
 fn hash_noise(seed: u64, ix: i64, iy: i64) -> f64 {
@@ -327,8 +307,9 @@ impl RealisticCamera {
     }
 
     /// Renders the sensor pixels `win` (x0, y0, x1, y1 inclusive; `None`: the
-    /// whole frame) of frame number `frame`, the exposure spanning `poses`.
-    pub fn render(&self, target: &Target, poses: &[Isometry3<f64>], win: Option<[usize; 4]>, frame: u64) -> Result<RawFrame, RenderError> {
+    /// whole frame) of frame number `frame` (its sequence), the exposure
+    /// spanning `poses`: a Mono16 frame of the model's bit depth, in DN.
+    pub fn render(&self, target: &Target, poses: &[Isometry3<f64>], win: Option<[usize; 4]>, frame: u64) -> Result<Frame, RenderError> {
         let (sw, sh) = (self.cam.width as usize, self.cam.height as usize);
         let [wx0, wy0, wx1, wy1] = win.unwrap_or([0, 0, sw - 1, sh - 1]);
         let now = poses.first().ok_or(RenderError::Source(SourceError::Degenerate))?;
@@ -440,12 +421,14 @@ impl RealisticCamera {
                 px.push(dn as u16);
             }
         }
-        Ok(RawFrame { width: sw, height: sh, x0: wx0, y0: wy0, w, h, pixels: px, bit_depth: m.bit_depth })
+        let bits = u8::try_from(m.bit_depth).unwrap_or(u8::MAX);
+        Frame::window(sw as u32, sh as u32, [wx0, wy0, w, h].map(|x| x as u32), Pixels::Mono16(px), bits, Instant::now(), frame)
+            .map_err(|e| RenderError::Source(SourceError::Renderer(format!("camera model: {e}"))))
     }
 
     /// Renders the whole frame at c_T_o (no motion) and segments it with a
     /// fresh pipeline: the frame and, where the target is found, its region.
-    pub fn frame_and_region(&self, target: &Target, c_t_o: &Isometry3<f64>) -> Result<(RawFrame, Option<Region>), RenderError> {
+    pub fn frame_and_region(&self, target: &Target, c_t_o: &Isometry3<f64>) -> Result<(Frame, Option<Region>), RenderError> {
         let f = self.render(target, &[*c_t_o], None, 0)?;
         let mut p = self.state.lock().map_err(|_| RenderError::Poisoned("camera state"))?.pipeline.clone();
         p.reset();
@@ -527,7 +510,7 @@ impl MomentSource for RealisticCamera {
 
 impl ImageSource for RealisticCamera {
     fn image(&self, target: &Target, c_t_o: &Isometry3<f64>) -> Result<GrayImage, SourceError> {
-        Ok(self.render(target, &[*c_t_o], None, 0)?.to_gray8())
+        Ok(gray_image(&self.render(target, &[*c_t_o], None, 0)?))
     }
 }
 
