@@ -11,7 +11,6 @@ Coordinates are normalized image coordinates x = (u - u0)/px, y = (v - v0)/py
 """
 
 from ._native import (
-    DATA_DIR,
     Camera,
     Grid,
     Region,
@@ -36,7 +35,6 @@ from ._native import (
 )
 
 __all__ = [
-    "DATA_DIR",
     "Camera",
     "Grid",
     "Region",

@@ -19,8 +19,6 @@ MomentRenderer = Literal["exact", "cpu", "wgpu", "auto"]
 Method = Literal["nn", "nn-tilt-depth", "nn-constant-depth", "tahri2005", "nn-true-depth", "true-angles"]
 
 __version__: str
-#: The checkout the extension was built from (the shipped files are also built in).
-DATA_DIR: str
 
 class Camera:
     """Pinhole intrinsics: x = (u - u0)/px, y = (v - v0)/py. Default: the JAI

@@ -9,39 +9,19 @@ use moment_servo_core::estimator::{EstimateError, Feature, NetFile, NnTilt, Tilt
 use moment_servo_core::moments::MomentError;
 use moment_servo_workbench::fit::{add_table, fit_grid};
 use moment_servo_workbench::grid::{Grid as CoreGrid, GridSpec, generate, sha256_hex};
+use moment_servo_workbench::resolve::{self, Net};
 use moment_servo_workbench::train::TrainConfig;
 use numpy::PyArray2;
 use pyo3::exceptions::PyUserWarning;
 use pyo3::prelude::*;
 use std::path::PathBuf;
 
-/// A shipped network's file, scenes/nets/NAME.json, for a name without
-/// `.json`; else the path as given.
-pub fn net_path(name_or_path: &str) -> PathBuf {
-    if name_or_path.ends_with(".json") || name_or_path.contains(std::path::MAIN_SEPARATOR) {
-        PathBuf::from(name_or_path)
-    } else {
-        crate::data_dir().join("scenes/nets").join(format!("{name_or_path}.json"))
-    }
-}
-
 /// A network: the file at `spec`, or where no such file exists, the
 /// network of that name built into the package (`star`, `whale`,
-/// `star_paper`, `whale_paper`: the shipped scenes/nets/NAME.json), as the
-/// command line's `--net` reads it. Returns the network and its name in
-/// messages.
-pub fn open_net(spec: &str) -> PyResult<(NetFile, String)> {
-    let p = PathBuf::from(spec);
-    if !p.exists()
-        && p.extension().is_none()
-        && p.components().count() == 1
-        && let Some((path, text)) = moment_servo_workbench::shipped::net(spec)
-    {
-        let shown = format!("{path} (shipped)");
-        return NetFile::from_json(text, &shown).map(|n| (n, shown)).map_err(value);
-    }
-    let p = if p.exists() { p } else { net_path(spec) };
-    Ok((NetFile::read(&p).map_err(value)?, p.display().to_string()))
+/// `star_paper`, `whale_paper`), by the command line's rule
+/// (`moment_servo_workbench::resolve::open_net`).
+pub fn open_net(spec: &str) -> PyResult<Net> {
+    resolve::open_net(std::path::Path::new(spec)).map_err(value)
 }
 
 /// The paper's tilt estimator: (beta, gamma), the camera's rotation about
@@ -73,10 +53,7 @@ impl TiltEstimator {
     #[staticmethod]
     fn load(py: Python<'_>, path_or_name: PathBuf) -> PyResult<Self> {
         let spec = path_or_name.display().to_string();
-        let nn = py.detach(|| -> PyResult<NnTilt> {
-            let (file, _) = open_net(&spec)?;
-            NnTilt::new(file).map_err(value)
-        })?;
+        let nn = py.detach(|| -> PyResult<NnTilt> { NnTilt::new(open_net(&spec)?.file).map_err(value) })?;
         Ok(Self { nn })
     }
 

@@ -1,6 +1,6 @@
 //! `moment_servo._native`: the Python extension module of moment-servo.
 //!
-//! A thin layer over `moment-servo-core` and `moment-servo-sim`: numpy
+//! A thin layer over the core, vision, workbench and sim crates: numpy
 //! arrays in, the crates' own functions, numpy arrays and dicts out. No
 //! formula lives here; each function's docstring names the crate function it
 //! calls and the definition behind it. Errors become Python exceptions with
@@ -18,17 +18,10 @@ mod sim;
 
 use pyo3::prelude::*;
 
-/// The package's data folder (`scenes/`, `robots/`): the checkout the
-/// extension was built from.
-fn data_dir() -> std::path::PathBuf {
-    moment_servo_core::data_dir()
-}
-
 /// moment-servo: image-moment visual servoing of planar objects.
 #[pymodule(name = "_native")]
 fn native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
-    m.add("DATA_DIR", data_dir().canonicalize().unwrap_or_else(|_| data_dir()).display().to_string())?;
     moments::register(m)?;
     estimator::register(m)?;
     sim::register(m)?;

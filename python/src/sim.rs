@@ -6,22 +6,31 @@ use crate::estimator::{TiltEstimator, open_net};
 use crate::moments::{Camera, camera_or_default};
 use moment_servo_core::Named;
 use moment_servo_core::camera::Intrinsics;
-use moment_servo_core::estimator::{NetFile, NnTilt};
 use moment_servo_core::robot::se3;
 use moment_servo_core::servo::log::{Summary, header, row};
-use moment_servo_core::servo::{Method, Plant, Servo, Step};
-use moment_servo_core::source::{ExactCamera, MomentSource};
+use moment_servo_core::servo::{Method, Plant, Step};
+use moment_servo_core::source::MomentSource;
 use moment_servo_core::target::Target;
-use moment_servo_sim::render::{RealisticCamera, RenderError, Renderer, RendererKind};
-use moment_servo_sim::world::{RobotPlant, SimConfig, SimWorld};
-use moment_servo_vision::sensor::CameraModel;
+use moment_servo_sim::assemble::{self, AssembleError, RunSpec, SimRun};
+use moment_servo_sim::render::{RenderError, Renderer, RendererKind};
+use moment_servo_workbench::resolve::{self, Imaging, Net};
 use moment_servo_workbench::scene::{Scene, desired_c_t_o};
 use moment_servo_workbench::sweep::{RunRow, SweepSpec, initial_pose, parse_runs_csv, run_one, runs_csv, servo_for, stats, summary_md};
 use numpy::{IntoPyArray, PyArray2};
 use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyList};
 use rayon::prelude::*;
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
+
+/// An assembly error as `run` raises it: the renderer's as [`render_err`],
+/// the simulator's `RuntimeError`, else `ValueError`.
+fn assemble_err(e: AssembleError) -> PyErr {
+    match e {
+        AssembleError::Render(r) => render_err(r),
+        AssembleError::Sim(s) => value(s),
+        e => value(e),
+    }
+}
 
 /// A renderer error: `RuntimeError` when no renderer could be made or it
 /// failed (no adapter, a wgpu error, a poisoned lock), else the input's `ValueError`.
@@ -44,23 +53,19 @@ fn renderer_kind(name: &str) -> PyResult<RendererKind> {
 /// The moment source of a renderer name: `exact` (the analytic camera) or a
 /// rasterizer (`cpu`, `wgpu`, `auto`), with its description.
 pub fn moment_source(renderer: &str, cam: Intrinsics, supersample: u32) -> PyResult<Box<dyn MomentSource>> {
-    Ok(source_described(renderer, cam, supersample)?.0)
+    Ok(source_described(imaging(renderer)?, cam, supersample)?.0)
 }
 
-fn source_described(renderer: &str, cam: Intrinsics, supersample: u32) -> PyResult<(Box<dyn MomentSource>, String)> {
-    if renderer == "exact" {
-        cam.validate().map_err(value)?;
-        return Ok((Box::new(ExactCamera { cam }), "exact polygon camera".into()));
-    }
-    let kind = renderer_kind(renderer).map_err(|_| {
-        bad(format!(
-            "renderer must be one of exact, {}, got \"{renderer}\"",
-            RendererKind::ALL.iter().map(|k| k.name()).collect::<Vec<_>>().join(", ")
-        ))
-    })?;
-    let r = Renderer::new(kind, cam, supersample).map_err(render_err)?;
-    let d = r.describe();
-    Ok((Box::new(r), d))
+fn source_described(imaging: Imaging, cam: Intrinsics, supersample: u32) -> PyResult<(Box<dyn MomentSource>, String)> {
+    cam.validate().map_err(value)?;
+    assemble::ideal_source(imaging, cam, supersample).map_err(render_err)
+}
+
+/// The imaging of a renderer name, as the command line's `--renderer`.
+fn imaging(name: &str) -> PyResult<Imaging> {
+    Imaging::from_name(name).ok_or_else(|| {
+        bad(format!("renderer must be one of {}, got \"{name}\"", Imaging::ALL.iter().map(|k| k.name()).collect::<Vec<_>>().join(", ")))
+    })
 }
 
 /// The 4 x 4 pose c_T_o of a translation (metres) and rotation
@@ -120,37 +125,14 @@ fn method(name: &str) -> PyResult<Method> {
     })
 }
 
-/// A network file from `net` (a name, a path or a `TiltEstimator`), or by
-/// default the file `default` where it exists, else the shipped network of
-/// the target `target`.
-fn net_file(net: Option<&Bound<'_, PyAny>>, default: &Path, target: &str) -> PyResult<(NetFile, String)> {
-    match net {
-        None if default.exists() => Ok((NetFile::read(default).map_err(value)?, default.display().to_string())),
-        None => open_net(target),
-        Some(n) => {
-            if let Ok(e) = n.cast::<TiltEstimator>() {
-                return Ok((e.get().nn.net.clone(), "the TiltEstimator given".into()));
-            }
-            open_net(&n.extract::<PathBuf>()?.display().to_string())
-        }
+/// The network `net` names (a name, a path or a `TiltEstimator`); `None`
+/// where it is not given, for the default of the command line.
+fn net_arg(net: Option<&Bound<'_, PyAny>>) -> PyResult<Option<Net>> {
+    let Some(n) = net else { return Ok(None) };
+    if let Ok(e) = n.cast::<TiltEstimator>() {
+        return Ok(Some(Net { shown: "the TiltEstimator given".into(), file: e.get().nn.net.clone() }));
     }
-}
-
-/// The tilt estimator of a run, as `moment-servo run` loads it.
-fn run_estimator(m: Method, scene: &Scene, net: Option<(NetFile, String)>) -> PyResult<Option<NnTilt>> {
-    let Some((file, shown)) = net else { return Ok(None) };
-    if !m.needs_estimator() {
-        return Ok(None);
-    }
-    if file.provenance.grid.target != scene.target.name {
-        return Err(bad(format!(
-            "network {shown} was trained for target `{}`, but scene {} servos on `{}`",
-            file.provenance.grid.target,
-            scene.path.display(),
-            scene.target.name
-        )));
-    }
-    Ok(Some(NnTilt::with_target(file, scene.target.clone()).map_err(value)?))
+    Ok(Some(open_net(&n.extract::<PathBuf>()?.display().to_string())?))
 }
 
 /// One run: the log's columns, its rows, the summary as JSON.
@@ -185,27 +167,15 @@ fn run<'py>(
     ideal_camera: bool,
 ) -> PyResult<(Bound<'py, PyDict>, Bound<'py, PyAny>)> {
     let m = self::method(method)?;
+    let imaging = self::imaging(renderer)?;
     let scene = py.detach(|| Scene::open(&scene)).map_err(value)?;
-    let net = if m.needs_estimator() {
-        let default = scene.path.parent().unwrap_or(Path::new(".")).join("nets").join(format!("{}.json", scene.target.name));
-        Some(net_file(net, &default, &scene.target.name)?)
-    } else {
-        None
-    };
-    let renderer = renderer.to_string();
+    let net = net_arg(net)?;
     let (columns, rows, summary): RunOut = py.detach(move || -> PyResult<RunOut> {
-        let est = run_estimator(m, &scene, net)?;
-        let src: Box<dyn MomentSource> = match scene.camera_model {
-            CameraModel::Realistic(model) if renderer != "exact" && !ideal_camera => {
-                renderer_kind(&renderer)?;
-                Box::new(RealisticCamera::new(scene.camera, model, scene.period_s, &scene.target).map_err(render_err)?)
-            }
-            _ => moment_source(&renderer, scene.camera, supersample)?,
-        };
-        let estimator = est.as_ref().map(|e| e as &dyn moment_servo_core::servo::TiltEstimator);
-        let servo = Servo::new(scene.servo_config(m), &scene.target, src.as_ref(), estimator, &scene.desired.c_t_o).map_err(value)?;
-        let world = SimWorld::for_scene(&scene, SimConfig::default()).map_err(value)?;
-        let mut plant = RobotPlant::new(world);
+        let spec = RunSpec { supersample, ideal_camera, net, ..RunSpec::new(m, imaging) };
+        let run = SimRun::new(scene, spec).map_err(assemble_err)?;
+        let scene = &run.scene;
+        let servo = run.servo().map_err(value)?;
+        let mut plant = run.plant().map_err(value)?;
         let n_joints = plant.joints().map_or(0, |(q, _)| q.len());
         let (mut steps, mut norms, mut rows): (Vec<Step>, Vec<f64>, Vec<Vec<f64>>) = (Vec::new(), Vec::new(), Vec::new());
         let outcome = servo.run(&mut plant, |s| {
@@ -260,22 +230,24 @@ fn sweep<'py>(
         None => Target::star().map_err(value)?,
     };
     let nn = if methods.iter().any(|m| m.needs_estimator()) {
-        let default = crate::data_dir().join("scenes/nets").join(format!("{}.json", target.name));
-        let (file, shown) = net_file(net, &default, &target.name)?;
-        Some(NnTilt::with_target(file, target.clone()).map_err(|e| bad(format!("{shown}: {e}")))?)
+        let net = match net_arg(net)? {
+            Some(n) => n,
+            None => resolve::default_net(&target.name, None).map_err(value)?,
+        };
+        Some(resolve::estimator(net, &target, "the sweep").map_err(value)?)
     } else {
         None
     };
-    let renderer = renderer.to_string();
+    let imaging = self::imaging(renderer)?;
     let (spec, rows, stats_json, md): SweepOut = py.detach(move || -> PyResult<SweepOut> {
         let cam = Intrinsics::default();
-        let (source, images) = source_described(&renderer, cam, supersample)?;
+        let (source, images) = source_described(imaging, cam, supersample)?;
         let spec = SweepSpec {
             target: target.name.clone(),
             methods: methods.clone(),
             n,
             seed,
-            images: if renderer == "exact" { "exact".into() } else { images },
+            images: if imaging == Imaging::Exact { "exact".into() } else { images },
             z_d_m: 0.1,
             gain: 0.6,
             period_s: 0.05,

@@ -1,14 +1,12 @@
 //! `moment-servo compare`: Tasks 1-4 x every method, in parallel, to one table.
 
-use super::run::estimator;
-use super::source::{RendererArg, SERVO_SUPERSAMPLE, scene_source};
+use super::source::{Imaging, SERVO_SUPERSAMPLE};
 use crate::report::figures::{MethodRun, write_task_figures};
 use crate::report::{McapOut, mcap_scene, run_to_dir_with};
 use anyhow::{Context, Result};
 use moment_servo_core::servo::log::Summary;
-use moment_servo_core::servo::{Method, Servo, Step};
-use moment_servo_sim::render::{CpuRenderer, Renderer};
-use moment_servo_sim::world::{RobotPlant, SimConfig, SimWorld};
+use moment_servo_core::servo::{Method, Step};
+use moment_servo_sim::assemble::{RunSpec, SimRun};
 use moment_servo_workbench::scene::Scene;
 use rayon::prelude::*;
 use std::fmt::Write;
@@ -27,8 +25,8 @@ pub struct Args {
     #[arg(long, default_value = "out/compare")]
     out: PathBuf,
     /// How the camera images the target (`exact`: the outline's moments, no pixels).
-    #[arg(long, value_enum, default_value = "auto")]
-    renderer: RendererArg,
+    #[arg(long, value_parser = super::choice::<Imaging>(), default_value = "auto")]
+    renderer: Imaging,
     /// Image through the ideal camera (the rasterizer's coverage, or the
     /// exact outline with `--renderer exact`) even where the scene sets the
     /// realistic one: the ablation of the camera model.
@@ -61,13 +59,13 @@ fn one(scene_path: &Path, method: Method, args: &Args) -> (Cell, Vec<Step>) {
     let name = scene_path.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default();
     let dir = out.join(format!("{name}_{}", method.name()));
     let result = (|| -> Result<(Summary, Vec<Step>)> {
-        let scene = Scene::open(scene_path)?;
-        let (src, _) = scene_source(renderer, &scene, supersample, args.ideal_camera)?;
-        let est = estimator(method, &scene, None)?;
-        let servo = Servo::new(scene.servo_config(method), &scene.target, src.as_ref(), est.as_deref(), &scene.desired.c_t_o)?;
-        let mut plant = RobotPlant::new(SimWorld::for_scene(&scene, SimConfig::default())?);
-        let images = Renderer::Cpu(CpuRenderer::new(scene.camera, 4)?);
-        let mcap = args.mcap.then(|| McapOut { path: dir.join("run.mcap"), scene: mcap_scene(&scene, method) });
+        let spec = RunSpec { supersample, ideal_camera: args.ideal_camera, ..RunSpec::new(method, renderer) };
+        let run = SimRun::new(Scene::open(scene_path)?, spec)?;
+        let scene = &run.scene;
+        let servo = run.servo()?;
+        let mut plant = run.plant()?;
+        let images = run.report_renderer()?;
+        let mcap = args.mcap.then(|| McapOut { path: dir.join("run.mcap"), scene: mcap_scene(scene, method) });
         let (summary, _, steps) = run_to_dir_with(&servo, &mut plant, &scene.name, &scene.desired.c_t_o, Some(&images), &dir, mcap)
             .with_context(|| format!("writing {}", dir.display()))?;
         Ok((summary, steps))
@@ -96,7 +94,7 @@ pub fn run(args: Args) -> Result<()> {
             Some(s) => {
                 let _ = writeln!(
                     md,
-                    "| {} | {} | {} | {:?} | {:.2} | {:.3} | {:.3} | {:.3} | {:.1} | {:.1} | {:.2} | {:.2} | {:.1} |",
+                    "| {} | {} | {} | {} | {:.2} | {:.3} | {:.3} | {:.3} | {:.1} | {:.1} | {:.2} | {:.2} | {:.1} |",
                     c.scene,
                     c.method.name(),
                     s.outcome,

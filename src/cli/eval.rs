@@ -1,6 +1,6 @@
 //! `moment-servo eval`: test a tilt network at views it was not trained on.
 
-use super::source::{RendererArg, SUPERSAMPLE, make_source};
+use super::source::{Imaging, SUPERSAMPLE, make_source};
 use anyhow::{Context, Result};
 use indicatif::{ProgressBar, ProgressStyle};
 use moment_servo_core::estimator::{NnTilt, TiltEstimator};
@@ -17,8 +17,8 @@ pub struct Args {
     #[arg(long)]
     target: Option<String>,
     /// Where the moments come from.
-    #[arg(long, value_enum, default_value = "exact")]
-    renderer: RendererArg,
+    #[arg(long, value_parser = super::choice::<Imaging>(), default_value = "exact")]
+    renderer: Imaging,
     /// Output directory: TARGET_NET_eval.csv, the heat maps TARGET_NET_dbeta.png
     /// and TARGET_NET_dgamma.png, and with --off-manifold TARGET_NET_off_manifold.csv.
     #[arg(long, alias = "out-dir", value_name = "DIR", default_value = "out/eval")]
@@ -30,7 +30,7 @@ pub struct Args {
 }
 
 pub fn run(args: Args) -> Result<()> {
-    let (shown, net) = super::open_net(&args.net)?;
+    let moment_servo_workbench::resolve::Net { shown, file: net } = moment_servo_workbench::resolve::open_net(&args.net)?;
     let prov = net.provenance.clone();
     let target_name = args.target.clone().unwrap_or_else(|| prov.grid.target.clone());
     let target = Target::by_name(&target_name)?;

@@ -1,8 +1,9 @@
 //! `moment-servo grid`: render the training grid of a target and write it as CSV.
 
-use super::source::{RendererArg, SUPERSAMPLE, make_source};
+use super::source::{Imaging, SUPERSAMPLE, make_source};
 use anyhow::{Context, Result};
 use indicatif::{ProgressBar, ProgressStyle};
+use moment_servo_core::Named;
 use moment_servo_core::camera::Intrinsics;
 use moment_servo_core::source::MomentSource;
 use moment_servo_core::target::Target;
@@ -27,8 +28,8 @@ pub struct Args {
     #[arg(long, value_name = "FILE")]
     camera: Option<PathBuf>,
     /// Where the moments come from.
-    #[arg(long, value_enum, default_value = "exact")]
-    renderer: RendererArg,
+    #[arg(long, value_parser = super::choice::<Imaging>(), default_value = "exact")]
+    renderer: Imaging,
     /// Image each view through the realistic camera instead (the JAI
     /// CM-030 GE model of a scene's `model = "jai"`: blur, distortion
     /// corrected by the pipeline, vignetting, shot and read noise,

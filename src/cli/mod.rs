@@ -19,13 +19,9 @@ mod usage;
 
 pub use usage::usage_markdown;
 
-use anyhow::Context;
 use clap::builder::{PossibleValue, PossibleValuesParser, TypedValueParser};
 use clap::{Parser, Subcommand};
 use moment_servo_core::Named;
-use moment_servo_core::estimator::NetFile;
-use moment_servo_workbench::shipped;
-use std::path::Path;
 use std::process::ExitCode;
 
 /// The parser of a [`Named`] set (the methods, the renderers): its names,
@@ -33,29 +29,6 @@ use std::process::ExitCode;
 pub(crate) fn choice<T: Named + Send + Sync>() -> impl TypedValueParser<Value = T> {
     PossibleValuesParser::new(T::ALL.iter().map(|v| PossibleValue::new(v.name()).help(v.help())))
         .map(|name| T::from_name(&name).expect("clap admits only the listed names"))
-}
-
-/// A tilt network: the file at `spec`, or where no such file exists, the
-/// shipped network of that name (`star`, `whale`, `star_paper`,
-/// `whale_paper`). Returns the name errors show and the network.
-pub(crate) fn open_net(spec: &Path) -> anyhow::Result<(String, NetFile)> {
-    if !spec.exists()
-        && let Some(name) = spec.to_str()
-        && spec.extension().is_none()
-        && spec.components().count() == 1
-    {
-        return shipped_net(name).with_context(|| {
-            format!("no network file `{name}`, and no shipped network of that name (shipped: {})", shipped::NETS.join(", "))
-        })?;
-    }
-    Ok((spec.display().to_string(), NetFile::read(spec)?))
-}
-
-/// The shipped network `name`, if there is one.
-pub(crate) fn shipped_net(name: &str) -> Option<anyhow::Result<(String, NetFile)>> {
-    let (path, text) = shipped::net(name)?;
-    let shown = format!("{path} (shipped)");
-    Some(NetFile::from_json(text, &shown).map(|n| (shown, n)).map_err(Into::into))
 }
 
 /// An error and its causes on one line, joined by ": ", each cause once: a

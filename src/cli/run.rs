@@ -3,11 +3,12 @@
 //! behind the hardware interfaces (`--backend hardware --arm udp://HOST:PORT
 //! --camera URI`: a real cell, or `moment-servo serve-sim`).
 
-use super::source::{RendererArg, realistic_model, scene_source};
+use super::source::{Imaging, scene_source};
 use anyhow::{Context, Result, bail};
-use moment_servo_core::estimator::{NetFile, NnTilt};
+use moment_servo_core::estimator::NnTilt;
 use moment_servo_core::servo::{Method, Servo, TiltEstimator};
 use moment_servo_core::source::ImageSource;
+use moment_servo_workbench::resolve;
 use moment_servo_workbench::scene::Scene;
 use std::path::{Path, PathBuf};
 
@@ -24,8 +25,8 @@ pub struct Args {
     #[arg(long, default_value = "out/run")]
     pub out: PathBuf,
     /// How the camera images the target.
-    #[arg(long, value_enum, default_value = "auto")]
-    pub renderer: RendererArg,
+    #[arg(long, value_parser = super::choice::<Imaging>(), default_value = "auto")]
+    pub renderer: Imaging,
     /// Image through the ideal camera (the rasterizer's coverage, or the
     /// exact outline with `--renderer exact`) even where the scene sets the
     /// realistic one: the ablation of the camera model.
@@ -71,44 +72,25 @@ pub enum Backend {
     Hardware,
 }
 
-/// Loads the tilt estimator a method needs.
-pub fn estimator(method: Method, scene: &Scene, net: Option<&Path>) -> Result<Option<Box<dyn TiltEstimator>>> {
-    if !method.needs_estimator() {
-        return Ok(None);
-    }
-    let (shown, file) = match net {
-        Some(p) => super::open_net(p),
-        None => default_net(scene),
-    }
-    .with_context(|| format!("method {} needs a tilt network", method.name()))?;
-    if file.provenance.grid.target != scene.target.name {
-        bail!(
-            "network {shown} was trained for target `{}`, but scene {} servos on `{}`",
-            file.provenance.grid.target,
-            scene.shown(),
-            scene.target.name
-        );
-    }
-    Ok(Some(Box::new(NnTilt::with_target(file, scene.target.clone())?)))
-}
-
-/// The network of a scene's target: nets/<target>.json beside a scene file
-/// where that exists, else the shipped network of the target's name.
-pub fn default_net(scene: &Scene) -> Result<(String, NetFile)> {
-    if !scene.shipped {
-        let beside = scene.path.parent().unwrap_or(Path::new(".")).join("nets").join(format!("{}.json", scene.target.name));
-        if beside.exists() {
-            return Ok((beside.display().to_string(), NetFile::read(&beside)?));
-        }
-    }
-    super::shipped_net(&scene.target.name).with_context(|| format!("no network for target `{}`: give one with --net", scene.target.name))?
+/// Loads the tilt estimator a method needs: `--net` (a file or a shipped
+/// name), else the scene's network, checked against the scene's target
+/// ([`moment_servo_workbench::resolve::scene_estimator`]).
+pub fn estimator(method: Method, scene: &Scene, net: Option<&Path>) -> Result<Option<NnTilt>> {
+    let net = net.map(resolve::open_net).transpose().with_context(|| format!("method {} needs a tilt network", method.name()))?;
+    resolve::scene_estimator(method, scene, net).with_context(|| format!("method {} needs a tilt network", method.name()))
 }
 
 pub fn run(args: Args) -> Result<()> {
     let scene = Scene::open(&args.scene)?;
     let (src, images_desc) = scene_source(args.renderer, &scene, args.supersample, args.ideal_camera)?;
     let est = estimator(args.method, &scene, args.net.as_deref())?;
-    let servo = Servo::new(scene.servo_config(args.method), &scene.target, src.as_ref(), est.as_deref(), &scene.desired.c_t_o)?;
+    let servo = Servo::new(
+        scene.servo_config(args.method),
+        &scene.target,
+        src.as_ref(),
+        est.as_ref().map(|e| e as &dyn TiltEstimator),
+        &scene.desired.c_t_o,
+    )?;
     let images = report_images(&scene)?;
     let (summary, warnings) = match args.backend {
         Backend::Sim => {
@@ -117,7 +99,10 @@ pub fn run(args: Args) -> Result<()> {
             }
             eprintln!("images: {images_desc}");
             let done = sim::run(&servo, &scene, args.method, images.as_deref(), &args.out, args.mcap.as_deref())?;
-            let distortion = realistic_model(args.renderer, &scene, args.ideal_camera).map(|m| m.distortion);
+            let distortion = match resolve::camera_model(&scene, args.renderer, args.ideal_camera) {
+                moment_servo_vision::sensor::CameraModel::Realistic(m) => Some(m.distortion),
+                moment_servo_vision::sensor::CameraModel::Ideal => None,
+            };
             write_camera_info(&scene, distortion, &args.out)?;
             done
         }

@@ -2,12 +2,13 @@
 //! convergence over random initial poses (`moment_servo_workbench::sweep`), sharded for
 //! clusters.
 
-use super::source::{RendererArg, SERVO_SUPERSAMPLE, make_source};
+use super::source::{Imaging, SERVO_SUPERSAMPLE, make_source};
 use anyhow::{Context, Result, bail, ensure};
 use indicatif::{ProgressBar, ProgressStyle};
 use moment_servo_core::estimator::NnTilt;
 use moment_servo_core::servo::{Method, TiltEstimator};
 use moment_servo_core::target::Target;
+use moment_servo_workbench::resolve;
 use moment_servo_workbench::sweep::{RunRow, SweepSpec, initial_pose, run_one};
 use rayon::prelude::*;
 use std::path::{Path, PathBuf};
@@ -27,8 +28,8 @@ pub struct Args {
     #[arg(long, default_value_t = 1)]
     seed: u64,
     /// Camera images: `exact` (the analytic camera, the fast path) or a rasterizer.
-    #[arg(long, value_enum, default_value = "auto")]
-    renderer: RendererArg,
+    #[arg(long, value_parser = super::choice::<Imaging>(), default_value = "auto")]
+    renderer: Imaging,
     /// Samples per pixel side of the rasterizers.
     #[arg(long, default_value_t = SERVO_SUPERSAMPLE)]
     supersample: u32,
@@ -120,12 +121,11 @@ pub fn run(args: Args) -> Result<()> {
     let cam = moment_servo_core::camera::Intrinsics::default();
     let (source, images) = make_source(args.renderer, cam, args.supersample)?;
     let nn: Option<NnTilt> = if args.methods.iter().any(|m| m.needs_estimator()) {
-        let (shown, net) = match &args.net {
-            Some(p) => super::open_net(p)?,
-            None => super::shipped_net(&target.name)
-                .with_context(|| format!("no shipped network for target `{}`: give one with --net", target.name))??,
+        let net = match &args.net {
+            Some(p) => resolve::open_net(p)?,
+            None => resolve::default_net(&target.name, None)?,
         };
-        Some(NnTilt::with_target(net, target.clone()).with_context(|| shown)?)
+        Some(resolve::estimator(net, &target, "the sweep")?)
     } else {
         None
     };
@@ -134,7 +134,7 @@ pub fn run(args: Args) -> Result<()> {
         methods: args.methods.clone(),
         n: args.n,
         seed: args.seed,
-        images: if args.renderer == RendererArg::Exact { "exact".into() } else { images.clone() },
+        images: if args.renderer == Imaging::Exact { "exact".into() } else { images.clone() },
         z_d_m: 0.1,
         gain: 0.6,
         period_s: 0.05,

@@ -4,12 +4,15 @@
 //! [`grid`], [`train`], [`fit`] and [`eval`] regenerate the tilt network's
 //! training grid, train the network, wrap it in a network file and evaluate
 //! it; [`inspect`] reports what the
-//! controller sees of a region; [`shipped`] holds the data files compiled in.
+//! controller sees of a region; [`resolve`] names and assembles a run's
+//! parts (a built-in name or a file, its network, its camera); [`shipped`]
+//! holds the data files compiled in.
 
 pub mod eval;
 pub mod fit;
 pub mod grid;
 pub mod inspect;
+pub mod resolve;
 pub mod scene;
 pub mod shipped;
 pub mod sweep;

@@ -508,12 +508,7 @@ impl Scene {
     /// of that name (`task1`..`task4`, [`crate::shipped::SCENES`]): a file
     /// always takes precedence.
     pub fn open(spec: &Path) -> Result<Self, SceneError> {
-        // A bare word (no directory, no extension) that names no file.
-        if !spec.exists()
-            && let Some(name) = spec.to_str()
-            && spec.extension().is_none()
-            && spec.components().count() == 1
-        {
+        if let Some(name) = crate::resolve::builtin_name(spec) {
             if crate::shipped::scene(name).is_some() {
                 return Self::shipped(name);
             }

@@ -8,12 +8,11 @@
 
 use crate::common;
 
-use moment_servo_core::estimator::{NetFile, NnTilt, TiltEstimator};
+use moment_servo_core::servo::Method;
 use moment_servo_core::servo::log::Summary;
-use moment_servo_core::servo::{Method, Servo};
-use moment_servo_core::source::MomentSource;
-use moment_servo_sim::render::{Renderer, RendererKind, SERVO_SUPERSAMPLE};
-use moment_servo_sim::world::{RobotPlant, SimConfig, SimWorld};
+use moment_servo_sim::assemble::{RunSpec, SimRun};
+use moment_servo_sim::render::SERVO_SUPERSAMPLE;
+use moment_servo_workbench::resolve::Imaging;
 use moment_servo_workbench::scene::Scene;
 use rayon::prelude::*;
 
@@ -80,25 +79,20 @@ pub fn task_scene(task: &str) -> Scene {
     Scene::load(&moment_servo_core::data_dir().join(format!("scenes/{task}.toml"))).unwrap()
 }
 
-/// `method` on the simulated arm from the scene's start, imaged by `src`,
-/// with the shipped network of the scene's target.
-pub fn run_on_arm(scene: &Scene, task: &str, method: Method, src: &dyn MomentSource) -> Summary {
-    let root = moment_servo_core::data_dir();
-    let net: Option<Box<dyn TiltEstimator>> = method.needs_estimator().then(|| {
-        Box::new(NnTilt::new(NetFile::read(&root.join(format!("scenes/nets/{}.json", scene.target.name))).unwrap()).unwrap())
-            as Box<dyn TiltEstimator>
-    });
-    let servo = Servo::new(scene.servo_config(method), &scene.target, src, net.as_deref(), &scene.desired.c_t_o).unwrap();
-    let mut plant = RobotPlant::new(SimWorld::for_scene(scene, SimConfig::default()).unwrap());
-    common::run_summarised(&servo, &mut plant, task, &scene.desired.c_t_o, |_| {}).0
+/// The run `spec` of the task's scene on the simulated arm from its start,
+/// assembled as `run` and `compare` assemble it (the shipped network of the
+/// scene's target).
+pub fn run_on_arm(task: &str, spec: RunSpec) -> Summary {
+    let run = SimRun::new(task_scene(task), spec).unwrap();
+    let servo = run.servo().unwrap();
+    let mut plant = run.plant().unwrap();
+    common::run_summarised(&servo, &mut plant, task, &run.scene.desired.c_t_o, |_| {}).0
 }
 
 /// The task through the ideal camera: the CPU rasterizer at the servo's
 /// samples per pixel, whatever camera the scene sets.
 fn run(task: &str, method: Method) -> Summary {
-    let scene = task_scene(task);
-    let src = Renderer::new(RendererKind::Cpu, scene.camera, SERVO_SUPERSAMPLE).unwrap();
-    run_on_arm(&scene, task, method, &src)
+    run_on_arm(task, RunSpec { ideal_camera: true, supersample: SERVO_SUPERSAMPLE, ..RunSpec::new(method, Imaging::Cpu) })
 }
 
 #[test]

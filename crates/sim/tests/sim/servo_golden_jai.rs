@@ -8,19 +8,18 @@
 //! breaks convergence, ends the run for another reason, or bends its path
 //! fails.
 
-use crate::servo_golden::{differences, read_golden, run_on_arm, task_scene};
+use crate::servo_golden::{differences, read_golden, run_on_arm};
 
 use moment_servo_core::servo::Method;
 use moment_servo_core::servo::log::Summary;
-use moment_servo_sim::render::RealisticCamera;
-use moment_servo_vision::sensor::CameraModel;
+use moment_servo_sim::assemble::RunSpec;
+use moment_servo_workbench::resolve::Imaging;
 use rayon::prelude::*;
 
+/// The task through the camera its scene sets (the realistic JAI model),
+/// as `run TASK` images it.
 fn run(task: &str, method: Method) -> Summary {
-    let scene = task_scene(task);
-    let CameraModel::Realistic(model) = scene.camera_model else { panic!("{task} has no realistic camera") };
-    let src = RealisticCamera::new(scene.camera, model, scene.period_s, &scene.target).unwrap();
-    run_on_arm(&scene, task, method, &src)
+    run_on_arm(task, RunSpec::new(method, Imaging::Auto))
 }
 
 #[test]
