@@ -4,7 +4,7 @@
 //! errors over depth, tilt and noise level
 //! (`cargo run --release --example camera_check -- out/camera`).
 use image::{Rgb, RgbImage};
-use moment_servo_core::estimator::{NetFile, NnTilt, TiltEstimator, View, pose};
+use moment_servo_core::estimator::{NnTilt, TiltEstimator, View, pose};
 use moment_servo_core::moments::CentralMoments;
 use moment_servo_core::source::{ExactCamera, MomentSource};
 use moment_servo_sim::render::{RealisticCamera, gray_image};
@@ -58,7 +58,7 @@ fn main() {
         }
     }
     // Feature errors against the exact polygon.
-    let nn = NnTilt::new(NetFile::read(std::path::Path::new("scenes/nets/star.json")).unwrap()).unwrap();
+    let nn = NnTilt::new(moment_servo_workbench::resolve::open_net(std::path::Path::new("star")).unwrap().file).unwrap();
     let exact = ExactCamera { cam: sc.camera };
     println!("| depth m | tilt deg | noise x | area rel err | centroid err px | alpha err deg | NN tilt err deg (exact -> realistic) |");
     println!("|---|---|---|---|---|---|---|");

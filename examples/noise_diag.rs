@@ -1,5 +1,5 @@
 //! Tilt-estimate error from rendered images at the desired and initial views of Tasks 1 and 3, over 20 sub-pixel shifts, for the exact camera and each sample count (`cargo run --release --example noise_diag`).
-use moment_servo_core::estimator::{NetFile, NnTilt, TiltEstimator, View, pose};
+use moment_servo_core::estimator::{NnTilt, TiltEstimator, View, pose};
 use moment_servo_core::moments::CentralMoments;
 use moment_servo_core::source::{ExactCamera, MomentSource};
 use moment_servo_sim::render::{Renderer, RendererKind};
@@ -8,7 +8,7 @@ use nalgebra::{Isometry3, Translation3};
 fn main() {
     for k in [1, 3] {
         let sc = Scene::load(std::path::Path::new(&format!("scenes/task{k}.toml"))).unwrap();
-        let nn = NnTilt::new(NetFile::read(std::path::Path::new(&format!("scenes/nets/{}.json", sc.target.name))).unwrap()).unwrap();
+        let nn = NnTilt::new(moment_servo_workbench::resolve::scene_net(&sc).unwrap().file).unwrap();
         let mut srcs: Vec<(String, Box<dyn MomentSource>)> = vec![("exact".into(), Box::new(ExactCamera { cam: sc.camera }))];
         for ss in [1u32, 4, 8, 16] {
             srcs.push((format!("cpu{ss}"), Box::new(Renderer::new(RendererKind::Cpu, sc.camera, ss).unwrap())));

@@ -17,7 +17,7 @@
 //! deterministic (run i's noise and clutter seed is 1 + i); rayon spreads
 //! them over `RAYON_NUM_THREADS` threads.
 use clap::Parser;
-use moment_servo_core::estimator::{NetFile, NnTilt, View, pose};
+use moment_servo_core::estimator::{NnTilt, View, pose};
 use moment_servo_core::moments::CentralMoments;
 use moment_servo_core::servo::log::Summary;
 use moment_servo_core::servo::{FreeCamera, Method, Plant, Servo, TiltEstimator};
@@ -25,6 +25,7 @@ use moment_servo_core::source::{ExactCamera, MomentSource};
 use moment_servo_sim::render::RealisticCamera;
 use moment_servo_vision::lens::Distortion;
 use moment_servo_vision::sensor::SensorModel;
+use moment_servo_workbench::resolve;
 use moment_servo_workbench::scene::Scene;
 use moment_servo_workbench::sweep::{RunRow, SweepSpec, initial_pose, run_one, servo_for, wilson};
 use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
@@ -120,9 +121,12 @@ fn main() {
         None => "task1".into(),
     };
     let sc = Scene::shipped(&task).unwrap();
-    let net_path = args.net.clone().unwrap_or_else(|| format!("scenes/nets/{}.json", sc.target.name).into());
-    let net = NnTilt::with_target(NetFile::read(&net_path).unwrap(), sc.target.clone()).unwrap();
-    eprintln!("tilt network: {}", net_path.display());
+    let net = match &args.net {
+        Some(p) => resolve::open_net(p).unwrap(),
+        None => resolve::scene_net(&sc).unwrap(),
+    };
+    eprintln!("tilt network: {}", net.shown);
+    let net = resolve::estimator(net, &sc.target, &format!("scene {task}")).unwrap();
     if args.tilt {
         tilt_table(&sc, &net);
         return;

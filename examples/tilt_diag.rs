@@ -1,12 +1,12 @@
 //! What the tilt network reads at each task's initial view (exact moments): the truth, the ideal and actual reading in the re-centred virtual camera, and the full estimate (`cargo run --release --example tilt_diag`).
-use moment_servo_core::estimator::{NetFile, NnTilt, TiltEstimator, View, features, pose, recentre};
+use moment_servo_core::estimator::{NnTilt, TiltEstimator, View, features, pose, recentre};
 use moment_servo_core::moments::CentralMoments;
 use moment_servo_core::source::{ExactCamera, MomentSource};
 use moment_servo_workbench::scene::Scene;
 fn main() {
     for k in 1..=4 {
         let sc = Scene::load(std::path::Path::new(&format!("scenes/task{k}.toml"))).unwrap();
-        let net = NetFile::read(std::path::Path::new(&format!("scenes/nets/{}.json", sc.target.name))).unwrap();
+        let net = moment_servo_workbench::resolve::scene_net(&sc).unwrap().file;
         let nn = NnTilt::new(net).unwrap();
         let src = ExactCamera { cam: sc.camera };
         let c_t_o = sc.initial.c_t_o;
