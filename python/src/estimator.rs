@@ -4,7 +4,7 @@
 use crate::arrays::{self, matrix};
 use crate::errors::{bad, value};
 use crate::moments::{Camera, Region, camera_or_default, density, image_moments};
-use crate::sim::moment_source;
+use crate::source::moment_source;
 use moment_servo_core::estimator::{EstimateError, Feature, NetFile, NnTilt, TiltEstimator as _, View};
 use moment_servo_core::moments::MomentError;
 use moment_servo_workbench::fit::{add_table, fit_grid};

@@ -15,6 +15,7 @@ mod errors;
 mod estimator;
 mod moments;
 mod sim;
+mod source;
 
 use pyo3::prelude::*;
 

@@ -4,15 +4,15 @@ use crate::arrays::{self, pose_out, vector};
 use crate::errors::{bad, runtime, value};
 use crate::estimator::{TiltEstimator, open_net};
 use crate::moments::{Camera, camera_or_default};
+use crate::source::{imaging, render_err, renderer_kind, source_described};
 use moment_servo_core::Named;
 use moment_servo_core::camera::Intrinsics;
 use moment_servo_core::robot::se3;
 use moment_servo_core::servo::log::{Summary, header, row};
 use moment_servo_core::servo::{Method, Plant, Step};
-use moment_servo_core::source::MomentSource;
 use moment_servo_core::target::Target;
-use moment_servo_sim::assemble::{self, AssembleError, RunSpec, SimRun};
-use moment_servo_sim::render::{RenderError, Renderer, RendererKind};
+use moment_servo_sim::assemble::{AssembleError, RunSpec, SimRun};
+use moment_servo_sim::render::Renderer;
 use moment_servo_workbench::resolve::{self, Imaging, Net};
 use moment_servo_workbench::scene::{Scene, desired_c_t_o};
 use moment_servo_workbench::sweep::{RunRow, SweepSpec, initial_pose, parse_runs_csv, run_one, runs_csv, servo_for, stats, summary_md};
@@ -30,42 +30,6 @@ fn assemble_err(e: AssembleError) -> PyErr {
         AssembleError::Sim(s) => value(s),
         e => value(e),
     }
-}
-
-/// A renderer error: `RuntimeError` when no renderer could be made or it
-/// failed (no adapter, a wgpu error, a poisoned lock), else the input's `ValueError`.
-fn render_err(e: RenderError) -> PyErr {
-    match e {
-        RenderError::NoAdapter(_) | RenderError::Gpu(_) | RenderError::Poisoned(_) => runtime(e.to_string()),
-        e => value(e),
-    }
-}
-
-fn renderer_kind(name: &str) -> PyResult<RendererKind> {
-    RendererKind::from_name(name).ok_or_else(|| {
-        bad(format!(
-            "renderer must be one of {}, got \"{name}\"",
-            RendererKind::ALL.iter().map(|k| k.name()).collect::<Vec<_>>().join(", ")
-        ))
-    })
-}
-
-/// The moment source of a renderer name: `exact` (the analytic camera) or a
-/// rasterizer (`cpu`, `wgpu`, `auto`), with its description.
-pub fn moment_source(renderer: &str, cam: Intrinsics, supersample: u32) -> PyResult<Box<dyn MomentSource>> {
-    Ok(source_described(imaging(renderer)?, cam, supersample)?.0)
-}
-
-fn source_described(imaging: Imaging, cam: Intrinsics, supersample: u32) -> PyResult<(Box<dyn MomentSource>, String)> {
-    cam.validate().map_err(value)?;
-    assemble::ideal_source(imaging, cam, supersample).map_err(render_err)
-}
-
-/// The imaging of a renderer name, as the command line's `--renderer`.
-fn imaging(name: &str) -> PyResult<Imaging> {
-    Imaging::from_name(name).ok_or_else(|| {
-        bad(format!("renderer must be one of {}, got \"{name}\"", Imaging::ALL.iter().map(|k| k.name()).collect::<Vec<_>>().join(", ")))
-    })
 }
 
 /// The 4 x 4 pose c_T_o of a translation (metres) and rotation

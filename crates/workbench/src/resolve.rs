@@ -1,6 +1,6 @@
 //! How a run is named and assembled, in one place for the command line,
 //! the Python package and the tests: "a built-in name or a file"
-//! ([`builtin_name`]), the tilt network of a run ([`open_net`],
+//! ([`shipped::builtin_name`]), the tilt network of a run ([`open_net`],
 //! [`default_net`], [`estimator`]), how its camera images the target
 //! ([`Imaging`], [`camera_model`]). The simulator's
 //! `moment_servo_sim::assemble` builds a run's source and plant from these.
@@ -35,16 +35,6 @@ pub enum ResolveError {
     Estimator { shown: String, source: NnTiltError },
 }
 
-/// The built-in name that `spec` stands for: a spec with no directory and
-/// no extension that names no file. A file always takes precedence, and a
-/// path with a directory or an extension is always a file.
-pub fn builtin_name(spec: &Path) -> Option<&str> {
-    if spec.exists() || spec.extension().is_some() || spec.components().count() != 1 {
-        return None;
-    }
-    spec.to_str()
-}
-
 /// A network and the name its messages show.
 #[derive(Debug, Clone)]
 pub struct Net {
@@ -61,9 +51,9 @@ pub fn shipped_net(name: &str) -> Option<Result<Net, ResolveError>> {
 }
 
 /// A tilt network: the file at `spec`, or, for a built-in name
-/// ([`builtin_name`]), the shipped network of that name.
+/// ([`shipped::builtin_name`]), the shipped network of that name.
 pub fn open_net(spec: &Path) -> Result<Net, ResolveError> {
-    if let Some(name) = builtin_name(spec) {
+    if let Some(name) = shipped::builtin_name(spec) {
         return shipped_net(name).unwrap_or_else(|| Err(ResolveError::NoNetwork { name: name.into() }));
     }
     Ok(Net { shown: spec.display().to_string(), file: NetFile::read(spec)? })
@@ -170,9 +160,9 @@ mod tests {
 
     #[test]
     fn a_bare_word_is_a_builtin_and_a_path_a_file() {
-        assert_eq!(builtin_name(Path::new("whale")), Some("whale"));
-        assert_eq!(builtin_name(Path::new("whale.json")), None);
-        assert_eq!(builtin_name(Path::new("nets/whale")), None);
+        assert_eq!(shipped::builtin_name(Path::new("whale")), Some("whale"));
+        assert_eq!(shipped::builtin_name(Path::new("whale.json")), None);
+        assert_eq!(shipped::builtin_name(Path::new("nets/whale")), None);
     }
 
     #[test]

@@ -508,7 +508,7 @@ impl Scene {
     /// of that name (`task1`..`task4`, [`crate::shipped::SCENES`]): a file
     /// always takes precedence.
     pub fn open(spec: &Path) -> Result<Self, SceneError> {
-        if let Some(name) = crate::resolve::builtin_name(spec) {
+        if let Some(name) = crate::shipped::builtin_name(spec) {
             if crate::shipped::scene(name).is_some() {
                 return Self::shipped(name);
             }

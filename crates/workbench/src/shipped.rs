@@ -76,6 +76,16 @@ pub fn resolve(dir: &str, rel: &str) -> Option<String> {
     Some(parts.join("/"))
 }
 
+/// The built-in name that `spec` stands for: a spec with no directory and
+/// no extension that names no file. A file always takes precedence, and a
+/// path with a directory or an extension is always a file.
+pub fn builtin_name(spec: &std::path::Path) -> Option<&str> {
+    if spec.exists() || spec.extension().is_some() || spec.components().count() != 1 {
+        return None;
+    }
+    spec.to_str()
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
