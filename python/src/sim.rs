@@ -15,7 +15,7 @@ use moment_servo_sim::assemble::{AssembleError, RunSpec, SimRun};
 use moment_servo_sim::render::Renderer;
 use moment_servo_workbench::resolve::{self, Imaging, Net};
 use moment_servo_workbench::scene::{Scene, desired_c_t_o};
-use moment_servo_workbench::sweep::{RunRow, SweepSpec, initial_pose, parse_runs_csv, run_one, runs_csv, servo_for, stats, summary_md};
+use moment_servo_workbench::sweep::{RunRow, SweepSpec, initial_pose, parse_runs_csv, run_one, runs_csv, servos_for, stats, summary_md};
 use numpy::{IntoPyArray, PyArray2};
 use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyList};
@@ -23,11 +23,10 @@ use rayon::prelude::*;
 use std::path::PathBuf;
 
 /// An assembly error as `run` raises it: the renderer's as [`render_err`],
-/// the simulator's `RuntimeError`, else `ValueError`.
+/// else the input's ([`value`]).
 fn assemble_err(e: AssembleError) -> PyErr {
     match e {
         AssembleError::Render(r) => render_err(r),
-        AssembleError::Sim(s) => value(s),
         e => value(e),
     }
 }
@@ -220,15 +219,7 @@ fn sweep<'py>(
             inverse: None,
         };
         let est = nn.as_ref().map(|e| e as &dyn moment_servo_core::servo::TiltEstimator);
-        // Every method's loop set up before any run: one that cannot be is
-        // the caller's error, not rows of failures.
-        let servos = spec
-            .methods
-            .iter()
-            .map(|&m| {
-                servo_for(&spec, m, &target, source.as_ref(), est).map(|s| (m, s)).map_err(|e| bad(format!("method {}: {e}", m.name())))
-            })
-            .collect::<PyResult<Vec<_>>>()?;
+        let servos = servos_for(&spec, &target, source.as_ref(), est).map_err(value)?;
         let rows: Vec<RunRow> = (0..n)
             .into_par_iter()
             .flat_map_iter(|i| {

@@ -64,7 +64,7 @@ fn one(scene_path: &Path, method: Method, args: &Args) -> (Cell, Vec<Step>) {
         let scene = &run.scene;
         let servo = run.servo()?;
         let mut plant = run.plant()?;
-        let images = run.report_renderer()?;
+        let images = moment_servo_sim::assemble::report_renderer(scene.camera)?;
         let mcap = args.mcap.then(|| McapOut { path: dir.join("run.mcap"), scene: mcap_scene(scene, method) });
         let (summary, _, steps) = run_to_dir_with(&servo, &mut plant, &scene.name, &scene.desired.c_t_o, Some(&images), &dir, mcap)
             .with_context(|| format!("writing {}", dir.display()))?;

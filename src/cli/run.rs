@@ -76,8 +76,8 @@ pub enum Backend {
 /// name), else the scene's network, checked against the scene's target
 /// ([`moment_servo_workbench::resolve::scene_estimator`]).
 pub fn estimator(method: Method, scene: &Scene, net: Option<&Path>) -> Result<Option<NnTilt>> {
-    let net = net.map(resolve::open_net).transpose().with_context(|| format!("method {} needs a tilt network", method.name()))?;
-    resolve::scene_estimator(method, scene, net).with_context(|| format!("method {} needs a tilt network", method.name()))
+    let est = || resolve::scene_estimator(method, scene, net.map(resolve::open_net).transpose()?);
+    est().with_context(|| format!("method {} needs a tilt network", method.name()))
 }
 
 pub fn run(args: Args) -> Result<()> {
@@ -157,8 +157,7 @@ fn write_camera_info(scene: &Scene, distortion: Option<moment_servo_vision::lens
 fn report_images(scene: &Scene) -> Result<Option<Box<dyn ImageSource>>> {
     #[cfg(feature = "sim")]
     {
-        use moment_servo_sim::render::{CpuRenderer, Renderer};
-        Ok(Some(Box::new(Renderer::Cpu(CpuRenderer::new(scene.camera, 4)?))))
+        Ok(Some(Box::new(moment_servo_sim::assemble::report_renderer(scene.camera)?)))
     }
     #[cfg(not(feature = "sim"))]
     {

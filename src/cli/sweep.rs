@@ -162,17 +162,7 @@ pub fn run(args: Args) -> Result<()> {
             .unwrap_or_else(|_| ProgressStyle::default_bar()),
     );
     let est = nn.as_ref().map(|n| n as &dyn TiltEstimator);
-    // Every method's loop is set up before any run: one that cannot be (no
-    // estimator, a desired view without features) fails the sweep.
-    let servos = spec
-        .methods
-        .iter()
-        .map(|&m| {
-            moment_servo_workbench::sweep::servo_for(&spec, m, &target, source.as_ref(), est)
-                .map(|s| (m, s))
-                .with_context(|| format!("sweep: method {}", m.name()))
-        })
-        .collect::<Result<Vec<_>>>()?;
+    let servos = moment_servo_workbench::sweep::servos_for(&spec, &target, source.as_ref(), est).context("sweep")?;
     let t0 = std::time::Instant::now();
     let rows: Vec<RunRow> = indices
         .par_iter()

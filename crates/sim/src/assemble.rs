@@ -98,9 +98,6 @@ pub struct SimRun {
     /// What images the run (`run` prints it).
     pub source_desc: String,
     pub estimator: Option<NnTilt>,
-    /// The camera that images the run: the scene's realistic model, or the
-    /// ideal camera.
-    pub camera: CameraModel,
 }
 
 impl SimRun {
@@ -108,16 +105,8 @@ impl SimRun {
     /// not fit fails before anything is rendered), then the source.
     pub fn new(scene: Scene, spec: RunSpec) -> Result<Self, AssembleError> {
         let estimator = resolve::scene_estimator(spec.method, &scene, spec.net)?;
-        let camera = resolve::camera_model(&scene, spec.imaging, spec.ideal_camera);
         let (source, source_desc) = scene_source(&scene, spec.imaging, spec.supersample, spec.ideal_camera)?;
-        Ok(Self { scene, method: spec.method, source, source_desc, estimator, camera })
-    }
-
-    /// The run with `source` in place of the one the scene's camera would
-    /// give (a test's own renderer).
-    pub fn with_source(scene: Scene, method: Method, source: Box<dyn MomentSource>, net: Option<Net>) -> Result<Self, AssembleError> {
-        let estimator = resolve::scene_estimator(method, &scene, net)?;
-        Ok(Self { scene, method, source, source_desc: "the source given".into(), estimator, camera: CameraModel::Ideal })
+        Ok(Self { scene, method: spec.method, source, source_desc, estimator })
     }
 
     /// The estimator as the loop takes it.
@@ -141,10 +130,10 @@ impl SimRun {
     pub fn plant(&self) -> Result<RobotPlant, SimError> {
         Ok(RobotPlant::new(SimWorld::for_scene(&self.scene, SimConfig::default())?))
     }
+}
 
-    /// The renderer of the run's report images: the ideal CPU twin at 4 x 4
-    /// samples per pixel.
-    pub fn report_renderer(&self) -> Result<Renderer, RenderError> {
-        Ok(Renderer::Cpu(CpuRenderer::new(self.scene.camera, 4)?))
-    }
+/// The renderer of a run's report images (the initial, desired and final
+/// views): the ideal CPU twin at 4 x 4 samples per pixel on `cam`.
+pub fn report_renderer(cam: Intrinsics) -> Result<Renderer, RenderError> {
+    Ok(Renderer::Cpu(CpuRenderer::new(cam, 4)?))
 }

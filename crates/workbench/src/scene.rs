@@ -651,11 +651,10 @@ impl Scene {
                     }
                     other => return Err(c.invalid("model", format!("`ideal` or `jai`, got `{other}`"))),
                 };
-                let cam = if explicit || !matches!(cm, CameraModel::Realistic(_)) {
-                    cam
-                } else {
-                    let CameraModel::Realistic(m) = cm else { unreachable!() };
-                    Intrinsics::from_sensor(cam.width, cam.height, m.pixel_m, m.focal_m)
+                // Without given intrinsics, the realistic camera's come from its sensor.
+                let cam = match cm {
+                    CameraModel::Realistic(m) if !explicit => Intrinsics::from_sensor(cam.width, cam.height, m.pixel_m, m.focal_m),
+                    _ => cam,
                 };
                 c.finish()?;
                 (cam, cm)

@@ -205,7 +205,7 @@ impl RunRow {
         let num = |i: usize| -> Result<f64, RowError> {
             f[i].parse::<f64>().map_err(|_| RowError::NotNumber { field: i + 1, text: f[i].into() })
         };
-        let method: Method = serde_json::from_value(serde_json::Value::String(f[1].into())).map_err(|_| RowError::Method(f[1].into()))?;
+        let method = Method::from_name(f[1]).ok_or_else(|| RowError::Method(f[1].into()))?;
         let reason: StopReason =
             serde_json::from_value(serde_json::Value::String(f[8].into())).map_err(|_| RowError::Reason(f[8].into()))?;
         let index = f[0].parse::<usize>().map_err(|_| RowError::Index(f[0].into()))?;
@@ -251,6 +251,31 @@ pub fn servo_for<'a>(
         config.law.inverse = inverse;
     }
     Servo::new(config, target, source, estimator, &desired_c_t_o(spec.z_d_m))
+}
+
+/// A method of a sweep whose loop cannot be set up ([`servos_for`]).
+#[derive(Debug, thiserror::Error)]
+#[error("method {method}: {source}")]
+pub struct MethodSetupError {
+    pub method: Method,
+    pub source: ServoError,
+}
+
+/// The loop of every method of the sweep ([`servo_for`]), set up before
+/// any run: a method that cannot be set up fails the whole sweep, never a
+/// row of failures per start.
+pub fn servos_for<'a>(
+    spec: &SweepSpec,
+    target: &'a Target,
+    source: &'a dyn MomentSource,
+    estimator: Option<&'a dyn TiltEstimator>,
+) -> Result<Vec<(Method, Servo<'a>)>, MethodSetupError> {
+    spec.methods
+        .iter()
+        .map(|&method| {
+            servo_for(spec, method, target, source, estimator).map(|s| (method, s)).map_err(|source| MethodSetupError { method, source })
+        })
+        .collect()
 }
 
 /// Runs `method`'s loop ([`servo_for`]) from one initial pose on the free camera.
