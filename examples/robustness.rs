@@ -145,17 +145,10 @@ fn main() {
         .collect();
     let n = args.n;
     let spec = SweepSpec {
-        target: sc.target.name.clone(),
-        methods: methods.clone(),
-        n,
-        seed: 1,
-        images: "robustness".into(),
         z_d_m: sc.depth_m,
         gain: sc.gain,
         period_s: sc.period_s,
-        unsaturated: false,
-        border_margin_px: moment_servo_core::servo::StopRules::default().border_margin_px,
-        inverse: None,
+        ..SweepSpec::new(&sc.target.name, methods.clone(), n, 1, "robustness".into())
     };
     let mut csv = String::from("condition,");
     csv.push_str(moment_servo_workbench::sweep::CSV_HEADER);

@@ -9,19 +9,7 @@ fn main() {
     let src = ExactCamera { cam };
     for name in ["star", "whale"] {
         let t = Target::by_name(name).unwrap();
-        let spec = SweepSpec {
-            target: name.into(),
-            methods: vec![Method::TAHRI2005],
-            n: 1,
-            seed: 0,
-            images: "exact".into(),
-            z_d_m: 0.1,
-            gain: 0.6,
-            period_s: 0.05,
-            unsaturated: false,
-            border_margin_px: 1.0,
-            inverse: None,
-        };
+        let spec = SweepSpec::new(name, vec![Method::TAHRI2005], 1, 0, "exact".into());
         for (tilt, z, dx, roll) in [
             (0.0, 0.11, 0.0, 0.0),
             (0.0, 0.1, 0.005, 0.0),

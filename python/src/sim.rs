@@ -13,9 +13,11 @@ use moment_servo_core::servo::{Method, Plant, Step};
 use moment_servo_core::target::Target;
 use moment_servo_sim::assemble::{AssembleError, RunSpec, SimRun};
 use moment_servo_sim::render::Renderer;
-use moment_servo_workbench::resolve::{self, Imaging, Net};
+use moment_servo_workbench::resolve::{self, Net};
 use moment_servo_workbench::scene::{Scene, desired_c_t_o};
-use moment_servo_workbench::sweep::{RunRow, SweepSpec, initial_pose, parse_runs_csv, run_one, runs_csv, servos_for, stats, summary_md};
+use moment_servo_workbench::sweep::{
+    RunRow, SweepSpec, images_label, initial_pose, parse_runs_csv, run_one, runs_csv, servos_for, stats, summary_md,
+};
 use numpy::{IntoPyArray, PyArray2};
 use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyList};
@@ -205,19 +207,7 @@ fn sweep<'py>(
     let (spec, rows, stats_json, md): SweepOut = py.detach(move || -> PyResult<SweepOut> {
         let cam = Intrinsics::default();
         let (source, images) = source_described(imaging, cam, supersample)?;
-        let spec = SweepSpec {
-            target: target.name.clone(),
-            methods: methods.clone(),
-            n,
-            seed,
-            images: if imaging == Imaging::Exact { "exact".into() } else { images },
-            z_d_m: 0.1,
-            gain: 0.6,
-            period_s: 0.05,
-            unsaturated: false,
-            border_margin_px: moment_servo_core::servo::StopRules::default().border_margin_px,
-            inverse: None,
-        };
+        let spec = SweepSpec::new(&target.name, methods.clone(), n, seed, images_label(imaging, images));
         let est = nn.as_ref().map(|e| e as &dyn moment_servo_core::servo::TiltEstimator);
         let servos = servos_for(&spec, &target, source.as_ref(), est).map_err(value)?;
         let rows: Vec<RunRow> = (0..n)

@@ -9,7 +9,7 @@ use moment_servo_core::estimator::NnTilt;
 use moment_servo_core::servo::{Method, TiltEstimator};
 use moment_servo_core::target::Target;
 use moment_servo_workbench::resolve;
-use moment_servo_workbench::sweep::{RunRow, SweepSpec, initial_pose, run_one};
+use moment_servo_workbench::sweep::{RunRow, SweepSpec, images_label, initial_pose, run_one};
 use rayon::prelude::*;
 use std::path::{Path, PathBuf};
 
@@ -130,17 +130,10 @@ pub fn run(args: Args) -> Result<()> {
         None
     };
     let spec = SweepSpec {
-        target: target.name.clone(),
-        methods: args.methods.clone(),
-        n: args.n,
-        seed: args.seed,
-        images: if args.renderer == Imaging::Exact { "exact".into() } else { images.clone() },
-        z_d_m: 0.1,
-        gain: 0.6,
-        period_s: 0.05,
         unsaturated: args.unsaturated,
         border_margin_px: args.border_margin_px,
         inverse: args.inverse,
+        ..SweepSpec::new(&target.name, args.methods.clone(), args.n, args.seed, images_label(args.renderer, images.clone()))
     };
     ensure!(spec.border_margin_px.is_finite(), "--border-margin-px must be a finite number of pixels");
     let shard = args.shard.as_deref().map(parse_shard).transpose()?;

@@ -77,6 +77,34 @@ fn default_border_margin() -> f64 {
     moment_servo_core::servo::StopRules::default().border_margin_px
 }
 
+impl SweepSpec {
+    /// A sweep of the paper's loop: `n` starts from `seed` for each of
+    /// `methods` on `target`, imaged as `images` says, with Z_d = 0.1 m,
+    /// gain 0.6, a 50 ms period, the saturated law, the loop's default
+    /// field-of-view margin and each method's own inversion of J.
+    pub fn new(target: &str, methods: Vec<Method>, n: usize, seed: u64, images: String) -> Self {
+        SweepSpec {
+            target: target.into(),
+            methods,
+            n,
+            seed,
+            images,
+            z_d_m: 0.1,
+            gain: 0.6,
+            period_s: 0.05,
+            unsaturated: false,
+            border_margin_px: default_border_margin(),
+            inverse: None,
+        }
+    }
+}
+
+/// The `images` of a sweep's spec: `exact` for the analytic camera, else
+/// the rasterizer's `description`.
+pub fn images_label(imaging: crate::resolve::Imaging, description: String) -> String {
+    if imaging == crate::resolve::Imaging::Exact { "exact".into() } else { description }
+}
+
 /// One initial pose.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct InitialPose {

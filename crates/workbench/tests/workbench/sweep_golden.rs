@@ -16,19 +16,7 @@ use rayon::prelude::*;
 use std::collections::BTreeMap;
 
 fn spec(target: &str, methods: Vec<Method>, n: usize) -> SweepSpec {
-    SweepSpec {
-        target: target.into(),
-        methods,
-        n,
-        seed: 1,
-        images: "exact".into(),
-        z_d_m: 0.1,
-        gain: 0.6,
-        period_s: 0.05,
-        unsaturated: false,
-        border_margin_px: 1.0,
-        inverse: None,
-    }
+    SweepSpec::new(target, methods, n, 1, "exact".into())
 }
 
 fn net(target: &Target) -> NnTilt {
