@@ -47,7 +47,7 @@ use crate::frame::FrameView;
 use crate::lens::Distortion;
 use moment_servo_core::camera::{Intrinsics, NormalizedPoint, PixelPoint};
 use moment_servo_core::moments::{Moments, triangle_index, triangle_len};
-use std::sync::OnceLock;
+use std::sync::{Arc, OnceLock};
 use thiserror::Error;
 
 /// Errors of the pipeline.
@@ -174,13 +174,51 @@ pub struct Pipeline {
     track: Option<Track>,
     template: Option<[f64; 2]>,
     seed: Option<(f64, f64)>,
-    geometry: OnceLock<Vec<Geom>>,
+    geometry: Arc<GeometryCache>,
+}
+
+/// The per-pixel geometry of a camera and distortion, computed row by row
+/// as rows are first read, and shared by the clones of a pipeline.
+#[derive(Debug)]
+struct GeometryCache {
+    cam: Intrinsics,
+    distortion: Distortion,
+    rows: Box<[OnceLock<Box<[Geom]>>]>,
+}
+
+impl GeometryCache {
+    fn new(cam: Intrinsics, distortion: Distortion) -> Arc<Self> {
+        Arc::new(Self { cam, distortion, rows: (0..cam.height).map(|_| OnceLock::new()).collect() })
+    }
+
+    /// Row v's geometry.
+    fn row(&self, v: usize) -> &[Geom] {
+        self.rows[v]
+            .get_or_init(|| (0..self.cam.width).map(|u| pixel_geometry(&self.cam, &self.distortion, f64::from(u), v as f64)).collect())
+    }
 }
 
 impl Clone for Pipeline {
     fn clone(&self) -> Self {
-        Self { config: self.config, cam: self.cam, track: self.track, template: self.template, seed: self.seed, geometry: OnceLock::new() }
+        Self {
+            config: self.config,
+            cam: self.cam,
+            track: self.track,
+            template: self.template,
+            seed: self.seed,
+            geometry: self.geometry.clone(),
+        }
     }
+}
+
+/// A run of pixels beyond the threshold: row y, columns x0..x1 (searched
+/// rectangle coordinates), and its component's label.
+#[derive(Debug, Clone, Copy)]
+struct Run {
+    y: usize,
+    x0: usize,
+    x1: usize,
+    label: u32,
 }
 
 /// A candidate component's statistics.
@@ -284,21 +322,39 @@ impl LevelFit {
         if samples.len() < 30 {
             return Some(Self::constant(med));
         }
-        let solve = |keep: &dyn Fn(&(f64, f64, f64)) -> bool| -> Option<LevelFit> {
-            let mut a = nalgebra::Matrix6::<f64>::zeros();
-            let mut b = nalgebra::Vector6::<f64>::zeros();
-            for s in samples.iter().filter(|s| keep(s)) {
-                let r = nalgebra::Vector6::new(1.0, s.0, s.1, s.0 * s.0, s.0 * s.1, s.1 * s.1);
-                a += r * r.transpose();
-                b += r * s.2;
+        // The normal equations A c = b, A = sum r r^T (its upper triangle,
+        // mirrored), b = sum r level, r = (1, x, y, x^2, xy, y^2), over the
+        // samples `keep` takes.
+        let solve = |keep: &[bool]| -> Option<LevelFit> {
+            let mut a = [0.0f64; 21];
+            let mut b = [0.0f64; 6];
+            for (s, _) in samples.iter().zip(keep).filter(|(_, k)| **k) {
+                let r = [1.0, s.0, s.1, s.0 * s.0, s.0 * s.1, s.1 * s.1];
+                let mut k = 0;
+                for i in 0..6 {
+                    for j in i..6 {
+                        a[k] += r[i] * r[j];
+                        k += 1;
+                    }
+                    b[i] += r[i] * s.2;
+                }
             }
-            let c = a.cholesky()?.solve(&b);
+            let mut m = nalgebra::Matrix6::<f64>::zeros();
+            let mut k = 0;
+            for i in 0..6 {
+                for j in i..6 {
+                    (m[(i, j)], m[(j, i)]) = (a[k], a[k]);
+                    k += 1;
+                }
+            }
+            let c = m.cholesky()?.solve(&nalgebra::Vector6::from(b));
             Some(LevelFit { c: [c[0], c[1], c[2], c[3], c[4], c[5]] })
         };
-        let first = solve(&|_| true).unwrap_or(Self::constant(med));
-        let mut dev: Vec<f64> = samples.iter().map(|s| (s.2 - first.at(s.0, s.1)).abs()).collect();
-        let mad = median(&mut dev)?.max(1e-9);
-        Some(solve(&|s| (s.2 - first.at(s.0, s.1)).abs() <= 3.0 * 1.4826 * mad).unwrap_or(first))
+        let first = solve(&vec![true; samples.len()]).unwrap_or(Self::constant(med));
+        let dev: Vec<f64> = samples.iter().map(|s| (s.2 - first.at(s.0, s.1)).abs()).collect();
+        let mad = median(&mut dev.clone())?.max(1e-9);
+        let keep: Vec<bool> = dev.iter().map(|d| *d <= 3.0 * 1.4826 * mad).collect();
+        Some(solve(&keep).unwrap_or(first))
     }
 }
 
@@ -315,39 +371,44 @@ fn median(v: &mut [f64]) -> Option<f64> {
 /// such pixels), two passes over a w x h grid; beyond the grid counts as false
 /// when `edge_false`, else as true.
 fn chessboard(inside: &[bool], w: usize, h: usize, edge_false: bool) -> Vec<u32> {
+    // On a grid padded by one pixel of the outside's value, so that the
+    // neighbours need no bounds.
     let big = (w + h) as u32;
-    let mut d: Vec<u32> = inside.iter().map(|&b| if b { big } else { 0 }).collect();
     let edge = if edge_false { 0 } else { big };
-    let at = |d: &[u32], x: isize, y: isize| -> u32 {
-        if x < 0 || y < 0 || x >= w as isize || y >= h as isize { edge } else { d[y as usize * w + x as usize] }
-    };
-    for y in 0..h as isize {
-        for x in 0..w as isize {
-            let i = y as usize * w + x as usize;
+    let pw = w + 2;
+    let mut d = vec![edge; pw * (h + 2)];
+    for y in 0..h {
+        for x in 0..w {
+            d[(y + 1) * pw + x + 1] = if inside[y * w + x] { big } else { 0 };
+        }
+    }
+    for y in 1..=h {
+        for x in 1..=w {
+            let i = y * pw + x;
             if d[i] == 0 {
                 continue;
             }
-            let m = at(&d, x - 1, y).min(at(&d, x - 1, y - 1)).min(at(&d, x, y - 1)).min(at(&d, x + 1, y - 1));
+            let m = d[i - 1].min(d[i - pw - 1]).min(d[i - pw]).min(d[i - pw + 1]);
             d[i] = d[i].min(m.saturating_add(1));
         }
     }
-    for y in (0..h as isize).rev() {
-        for x in (0..w as isize).rev() {
-            let i = y as usize * w + x as usize;
+    for y in (1..=h).rev() {
+        for x in (1..=w).rev() {
+            let i = y * pw + x;
             if d[i] == 0 {
                 continue;
             }
-            let m = at(&d, x + 1, y).min(at(&d, x + 1, y + 1)).min(at(&d, x, y + 1)).min(at(&d, x - 1, y + 1));
+            let m = d[i + 1].min(d[i + pw + 1]).min(d[i + pw]).min(d[i + pw - 1]);
             d[i] = d[i].min(m.saturating_add(1));
         }
     }
-    d
+    (0..w * h).map(|i| d[(i / w + 1) * pw + i % w + 1]).collect()
 }
 
 impl Pipeline {
     /// A pipeline for frames of the camera `cam`.
     pub fn new(config: PipelineConfig, cam: Intrinsics) -> Self {
-        Self { config, cam, track: None, template: None, seed: None, geometry: OnceLock::new() }
+        Self { config, cam, track: None, template: None, seed: None, geometry: GeometryCache::new(cam, config.distortion) }
     }
 
     /// The intrinsics the pipeline maps pixels with.
@@ -405,20 +466,6 @@ impl Pipeline {
         self.config.gate_px.max((t.pixels as f64).sqrt() / 2.0)
     }
 
-    fn geometry(&self) -> &[Geom] {
-        self.geometry.get_or_init(|| {
-            let (w, h) = (self.cam.width as usize, self.cam.height as usize);
-            let d = self.config.distortion;
-            let mut g = Vec::with_capacity(w * h);
-            for v in 0..h {
-                for u in 0..w {
-                    g.push(pixel_geometry(&self.cam, &d, u as f64, v as f64));
-                }
-            }
-            g
-        })
-    }
-
     /// Segments one frame and returns the target region's moments (order
     /// `order`, normalized, undistorted when configured) and the region.
     pub fn process(&mut self, f: &FrameView, order: usize) -> Result<(Moments, Region), SegmentError> {
@@ -457,62 +504,72 @@ impl Pipeline {
             (Threshold::Otsu, Some(tr)) => tr.mid,
             (Threshold::Otsu, None) => otsu(&s).ok_or_else(|| SegmentError::NoRegion("a uniform frame".into()))?,
         };
-        // Components, two-pass union-find, 8-connected.
-        let mut label = vec![u32::MAX; sw * sh];
+        // Components, 8-connected: the runs of pixels beyond t in each row,
+        // a run joined (union-find) to every run of the row above that it
+        // touches (overlapping or diagonal: [x0 - 1, x1 + 1)).
+        let mut runs: Vec<Run> = Vec::new();
         let mut parent: Vec<u32> = Vec::new();
+        let mut above = 0..0;
         for y in 0..sh {
-            for x in 0..sw {
-                let i = y * sw + x;
-                if !(s[i] > t) {
+            let row = &s[y * sw..(y + 1) * sw];
+            let here = runs.len();
+            let mut x = 0;
+            while x < sw {
+                if !(row[x] > t) {
+                    x += 1;
                     continue;
                 }
+                let x0 = x;
+                while x < sw && row[x] > t {
+                    x += 1;
+                }
                 let mut l = u32::MAX;
-                let nb = [
-                    (x > 0).then(|| i - 1),
-                    (y > 0 && x > 0).then(|| i - sw - 1),
-                    (y > 0).then(|| i - sw),
-                    (y > 0 && x + 1 < sw).then(|| i - sw + 1),
-                ];
-                for j in nb.into_iter().flatten() {
-                    let lj = label[j];
-                    if lj == u32::MAX {
+                for k in above.clone() {
+                    let r: &Run = &runs[k];
+                    if r.x1 < x0 || r.x0 > x {
                         continue;
                     }
+                    let lk = find(&mut parent, r.label);
                     if l == u32::MAX {
-                        l = find(&mut parent, lj);
-                    } else {
-                        let (a, b) = (find(&mut parent, l), find(&mut parent, lj));
-                        if a != b {
-                            parent[a.max(b) as usize] = a.min(b);
-                            l = a.min(b);
-                        }
+                        l = lk;
+                    } else if lk != l {
+                        let (a, b) = (l.min(lk), l.max(lk));
+                        parent[b as usize] = a;
+                        l = a;
                     }
                 }
                 if l == u32::MAX {
                     l = parent.len() as u32;
                     parent.push(l);
                 }
-                label[i] = l;
+                runs.push(Run { y, x0, x1: x, label: l });
             }
+            above = here..runs.len();
         }
         let mut comps: Vec<Comp> = vec![Comp::default(); parent.len()];
         let (fw, fh) = (f.width, f.height);
-        for y in 0..sh {
-            for x in 0..sw {
-                let i = y * sw + x;
-                if label[i] == u32::MAX {
-                    continue;
-                }
-                let r = find(&mut parent, label[i]);
-                label[i] = r;
-                let c = &mut comps[r as usize];
-                let (u, v) = (f.x0 + sx0 + x, f.y0 + sy0 + y);
-                if c.n == 0 {
-                    c.bbox = [u, v, u, v];
-                }
-                c.n += 1;
-                c.bbox = [c.bbox[0].min(u), c.bbox[1].min(v), c.bbox[2].max(u), c.bbox[3].max(v)];
-                c.touches |= u == 0 || v == 0 || u + 1 == fw || v + 1 == fh;
+        let tracking = self.track.is_some();
+        for k in 0..runs.len() {
+            let r = find(&mut parent, runs[k].label);
+            runs[k].label = r;
+            let Run { y, x0, x1, .. } = runs[k];
+            let c = &mut comps[r as usize];
+            let (u0, u1, v) = (f.x0 + sx0 + x0, f.x0 + sx0 + x1 - 1, f.y0 + sy0 + y);
+            let len = x1 - x0;
+            if c.n == 0 {
+                c.bbox = [u0, v, u1, v];
+            }
+            c.n += len;
+            c.bbox = [c.bbox[0].min(u0), c.bbox[1].min(v), c.bbox[2].max(u1), c.bbox[3].max(v)];
+            c.touches |= u0 == 0 || v == 0 || u1 + 1 == fw || v + 1 == fh;
+            if tracking {
+                // The shape numbers are for acquiring: n and the centroid suffice.
+                c.sums[0] += len as f64;
+                c.sums[1] += (u0 + u1) as f64 * len as f64 / 2.0;
+                c.sums[2] += v as f64 * len as f64;
+                continue;
+            }
+            for u in u0..=u1 {
                 let (xf, yf) = (u as f64, v as f64);
                 let (x2, y2) = (xf * xf, yf * yf);
                 let terms = [
@@ -602,12 +659,18 @@ impl Pipeline {
         let bx1 = (comp.bbox[2] + grow).min(f.x0 + f.w - 1);
         let by1 = (comp.bbox[3] + grow).min(f.y0 + f.h - 1);
         let (bw, bh) = (bx1 - bx0 + 1, by1 - by0 + 1);
-        let lab_at = |u: usize, v: usize| -> bool {
-            // Pixels outside the searched rectangle are not the region.
-            let (x, y) = (u as isize - (f.x0 + sx0) as isize, v as isize - (f.y0 + sy0) as isize);
-            x >= 0 && y >= 0 && (x as usize) < sw && (y as usize) < sh && label[y as usize * sw + x as usize] == chosen as u32
-        };
-        let mut region: Vec<bool> = (0..bw * bh).map(|i| lab_at(bx0 + i % bw, by0 + i / bw)).collect();
+        // The chosen component's runs, within the box (pixels outside the
+        // searched rectangle are not the region).
+        let mut region = vec![false; bw * bh];
+        for r in runs.iter().filter(|r| r.label == chosen as u32) {
+            let (v, u0, u1) = (f.y0 + sy0 + r.y, f.x0 + sx0 + r.x0, f.x0 + sx0 + r.x1);
+            if (by0..=by1).contains(&v) {
+                let (a, b) = (u0.max(bx0), u1.min(bx1 + 1));
+                if a < b {
+                    region[(v - by0) * bw + a - bx0..(v - by0) * bw + b - bx0].fill(true);
+                }
+            }
+        }
         // Fill holes: background reachable from the box's edge (4-connected) stays.
         let mut outside = vec![false; bw * bh];
         let mut stack: Vec<usize> =
@@ -633,7 +696,8 @@ impl Pipeline {
         let d_in = chessboard(&region, bw, bh, true);
         let not_region: Vec<bool> = region.iter().map(|&b| !b).collect();
         let d_out = chessboard(&not_region, bw, bh, false);
-        let val = |i: usize| level(f.get(bx0 + i % bw - f.x0, by0 + i / bw - f.y0));
+        let vals: Vec<f64> = (0..bw * bh).map(|i| level(f.get(bx0 + i % bw - f.x0, by0 + i / bw - f.y0))).collect();
+        let val = |i: usize| vals[i];
         let (uc, vc) = comp.centroid();
         let scale = ((bw.max(bh)) as f64 / 2.0).max(1.0);
         let (mut fgs, mut bgs, mut all) = (Vec::new(), Vec::new(), Vec::new());
@@ -663,13 +727,13 @@ impl Pipeline {
             return Err(SegmentError::NoRegion(format!("the region's level {fg:.1} DN is not above its surroundings' {bg:.1} DN")));
         }
         // Weights and moments.
-        let n = triangle_len(order);
-        let mut m = vec![0.0; n];
+        let mut sums = MomentSums::new(order);
         let mut weights = vec![0f32; bw * bh];
         let plain = cfg.distortion.is_none() || !cfg.correct_distortion;
-        let geom = if plain { None } else { Some(self.geometry()) };
-        let mut px = vec![0.0; order + 1];
-        let mut py = vec![0.0; order + 1];
+        if !plain && self.geometry.distortion != cfg.distortion {
+            self.geometry = GeometryCache::new(self.cam, cfg.distortion);
+        }
+        let geom = if plain { None } else { Some(&*self.geometry) };
         let mut cnt = 0usize;
         let (mut cu, mut cv) = (0.0, 0.0);
         // The next frame's threshold, and this region's pixels beyond it.
@@ -700,10 +764,10 @@ impl Pipeline {
             weights[i] = w as f32;
             let (u, v) = (bx0 + i % bw, by0 + i / bw);
             let g = match geom {
-                Some(g) => g[v * fw + u],
+                Some(g) => g.row(v)[u],
                 None => pixel_geometry(&self.cam, &Distortion::NONE, u as f64, v as f64),
             };
-            accumulate(&mut m, order, w, &g, &mut px, &mut py);
+            sums.add(w, &g);
         }
         let centroid = (cu / cnt as f64, cv / cnt as f64);
         let motion = self.track.map_or((0.0, 0.0), |tr| (centroid.0 - tr.centroid.0, centroid.1 - tr.centroid.1));
@@ -729,7 +793,7 @@ impl Pipeline {
             weights,
             weights_box: [bx0, by0, bx1, by1],
         };
-        Ok((Moments::from_data(order, m), region))
+        Ok((Moments::from_data(order, sums.moments()), region))
     }
 }
 
@@ -745,35 +809,110 @@ fn pixel_geometry(cam: &Intrinsics, d: &Distortion, u: f64, v: f64) -> Geom {
     [p.x, p.y, inv[(0, 0)] / cam.px, inv[(1, 0)] / cam.px, inv[(0, 1)] / cam.py, inv[(1, 1)] / cam.py]
 }
 
-/// Adds one pixel's weighted moments (module doc, step 6).
-fn accumulate(m: &mut [f64], order: usize, w: f64, g: &Geom, px: &mut [f64], py: &mut [f64]) {
-    let [x, y, ax, ay, bx, by] = *g;
-    if !(x.is_finite() && y.is_finite()) {
-        return;
-    }
-    let area = (ax * by - ay * bx).abs() * w;
-    let (cxx, cxy, cyy) = ((ax * ax + bx * bx) / 24.0, (ax * ay + bx * by) / 12.0, (ay * ay + by * by) / 24.0);
-    px[0] = 1.0;
-    py[0] = 1.0;
-    for k in 1..=order {
-        px[k] = px[k - 1] * x;
-        py[k] = py[k - 1] * y;
-    }
-    for nn in 0..=order {
-        for j in 0..=nn {
-            let i = nn - j;
-            let mut f = px[i] * py[j];
-            if i >= 2 {
-                f += cxx * (i * (i - 1)) as f64 * px[i - 2] * py[j];
-            }
-            if j >= 2 {
-                f += cyy * (j * (j - 1)) as f64 * px[i] * py[j - 2];
-            }
-            if i >= 1 && j >= 1 {
-                f += cxy * (i * j) as f64 * px[i - 1] * py[j - 1];
-            }
-            m[triangle_index(i, j)] += area * f;
+/// The sums behind the moments of step 6, by family: with A = |a x b| w a
+/// pixel's weighted area and f = x^i y^j at its centre,
+/// S_ij = sum A f, and the second-order terms Sxx_ij = sum A c_xx f,
+/// Syy_ij = sum A c_yy f, Sxy_ij = sum A c_xy f (c_xx = (a_x^2 + b_x^2)/24,
+/// c_yy = (a_y^2 + b_y^2)/24, c_xy = (a_x a_y + b_x b_y)/12), each in the
+/// triangular order of [`triangle_index`]. Then
+/// m_ij = S_ij + i(i-1) Sxx_(i-2)j + j(j-1) Syy_i(j-2) + ij Sxy_(i-1)(j-1)
+/// ([`MomentSums::moments`]): the same sum as pixel by pixel, with every
+/// pixel's work a run of multiply-adds.
+struct MomentSums {
+    order: usize,
+    s: Vec<f64>,
+    sxx: Vec<f64>,
+    syy: Vec<f64>,
+    sxy: Vec<f64>,
+    px: Vec<f64>,
+    py: Vec<f64>,
+    /// One pixel's monomials x^i y^j, in triangular order.
+    f: Vec<f64>,
+}
+
+impl MomentSums {
+    fn new(order: usize) -> Self {
+        let low = if order >= 2 { triangle_len(order - 2) } else { 0 };
+        Self {
+            order,
+            s: vec![0.0; triangle_len(order)],
+            sxx: vec![0.0; low],
+            syy: vec![0.0; low],
+            sxy: vec![0.0; low],
+            px: vec![0.0; order + 1],
+            py: vec![0.0; order + 1],
+            f: vec![0.0; triangle_len(order)],
         }
+    }
+
+    /// Adds one pixel of weight `w` and geometry `g` (module doc, step 6).
+    fn add(&mut self, w: f64, g: &Geom) {
+        let [x, y, ax, ay, bx, by] = *g;
+        if !(x.is_finite() && y.is_finite()) {
+            return;
+        }
+        let area = (ax * by - ay * bx).abs() * w;
+        let (px, py) = (&mut self.px, &mut self.py);
+        px[0] = 1.0;
+        py[0] = 1.0;
+        for k in 1..=self.order {
+            px[k] = px[k - 1] * x;
+            py[k] = py[k - 1] * y;
+        }
+        let (kxx, kyy, kxy) = (area * (ax * ax + bx * bx) / 24.0, area * (ay * ay + by * by) / 24.0, area * (ax * ay + bx * by) / 12.0);
+        match self.order {
+            // The servo's orders, with the loops' bounds known to the compiler.
+            3 => add_fixed::<10, 3>(self, area, [kxx, kyy, kxy]),
+            5 => add_fixed::<21, 10>(self, area, [kxx, kyy, kxy]),
+            _ => add_fixed::<0, 0>(self, area, [kxx, kyy, kxy]),
+        }
+    }
+
+    /// The moments m_ij of the sums.
+    fn moments(&self) -> Vec<f64> {
+        let mut m = self.s.clone();
+        for n in 2..=self.order {
+            for j in 0..=n {
+                let i = n - j;
+                let k = triangle_index(i, j);
+                if i >= 2 {
+                    m[k] += (i * (i - 1)) as f64 * self.sxx[triangle_index(i - 2, j)];
+                }
+                if j >= 2 {
+                    m[k] += (j * (j - 1)) as f64 * self.syy[triangle_index(i, j - 2)];
+                }
+                if i >= 1 && j >= 1 {
+                    m[k] += (i * j) as f64 * self.sxy[triangle_index(i - 1, j - 1)];
+                }
+            }
+        }
+        m
+    }
+}
+
+/// [`MomentSums::add`] after the powers: the monomials f in triangular
+/// order (those of total order <= order - 2 first: the second-order
+/// families'), then S += A f and Sxx, Syy, Sxy += (k_xx, k_yy, k_xy) f.
+/// `N` and `L` are the two triangles' lengths when known (0: any order).
+#[inline(always)]
+fn add_fixed<const N: usize, const L: usize>(m: &mut MomentSums, area: f64, [kxx, kyy, kxy]: [f64; 3]) {
+    let (n, l) = if N == 0 { (m.s.len(), m.sxx.len()) } else { (N, L) };
+    let mut k = 0;
+    for o in 0..=m.order {
+        for j in 0..=o {
+            m.f[k] = m.px[o - j] * m.py[j];
+            k += 1;
+        }
+    }
+    let (f, s) = (&m.f[..n], &mut m.s[..n]);
+    for k in 0..n {
+        s[k] += area * f[k];
+    }
+    let (sxx, syy, sxy) = (&mut m.sxx[..l], &mut m.syy[..l], &mut m.sxy[..l]);
+    for k in 0..l {
+        sxx[k] += kxx * f[k];
+        syy[k] += kyy * f[k];
+        sxy[k] += kxy * f[k];
     }
 }
 
@@ -806,6 +945,43 @@ mod tests {
                 if x * x + y * y <= r * r { fg } else { bg }
             })
             .collect()
+    }
+
+    /// The family sums give each pixel's second-order moment
+    /// |a x b| w (f(c) + (a^T H a + b^T H b) / 24), at every order the
+    /// servo asks for and one it does not.
+    #[test]
+    fn moment_sums_are_the_per_pixel_formula() {
+        let px: Vec<(f64, Geom)> = (0..40)
+            .map(|k| {
+                let t = k as f64;
+                (0.3 + 0.7 * (t * 0.37).sin().abs(), [0.1 * (t * 0.7).sin(), 0.08 * (t * 1.3).cos(), 0.011, 0.0007, -0.0005, 0.009])
+            })
+            .collect();
+        for order in [3, 4, 5] {
+            let mut sums = MomentSums::new(order);
+            let mut want = vec![0.0; triangle_len(order)];
+            for (w, g) in &px {
+                sums.add(*w, g);
+                let [x, y, ax, ay, bx, by] = *g;
+                let area = (ax * by - ay * bx).abs() * w;
+                for n in 0..=order {
+                    for j in 0..=n {
+                        let i = n - j;
+                        let p = |e: usize, v: f64| if e == 0 { 1.0 } else { v.powi(e as i32) };
+                        // Hessian of x^i y^j.
+                        let hxx = if i >= 2 { (i * (i - 1)) as f64 * p(i - 2, x) * p(j, y) } else { 0.0 };
+                        let hyy = if j >= 2 { (j * (j - 1)) as f64 * p(i, x) * p(j - 2, y) } else { 0.0 };
+                        let hxy = if i >= 1 && j >= 1 { (i * j) as f64 * p(i - 1, x) * p(j - 1, y) } else { 0.0 };
+                        let quad = |vx: f64, vy: f64| vx * vx * hxx + 2.0 * vx * vy * hxy + vy * vy * hyy;
+                        want[triangle_index(i, j)] += area * (p(i, x) * p(j, y) + (quad(ax, ay) + quad(bx, by)) / 24.0);
+                    }
+                }
+            }
+            for (k, (a, b)) in sums.moments().iter().zip(&want).enumerate() {
+                assert!((a - b).abs() <= 1e-13 * b.abs().max(1e-12), "order {order}, moment {k}: {a} vs {b}");
+            }
+        }
     }
 
     #[test]

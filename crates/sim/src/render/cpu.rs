@@ -78,51 +78,103 @@ pub(crate) fn apply(h: &Matrix3<f64>, q: &Point2<f64>) -> Point2<f64> {
 
 /// Even-odd scanline fill of a polygon in framebuffer coordinates on the
 /// S x S sub-sample grid, adding the samples inside to the pixel counts.
+///
+/// Sub-row r (at y = (r + 1/2)/S) crosses edge (a, b) when
+/// (a_y <= y) != (b_y <= y), at x = a_x + (y - a_y)(b_x - a_x)/(b_y - a_y);
+/// the crossings, sorted, pair into spans. The edges are bucketed by the
+/// sub-rows they can cross (an active edge list), so a row costs its
+/// crossings, not the outline's length.
 pub(crate) fn fill_polygon(fb: &[Point2<f64>], w: usize, h: usize, s: usize, counts: &mut [u16]) {
     let sf = s as f64;
-    let (ymin, ymax) = fb.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), p| (a.min(p.y), b.max(p.y)));
-    let r0 = ((ymin * sf - 0.5).ceil().max(0.0)) as usize;
-    let r1 = ((ymax * sf - 0.5).floor().min((h * s) as f64 - 1.0)).max(-1.0);
-    if r1 < r0 as f64 {
+    let rows = h * s;
+    let n = fb.len();
+    // (first and one-past-last candidate sub-row, vertex index) of each
+    // edge that is neither horizontal nor off the grid.
+    let mut edges: Vec<(usize, usize, usize)> = Vec::with_capacity(n);
+    for k in 0..n {
+        let (a, b) = (fb[k], fb[(k + 1) % n]);
+        let (lo, hi) = (a.y.min(b.y), a.y.max(b.y));
+        if !(lo < hi) || !lo.is_finite() || !hi.is_finite() {
+            continue;
+        }
+        // One sub-row of slack either side; the exact test below decides.
+        let r0 = ((lo * sf - 0.5).ceil() - 1.0).max(0.0);
+        let r1 = ((hi * sf - 0.5).ceil() + 1.0).min(rows as f64);
+        if r1 > r0 {
+            edges.push((r0 as usize, r1 as usize, k));
+        }
+    }
+    if edges.is_empty() {
         return;
     }
+    edges.sort_unstable_by_key(|e| e.0);
+    let first = edges[0].0;
+    let last = edges.iter().map(|e| e.1).max().unwrap_or(0);
+    let (mut next, mut active): (usize, Vec<(usize, usize, usize)>) = (0, Vec::with_capacity(16));
     let mut xs: Vec<f64> = Vec::with_capacity(16);
-    for r in r0..=r1 as usize {
+    // Whole pixels of a span add S to their count: as a difference row
+    // (+S at the first, -S past the last), summed once per pixel row.
+    let mut diff = vec![0i32; w + 1];
+    let mut dirty = false;
+    for r in first..last {
+        while next < edges.len() && edges[next].0 <= r {
+            active.push(edges[next]);
+            next += 1;
+        }
+        active.retain(|e| e.1 > r);
         let y = (r as f64 + 0.5) / sf;
         xs.clear();
-        for k in 0..fb.len() {
-            let (a, b) = (fb[k], fb[(k + 1) % fb.len()]);
+        for &(_, _, k) in &active {
+            let (a, b) = (fb[k], fb[(k + 1) % n]);
             if (a.y <= y) != (b.y <= y) {
                 xs.push(a.x + (y - a.y) * (b.x - a.x) / (b.y - a.y));
             }
         }
-        xs.sort_by(f64::total_cmp);
-        let row = &mut counts[(r / s) * w..(r / s + 1) * w];
-        for pair in xs.chunks_exact(2) {
-            add_span(row, w, s, pair[0], pair[1]);
+        if xs.len() >= 2 {
+            xs.sort_by(f64::total_cmp);
+            let row = &mut counts[(r / s) * w..(r / s + 1) * w];
+            for pair in xs.chunks_exact(2) {
+                dirty |= add_span(row, &mut diff, w, s, pair[0], pair[1]);
+            }
+        }
+        if dirty && (r % s == s - 1 || r + 1 == last) {
+            let row = &mut counts[(r / s) * w..(r / s + 1) * w];
+            let mut acc = 0i32;
+            for (c, d) in row.iter_mut().zip(diff.iter_mut()) {
+                acc += *d;
+                *d = 0;
+                *c = (i32::from(*c) + acc) as u16;
+            }
+            diff[w] = 0;
+            dirty = false;
         }
     }
 }
 
-/// Adds the sub-samples k with centre (k + 1/2)/S in [xl, xr) to their pixels.
-fn add_span(row: &mut [u16], w: usize, s: usize, xl: f64, xr: f64) {
+/// Adds the sub-samples k with centre (k + 1/2)/S in [xl, xr) to their
+/// pixels: the partial pixels at either end to `row`, the whole ones
+/// between as +S..-S in the difference row `diff` (returns whether it did).
+fn add_span(row: &mut [u16], diff: &mut [i32], w: usize, s: usize, xl: f64, xr: f64) -> bool {
     let sf = s as f64;
     let k0 = (xl * sf - 0.5).ceil().max(0.0);
     let k1 = (xr * sf - 0.5).ceil().min((w * s) as f64);
     if !(k1 > k0) {
-        return;
+        return false;
     }
     let (k0, k1) = (k0 as usize, k1 as usize);
     let (u0, u1) = (k0 / s, (k1 - 1) / s);
     if u0 == u1 {
         row[u0] += (k1 - k0) as u16;
-        return;
+        return false;
     }
     row[u0] += (s * (u0 + 1) - k0) as u16;
-    for c in &mut row[u0 + 1..u1] {
-        *c += s as u16;
-    }
     row[u1] += (k1 - s * u1) as u16;
+    if u1 > u0 + 1 {
+        diff[u0 + 1] += s as i32;
+        diff[u1] -= s as i32;
+        return true;
+    }
+    false
 }
 
 /// Fills a mapped texture: every sub-sample inside the projected quad `corners`
@@ -163,11 +215,44 @@ mod tests {
     #[test]
     fn span_counts_partial_and_full_pixels() {
         let mut row = vec![0u16; 4];
+        let mut diff = vec![0i32; 5];
         // S = 4: samples at (k + 0.5)/4; [0.3, 2.1) holds k = 1..=7 (centres 0.375 .. 1.875) and k = 8 (2.125 > 2.1: no).
-        add_span(&mut row, 4, 4, 0.3, 2.1);
+        assert!(!add_span(&mut row, &mut diff, 4, 4, 0.3, 2.1));
         assert_eq!(row, vec![3, 4, 0, 0]);
         let mut row = vec![0u16; 4];
-        add_span(&mut row, 4, 1, 0.5, 2.5);
+        add_span(&mut row, &mut diff, 4, 1, 0.5, 2.5);
         assert_eq!(row, vec![1, 1, 0, 0]);
+        // Whole pixels between the ends go to the difference row.
+        let mut row = vec![0u16; 4];
+        assert!(add_span(&mut row, &mut diff, 4, 4, 0.3, 3.6));
+        assert_eq!((row, &diff[..]), (vec![3, 0, 0, 2], &[0, 4, 0, -4, 0][..]));
+    }
+
+    /// The filled counts of a polygon equal a per-sample point-in-polygon
+    /// (even-odd) count.
+    #[test]
+    fn fill_matches_the_sample_count() {
+        let poly = [Point2::new(1.3, 0.7), Point2::new(9.6, 2.2), Point2::new(6.1, 8.9), Point2::new(4.0, 3.5), Point2::new(0.4, 7.7)];
+        let (w, h, s) = (11, 10, 4);
+        let mut counts = vec![0u16; w * h];
+        fill_polygon(&poly, w, h, s, &mut counts);
+        let inside = |x: f64, y: f64| {
+            let mut c = false;
+            for k in 0..poly.len() {
+                let (a, b) = (poly[k], poly[(k + 1) % poly.len()]);
+                if (a.y <= y) != (b.y <= y) && x < a.x + (y - a.y) * (b.x - a.x) / (b.y - a.y) {
+                    c = !c;
+                }
+            }
+            c
+        };
+        for v in 0..h {
+            for u in 0..w {
+                let n = (0..s * s)
+                    .filter(|k| inside(u as f64 + ((k % s) as f64 + 0.5) / s as f64, v as f64 + ((k / s) as f64 + 0.5) / s as f64))
+                    .count();
+                assert_eq!(counts[v * w + u] as usize, n, "pixel ({u}, {v})");
+            }
+        }
     }
 }

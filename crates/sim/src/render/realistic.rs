@@ -10,7 +10,8 @@
 //!    texture of 4 mm and 1 mm grain, +-0.06), with distractor shapes on the
 //!    table (rectangles, discs and triangles, white or black, laid out from the
 //!    seed), under an illumination that falls off linearly across the table
-//!    and radially from its centre. Edges are area-integrated (the outlines
+//!    and radially from its centre (evaluated on an 8-pixel grid and
+//!    interpolated: it is smooth to 1e-5 between nodes). Edges are area-integrated (the outlines
 //!    are filled on an 8 x 8 sub-sample grid per pixel by the CPU rasterizer's
 //!    scanline fill), in an undistorted pinhole canvas that covers the
 //!    sensor's undistorted footprint.
@@ -29,9 +30,16 @@
 //!    exposure_fill x full_well, **shot noise** Poisson(lambda) (normal
 //!    N(lambda, lambda) above 30 e-), **read noise** N(0, sigma_read),
 //!    clipping at the full well, **gain** and **dark level**, and
-//!    **quantization** to the bit depth. The noise of pixel (u, v) in frame k
-//!    is drawn from a generator seeded with (seed, k, u, v): deterministic, and
-//!    the same whether the frame is rendered whole or as a window.
+//!    **quantization** to the bit depth. Above 30 e- the two noises are one
+//!    normal draw N(0, lambda + sigma_read^2) (their sum's law), by
+//!    `rand_distr`'s Ziggurat. The noise of pixel (u, v) in frame k is drawn
+//!    from a generator seeded with (seed, k, u, v): deterministic, and the
+//!    same whether the frame is rendered whole or as a window.
+//!
+//! What is static is computed once per camera: the table texture's noise
+//! lattices, and, row by row as rows are first read, where each sensor
+//! pixel reads the canvas and its vignetting. The image stages run in f32
+//! (the moments come from the quantized frame; f32 holds a radiance to 1e-7).
 //!
 //! While the pipeline tracks the target, only the window it searches is
 //! rendered (its moments are the same as a whole frame's: the pipeline reads
@@ -50,7 +58,9 @@ use moment_servo_vision::frame::{Frame, Pixels};
 use moment_servo_vision::segment::{Pipeline, PipelineConfig, Region, SegmentError};
 use moment_servo_vision::sensor::SensorModel;
 use nalgebra::{Isometry3, Point2, Point3, Vector3};
-use std::sync::Mutex;
+use rand::Rng;
+use rand_distr::StandardNormal;
+use std::sync::{Mutex, OnceLock};
 use std::time::Instant;
 
 /// Reflectances of the scene.
@@ -59,6 +69,10 @@ const RHO_CARD: f64 = 0.04;
 const RHO_TABLE: f64 = 0.30;
 /// Border of the card around the target's outline, m.
 const CARD_BORDER_M: f64 = 0.015;
+/// The distortion is checked to invert on every this-th row and column.
+const TAP_CHECK_STEP: usize = 8;
+/// Pitch of the illumination's interpolation grid, pixels.
+const ILLUMINATION_STEP: usize = 8;
 /// Sub-samples per pixel side of the outlines.
 const EDGE_SAMPLES: usize = 8;
 
@@ -69,16 +83,31 @@ struct Distractor {
     rho: f64,
 }
 
+/// A sensor pixel's read of the canvas: its undistorted position on the
+/// canvas is (x + fx, y + fy) (x, y integer, fx, fy in [0, 1)), and
+/// `vignetting` the cos^n(theta) there.
+#[derive(Debug, Clone, Copy)]
+struct Tap {
+    x: u32,
+    y: u32,
+    fx: f32,
+    fy: f32,
+    vignetting: f32,
+}
+
 /// The realistic camera as a moment and image source.
 #[derive(Debug)]
 pub struct RealisticCamera {
     cam: Intrinsics,
-    pub model: SensorModel,
+    model: SensorModel,
     /// The control period, s (the camera's velocity is the last step's motion over it).
     pub period_s: f64,
     canvas: Intrinsics,
-    /// Per sensor pixel: the canvas coordinates of its undistorted position, and r^2 there.
-    remap: Vec<[f32; 3]>,
+    /// Per sensor row, computed as it is first read: where each pixel reads
+    /// the canvas, and its vignetting.
+    taps: Box<[OnceLock<Box<[Tap]>>]>,
+    /// The table's two octaves of value noise, on their lattices.
+    texture: [Lattice; 2],
     card_margin: f64,
     distractors: Vec<Distractor>,
     shading: (f64, f64),
@@ -91,6 +120,8 @@ struct State {
     frame: u64,
     last_pose: Option<Isometry3<f64>>,
     last_region: Option<Region>,
+    /// The last frame segmented, as the servo saw it.
+    last_frame: Option<Frame>,
 }
 
 /// 8 bits of a frame (the top 8 of its bit depth) as an image of its window.
@@ -103,19 +134,75 @@ fn hash_noise(seed: u64, ix: i64, iy: i64) -> f64 {
     r.next_f64() * 2.0 - 1.0
 }
 
-/// Value noise in [-1, 1] at (x, y) on a lattice of pitch `scale`, smoothstep-interpolated.
-fn value_noise(seed: u64, x: f64, y: f64, scale: f64) -> f64 {
-    let (gx, gy) = (x / scale, y / scale);
-    let (ix, iy) = (gx.floor(), gy.floor());
-    let (fx, fy) = (gx - ix, gy - iy);
-    let s = |t: f64| t * t * (3.0 - 2.0 * t);
-    let (sx, sy) = (s(fx), s(fy));
-    let (ix, iy) = (ix as i64, iy as i64);
-    let a = hash_noise(seed, ix, iy);
-    let b = hash_noise(seed, ix + 1, iy);
-    let c = hash_noise(seed, ix, iy + 1);
-    let d = hash_noise(seed, ix + 1, iy + 1);
-    (a * (1.0 - sx) + b * sx) * (1.0 - sy) + (c * (1.0 - sx) + d * sx) * sy
+/// Half-width of the table area whose noise lattice is tabulated, m (beyond
+/// it the lattice values are hashed on demand: the same values, slower).
+const LATTICE_HALF_M: f64 = 0.4;
+
+/// Value noise of one octave: the lattice values v(i, j) = hash(seed, i, j)
+/// in [-1, 1] at pitch `scale`, tabulated over the table, and
+/// interpolated by smoothstep s(t) = t^2 (3 - 2t):
+/// n(x, y) = lerp(lerp(v00, v10, s(fx)), lerp(v01, v11, s(fx)), s(fy)).
+#[derive(Debug)]
+struct Lattice {
+    seed: u64,
+    scale: f64,
+    /// Lattice indices -half..=half in each axis, row-major.
+    half: i64,
+    values: Vec<f64>,
+}
+
+impl Lattice {
+    /// The octave of `seed` at pitch `scale`, m; tabulated when `tabulate`.
+    fn new(seed: u64, scale: f64, tabulate: bool) -> Self {
+        let half = if tabulate { (LATTICE_HALF_M / scale).ceil() as i64 + 1 } else { -1 };
+        let side = (2 * half + 1).max(0);
+        let values = (0..side * side).map(|k| hash_noise(seed, k % side - half, k / side - half)).collect();
+        Self { seed, scale, half, values }
+    }
+
+    fn value(&self, ix: i64, iy: i64) -> f64 {
+        let (a, b, side) = (ix + self.half, iy + self.half, 2 * self.half + 1);
+        if (0..side).contains(&a) && (0..side).contains(&b) { self.values[(b * side + a) as usize] } else { hash_noise(self.seed, ix, iy) }
+    }
+
+    /// The noise in [-1, 1] at (x, y), m.
+    fn at(&self, x: f64, y: f64) -> f64 {
+        let (gx, gy) = (x / self.scale, y / self.scale);
+        let (ix, iy) = (floor(gx), floor(gy));
+        let (fx, fy) = (gx - ix as f64, gy - iy as f64);
+        let s = |t: f64| t * t * (3.0 - 2.0 * t);
+        let (sx, sy) = (s(fx), s(fy));
+        let (a, b) = (self.value(ix, iy), self.value(ix + 1, iy));
+        let (c, d) = (self.value(ix, iy + 1), self.value(ix + 1, iy + 1));
+        (a * (1.0 - sx) + b * sx) * (1.0 - sy) + (c * (1.0 - sx) + d * sx) * sy
+    }
+}
+
+/// floor(x) as an integer, without a libm call (x within i64's range).
+fn floor(x: f64) -> i64 {
+    let t = x as i64;
+    if (t as f64) > x { t - 1 } else { t }
+}
+
+/// SplitMix64 as a `rand` generator, so that `rand_distr`'s samplers
+/// (the Ziggurat normal) draw from the per-pixel streams.
+struct PixelRng(SplitMix64);
+
+impl rand::RngCore for PixelRng {
+    fn next_u32(&mut self) -> u32 {
+        (self.0.next_u64() >> 32) as u32
+    }
+
+    fn next_u64(&mut self) -> u64 {
+        self.0.next_u64()
+    }
+
+    fn fill_bytes(&mut self, dst: &mut [u8]) {
+        for chunk in dst.chunks_mut(8) {
+            let b = self.0.next_u64().to_le_bytes();
+            chunk.copy_from_slice(&b[..chunk.len()]);
+        }
+    }
 }
 
 impl RealisticCamera {
@@ -129,16 +216,18 @@ impl RealisticCamera {
         }
         let d = model.distortion;
         let (w, h) = (cam.width as usize, cam.height as usize);
-        // The undistorted footprint of the sensor, from its border pixels.
-        let mut und = Vec::with_capacity(w * h);
+        // The undistorted footprint of the sensor, from its border pixels
+        // (the distortion maps the sensor's border onto its footprint's), and
+        // the distortion checked to invert there and on a grid of every
+        // TAP_CHECK_STEP-th row and column.
         let (mut x0, mut x1, mut y0, mut y1) = (f64::INFINITY, f64::NEG_INFINITY, f64::INFINITY, f64::NEG_INFINITY);
+        let on_grid = |u: usize, v: usize| u.is_multiple_of(TAP_CHECK_STEP) || v.is_multiple_of(TAP_CHECK_STEP) || u + 1 == w || v + 1 == h;
         for v in 0..h {
-            for u in 0..w {
+            for u in (0..w).filter(|&u| on_grid(u, v)) {
                 let p = d.unproject(&cam, PixelPoint { u: u as f64, v: v as f64 }).ok_or_else(|| {
                     RenderError::Source(SourceError::Renderer(format!("the distortion does not invert at pixel ({u}, {v})")))
                 })?;
                 (x0, x1, y0, y1) = (x0.min(p.x), x1.max(p.x), y0.min(p.y), y1.max(p.y));
-                und.push(p);
             }
         }
         let (mu0, mv0) = ((-x0 * cam.px).ceil() + 3.0, (-y0 * cam.py).ceil() + 3.0);
@@ -150,13 +239,7 @@ impl RealisticCamera {
             u0: mu0,
             v0: mv0,
         };
-        let remap = und
-            .iter()
-            .map(|p: &NormalizedPoint| {
-                let q = canvas.to_pixel(*p);
-                [q.u as f32, q.v as f32, (p.x * p.x + p.y * p.y) as f32]
-            })
-            .collect();
+        let taps = (0..h).map(|_| OnceLock::new()).collect();
         // The card: the outline's bounding box grown by the border.
         let outline = target.polygon().ok_or_else(|| RenderError::Source(SourceError::Renderer("a mask target has no outline".into())))?;
         let half = outline.iter().fold(0.0f64, |m, p| m.max(p.x.abs()).max(p.y.abs()));
@@ -195,11 +278,12 @@ impl RealisticCamera {
             model,
             period_s,
             canvas,
-            remap,
+            taps,
+            texture: [Lattice::new(model.seed, 0.004, model.clutter), Lattice::new(model.seed ^ 0xABCD, 0.001, model.clutter)],
             card_margin,
             distractors,
             shading,
-            state: Mutex::new(State { pipeline, frame: 0, last_pose: None, last_region: None }),
+            state: Mutex::new(State { pipeline, frame: 0, last_pose: None, last_region: None, last_frame: None }),
         })
     }
 
@@ -208,77 +292,142 @@ impl RealisticCamera {
         self.state.lock().ok().and_then(|s| s.last_region.clone())
     }
 
-    /// Illumination on the table at (x, y) m.
-    fn illumination(&self, x: f64, y: f64) -> f64 {
-        if !self.model.clutter {
-            return 1.0;
-        }
-        let (phi, slope) = self.shading;
-        let r2 = (x * x + y * y) / (0.3 * 0.3);
-        (1.0 + slope * (x * phi.cos() + y * phi.sin()) / 0.2 - 0.25 * r2).max(0.15)
-    }
-
-    /// Radiance of the canvas pixels x0..=x1, y0..=y1 at pose c_T_o (row-major).
-    fn radiance(&self, target: &Target, c_t_o: &Isometry3<f64>, win: [usize; 4]) -> Result<Vec<f64>, RenderError> {
+    /// Adds `weight` times the radiance of the canvas pixels x0..=x1,
+    /// y0..=y1 at pose c_T_o to `out` (row-major): per pixel,
+    /// E (rho_table tex (1 - c_card - c_d) + rho_card (c_card - c_target) +
+    /// rho_target c_target + sum_d rho_d c_d), E the illumination and c the
+    /// sub-sample coverages of the target, the card and the distractors
+    /// (their sum within what the card leaves), the table texture
+    /// tex = 0.30 + 0.06 n_4mm + 0.03 n_1mm read at the pixel centre's
+    /// point on the plane.
+    #[inline(never)]
+    fn add_radiance(
+        &self,
+        target: &Target,
+        c_t_o: &Isometry3<f64>,
+        win: [usize; 4],
+        weight: f32,
+        out: &mut [f32],
+    ) -> Result<(), RenderError> {
         let [x0, y0, x1, y1] = win;
         let (w, h) = (x1 - x0 + 1, y1 - y0 + 1);
         let hm = homography(&self.canvas, c_t_o);
         let inv = hm.try_inverse().ok_or(RenderError::Source(SourceError::Degenerate))?;
-        let shift = |q: Point2<f64>| Point2::new(q.x - x0 as f64, q.y - y0 as f64);
         let in_front = |pts: &[Point2<f64>]| pts.iter().all(|p| (c_t_o * Point3::new(p.x, p.y, 0.0)).z >= MIN_DEPTH_M);
-        let cover = |pts: &[Point2<f64>]| -> Vec<u16> {
-            let mut c = vec![0u16; w * h];
-            let fb: Vec<Point2<f64>> = pts.iter().map(|q| shift(apply(&hm, q))).collect();
-            fill_polygon(&fb, w, h, EDGE_SAMPLES, &mut c);
-            c
+        // The sub-sample counts of a polygon over the window's pixels
+        // bx0..=bx1, by0..=by1 (its projected bounding box within the
+        // window), or None where it misses the window.
+        let cover = |pts: &[Point2<f64>]| -> Option<([usize; 4], Vec<u16>)> {
+            let fb: Vec<Point2<f64>> = pts.iter().map(|q| apply(&hm, q)).collect();
+            let (mut ux0, mut ux1, mut uy0, mut uy1) = (f64::INFINITY, f64::NEG_INFINITY, f64::INFINITY, f64::NEG_INFINITY);
+            for p in &fb {
+                (ux0, ux1, uy0, uy1) = (ux0.min(p.x), ux1.max(p.x), uy0.min(p.y), uy1.max(p.y));
+            }
+            let bx0 = (ux0.floor().max(x0 as f64) as usize).min(x1 + 1);
+            let by0 = (uy0.floor().max(y0 as f64) as usize).min(y1 + 1);
+            let bx1 = (ux1.ceil().min(x1 as f64 + 1.0).max(0.0)) as usize;
+            let by1 = (uy1.ceil().min(y1 as f64 + 1.0).max(0.0)) as usize;
+            if bx1 <= bx0 || by1 <= by0 {
+                return None;
+            }
+            let (bw, bh) = (bx1 - bx0, by1 - by0);
+            let local: Vec<Point2<f64>> = fb.iter().map(|q| Point2::new(q.x - bx0 as f64, q.y - by0 as f64)).collect();
+            let mut c = vec![0u16; bw * bh];
+            fill_polygon(&local, bw, bh, EDGE_SAMPLES, &mut c);
+            Some(([bx0 - x0, by0 - y0, bw, bh], c))
         };
-        let n = (EDGE_SAMPLES * EDGE_SAMPLES) as f64;
+        // Adds a polygon's coverage (counts / S^2) times `k` to the window's `dst`.
+        let paint = |dst: &mut [f32], cov: &Option<([usize; 4], Vec<u16>)>, k: f32| {
+            if let Some(([bx, by, bw, bh], c)) = cov {
+                for r in 0..*bh {
+                    let row = &mut dst[(by + r) * w + bx..(by + r) * w + bx + bw];
+                    for (d, &n) in row.iter_mut().zip(&c[r * bw..(r + 1) * bw]) {
+                        *d += k * f32::from(n);
+                    }
+                }
+            }
+        };
+        let inv_n = 1.0 / (EDGE_SAMPLES * EDGE_SAMPLES) as f32;
         let outline = target.polygon().ok_or_else(|| RenderError::Source(SourceError::Renderer("a mask target has no outline".into())))?;
         if !in_front(outline) {
             return Err(TargetError::BehindCamera { depth_m: (c_t_o * Point3::origin()).z }.into());
         }
         let tgt = cover(outline);
-        let mut out = vec![0.0; w * h];
         if !self.model.clutter {
-            for i in 0..w * h {
-                let ct = f64::from(tgt[i]) / n;
-                out[i] = RHO_CARD * (1.0 - ct) + RHO_TARGET * ct;
+            for o in out.iter_mut() {
+                *o += weight * RHO_CARD as f32;
             }
-            return Ok(out);
+            paint(out, &tgt, weight * (RHO_TARGET - RHO_CARD) as f32 * inv_n);
+            return Ok(());
         }
+        // The coverages of the target, the card, and the distractors (their
+        // sum, and their sum weighted by reflectance).
+        let mut ct = vec![0f32; w * h];
+        paint(&mut ct, &tgt, inv_n);
         let m = self.card_margin;
         let card_pts = [Point2::new(-m, -m), Point2::new(m, -m), Point2::new(m, m), Point2::new(-m, m)];
-        let card = if in_front(&card_pts) { cover(&card_pts) } else { vec![n as u16; w * h] };
-        let mut cov_d = vec![0.0f64; w * h];
-        let mut rad_d = vec![0.0f64; w * h];
-        for d in &self.distractors {
-            if !in_front(&d.outline) {
-                continue;
-            }
+        let mut cc = vec![0f32; w * h];
+        if in_front(&card_pts) {
+            paint(&mut cc, &cover(&card_pts), inv_n);
+        } else {
+            cc.fill(1.0);
+        }
+        let mut cov_d: Option<(Vec<f32>, Vec<f32>)> = None;
+        for d in self.distractors.iter().filter(|d| in_front(&d.outline)) {
             let c = cover(&d.outline);
-            for i in 0..w * h {
-                if c[i] > 0 {
-                    let f = f64::from(c[i]) / n;
-                    cov_d[i] += f;
-                    rad_d[i] += f * d.rho;
-                }
+            if c.is_some() {
+                let (cd, rd) = cov_d.get_or_insert_with(|| (vec![0f32; w * h], vec![0f32; w * h]));
+                paint(cd, &c, inv_n);
+                paint(rd, &c, inv_n * d.rho as f32);
             }
         }
-        let seed = self.model.seed;
+        let [tex4, tex1] = &self.texture;
+        let (phi, slope) = self.shading;
+        let (cphi, sphi) = (phi.cos(), phi.sin());
+        // The point on the plane that pixel centre (x, y) of the window sees.
+        let on_plane = |x: f64, y: f64| {
+            let p = inv * Vector3::new(x0 as f64 + x + 0.5, y0 as f64 + y + 0.5, 1.0);
+            if p.z.abs() > 1e-15 { (p.x / p.z, p.y / p.z) } else { (1e3, 1e3) }
+        };
+        // Illumination: a linear fall-off across the table and a radial one
+        // from its centre, E = max(0.15, 1 + slope (x cos phi + y sin phi) / 0.2 - 0.25 r^2 / 0.3^2),
+        // evaluated on a grid of ILLUMINATION_STEP pixels and interpolated
+        // bilinearly (it varies by less than 1e-5 of itself between nodes).
+        let illum =
+            |(xo, yo): (f64, f64)| (1.0 + slope * (xo * cphi + yo * sphi) / 0.2 - 0.25 * (xo * xo + yo * yo) / (0.3 * 0.3)).max(0.15);
+        let g = ILLUMINATION_STEP;
+        let (gw, gh) = ((w - 1) / g + 2, (h - 1) / g + 2);
+        let grid: Vec<f32> = (0..gw * gh).map(|k| illum(on_plane(((k % gw) * g) as f64, ((k / gw) * g) as f64)) as f32).collect();
+        let mut row_e = vec![0f32; gw];
         for y in 0..h {
+            let (j, fy) = (y / g, (y % g) as f32 / g as f32);
+            for (i, e) in row_e.iter_mut().enumerate() {
+                *e = grid[j * gw + i] * (1.0 - fy) + grid[(j + 1) * gw + i] * fy;
+            }
             for x in 0..w {
                 let i = y * w + x;
-                let p = inv * Vector3::new((x0 + x) as f64 + 0.5, (y0 + y) as f64 + 0.5, 1.0);
-                let (xo, yo) = if p.z.abs() > 1e-15 { (p.x / p.z, p.y / p.z) } else { (1e3, 1e3) };
-                let tex = RHO_TABLE + 0.06 * value_noise(seed, xo, yo, 0.004) + 0.03 * value_noise(seed ^ 0xABCD, xo, yo, 0.001);
-                let (ct, cc) = (f64::from(tgt[i]) / n, f64::from(card[i]) / n);
-                let cd = cov_d[i].min(1.0 - cc).max(0.0);
-                let scale = if cov_d[i] > 0.0 { cd / cov_d[i] } else { 0.0 };
-                let table = (1.0 - cc - cd).max(0.0);
-                out[i] = self.illumination(xo, yo) * (tex * table + RHO_CARD * (cc - ct).max(0.0) + RHO_TARGET * ct + rad_d[i] * scale);
+                let (t, c) = (ct[i], cc[i]);
+                let (cd, rd, scale) = match &cov_d {
+                    Some((cd, rd)) if cd[i] > 0.0 => {
+                        let k = cd[i].min(1.0 - c).max(0.0);
+                        (k, rd[i], k / cd[i])
+                    }
+                    _ => (0.0, 0.0, 0.0),
+                };
+                let table = (1.0 - c - cd).max(0.0);
+                let tex = if table > 0.0 {
+                    let (xo, yo) = on_plane(x as f64, y as f64);
+                    (RHO_TABLE + 0.06 * tex4.at(xo, yo) + 0.03 * tex1.at(xo, yo)) as f32
+                } else {
+                    0.0
+                };
+                let fx = (x % g) as f32 / g as f32;
+                let e = row_e[x / g] * (1.0 - fx) + row_e[x / g + 1] * fx;
+                let rad = tex * table + RHO_CARD as f32 * (c - t).max(0.0) + RHO_TARGET as f32 * t + rd * scale;
+                out[i] += weight * e * rad;
             }
         }
-        Ok(out)
+        Ok(())
     }
 
     /// The poses the exposure spans: c_T_o now, and towards the last pose by
@@ -319,111 +468,92 @@ impl RealisticCamera {
         let (ex0, ey0) = (wx0.saturating_sub(kr), wy0.saturating_sub(kr));
         let (ex1, ey1) = ((wx1 + kr).min(sw - 1), (wy1 + kr).min(sh - 1));
         let (ew, eh) = (ex1 - ex0 + 1, ey1 - ey0 + 1);
-        // Its footprint on the canvas.
-        let (mut cx0, mut cx1, mut cy0, mut cy1) = (f32::INFINITY, f32::NEG_INFINITY, f32::INFINITY, f32::NEG_INFINITY);
-        for v in ey0..=ey1 {
-            for u in ex0..=ex1 {
-                let r = self.remap[v * sw + u];
-                (cx0, cx1, cy0, cy1) = (cx0.min(r[0]), cx1.max(r[0]), cy0.min(r[1]), cy1.max(r[1]));
-            }
+        // Its footprint on the canvas: the distortion maps the window's
+        // border onto its footprint's, so the border's taps bound it.
+        let (mut cx0, mut cx1, mut cy0, mut cy1) = (u32::MAX, 0, u32::MAX, 0);
+        let border = (ex0..=ex1).flat_map(|u| [(u, ey0), (u, ey1)]).chain((ey0..=ey1).flat_map(|v| [(ex0, v), (ex1, v)]));
+        for (u, v) in border {
+            let t = self.tap_row(v)[u];
+            (cx0, cx1, cy0, cy1) = (cx0.min(t.x), cx1.max(t.x + 1), cy0.min(t.y), cy1.max(t.y + 1));
         }
-        let clampc = |x: f32, hi: u32| (x.max(0.0) as usize).min(hi as usize - 1);
-        let cwin = [
-            clampc(cx0.floor() - 1.0, self.canvas.width),
-            clampc(cy0.floor() - 1.0, self.canvas.height),
-            clampc(cx1.ceil() + 1.0, self.canvas.width),
-            clampc(cy1.ceil() + 1.0, self.canvas.height),
-        ];
+        let cwin = [cx0 as usize, cy0 as usize, cx1 as usize, cy1 as usize];
         let (cw, ch) = (cwin[2] - cwin[0] + 1, cwin[3] - cwin[1] + 1);
-        let mut canvas = vec![0.0; cw * ch];
+        let mut canvas = vec![0f32; cw * ch];
         for p in poses {
-            for (a, b) in canvas.iter_mut().zip(self.radiance(target, p, cwin)?) {
-                *a += b / poses.len() as f64;
-            }
+            self.add_radiance(target, p, cwin, 1.0 / poses.len() as f32, &mut canvas)?;
         }
-        // Distortion: bilinear reads of the canvas.
-        let mut img = vec![0.0; ew * eh];
-        for v in 0..eh {
-            for u in 0..ew {
-                let r = self.remap[(ey0 + v) * sw + ex0 + u];
-                let (x, y) = (f64::from(r[0]) - cwin[0] as f64, f64::from(r[1]) - cwin[1] as f64);
-                let (ix, iy) = (x.floor().clamp(0.0, (cw - 1) as f64), y.floor().clamp(0.0, (ch - 1) as f64));
-                let (fx, fy) = ((x - ix).clamp(0.0, 1.0), (y - iy).clamp(0.0, 1.0));
-                let (ix, iy) = (ix as usize, iy as usize);
-                let (ix1, iy1) = ((ix + 1).min(cw - 1), (iy + 1).min(ch - 1));
-                let g = |a: usize, b: usize| canvas[b * cw + a];
-                img[v * ew + u] =
-                    (g(ix, iy) * (1.0 - fx) + g(ix1, iy) * fx) * (1.0 - fy) + (g(ix, iy1) * (1.0 - fx) + g(ix1, iy1) * fx) * fy;
-            }
-        }
-        // Optical blur, separable Gaussian (edges clamped).
+        let mut img = self.distort(&canvas, cwin, [ex0, ey0, ex1, ey1]);
         if sigma > 0.05 {
-            let k: Vec<f64> = (-(kr as isize)..=kr as isize).map(|i| (-(i * i) as f64 / (2.0 * sigma * sigma)).exp()).collect();
-            let ks: f64 = k.iter().sum();
-            let k: Vec<f64> = k.iter().map(|x| x / ks).collect();
-            let mut tmp = vec![0.0; ew * eh];
-            for v in 0..eh {
-                for u in 0..ew {
-                    let mut s = 0.0;
-                    for (j, kj) in k.iter().enumerate() {
-                        let uu = (u as isize + j as isize - kr as isize).clamp(0, ew as isize - 1) as usize;
-                        s += kj * img[v * ew + uu];
-                    }
-                    tmp[v * ew + u] = s;
-                }
-            }
-            for v in 0..eh {
-                for u in 0..ew {
-                    let mut s = 0.0;
-                    for (j, kj) in k.iter().enumerate() {
-                        let vv = (v as isize + j as isize - kr as isize).clamp(0, eh as isize - 1) as usize;
-                        s += kj * tmp[vv * ew + u];
-                    }
-                    img[v * ew + u] = s;
-                }
-            }
+            blur(&mut img, ew, eh, sigma, kr);
         }
-        // Sensor.
-        let m = &self.model;
-        let white = m.exposure_fill * m.full_well_e;
-        let gain = m.gain_dn_per_e();
+        let px = self.expose(&img, [ex0, ey0, ex1, ey1], [wx0, wy0, wx1, wy1], frame);
         let (w, h) = (wx1 - wx0 + 1, wy1 - wy0 + 1);
-        let mut px = Vec::with_capacity(w * h);
-        for v in wy0..=wy1 {
-            for u in wx0..=wx1 {
-                let r2 = f64::from(self.remap[v * sw + u][2]);
-                let lam = (img[(v - ey0) * ew + (u - ex0)] * m.vignetting(r2) * white).max(0.0);
-                let mut e = lam;
-                if m.noise_scale > 0.0 {
-                    let mut rng = SplitMix64::new(
-                        m.seed.wrapping_mul(0x9E37_79B9_7F4A_7C15)
-                            ^ frame.wrapping_mul(0xD1B5_4A32_D192_ED03)
-                            ^ ((v * sw + u) as u64).wrapping_mul(0x94D0_49BB_1331_11EB),
-                    );
-                    let shot = if lam >= 30.0 {
-                        lam.sqrt() * rng.normal()
-                    } else {
-                        // Knuth's multiplication method.
-                        let l = (-lam).exp();
-                        let (mut k, mut p) = (0.0, 1.0);
-                        loop {
-                            p *= rng.next_f64();
-                            if p <= l {
-                                break;
-                            }
-                            k += 1.0;
-                        }
-                        k - lam
-                    };
-                    e += m.noise_scale * (shot + m.read_noise_e * rng.normal());
-                }
-                let dn = (m.dark_level_dn + gain * e.clamp(0.0, m.full_well_e)).round().clamp(0.0, m.max_dn());
-                px.push(dn as u16);
-            }
-        }
+        let m = &self.model;
         let bits = u8::try_from(m.bit_depth).unwrap_or(u8::MAX);
         Frame::window(sw as u32, sh as u32, [wx0, wy0, w, h].map(|x| x as u32), Pixels::Mono16(px), bits, Instant::now(), frame)
             .map_err(|e| RenderError::Source(SourceError::Renderer(format!("camera model: {e}"))))
+    }
+
+    /// Lens distortion: each sensor pixel of the window `ext` (x0, y0, x1,
+    /// y1 inclusive) reads the canvas (window `cwin`) at its undistorted
+    /// position, bilinearly.
+    #[inline(never)]
+    fn distort(&self, canvas: &[f32], cwin: [usize; 4], ext: [usize; 4]) -> Vec<f32> {
+        let [ex0, ey0, ex1, ey1] = ext;
+        let (ew, eh) = (ex1 - ex0 + 1, ey1 - ey0 + 1);
+        let cw = cwin[2] - cwin[0] + 1;
+        let mut img = vec![0f32; ew * eh];
+        for v in 0..eh {
+            let src = &self.tap_row(ey0 + v)[ex0..ex0 + ew];
+            for (o, t) in img[v * ew..(v + 1) * ew].iter_mut().zip(src) {
+                let i = (t.y as usize - cwin[1]) * cw + (t.x as usize - cwin[0]);
+                let (a, b, c, d) = (canvas[i], canvas[i + 1], canvas[i + cw], canvas[i + cw + 1]);
+                *o = (a * (1.0 - t.fx) + b * t.fx) * (1.0 - t.fy) + (c * (1.0 - t.fx) + d * t.fx) * t.fy;
+            }
+        }
+        img
+    }
+
+    /// The sensor over the window `win` of the blurred irradiance `img`
+    /// (window `ext`): vignetting, electrons lambda = E exposure_fill
+    /// full_well, their noise ([`electron_noise`], drawn from the stream of
+    /// (seed, frame, pixel)), clipping at the full well, gain, dark level
+    /// and rounding to DN.
+    #[inline(never)]
+    fn expose(&self, img: &[f32], ext: [usize; 4], win: [usize; 4], frame: u64) -> Vec<u16> {
+        let sw = self.cam.width as usize;
+        let [ex0, ey0, ex1, _] = ext;
+        let ew = ex1 - ex0 + 1;
+        let [wx0, wy0, wx1, wy1] = win;
+        let m = &self.model;
+        let white = (m.exposure_fill * m.full_well_e) as f32;
+        let gain = m.gain_dn_per_e();
+        let noisy = m.noise_scale > 0.0;
+        let read2 = m.read_noise_e * m.read_noise_e;
+        let (dark, full, max_dn, scale) = (m.dark_level_dn, m.full_well_e, m.max_dn(), m.noise_scale);
+        let frame_key = m.seed.wrapping_mul(0x9E37_79B9_7F4A_7C15) ^ frame.wrapping_mul(0xD1B5_4A32_D192_ED03);
+        let w = wx1 - wx0 + 1;
+        let mut px = vec![0u16; w * (wy1 - wy0 + 1)];
+        let mut lam = vec![0f32; w];
+        for v in wy0..=wy1 {
+            let irow = &img[(v - ey0) * ew + (wx0 - ex0)..(v - ey0) * ew + (wx1 - ex0) + 1];
+            let trow = &self.tap_row(v)[wx0..wx1 + 1];
+            for ((l, &i), t) in lam.iter_mut().zip(irow).zip(trow) {
+                *l = (i * t.vignetting * white).max(0.0);
+            }
+            let row0 = (v * sw + wx0) as u64;
+            for (k, (o, &l)) in px[(v - wy0) * w..(v - wy0 + 1) * w].iter_mut().zip(&lam).enumerate() {
+                let l = f64::from(l);
+                let mut e = l;
+                if noisy {
+                    let mut rng = PixelRng(SplitMix64::new(frame_key ^ (row0 + k as u64).wrapping_mul(0x94D0_49BB_1331_11EB)));
+                    e += scale * electron_noise(l, read2, &mut rng);
+                }
+                // Rounded to the nearest DN (x + 1/2 truncated: x >= 0).
+                *o = ((dark + gain * e.clamp(0.0, full)).clamp(0.0, max_dn) + 0.5) as u16;
+            }
+        }
+        px
     }
 
     /// Renders the whole frame at c_T_o (no motion) and segments it with a
@@ -470,8 +600,101 @@ impl RealisticCamera {
     }
 }
 
-impl MomentSource for RealisticCamera {
-    fn moments(&self, target: &Target, c_t_o: &Isometry3<f64>, order: usize) -> Result<Moments, SourceError> {
+/// Blurs the w x h image in place by the normalized Gaussian of `sigma`
+/// truncated at `kr` pixels, g(i) = exp(-i^2 / (2 sigma^2)) / sum, along rows
+/// and then columns, edges clamped.
+#[inline(never)]
+fn blur(img: &mut [f32], w: usize, h: usize, sigma: f64, kr: usize) {
+    let k: Vec<f64> = (-(kr as isize)..=kr as isize).map(|i| (-(i * i) as f64 / (2.0 * sigma * sigma)).exp()).collect();
+    let ks: f64 = k.iter().sum();
+    let k: Vec<f32> = k.iter().map(|x| (x / ks) as f32).collect();
+    let clamp = |i: isize, n: usize| i.clamp(0, n as isize - 1) as usize;
+    let mut tmp = vec![0f32; w * h];
+    // Rows: a padded copy of each row, so the taps need no bounds.
+    let mut pad = vec![0f32; w + 2 * kr];
+    for v in 0..h {
+        let row = &img[v * w..(v + 1) * w];
+        for (j, p) in pad.iter_mut().enumerate() {
+            *p = row[clamp(j as isize - kr as isize, w)];
+        }
+        let out = &mut tmp[v * w..(v + 1) * w];
+        for (j, &kj) in k.iter().enumerate() {
+            for (t, &p) in out.iter_mut().zip(&pad[j..j + w]) {
+                *t += kj * p;
+            }
+        }
+    }
+    // Columns: whole rows at a time.
+    for v in 0..h {
+        let out = &mut img[v * w..(v + 1) * w];
+        out.fill(0.0);
+        for (j, &kj) in k.iter().enumerate() {
+            let src = &tmp[clamp(v as isize + j as isize - kr as isize, h) * w..][..w];
+            for (o, &x) in out.iter_mut().zip(src) {
+                *o += kj * x;
+            }
+        }
+    }
+}
+
+/// The noise of a pixel's charge, e-: shot noise Poisson(lambda) - lambda
+/// and read noise N(0, sigma_read^2). Above 30 e- the shot noise is normal,
+/// N(0, lambda), and the sum one normal draw N(0, lambda + sigma_read^2)
+/// (Ziggurat); below, Poisson by Knuth's multiplication method.
+fn electron_noise(lam: f64, read2: f64, rng: &mut PixelRng) -> f64 {
+    let z: f64 = rng.sample(StandardNormal);
+    if lam >= 30.0 {
+        return (lam + read2).sqrt() * z;
+    }
+    let l = (-lam).exp();
+    let (mut k, mut p) = (0.0, 1.0);
+    loop {
+        p *= rng.0.next_f64();
+        if p <= l {
+            break;
+        }
+        k += 1.0;
+    }
+    k - lam + read2.sqrt() * z
+}
+
+impl RealisticCamera {
+    /// Row v of the taps: pixel (u, v) reads the canvas at its undistorted
+    /// position (the canvas holds it with a margin of 3 pixels or more). A
+    /// pixel off the checked grid where the distortion would not invert
+    /// (none in a lens the grid passes) reads its distorted position.
+    fn tap_row(&self, v: usize) -> &[Tap] {
+        self.taps[v].get_or_init(|| {
+            let d = self.model.distortion;
+            (0..self.cam.width)
+                .map(|u| {
+                    let px = PixelPoint { u: f64::from(u), v: v as f64 };
+                    let p = d.unproject(&self.cam, px).unwrap_or_else(|| self.cam.normalize(px));
+                    let q = self.canvas.to_pixel(p);
+                    let (x, y) = (q.u.floor(), q.v.floor());
+                    Tap {
+                        x: x as u32,
+                        y: y as u32,
+                        fx: (q.u - x) as f32,
+                        fy: (q.v - y) as f32,
+                        vignetting: self.model.vignetting(p.x * p.x + p.y * p.y) as f32,
+                    }
+                })
+                .collect()
+        })
+    }
+
+    /// The sensor model the camera images with.
+    pub fn model(&self) -> &SensorModel {
+        &self.model
+    }
+
+    /// The loop's next frame at c_T_o (the first half of
+    /// [`MomentSource::moments`]): frame number k = the calls so far, its
+    /// exposure spanning the motion since the last call, and rendered over
+    /// the window the tracker will search (the whole frame when it
+    /// acquires: the first call, or a new view).
+    pub fn capture(&self, target: &Target, c_t_o: &Isometry3<f64>) -> Result<Frame, SourceError> {
         let mut st = self.state.lock().map_err(|_| SourceError::Frame("the camera state lock is poisoned".into()))?;
         let jump = st
             .last_pose
@@ -485,8 +708,19 @@ impl MomentSource for RealisticCamera {
         st.last_pose = Some(*c_t_o);
         st.pipeline.config.band_px = self.band_px(c_t_o);
         let win = st.pipeline.search_window();
-        let f = self.render(target, &poses, win, frame)?;
-        match st.pipeline.process(&f.view(), order) {
+        Ok(self.render(target, &poses, win, frame)?)
+    }
+
+    /// Segments a frame [`RealisticCamera::capture`] took, with the
+    /// camera's tracking pipeline (the second half of
+    /// [`MomentSource::moments`]): the target region's moments of order
+    /// `order`. The frame and its region are kept
+    /// ([`RealisticCamera::last_frame`], [`RealisticCamera::last_region`]).
+    pub fn segment(&self, frame: Frame, order: usize) -> Result<Moments, SourceError> {
+        let mut st = self.state.lock().map_err(|_| SourceError::Frame("the camera state lock is poisoned".into()))?;
+        let out = st.pipeline.process(&frame.view(), order);
+        st.last_frame = Some(frame);
+        match out {
             Ok((m, region)) => {
                 st.last_region = Some(region);
                 Ok(m)
@@ -497,6 +731,19 @@ impl MomentSource for RealisticCamera {
                 Err(source_error(e))
             }
         }
+    }
+
+    /// The last frame the loop segmented (its window; the rest of the
+    /// sensor was not read out).
+    pub fn last_frame(&self) -> Option<Frame> {
+        self.state.lock().ok()?.last_frame.clone()
+    }
+}
+
+impl MomentSource for RealisticCamera {
+    fn moments(&self, target: &Target, c_t_o: &Isometry3<f64>, order: usize) -> Result<Moments, SourceError> {
+        let f = self.capture(target, c_t_o)?;
+        self.segment(f, order)
     }
 
     fn intrinsics(&self) -> &Intrinsics {

@@ -135,3 +135,103 @@ fn a_lost_target_ends_the_run_with_its_stop_and_an_intact_log() {
     let _ = plant.c_t_o();
     std::fs::remove_dir_all(&dir).ok();
 }
+
+/// The statistics of a view's moments over many seeds of the camera: the
+/// area (m00), the centroid (x_g, y_g, pixels) and the normalized second
+/// central moments mu_20 / a^2, mu_11 / a^2, mu_02 / a^2, each a mean and a
+/// standard deviation.
+fn seed_stats(view: usize, seeds: std::ops::Range<u64>) -> [[f64; 2]; 6] {
+    let sc = Scene::shipped("task1").unwrap();
+    let still = |t: f64, z: f64| {
+        Isometry3::from_parts(
+            Translation3::new(0.006, -0.004, z),
+            UnitQuaternion::from_axis_angle(&Vector3::y_axis(), t.to_radians()) * UnitQuaternion::from_axis_angle(&Vector3::z_axis(), 0.4),
+        )
+    };
+    let rows: Vec<[f64; 6]> = seeds
+        .clone()
+        .map(|seed| {
+            let model = SensorModel { seed, ..SensorModel::default() };
+            let cam = RealisticCamera::new(sc.camera, model, sc.period_s, &sc.target).unwrap();
+            let m = match view {
+                0 => cam.moments(&sc.target, &still(0.0, 0.1), 3).unwrap(),
+                1 => cam.moments(&sc.target, &sc.initial.c_t_o, 3).unwrap(),
+                _ => {
+                    // A camera moving at 0.1 m/s across and 0.5 rad/s about its axis: motion blur.
+                    let p0 = still(25.0, 0.2);
+                    cam.moments(&sc.target, &p0, 3).unwrap();
+                    let p1 = Isometry3::from_parts(
+                        Translation3::new(0.011, -0.004, 0.2),
+                        p0.rotation * UnitQuaternion::from_axis_angle(&Vector3::z_axis(), 0.025),
+                    );
+                    cam.moments(&sc.target, &p1, 3).unwrap()
+                }
+            };
+            let c = CentralMoments::from_raw(&m).unwrap();
+            let a2 = c.area() * c.area();
+            [c.area(), c.xg() * sc.camera.px, c.yg() * sc.camera.py, c.mu(2, 0) / a2, c.mu(1, 1) / a2, c.mu(0, 2) / a2]
+        })
+        .collect();
+    let n = rows.len() as f64;
+    std::array::from_fn(|k| {
+        let mean = rows.iter().map(|r| r[k]).sum::<f64>() / n;
+        let sd = (rows.iter().map(|r| (r[k] - mean).powi(2)).sum::<f64>() / (n - 1.0)).sqrt();
+        [mean, sd]
+    })
+}
+
+/// The statistics of [`seed_stats`] over seeds 1..=200 from the camera
+/// model's first implementation (commit 603a3fb: f64 throughout, the table
+/// texture hashed per pixel, Box-Muller normals, shot and read noise drawn
+/// apart), per view: [mean, standard deviation] of a, x_g, y_g, mu_20 / a^2,
+/// mu_11 / a^2, mu_02 / a^2.
+const FIRST_MODEL: [[[f64; 2]; 6]; 3] = [
+    [
+        [0.008673124420417013, 1.2245508313566995e-6],
+        [64.86570991944903, 0.004661644481926698],
+        [-43.2427531719103, 0.0031670347249031484],
+        [0.14328453464311852, 1.9656749103572778e-5],
+        [0.03728693857051418, 1.546053832842076e-5],
+        [0.07087019699710898, 1.110653503590686e-5],
+    ],
+    [
+        [0.00042444943526696, 1.2589152782533743e-5],
+        [-151.99542180701403, 0.029737309547162236],
+        [216.99491414305484, 0.05011200751956465],
+        [0.14480328646154791, 0.005494088604344971],
+        [-0.10164710160948237, 0.0027599746102111517],
+        [0.13515188524145055, 0.0010785816885338529],
+    ],
+    [
+        [0.0020132072739395632, 7.278336249741269e-7],
+        [57.27618607912262, 0.005918586008251047],
+        [-21.47127092362421, 0.0038389393139355767],
+        [0.13248251878762185, 5.792574076849223e-5],
+        [0.037603655097462406, 4.864953277825609e-5],
+        [0.0776059320049117, 2.9707474292700887e-5],
+    ],
+];
+
+/// The camera's outputs are those of its first implementation in
+/// distribution: over 200 seeds, at the desired view, Task 1's initial
+/// (far, tilted, in clutter) and a moving camera (motion blur), each
+/// statistic's mean within 4 standard errors of the first model's, and its
+/// spread within a factor 1.35 of it (the sampling error of a standard
+/// deviation over 200 draws is 5 %).
+#[test]
+fn the_outputs_match_the_first_model_in_distribution() {
+    let names = ["a", "x_g", "y_g", "mu20/a^2", "mu11/a^2", "mu02/a^2"];
+    let mut failures = Vec::new();
+    for (view, old) in FIRST_MODEL.iter().enumerate() {
+        let new = seed_stats(view, 1..201);
+        for k in 0..6 {
+            let ([m0, s0], [m1, s1]) = (old[k], new[k]);
+            let se = ((s0 * s0 + s1 * s1) / 200.0).sqrt();
+            let ratio = s1 / s0;
+            if (m1 - m0).abs() > 4.0 * se || !(1.0 / 1.35..=1.35).contains(&ratio) {
+                failures.push(format!("view {view} {}: mean {m1:.6e} vs {m0:.6e} (se {se:.2e}), sd ratio {ratio:.3}", names[k]));
+            }
+        }
+    }
+    assert!(failures.is_empty(), "{failures:#?}");
+}
