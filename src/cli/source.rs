@@ -32,6 +32,29 @@ pub fn make_source(r: Imaging, cam: Intrinsics, _: u32) -> Result<(Box<dyn Momen
     anyhow::bail!("--renderer {} needs the simulator's renderers: build with the default feature `sim`", r.name())
 }
 
+/// The realistic camera of `model` on `cam`, for a loop of period
+/// `period_s`, imaging `target`.
+#[cfg(feature = "sim")]
+pub fn realistic_source(
+    cam: Intrinsics,
+    model: moment_servo_vision::sensor::SensorModel,
+    period_s: f64,
+    target: &moment_servo_core::target::Target,
+) -> Result<Box<dyn MomentSource>> {
+    Ok(Box::new(moment_servo_sim::render::RealisticCamera::new(cam, model, period_s, target)?))
+}
+
+/// The realistic camera needs the simulator.
+#[cfg(not(feature = "sim"))]
+pub fn realistic_source(
+    _: Intrinsics,
+    _: moment_servo_vision::sensor::SensorModel,
+    _: f64,
+    _: &moment_servo_core::target::Target,
+) -> Result<Box<dyn MomentSource>> {
+    anyhow::bail!("the realistic camera is the simulator's: build with the default feature `sim`")
+}
+
 /// The moment source of a scene: its realistic camera where that images
 /// the run ([`moment_servo_workbench::resolve::camera_model`]), else
 /// [`make_source`].

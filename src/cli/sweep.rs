@@ -2,7 +2,7 @@
 //! convergence over random initial poses (`moment_servo_workbench::sweep`), sharded for
 //! clusters.
 
-use super::source::{Imaging, SERVO_SUPERSAMPLE, make_source};
+use super::source::{Imaging, SERVO_SUPERSAMPLE, make_source, realistic_source};
 use anyhow::{Context, Result, bail, ensure};
 use indicatif::{ProgressBar, ProgressStyle};
 use moment_servo_core::estimator::NnTilt;
@@ -33,6 +33,15 @@ pub struct Args {
     /// Samples per pixel side of the rasterizers.
     #[arg(long, default_value_t = SERVO_SUPERSAMPLE)]
     supersample: u32,
+    /// The camera: `ideal` (the `--renderer`'s images) or `jai`, the
+    /// realistic JAI CM-030 GE model of the task scenes (optics, noise,
+    /// clutter, segmented by the image pipeline), run i imaged with seed
+    /// `--camera-seed` + i.
+    #[arg(long, value_parser = ["ideal", "jai"], default_value = "ideal")]
+    camera: String,
+    /// The realistic camera's seed of run 0.
+    #[arg(long, default_value_t = 1)]
+    camera_seed: u64,
     /// The tilt network: a file or a shipped network by name (default: the
     /// shipped network of a star or whale target).
     #[arg(long, value_name = "NET.json")]
@@ -119,7 +128,27 @@ fn write_results(dir: &Path, spec: &SweepSpec, rows: &[RunRow], shard: Option<(u
 pub fn run(args: Args) -> Result<()> {
     let target = Target::by_name(&args.target)?;
     let cam = moment_servo_core::camera::Intrinsics::default();
-    let (source, images) = make_source(args.renderer, cam, args.supersample)?;
+    let sensor =
+        (args.camera == "jai").then_some(moment_servo_vision::sensor::SensorModel { seed: args.camera_seed, ..Default::default() });
+    let mut spec = SweepSpec {
+        unsaturated: args.unsaturated,
+        border_margin_px: args.border_margin_px,
+        inverse: args.inverse,
+        sensor,
+        ..SweepSpec::new(&target.name, args.methods.clone(), args.n, args.seed, String::new())
+    };
+    let source = match sensor {
+        // The setup's camera (run 0's): the desired views are checked with it before any run.
+        Some(m) => {
+            spec.images = format!("realistic JAI CM-030 GE model (f/{}, {} bits, seed {} + i)", m.f_number, m.bit_depth, m.seed);
+            realistic_source(cam, m, spec.period_s, &target)?
+        }
+        None => {
+            let (s, d) = make_source(args.renderer, cam, args.supersample)?;
+            spec.images = images_label(args.renderer, d);
+            s
+        }
+    };
     let nn: Option<NnTilt> = if args.methods.iter().any(|m| m.needs_estimator()) {
         let net = match &args.net {
             Some(p) => resolve::open_net(p)?,
@@ -128,12 +157,6 @@ pub fn run(args: Args) -> Result<()> {
         Some(resolve::estimator(net, &target, "the sweep")?)
     } else {
         None
-    };
-    let spec = SweepSpec {
-        unsaturated: args.unsaturated,
-        border_margin_px: args.border_margin_px,
-        inverse: args.inverse,
-        ..SweepSpec::new(&target.name, args.methods.clone(), args.n, args.seed, images_label(args.renderer, images.clone()))
     };
     ensure!(spec.border_margin_px.is_finite(), "--border-margin-px must be a finite number of pixels");
     let shard = args.shard.as_deref().map(parse_shard).transpose()?;
@@ -157,15 +180,40 @@ pub fn run(args: Args) -> Result<()> {
     let est = nn.as_ref().map(|n| n as &dyn TiltEstimator);
     let servos = moment_servo_workbench::sweep::servos_for(&spec, &target, source.as_ref(), est).context("sweep")?;
     let t0 = std::time::Instant::now();
-    let rows: Vec<RunRow> = indices
-        .par_iter()
-        .flat_map_iter(|&i| {
-            let pose = initial_pose(spec.seed, i, &target, &cam);
-            let out: Vec<RunRow> = servos.iter().map(|(m, servo)| run_one(&spec, *m, servo, &pose)).collect();
-            bar.inc(out.len() as u64);
-            out
-        })
-        .collect();
+    let rows: Vec<RunRow> = if spec.sensor.is_some() {
+        // A realistic camera tracks its target from frame to frame: every
+        // run has its own, of its own seed, for each method.
+        let runs: Vec<Vec<RunRow>> = indices
+            .par_iter()
+            .map(|&i| -> Result<Vec<RunRow>> {
+                let pose = initial_pose(spec.seed, i, &target, &cam);
+                let model = spec.run_sensor(i).context("the sweep's camera model")?;
+                let out = spec
+                    .methods
+                    .iter()
+                    .map(|&m| {
+                        let camera = realistic_source(cam, model, spec.period_s, &target)?;
+                        let servo = moment_servo_workbench::sweep::servo_for(&spec, m, &target, camera.as_ref(), est)
+                            .with_context(|| format!("start {i}, method {}", m.name()))?;
+                        Ok(run_one(&spec, m, &servo, &pose))
+                    })
+                    .collect::<Result<Vec<RunRow>>>()?;
+                bar.inc(out.len() as u64);
+                Ok(out)
+            })
+            .collect::<Result<_>>()?;
+        runs.into_iter().flatten().collect()
+    } else {
+        indices
+            .par_iter()
+            .flat_map_iter(|&i| {
+                let pose = initial_pose(spec.seed, i, &target, &cam);
+                let out: Vec<RunRow> = servos.iter().map(|(m, servo)| run_one(&spec, *m, servo, &pose)).collect();
+                bar.inc(out.len() as u64);
+                out
+            })
+            .collect()
+    };
     bar.finish_and_clear();
     eprintln!("{} runs in {:.1} s", rows.len(), t0.elapsed().as_secs_f64());
     write_results(&args.out, &spec, &rows, shard)?;

@@ -71,6 +71,12 @@ pub struct SweepSpec {
     /// own ([`moment_servo_core::control::Inverse`]; `None`: the method's).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub inverse: Option<moment_servo_core::control::Inverse>,
+    /// The realistic camera's model, where it images the sweep (`None`: the
+    /// ideal camera of `images`). Run i's camera is this model with seed
+    /// `seed + i` ([`SweepSpec::run_sensor`]): its own noise and clutter,
+    /// the same for every method and in any shard.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub sensor: Option<moment_servo_vision::sensor::SensorModel>,
 }
 
 fn default_border_margin() -> f64 {
@@ -95,7 +101,14 @@ impl SweepSpec {
             unsaturated: false,
             border_margin_px: default_border_margin(),
             inverse: None,
+            sensor: None,
         }
+    }
+
+    /// The realistic camera's model of run `index`: the sweep's, with seed
+    /// `seed + index` (`None` when the ideal camera images the sweep).
+    pub fn run_sensor(&self, index: usize) -> Option<moment_servo_vision::sensor::SensorModel> {
+        self.sensor.map(|m| moment_servo_vision::sensor::SensorModel { seed: m.seed.wrapping_add(index as u64), ..m })
     }
 }
 
@@ -455,4 +468,25 @@ pub fn parse_runs_csv(text: &str) -> Result<Vec<RunRow>, RunsCsvError> {
         return Err(RunsCsvError::Header);
     }
     lines.enumerate().map(|(i, l)| RunRow::from_csv(l).map_err(|error| RunsCsvError::Row { line: i + 2, error })).collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use moment_servo_vision::sensor::SensorModel;
+
+    /// A realistic sweep's spec carries its camera model through spec.json
+    /// (what a merge compares), and run i images with seed + i.
+    #[test]
+    fn the_realistic_camera_travels_with_the_spec() {
+        let ideal = SweepSpec::new("star", vec![Method::NN], 10, 1, "exact".into());
+        let json = serde_json::to_string(&ideal).unwrap();
+        assert!(!json.contains("sensor"), "an ideal sweep's spec.json is unchanged: {json}");
+        assert_eq!(ideal.run_sensor(3), None);
+        let spec = SweepSpec { sensor: Some(SensorModel { seed: 5, ..SensorModel::default() }), ..ideal };
+        let back: SweepSpec = serde_json::from_str(&serde_json::to_string(&spec).unwrap()).unwrap();
+        assert_eq!(back, spec);
+        assert_eq!(spec.run_sensor(3).map(|m| m.seed), Some(8));
+        assert_eq!(spec.run_sensor(3).map(|m| m.f_number), Some(SensorModel::default().f_number));
+    }
 }
