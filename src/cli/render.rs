@@ -3,7 +3,8 @@
 use anyhow::{Context, Result, bail};
 use moment_servo_core::camera::Intrinsics;
 use moment_servo_core::target::Target;
-use moment_servo_sim::render::{Renderer, RendererKind};
+use moment_servo_sim::render::{RealisticCamera, Renderer, RendererKind, gray_image};
+use moment_servo_vision::sensor::CameraModel;
 use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
 use std::path::PathBuf;
 
@@ -15,12 +16,18 @@ pub enum At {
 
 #[derive(clap::Args)]
 pub struct Args {
-    /// A scene file or shipped task (task1..task4): render its target at the pose `--at` names (its camera too).
+    /// A scene file or shipped task (task1..task4): render its target at the
+    /// pose `--at` names, as the scene's camera images it (the realistic JAI
+    /// model of the task scenes: optics, noise, the card on a cluttered table).
     #[arg(value_name = "SCENE.toml", requires = "at")]
     scene: Option<PathBuf>,
     /// Which pose of the scene.
     #[arg(long, value_enum)]
     at: Option<At>,
+    /// With a scene: image through the ideal camera (the target alone, by
+    /// `--renderer`) even where the scene sets the realistic one.
+    #[arg(long, requires = "scene")]
+    ideal_camera: bool,
     /// Target: `star`, `whale`, or a polygon file (.poly, metres).
     #[arg(long, default_value = "star", conflicts_with = "mask")]
     target: String,
@@ -102,6 +109,23 @@ pub fn run(args: Args) -> Result<()> {
             Some(At::Initial) => scene.initial.c_t_o,
             _ => scene.desired.c_t_o,
         };
+        let imaging = moment_servo_workbench::resolve::Imaging::Auto;
+        if let CameraModel::Realistic(m) = moment_servo_workbench::resolve::camera_model(&scene, imaging, args.ideal_camera) {
+            // The frame the servo would segment, and what the pipeline finds in it.
+            let camera = RealisticCamera::new(scene.camera, m, scene.period_s, &scene.target)?;
+            let (frame, region) = camera.frame_and_region(&scene.target, &pose)?;
+            eprintln!("camera: realistic JAI CM-030 GE model (f/{}, {} bits, seed {})", m.f_number, m.bit_depth, m.seed);
+            match region {
+                Some(r) => eprintln!(
+                    "segmented: {} px at ({:.1}, {:.1}) px, threshold {:.1} DN, {} components",
+                    r.pixels, r.centroid_px.0, r.centroid_px.1, r.threshold, r.components
+                ),
+                None => eprintln!("segmented: no target region found"),
+            }
+            gray_image(&frame).save(&args.out).with_context(|| format!("cannot write {}", args.out.display()))?;
+            println!("{}", args.out.display());
+            return Ok(());
+        }
         (scene.camera, scene.target, pose)
     } else {
         let cam = match &args.camera {
