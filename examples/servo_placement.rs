@@ -9,13 +9,14 @@
 //! least squares IK damps below 0.02), joint limit margins, joint speeds
 //! against their limits and the elbow / wrist heights above the table.
 //!
-//! `cargo run --profile test --example servo_placement [TASK 1-4]`
+//! `cargo run --profile test --example servo_placement [--robot ur5e] [TASK 1-4]`
 //! prints the best layouts per task with the base pose and joint seeds to
-//! paste into scenes/taskN.toml; `... servo_placement scenes/task1.toml ...`
-//! scores the layouts the scene files hold.
+//! paste into scenes/taskN.toml (the PUMA 260) or robots/ROBOT.toml (another
+//! arm); `... servo_placement [--robot ur5e] scenes/task1.toml ...` scores the
+//! layouts the scene files (or the robot file, for that scene) hold.
 use moment_servo_core::control::Law;
 use moment_servo_core::control::tahri::InvariantPair;
-use moment_servo_core::robot::{PoseIkOptions, Robot, puma260_urdf_path, se3};
+use moment_servo_core::robot::{PoseIkOptions, Robot, puma260_urdf_path, se3, ur5e_urdf_path};
 use moment_servo_core::servo::{FreeCamera, Method, Servo, ServoConfig, StopRules};
 use moment_servo_core::source::ExactCamera;
 use moment_servo_core::target::Target;
@@ -132,9 +133,9 @@ fn deg(q: &DVector<f64>) -> String {
 }
 
 /// Scores the layout of scene files along their servo paths.
-fn check_scenes(files: &[String]) {
+fn check_scenes(files: &[String], robot: Option<&str>) {
     for f in files {
-        let scene = moment_servo_workbench::scene::Scene::load(std::path::Path::new(f)).unwrap();
+        let scene = moment_servo_workbench::scene::Scene::open_on(std::path::Path::new(f), robot.map(std::path::Path::new)).unwrap();
         let (path, what) = servo_path(&scene.target, &scene.initial.c_t_o);
         match track(&scene.robot, &scene.w_t_b, &scene.w_t_o, &path, &scene.initial.q, 1) {
             Some(t) => println!(
@@ -152,13 +153,22 @@ fn check_scenes(files: &[String]) {
 }
 
 fn main() {
-    let files: Vec<String> = std::env::args().skip(1).filter(|a| a.ends_with(".toml")).collect();
+    let mut args: Vec<String> = std::env::args().skip(1).collect();
+    let robot_name = args.iter().position(|a| a == "--robot").map(|i| {
+        let name = args.remove(i + 1);
+        args.remove(i);
+        name
+    });
+    let files: Vec<String> = args.iter().filter(|a| a.ends_with(".toml")).cloned().collect();
     if !files.is_empty() {
-        return check_scenes(&files);
+        return check_scenes(&files, robot_name.as_deref());
     }
-    let robot = Robot::from_urdf_file(&puma260_urdf_path(), "camera").unwrap();
+    let ur = robot_name.as_deref() == Some("ur5e");
+    let robot = Robot::from_urdf_file(&if ur { ur5e_urdf_path() } else { puma260_urdf_path() }, "camera").unwrap();
+    // The UR5e reaches 0.85 m: its base stands further off.
+    let radii: &[f64] = if ur { &[0.35, 0.40, 0.45, 0.50, 0.55] } else { &[0.25, 0.30, 0.35, 0.40, 0.45] };
     let cam = moment_servo_core::camera::Intrinsics::default();
-    let only: Option<usize> = std::env::args().nth(1).map(|s| s.parse().unwrap());
+    let only: Option<usize> = args.first().map(|s| s.parse().unwrap());
     let w_t_o = se3::pose_from_xyz_rpy([0.0, 0.0, 0.002], [std::f64::consts::PI, 0.0, 0.0]);
     let mut state = 12345u64;
     let mut rnd = || {
@@ -181,7 +191,7 @@ fn main() {
         println!("{name}: free-camera servo {what}; camera starts {:.3} m from the target", o_t_c0.translation.vector.norm());
         let mut results: Vec<(Track, f64, f64, f64)> = Vec::new();
         // Target in the base frame: at distance r along direction phi, turned by yaw.
-        for r_m in [0.25, 0.30, 0.35, 0.40, 0.45] {
+        for &r_m in radii {
             for phi_deg in [-60.0f64, -30.0, 0.0] {
                 for yaw_k in 0..24 {
                     let yaw = (yaw_k as f64 * 15.0).to_radians();

@@ -17,6 +17,11 @@ pub struct Args {
     /// Scenes to run: files, or shipped tasks by name (default: the paper's four tasks, shipped).
     #[arg(default_values = ["task1", "task2", "task3", "task4"])]
     scenes: Vec<PathBuf>,
+    /// The arm: a shipped robot (puma260, ur5e) or a robot file (robots/NAME.toml:
+    /// its URDF and, per task, its base and IK branches); default: the scene's own
+    /// (the PUMA 260 in the shipped tasks).
+    #[arg(long, value_name = "NAME|FILE.toml")]
+    robot: Option<PathBuf>,
     /// Methods to run (default: all).
     #[arg(long, value_parser = super::choice::<Method>(), value_delimiter = ',')]
     methods: Vec<Method>,
@@ -60,7 +65,7 @@ fn one(scene_path: &Path, method: Method, args: &Args) -> (Cell, Vec<Step>) {
     let dir = out.join(format!("{name}_{}", method.name()));
     let result = (|| -> Result<(Summary, Vec<Step>)> {
         let spec = RunSpec { supersample, ideal_camera: args.ideal_camera, ..RunSpec::new(method, renderer) };
-        let run = SimRun::new(Scene::open(scene_path)?, spec)?;
+        let run = SimRun::new(Scene::open_on(scene_path, args.robot.as_deref())?, spec)?;
         let scene = &run.scene;
         let servo = run.servo()?;
         let mut plant = run.plant()?;
@@ -122,7 +127,7 @@ pub fn run(args: Args) -> Result<()> {
     println!("\n{}\n{}", args.out.join("compare.md").display(), args.out.join("compare.json").display());
     if args.figures {
         for path in &args.scenes {
-            let scene = Scene::open(path)?;
+            let scene = Scene::open_on(path, args.robot.as_deref())?;
             let runs: Vec<MethodRun> = jobs
                 .iter()
                 .zip(&steps)

@@ -71,7 +71,7 @@ enum Command {
     Tabulate(train::TabulateArgs),
     /// Test a tilt network on the half-step grid (and off the training manifold); CSV and heat maps to --out (default out/eval).
     Eval(eval::Args),
-    /// One servo run of a scene (simulated PUMA 260, or --backend hardware); log, summary and plots to --out (default out/run).
+    /// One servo run of a scene (the simulated arm, or --backend hardware); log, summary and plots to --out (default out/run).
     Run(run::Args),
     /// Tasks x methods in parallel; compare.md, compare.json and each run to --out (default out/compare).
     #[cfg(feature = "sim")]

@@ -20,6 +20,11 @@ pub struct Args {
     /// The servo method.
     #[arg(long, value_parser = super::choice::<Method>(), default_value = "nn")]
     pub method: Method,
+    /// The arm: a shipped robot (puma260, ur5e) or a robot file (robots/NAME.toml:
+    /// its URDF and, per task, its base and IK branches); default: the scene's own
+    /// (the PUMA 260 in the shipped tasks).
+    #[arg(long, value_name = "NAME|FILE.toml")]
+    pub robot: Option<PathBuf>,
     /// Output directory: log.csv, summary.json, feature_errors.png,
     /// estimates.png, camera_path.png, images.png.
     #[arg(long, default_value = "out/run")]
@@ -81,7 +86,7 @@ pub fn estimator(method: Method, scene: &Scene, net: Option<&Path>) -> Result<Op
 }
 
 pub fn run(args: Args) -> Result<()> {
-    let scene = Scene::open(&args.scene)?;
+    let scene = Scene::open_on(&args.scene, args.robot.as_deref())?;
     let (src, images_desc) = scene_source(args.renderer, &scene, args.supersample, args.ideal_camera)?;
     let est = estimator(args.method, &scene, args.net.as_deref())?;
     let servo = Servo::new(

@@ -17,6 +17,11 @@ pub struct Args {
     /// The scene: a TOML file or a shipped task (task1..task4); the arm starts at its initial configuration.
     #[arg(default_value = "task1")]
     scene: PathBuf,
+    /// The arm: a shipped robot (puma260, ur5e) or a robot file (robots/NAME.toml:
+    /// its URDF and, per task, its base and IK branches); default: the scene's own
+    /// (the PUMA 260 in the shipped tasks).
+    #[arg(long, value_name = "NAME|FILE.toml")]
+    robot: Option<PathBuf>,
     /// Address to listen on. Beyond loopback the arm needs `--key` (or `--insecure`).
     #[arg(long, default_value = "127.0.0.1")]
     bind: IpAddr,
@@ -46,7 +51,7 @@ pub struct Args {
 }
 
 pub fn run(args: Args) -> Result<()> {
-    let scene = Scene::open(&args.scene)?;
+    let scene = Scene::open_on(&args.scene, args.robot.as_deref())?;
     let key = match &args.key {
         Some(path) => ArmKey::load(path)?,
         None => ArmKey::UNKEYED,

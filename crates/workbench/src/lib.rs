@@ -13,6 +13,7 @@ pub mod fit;
 pub mod grid;
 pub mod inspect;
 pub mod resolve;
+pub mod robots;
 pub mod scene;
 pub mod shipped;
 pub mod sweep;

@@ -89,6 +89,8 @@ pub enum SceneError {
     Image { path: String, source: Box<moment_servo_core::source::SourceError> },
     #[error("scene {path}: the target's orientation alpha is undefined in this view: {detail}")]
     AlphaUndefined { path: String, detail: String },
+    #[error("scene {path} on another robot: {source}")]
+    RobotFile { path: String, source: Box<crate::robots::RobotFileError> },
 }
 
 /// The paper's image features s = (x_g, y_g, a, m_x, m_y, alpha), in
@@ -517,6 +519,40 @@ impl Scene {
         Self::load(spec)
     }
 
+    /// [`Scene::open`] with the arm `robot` in place of the scene's own: a
+    /// robot file or a shipped robot's name ([`crate::robots`]), placed as
+    /// its file places it for this scene's name. `None`, or the name of the
+    /// scene's own robot, is the scene as it stands.
+    pub fn open_on(spec: &Path, robot: Option<&Path>) -> Result<Self, SceneError> {
+        let Some(robot) = robot else { return Self::open(spec) };
+        let shown = || {
+            crate::shipped::builtin_name(spec)
+                .filter(|n| crate::shipped::scene(n).is_some())
+                .map_or_else(|| spec.display().to_string(), |n| format!("{n} (shipped)"))
+        };
+        match crate::robots::RobotFile::open(robot) {
+            Ok(file) => {
+                if let Some(name) = crate::shipped::builtin_name(spec)
+                    && let Some((_, text)) = crate::shipped::scene(name)
+                {
+                    return Self::parse_on(text, Path::new(name), true, Some(&file));
+                }
+                let text = std::fs::read_to_string(spec).map_err(|source| SceneError::Io { path: shown(), source })?;
+                Self::parse_on(&text, spec, false, Some(&file))
+            }
+            Err(crate::robots::RobotFileError::NotFound { name, names }) => {
+                // No file: the scene's own robot, if it is the one asked for.
+                let scene = Self::open(spec)?;
+                if scene.robot.model.name == name {
+                    return Ok(scene);
+                }
+                let source = crate::robots::RobotFileError::NotFound { name, names };
+                Err(SceneError::RobotFile { path: shown(), source: Box::new(source) })
+            }
+            Err(e) => Err(SceneError::RobotFile { path: shown(), source: Box::new(e) }),
+        }
+    }
+
     /// The shipped scene `name` (`task1`..`task4`). Its relative references
     /// (the URDF, a .poly target) resolve among the shipped files.
     pub fn shipped(name: &str) -> Result<Self, SceneError> {
@@ -545,6 +581,12 @@ impl Scene {
     }
 
     fn parse(text: &str, path: &Path, shipped: bool) -> Result<Self, SceneError> {
+        Self::parse_on(text, path, shipped, None)
+    }
+
+    /// Parses a scene; with `on`, that robot file's arm and placement for
+    /// this scene's name replace the scene's `[robot]` table and IK seeds.
+    fn parse_on(text: &str, path: &Path, shipped: bool, on: Option<&crate::robots::RobotFile>) -> Result<Self, SceneError> {
         let shown = if shipped { format!("{} (shipped)", path.display()) } else { path.display().to_string() };
         let p = shown.as_str();
         let doc: toml::Table = toml::from_str(text).map_err(|e| SceneError::Syntax { path: shown.clone(), message: e.to_string() })?;
@@ -661,20 +703,68 @@ impl Scene {
             }
         };
 
-        // Robot.
+        // Robot: the scene's own, or the one `on` places.
         let r = top.sub("robot")?;
-        let urdf_rel = r.str("urdf", "the robot's URDF file, relative to the scene")?;
-        let camera_link = r.str("camera_link", "the URDF link of the camera frame")?;
         let robot_err = |source| SceneError::Robot { path: p.into(), field: "robot.urdf".into(), source: Box::new(source) };
-        let (urdf, urdf_text) = Self::read_ref(dir, urdf_rel, shipped)
-            .map_err(|source| robot_err(RobotError::Io { path: dir.join(urdf_rel).display().to_string(), source }))?;
+        let placement = match on {
+            None => None,
+            Some(file) => {
+                // The scene's own robot is not the one that runs: its fields are read and set aside.
+                for k in r.table.keys() {
+                    let _ = r.get(k);
+                }
+                let pl = file.placement(&name).map_err(|e| SceneError::RobotFile { path: p.into(), source: Box::new(e) })?;
+                Some((file, pl))
+            }
+        };
+        let (urdf, urdf_text, camera_link) = match placement {
+            None => {
+                let urdf_rel = r.str("urdf", "the robot's URDF file, relative to the scene")?;
+                let camera_link = r.str("camera_link", "the URDF link of the camera frame")?;
+                let (urdf, urdf_text) = Self::read_ref(dir, urdf_rel, shipped)
+                    .map_err(|source| robot_err(RobotError::Io { path: dir.join(urdf_rel).display().to_string(), source }))?;
+                (urdf, urdf_text, camera_link.to_string())
+            }
+            Some((file, _)) => (file.urdf.clone(), file.urdf_text.clone(), file.camera_link.clone()),
+        };
+        let robot_err = |source| match placement {
+            None => robot_err(source),
+            Some((file, _)) => {
+                SceneError::Robot { path: p.into(), field: format!("the robot file {}", file.shown), source: Box::new(source) }
+            }
+        };
         let model = moment_servo_core::robot::RobotModel::from_urdf_str(&urdf_text, &urdf.display().to_string()).map_err(robot_err)?;
-        let robot = Robot::new(model, camera_link).map_err(robot_err)?;
-        let w_t_b = pose_deg(r.vec3("base_xyz_m", "the base's position, m")?, r.vec3("base_rpy_deg", "roll, pitch, yaw, degrees")?);
+        let robot = Robot::new(model, &camera_link).map_err(robot_err)?;
+        let w_t_b = match placement {
+            None => pose_deg(r.vec3("base_xyz_m", "the base's position, m")?, r.vec3("base_rpy_deg", "roll, pitch, yaw, degrees")?),
+            Some((_, pl)) => pose_deg(pl.base_xyz_m, pl.base_rpy_deg),
+        };
         r.finish()?;
 
+        // The IK seed of a pose: the scene's `q_seed_deg`, or the placement's.
         let seed = |f: &Fields, key: &str| -> Result<DVector<f64>, SceneError> {
-            let v = f.vec(key, robot.dof(), "joint angles, degrees")?;
+            let v = match placement {
+                None => f.vec(key, robot.dof(), "joint angles, degrees")?,
+                Some((file, pl)) => {
+                    let _ = f.get(key);
+                    let (field, v) = if f.prefix == "desired" {
+                        ("desired_q_seed_deg", &pl.desired_q_seed_deg)
+                    } else {
+                        ("initial_q_seed_deg", &pl.initial_q_seed_deg)
+                    };
+                    if v.len() != robot.dof() {
+                        return Err(SceneError::RobotFile {
+                            path: p.into(),
+                            source: Box::new(crate::robots::RobotFileError::Invalid {
+                                path: file.shown.clone(),
+                                field: format!("{name}.{field}"),
+                                expected: format!("{} joint angles, degrees (got {})", robot.dof(), v.len()),
+                            }),
+                        });
+                    }
+                    v.clone()
+                }
+            };
             Ok(DVector::from_iterator(v.len(), v.into_iter().map(f64::to_radians)))
         };
         let reach = |w_t_c: &Isometry3<f64>, seed: &DVector<f64>, pose: &'static str, field: String| {

@@ -1,7 +1,7 @@
 //! The project's data files compiled into the library, so that a binary
 //! copied anywhere (as `cargo install` leaves it) still has its defaults: the
-//! four task scenes, the two targets, the tilt networks and the PUMA 260's
-//! URDF. Each file is the one in the repository at build time, under the
+//! four task scenes, the two targets, the tilt networks, the PUMA 260's
+//! URDF, and the UR5e's URDF and robot file. Each file is the one in the repository at build time, under the
 //! same relative path; a file on disk always takes precedence where a
 //! command is given a path.
 //!
@@ -22,7 +22,13 @@ pub const FILES: &[(&str, &str)] = &[
     ("scenes/nets/star_paper.json", include_str!("../../../scenes/nets/star_paper.json")),
     ("scenes/nets/whale_paper.json", include_str!("../../../scenes/nets/whale_paper.json")),
     ("robots/puma260.urdf", include_str!("../../../robots/puma260.urdf")),
+    ("robots/ur5e.urdf", include_str!("../../../robots/ur5e.urdf")),
+    ("robots/ur5e.toml", include_str!("../../../robots/ur5e.toml")),
 ];
+
+/// The names of the shipped robots: the PUMA 260 the tasks place in their
+/// own `[robot]` tables, and the arms of `robots/NAME.toml` ([`crate::robots`]).
+pub const ROBOTS: [&str; 2] = ["puma260", "ur5e"];
 
 /// The names of the shipped scenes.
 pub const SCENES: [&str; 4] = ["task1", "task2", "task3", "task4"];

@@ -38,6 +38,12 @@ pub fn puma260_urdf_path() -> PathBuf {
     crate::data_dir().join("robots/puma260.urdf")
 }
 
+/// The shipped UR5e model, robots/ur5e.urdf (UR's DH table; the flange is
+/// the controller's default TCP).
+pub fn ur5e_urdf_path() -> PathBuf {
+    crate::data_dir().join("robots/ur5e.urdf")
+}
+
 /// Errors of robot models, kinematics and inverse kinematics.
 #[derive(Debug, Error)]
 pub enum RobotError {

@@ -1,0 +1,40 @@
+//! CI regression of the UR5e: the paper's method on the four tasks with the
+//! UR5e in place of the PUMA 260 (robots/ur5e.toml places it), on the
+//! simulated arm through the ideal camera (the CPU rasterizer at the servo's
+//! samples per pixel), against committed golden outcomes
+//! (tests/golden/servo/outcomes_ur5e.json; tests/golden/README.md gives the
+//! command). The tasks are their features, so they carry over; a change to
+//! the UR5e's model, its placement or the loop that breaks convergence or
+//! bends a path fails.
+
+use crate::common;
+use crate::servo_golden::{differences, read_golden};
+
+use moment_servo_core::servo::Method;
+use moment_servo_core::servo::log::Summary;
+use moment_servo_sim::assemble::{RunSpec, SimRun};
+use moment_servo_sim::render::SERVO_SUPERSAMPLE;
+use moment_servo_workbench::resolve::Imaging;
+use moment_servo_workbench::scene::Scene;
+use rayon::prelude::*;
+use std::path::Path;
+
+/// The task on the UR5e, as `run TASK --robot ur5e --ideal-camera --renderer cpu` runs it.
+fn run(task: &str, method: Method) -> Summary {
+    let scene = Scene::open_on(&moment_servo_core::data_dir().join(format!("scenes/{task}.toml")), Some(Path::new("ur5e"))).unwrap();
+    assert_eq!(scene.robot.model.name, "ur5e");
+    let spec = RunSpec { ideal_camera: true, supersample: SERVO_SUPERSAMPLE, ..RunSpec::new(method, Imaging::Cpu) };
+    let run = SimRun::new(scene, spec).unwrap();
+    let servo = run.servo().unwrap();
+    let mut plant = run.plant().unwrap();
+    common::run_summarised(&servo, &mut plant, task, &run.scene.desired.c_t_o, |_| {}).0
+}
+
+#[test]
+fn the_four_tasks_on_the_ur5e_match_their_golden_outcomes() {
+    let golden = read_golden("outcomes_ur5e.json");
+    assert_eq!(golden.len(), 4);
+    let results: Vec<Summary> = golden.par_iter().map(|g| run(&g.scene, g.method)).collect();
+    let failures = differences(&golden, &results, 0.1);
+    assert!(failures.is_empty(), "{failures:#?}");
+}
