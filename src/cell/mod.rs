@@ -1,10 +1,12 @@
 //! `serve-sim`: the rapier simulation of a scene behind the same interfaces a
 //! real cell has: the arm server (protocol v2 over UDP, keyed sessions, every safety rule on
 //! the arm side) over a [`SimDriver`], and the simulator's camera over TCP
-//! ([`camera`]), both sharing one world.
+//! ([`camera`]), both sharing one world; or ([`ur`]) the arm behind a UR
+//! controller's own interfaces (RTDE, dashboard, script ports).
 
 pub mod camera;
 pub mod driver;
+pub mod ur;
 
 use camera::{SimCameraHandle, sim_camera_renderer, spawn_sim_camera};
 use driver::SimDriver;

@@ -12,6 +12,8 @@ mod render;
 mod run;
 #[cfg(feature = "sim")]
 mod serve_sim;
+#[cfg(feature = "sim")]
+mod serve_ur;
 mod source;
 mod sweep;
 mod train;

@@ -48,10 +48,18 @@ pub struct Args {
     /// Stop after this many seconds (default: serve until killed).
     #[arg(long)]
     duration_s: Option<f64>,
+    /// Serve the arm behind a real controller's own interfaces instead of the
+    /// arm server: `ur`, a UR e-Series (RTDE 30004, dashboard 29999, script
+    /// 30002 and 30003, on --bind, a loopback address).
+    #[arg(long, value_enum, value_name = "CONTROLLER")]
+    emulate: Option<super::serve_ur::Emulate>,
 }
 
 pub fn run(args: Args) -> Result<()> {
     let scene = Scene::open_on(&args.scene, args.robot.as_deref())?;
+    if let Some(controller) = args.emulate {
+        return super::serve_ur::run(controller, &scene, args.bind, args.camera_port, args.supersample, args.duration_s);
+    }
     let key = match &args.key {
         Some(path) => ArmKey::load(path)?,
         None => ArmKey::UNKEYED,

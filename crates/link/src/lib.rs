@@ -22,6 +22,9 @@
 //! - [`arm_server`]: the supervisor and a driver behind a UDP socket.
 //! - [`proxy`]: a loopback fault-injection proxy (drop, delay, duplicate,
 //!   reorder, corrupt) for tests.
+//! - [`ur`]: a UR e-Series as a joint driver: the RTDE client, the URScript
+//!   program, the dashboard client and [`ur::driver::UrDriver`].
+//! - [`uri`]: joint drivers by URI (`ur://HOST`).
 //!
 //! The controller's side (the UDP client, the camera sources, the loop's
 //! plant) is the `moment-servo-arm` crate, above this one.
@@ -32,6 +35,8 @@ pub mod key;
 pub mod protocol;
 pub mod proxy;
 pub mod safety;
+pub mod ur;
+pub mod uri;
 
 use std::time::{Duration, Instant};
 

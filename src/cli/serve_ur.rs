@@ -1,0 +1,57 @@
+//! `moment-servo serve-sim --emulate ur`: the simulated arm of a scene behind
+//! a UR e-Series controller's own interfaces ([`crate::cell::ur`]), and the
+//! simulator's camera. Prints the addresses, then serves until killed or for
+//! `--duration-s`.
+
+use crate::cell::ur::{UrEmulatorConfig, serve_ur};
+use anyhow::{Context, Result, bail};
+use moment_servo_workbench::scene::Scene;
+use std::io::Write;
+use std::net::{IpAddr, SocketAddr};
+use std::time::{Duration, Instant};
+
+/// The controllers `serve-sim` can emulate.
+#[derive(Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum Emulate {
+    /// A UR e-Series: RTDE, dashboard and script ports.
+    Ur,
+}
+
+pub fn run(controller: Emulate, scene: &Scene, bind: IpAddr, camera_port: u16, supersample: u32, duration_s: Option<f64>) -> Result<()> {
+    match controller {
+        Emulate::Ur => {}
+    }
+    if scene.robot.dof() != 6 {
+        bail!("--emulate ur needs a six-joint arm (--robot ur5e); {} has {} joints", scene.robot.model.name, scene.robot.dof());
+    }
+    let cfg = UrEmulatorConfig::new(bind);
+    let served = serve_ur(scene, &cfg, SocketAddr::new(bind, camera_port), supersample)
+        .with_context(|| format!("serving {} behind an emulated UR", scene.shown()))?;
+    let mut out = std::io::stdout();
+    writeln!(
+        out,
+        "ur ur://{bind} (RTDE {bind}:{}, dashboard {bind}:{}, script {bind}:{} and {bind}:{})",
+        cfg.rtde_port, cfg.dashboard_port, cfg.secondary_port, cfg.realtime_port
+    )?;
+    writeln!(out, "camera sim://{}", served.camera.addr())?;
+    let q = served.ur.q().unwrap_or_default();
+    writeln!(out, "joints {}", q.iter().map(|v| format!("{v:.9}")).collect::<Vec<_>>().join(" "))?;
+    out.flush()?;
+    eprintln!("serving {} ({}) behind an emulated UR e-Series, powered off; Ctrl-C stops", scene.name, scene.robot.model.name);
+    let start = Instant::now();
+    loop {
+        std::thread::sleep(Duration::from_millis(100));
+        if duration_s.is_some_and(|d| start.elapsed().as_secs_f64() >= d) {
+            break;
+        }
+    }
+    if let Some((robot, safety, status)) = served.ur.modes() {
+        eprintln!(
+            "ur: robot mode {}, safety mode {}, program status {status}; {} late cycles",
+            robot.name(),
+            safety.name(),
+            served.ur.overruns()
+        );
+    }
+    Ok(())
+}

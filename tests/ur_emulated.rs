@@ -1,0 +1,192 @@
+//! The UR driver (moment_servo_link::ur) against the emulated UR
+//! (moment_servo::cell::ur), in this process, each test on a loopback
+//! address of its own at UR's own ports: bring-up through the dashboard,
+//! the speedj program following the driver's velocities, the 500 Hz
+//! stream, and each way the controller can fail (a refused recipe, a
+//! protective stop, a dropped connection, a stalled stream, the program's
+//! own watchdog) ending with its own named reason and the arm at rest.
+
+use moment_servo::cell::ur::{UrEmulatorConfig, UrServe, serve_ur};
+use moment_servo_link::driver::JointDriver;
+use moment_servo_link::ur::driver::{UrConfig, UrDriver, UrError};
+use moment_servo_link::ur::rtde::{Incoming, RtdeClient, RtdeError, Value};
+use moment_servo_link::ur::script::status;
+use moment_servo_workbench::scene::Scene;
+use std::net::{IpAddr, SocketAddr};
+use std::path::Path;
+use std::time::{Duration, Instant};
+
+/// Task 1's UR5e behind an emulated UR on 127.0.0.`last`.
+fn emulate(last: u8) -> (UrServe, IpAddr) {
+    let host = IpAddr::from([127, 0, 0, last]);
+    let scene = Scene::open_on(Path::new("task1"), Some(Path::new("ur5e"))).unwrap();
+    (serve_ur(&scene, &UrEmulatorConfig::new(host), SocketAddr::new(host, 0), 1).unwrap(), host)
+}
+
+/// Drives `cycles` cycles of `qd` at the driver's period; the first error ends it.
+fn drive(d: &mut UrDriver, qd: [f64; 6], cycles: usize) -> Result<[f64; 6], String> {
+    let mut q = [0.0; 6];
+    let mut next = Instant::now();
+    for _ in 0..cycles {
+        let r = d.read().map_err(|e| e.to_string())?;
+        q.copy_from_slice(&r.q_rad);
+        d.write_velocity(&qd).map_err(|e| e.to_string())?;
+        next += d.period();
+        if let Some(w) = next.checked_duration_since(Instant::now()) {
+            std::thread::sleep(w);
+        }
+    }
+    Ok(q)
+}
+
+/// Reads until the driver fails (at most `timeout`), sending zeros; its error.
+fn until_failure(d: &mut UrDriver, timeout: Duration) -> String {
+    let until = Instant::now() + timeout;
+    while Instant::now() < until {
+        if let Err(e) = d.read() {
+            return e.to_string();
+        }
+        let _ = d.write_velocity(&[0.0; 6]);
+        std::thread::sleep(d.period());
+    }
+    panic!("the driver saw no failure within {timeout:?}");
+}
+
+#[test]
+fn the_driver_brings_the_arm_up_and_the_program_follows_it() {
+    let (cell, host) = emulate(21);
+    assert_eq!(cell.ur.modes().unwrap().0.name(), "POWER_OFF");
+    let q0 = cell.ur.q().unwrap();
+    let mut d = UrDriver::connect(UrConfig::new(host)).unwrap();
+    assert_eq!(cell.ur.modes().unwrap().0.name(), "RUNNING");
+    assert_eq!(d.controller_version.0, 5);
+    // 0.5 s of 0.2 rad/s on joint 1 (the wrist ramps at 8 rad/s^2: 25 ms).
+    let q = drive(&mut d, [0.2, 0.0, 0.0, 0.0, 0.0, -0.1], 250).unwrap();
+    let moved = q[0] - q0[0];
+    assert!((moved - 0.2 * 0.5).abs() < 0.02, "joint 1 moved {moved} rad");
+    assert!((q[5] - q0[5] + 0.05).abs() < 0.01, "joint 6 moved {} rad", q[5] - q0[5]);
+    assert!(q[1..5].iter().zip(&q0[1..5]).all(|(a, b)| (a - b).abs() < 1e-3));
+    // What the driver read is the emulator's arm (one cycle behind at most).
+    let e = cell.ur.q().unwrap();
+    assert!((e[0] - q[0]).abs() < 0.2 * 0.004, "{} vs {}", e[0], q[0]);
+    assert!(d.fault().lock().unwrap().is_none());
+    drop(d);
+    // Dropped, the driver sends the stop program: the arm comes to rest.
+    std::thread::sleep(Duration::from_millis(300));
+    let (a, b) = (cell.ur.q().unwrap(), {
+        std::thread::sleep(Duration::from_millis(50));
+        cell.ur.q().unwrap()
+    });
+    assert!((a[0] - b[0]).abs() < 1e-5, "still moving after the driver went: {} rad in 50 ms", b[0] - a[0]);
+}
+
+#[test]
+fn the_500_hz_stream_steps_by_one_cycle() {
+    let (_cell, host) = emulate(22);
+    let mut c = RtdeClient::connect(SocketAddr::new(host, 30004), Duration::from_secs(2)).unwrap();
+    c.negotiate(2).unwrap();
+    let r = c.setup_outputs(&["timestamp", "actual_q", "robot_mode"], 500.0).unwrap();
+    assert_eq!(r.payload_len(), 8 + 48 + 4);
+    c.start().unwrap();
+    let (mut stamps, mut arrivals) = (Vec::new(), Vec::new());
+    while stamps.len() < 1000 {
+        if let Some(Incoming::Data(v)) = c.receive(Duration::from_secs(1)).unwrap() {
+            arrivals.push(Instant::now());
+            let Value::Double(t) = v[0] else { panic!("{v:?}") };
+            stamps.push(t);
+        }
+    }
+    // Every package, one controller cycle after the one before.
+    for w in stamps.windows(2) {
+        assert!(((w[1] - w[0]) - 0.002).abs() < 1e-9, "{} then {}", w[0], w[1]);
+    }
+    let mut ms: Vec<f64> = arrivals.windows(2).map(|w| (w[1] - w[0]).as_secs_f64() * 1e3).collect();
+    ms.sort_by(f64::total_cmp);
+    println!(
+        "RTDE at 500 Hz, {} packages: period median {:.3} ms, 99th percentile {:.3} ms, max {:.3} ms",
+        stamps.len(),
+        ms[ms.len() / 2],
+        ms[(ms.len() - 1) * 99 / 100],
+        ms[ms.len() - 1]
+    );
+    c.pause().unwrap();
+}
+
+#[test]
+fn recipes_the_controller_refuses_are_named() {
+    let (_cell, host) = emulate(23);
+    let rtde = SocketAddr::new(host, 30004);
+    let mut c = RtdeClient::connect(rtde, Duration::from_secs(2)).unwrap();
+    c.negotiate(2).unwrap();
+    let e = c.setup_outputs(&["timestamp", "actual_qq"], 500.0).unwrap_err().to_string();
+    assert!(e.contains("actual_qq") && e.contains("NOT_FOUND"), "{e}");
+    let e = c.setup_outputs(&["timestamp"], 1000.0).unwrap_err();
+    assert!(matches!(e, RtdeError::Message { .. }), "{e}");
+    // Another client already writes the driver's command counter.
+    let mut other = RtdeClient::connect(rtde, Duration::from_secs(2)).unwrap();
+    other.negotiate(2).unwrap();
+    other.setup_inputs(&["input_int_register_24"]).unwrap();
+    let e = UrDriver::connect(UrConfig::new(host)).err().expect("the driver must refuse");
+    assert!(matches!(e, UrError::Rtde(RtdeError::Recipe { .. })), "{e}");
+    let e = e.to_string();
+    assert!(e.contains("input_int_register_24") && e.contains("IN_USE"), "{e}");
+}
+
+#[test]
+fn a_protective_stop_ends_the_drive_by_name_and_stops_the_arm() {
+    let (cell, host) = emulate(24);
+    let mut d = UrDriver::connect(UrConfig::new(host)).unwrap();
+    drive(&mut d, [0.3, 0.0, 0.0, 0.0, 0.0, 0.0], 100).unwrap();
+    cell.ur.protective_stop("a test's collision");
+    let e = until_failure(&mut d, Duration::from_secs(1));
+    assert!(e.contains("PROTECTIVE_STOP"), "{e}");
+    assert!(d.fault().lock().unwrap().as_deref().unwrap().contains("PROTECTIVE_STOP"));
+    // At 10 rad/s^2 from 0.3 rad/s: at rest within 30 ms.
+    std::thread::sleep(Duration::from_millis(100));
+    let a = cell.ur.q().unwrap();
+    std::thread::sleep(Duration::from_millis(50));
+    assert!((cell.ur.q().unwrap()[0] - a[0]).abs() < 1e-5);
+}
+
+#[test]
+fn a_dropped_connection_ends_the_drive_by_name() {
+    let (cell, host) = emulate(25);
+    let mut d = UrDriver::connect(UrConfig::new(host)).unwrap();
+    drive(&mut d, [0.1, 0.0, 0.0, 0.0, 0.0, 0.0], 50).unwrap();
+    cell.ur.drop_connections();
+    let e = until_failure(&mut d, Duration::from_secs(1));
+    assert!(e.contains("dropped the RTDE connection"), "{e}");
+    // Without commands the program's watchdog stops the arm.
+    std::thread::sleep(Duration::from_millis(200));
+    let (_, safety, st) = cell.ur.modes().unwrap();
+    assert_eq!((safety.name(), st), ("PROTECTIVE_STOP", status::WATCHDOG));
+}
+
+#[test]
+fn a_stalled_stream_ends_the_drive_by_name() {
+    let (cell, host) = emulate(26);
+    let mut d = UrDriver::connect(UrConfig::new(host)).unwrap();
+    drive(&mut d, [0.1, 0.0, 0.0, 0.0, 0.0, 0.0], 50).unwrap();
+    cell.ur.pause_streaming(true);
+    let e = until_failure(&mut d, Duration::from_secs(1));
+    assert!(e.contains("stopped streaming"), "{e}");
+}
+
+#[test]
+fn the_programs_watchdog_stops_the_arm_when_the_commands_stop() {
+    let (cell, host) = emulate(27);
+    let mut d = UrDriver::connect(UrConfig::new(host)).unwrap();
+    drive(&mut d, [0.2, 0.0, 0.0, 0.0, 0.0, 0.0], 50).unwrap();
+    // The driver keeps reading but sends nothing: the counter goes stale.
+    let until = Instant::now() + Duration::from_secs(1);
+    let e = loop {
+        match d.read() {
+            Err(e) => break e.to_string(),
+            Ok(_) if Instant::now() > until => panic!("no watchdog within 1 s"),
+            Ok(_) => std::thread::sleep(d.period()),
+        }
+    };
+    assert!(e.contains("watchdog"), "{e}");
+    assert_eq!(cell.ur.modes().unwrap().2, status::WATCHDOG);
+    assert!(cell.ur.events().iter().any(|ev| ev.contains("watchdog fired")));
+}
