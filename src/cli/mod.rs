@@ -10,6 +10,7 @@ mod keygen;
 #[cfg(feature = "sim")]
 mod render;
 mod run;
+mod serve_arm;
 #[cfg(feature = "sim")]
 mod serve_sim;
 #[cfg(feature = "sim")]
@@ -81,6 +82,8 @@ enum Command {
     /// The simulated arm and camera of a scene behind the hardware interfaces (UDP arm server, TCP camera); prints their addresses.
     #[cfg(feature = "sim")]
     ServeSim(serve_sim::Args),
+    /// The arm server over a real arm's joint driver (--driver ur://HOST: a UR e-Series over RTDE); prints its address.
+    ServeArm(serve_arm::Args),
     /// Servo runs from random initial poses (free camera): success rates, times, maps to --out (default out/sweep); shardable.
     Sweep(sweep::Args),
     /// Joins the outputs of `sweep --shard K/N` into the result of one sweep, in --out (default out/sweep).
@@ -105,6 +108,7 @@ pub fn main() -> ExitCode {
         Command::Compare(args) => compare::run(args),
         #[cfg(feature = "sim")]
         Command::ServeSim(args) => serve_sim::run(args),
+        Command::ServeArm(args) => serve_arm::run(args),
         Command::Sweep(args) => sweep::run(args),
         Command::Merge(args) => sweep::merge(args),
         Command::Keygen(args) => keygen::run(args),

@@ -112,7 +112,10 @@ impl UrConfig {
     }
 
     /// `ur://HOST`, with optional `?rtde=P&dashboard=P&script=P` ports (UR's
-    /// 30004, 29999 and 30002 by default). HOST is an IP address.
+    /// 30004, 29999 and 30002 by default), `watchdog_ms=MS` (the program's
+    /// watchdog, 50 ms by default, a whole number of 2 ms cycles) and
+    /// `stale_ms=MS` (no data package this long is a fault, 50 by default).
+    /// HOST is an IP address.
     pub fn from_uri(uri: &str) -> Result<Self, UrError> {
         let bad = |detail: &str| UrError::Uri { uri: uri.into(), detail: detail.into() };
         let rest = uri.strip_prefix("ur://").ok_or_else(|| bad("expected ur://HOST"))?;
@@ -121,12 +124,23 @@ impl UrConfig {
         let mut cfg = Self::new(host);
         for kv in query.split('&').filter(|s| !s.is_empty()) {
             let (k, v) = kv.split_once('=').ok_or_else(|| bad("a query is key=value pairs"))?;
-            let port: u16 = v.parse().map_err(|_| bad(&format!("`{k}` must be a port number, got `{v}`")))?;
+            let number: u16 = v.parse().map_err(|_| bad(&format!("`{k}` must be a whole number up to 65535, got `{v}`")))?;
+            let ms = || -> Result<Duration, UrError> {
+                if number == 0 {
+                    return Err(bad(&format!("`{k}` must be at least 1 ms")));
+                }
+                Ok(Duration::from_millis(u64::from(number)))
+            };
             match k {
-                "rtde" => cfg.rtde_port = port,
-                "dashboard" => cfg.dashboard_port = port,
-                "script" => cfg.script_port = port,
-                _ => return Err(bad(&format!("unknown key `{k}` (rtde, dashboard, script)"))),
+                "rtde" => cfg.rtde_port = number,
+                "dashboard" => cfg.dashboard_port = number,
+                "script" => cfg.script_port = number,
+                "watchdog_ms" => {
+                    let cycles = ms()?.as_secs_f64() / cfg.program.cycle_s;
+                    cfg.program.watchdog_cycles = (cycles.round() as u32).max(2);
+                }
+                "stale_ms" => cfg.stale_after = ms()?,
+                _ => return Err(bad(&format!("unknown key `{k}` (rtde, dashboard, script, watchdog_ms, stale_ms)"))),
             }
         }
         Ok(cfg)
@@ -328,7 +342,7 @@ impl UrDriver {
     /// Logs every cycle to `out` as CSV ([`UrLogRow`]), from a thread of its
     /// own: a cycle never waits on the file, and a row the thread cannot
     /// take is counted, not queued without bound. The thread flushes every
-    /// 500 rows and when the driver goes.
+    /// 50 rows (0.1 s at 500 Hz) and when the driver goes.
     pub fn log_to(&mut self, out: Box<dyn Write + Send>) -> std::io::Result<JoinHandle<std::io::Result<()>>> {
         let (tx, rx) = mpsc::sync_channel::<UrLogRow>(4096);
         let mut out = std::io::BufWriter::new(out);
@@ -337,7 +351,7 @@ impl UrDriver {
         std::thread::Builder::new().name("ur-driver-log".into()).spawn(move || {
             for (i, row) in rx.iter().enumerate() {
                 writeln!(out, "{}", row.csv())?;
-                if i % 500 == 499 {
+                if i % 50 == 49 {
                     out.flush()?;
                 }
             }
@@ -368,7 +382,9 @@ fn write_package(w: &mut TcpStream, inputs: &Recipe, counter: i32, qd: &[f64; 6]
 /// The reader thread: the newest package into `latest`, until `stop` or the
 /// stream ends (its reason then in `latest.ended`). Each wait is 20 ms at most.
 fn read_stream(mut rtde: RtdeClient, latest: Arc<Mutex<Latest>>, stop: Arc<AtomicBool>) {
+    let host = rtde.addr().ip();
     let end = |why: String| {
+        eprintln!("UR at {host}: the RTDE stream ended: {why}");
         if let Ok(mut l) = latest.lock() {
             l.ended = Some(why);
         }
@@ -491,9 +507,11 @@ mod tests {
     fn uris_name_the_host_and_ports() {
         let c = UrConfig::from_uri("ur://127.0.0.2").unwrap();
         assert_eq!((c.host, c.rtde_port, c.dashboard_port, c.script_port), ("127.0.0.2".parse().unwrap(), 30004, 29999, 30002));
-        let c = UrConfig::from_uri("ur://127.0.0.3?rtde=40004&dashboard=39999&script=40002").unwrap();
+        let c = UrConfig::from_uri("ur://127.0.0.3?rtde=40004&dashboard=39999&script=40002&watchdog_ms=200&stale_ms=80").unwrap();
         assert_eq!((c.rtde_port, c.dashboard_port, c.script_port), (40004, 39999, 40002));
-        for bad in ["udp://127.0.0.1:1", "ur://robot.local", "ur://127.0.0.1?rtde=x", "ur://127.0.0.1?port=1"] {
+        assert_eq!((c.program.watchdog_cycles, c.stale_after), (100, Duration::from_millis(80)));
+        for bad in ["udp://127.0.0.1:1", "ur://robot.local", "ur://127.0.0.1?rtde=x", "ur://127.0.0.1?port=1", "ur://127.0.0.1?stale_ms=0"]
+        {
             assert!(UrConfig::from_uri(bad).is_err(), "{bad}");
         }
     }

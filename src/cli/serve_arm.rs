@@ -1,0 +1,138 @@
+//! `moment-servo serve-arm --driver URI`: the arm server (protocol v2 over
+//! UDP, keyed sessions, the supervisor's every safety rule) over a real
+//! arm's joint driver, named by a URI (`ur://HOST`: a UR e-Series over RTDE,
+//! `moment_servo_link::uri`). The program that runs next to the arm: prints
+//! the server's address, then serves until killed, for `--duration-s`, or
+//! until the driver fails (its reason named, exit status 2).
+
+use anyhow::{Context, Result, bail};
+use moment_servo_core::robot::Robot;
+use moment_servo_link::arm_server::{ArmClock, ArmServer, ArmServerConfig};
+use moment_servo_link::driver::JointDriver;
+use moment_servo_link::key::ArmKey;
+use moment_servo_link::safety::SafetyConfig;
+use moment_servo_link::ur::driver::{UrConfig, UrDriver};
+use moment_servo_workbench::robots::RobotFile;
+use std::io::Write;
+use std::net::{IpAddr, SocketAddr};
+use std::path::PathBuf;
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
+
+#[derive(clap::Args)]
+pub struct Args {
+    /// The arm's joint driver: ur://HOST (a UR e-Series: RTDE 30004,
+    /// dashboard 29999, script 30002; ?rtde=P&dashboard=P&script=P for other ports).
+    #[arg(long, value_name = "URI")]
+    driver: String,
+    /// The arm's model, whose URDF gives the limits: a shipped robot or a robot file.
+    #[arg(long, value_name = "NAME|FILE.toml", default_value = "ur5e")]
+    robot: PathBuf,
+    /// The arm link's key file (64 hex digits, mode 0600; `moment-servo keygen`
+    /// makes one): only controllers holding it can command the arm.
+    #[arg(long, value_name = "FILE")]
+    key: Option<PathBuf>,
+    /// Without a key, serve beyond loopback all the same: anyone who reaches the
+    /// port can command the arm. Every state the arm sends says so.
+    #[arg(long)]
+    insecure: bool,
+    /// Address to listen on. Beyond loopback the arm needs `--key` (or `--insecure`).
+    #[arg(long, default_value = "127.0.0.1")]
+    bind: IpAddr,
+    /// UDP port of the arm server (0: any free port).
+    #[arg(long, default_value_t = 0)]
+    port: u16,
+    /// The arm server's watchdog, ms (20 on a real arm; a loaded test host may need more).
+    #[arg(long, default_value_t = 20)]
+    watchdog_ms: u64,
+    /// Only the pendant (this process) may enable, home and reset; controllers may not ask.
+    #[arg(long)]
+    pendant_only: bool,
+    /// Log every cycle, what the driver sent and what the arm reported, to this CSV file.
+    #[arg(long, value_name = "FILE.csv")]
+    log: Option<PathBuf>,
+    /// Stop after this many seconds (default: serve until killed).
+    #[arg(long)]
+    duration_s: Option<f64>,
+}
+
+pub fn run(args: Args) -> Result<()> {
+    let robot_file = RobotFile::open(&args.robot)?;
+    let model = moment_servo_core::robot::RobotModel::from_urdf_str(&robot_file.urdf_text, &robot_file.urdf.display().to_string())?;
+    let robot = Robot::new(model, &robot_file.camera_link)?;
+    let key = match &args.key {
+        Some(path) => ArmKey::load(path)?,
+        None => ArmKey::UNKEYED,
+    };
+    let scheme = moment_servo_link::uri::scheme(&args.driver).with_context(|| {
+        format!("--driver `{}`: expected one of {}", args.driver, moment_servo_link::uri::SCHEMES.map(|s| format!("{s}://")).join(", "))
+    })?;
+    let (driver, fault): (Box<dyn JointDriver>, Arc<Mutex<Option<String>>>) = match scheme {
+        "ur" => {
+            let cfg = UrConfig::from_uri(&args.driver)?;
+            eprintln!("connecting to the UR at {} (dashboard, RTDE, the speedj program)", cfg.host);
+            let mut d = UrDriver::connect(cfg).with_context(|| format!("--driver {}", args.driver))?;
+            if let Some(path) = &args.log {
+                let f = std::fs::File::create(path).with_context(|| format!("cannot create {}", path.display()))?;
+                d.log_to(Box::new(f))?;
+            }
+            let (a, b, c, v) = d.controller_version;
+            eprintln!("UR controller {a}.{b}.{c}.{v}: the program runs; RTDE at 500 Hz");
+            let fault = d.fault();
+            (Box::new(d), fault)
+        }
+        other => bail!("--driver {}: no driver for {other}://", args.driver),
+    };
+    if driver.joint_count() != robot.dof() {
+        bail!("the driver has {} joints, the robot {} has {}", driver.joint_count(), robot_file.name, robot.dof());
+    }
+    let ranges: Vec<[f64; 3]> = robot.limits().iter().map(|l| [l.lower, l.upper, l.velocity]).collect();
+    let watchdog = Duration::from_millis(args.watchdog_ms);
+    let safety = SafetyConfig {
+        watchdog,
+        max_validity: watchdog.max(Duration::from_millis(100)),
+        ..SafetyConfig::from_joint_ranges(&ranges, driver.period())
+    };
+    let cfg = ArmServerConfig {
+        bind: SocketAddr::new(args.bind, args.port),
+        clock: ArmClock::Wall,
+        key,
+        insecure: args.insecure,
+        remote_requests: !args.pendant_only,
+        ..ArmServerConfig::loopback(safety)
+    };
+    let server = ArmServer::new(driver, cfg)?.spawn()?;
+    let mut out = std::io::stdout();
+    writeln!(out, "arm udp://{}", server.addr())?;
+    out.flush()?;
+    eprintln!("serving the {} behind the arm server; Ctrl-C stops", robot_file.name);
+    if args.key.is_none() {
+        eprintln!("warning: the arm has no key: every process that reaches its port can command it");
+    }
+    let start = Instant::now();
+    let mut failed: Option<(Instant, String)> = None;
+    loop {
+        std::thread::sleep(Duration::from_millis(100));
+        if failed.is_none()
+            && let Some(why) = fault.lock().ok().and_then(|f| f.clone())
+        {
+            eprintln!("the arm's driver failed: {why}; the arm server ramps the arm to rest and latches a driver fault");
+            failed = Some((Instant::now(), why));
+        }
+        // After a failure, serve 2 s more so that the controller reads the fault.
+        if failed.as_ref().is_some_and(|(at, _)| at.elapsed() > Duration::from_secs(2)) {
+            break;
+        }
+        if args.duration_s.is_some_and(|d| start.elapsed().as_secs_f64() >= d) {
+            break;
+        }
+    }
+    if let Some(s) = server.snapshot() {
+        eprintln!("arm: {}\ncounters: {}", s.state.status, s.state.counters);
+    }
+    drop(server);
+    match failed {
+        Some((_, why)) => bail!("the arm's driver failed: {why}"),
+        None => Ok(()),
+    }
+}
