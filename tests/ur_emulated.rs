@@ -6,6 +6,8 @@
 //! protective stop, a dropped connection, a stalled stream, the program's
 //! own watchdog) ending with its own named reason and the arm at rest.
 
+#![cfg(feature = "sim")]
+
 use moment_servo::cell::ur::{UrEmulatorConfig, UrServe, serve_ur};
 use moment_servo_link::driver::JointDriver;
 use moment_servo_link::ur::driver::{UrConfig, UrDriver, UrError};

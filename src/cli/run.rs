@@ -227,6 +227,57 @@ mod hardware {
     use moment_servo_link::key::ArmKey;
     use std::net::{SocketAddr, ToSocketAddrs};
 
+    /// The plant, with the host time of each step (each `apply`): the loop's
+    /// period on the wall clock, which on hardware is the camera's and the
+    /// link's, not only the scene's.
+    struct TimedPlant {
+        plant: ArmPlant,
+        starts: Vec<std::time::Instant>,
+    }
+
+    impl moment_servo_core::servo::Plant for TimedPlant {
+        fn c_t_o(&self) -> nalgebra::Isometry3<f64> {
+            self.plant.c_t_o()
+        }
+        fn b_t_c(&self) -> nalgebra::Isometry3<f64> {
+            self.plant.b_t_c()
+        }
+        fn joints(&self) -> Option<(Vec<f64>, Vec<f64>)> {
+            self.plant.joints()
+        }
+        fn clearance_m(&self) -> Option<f64> {
+            self.plant.clearance_m()
+        }
+        fn apply(&mut self, u: &nalgebra::Vector6<f64>, dt_s: f64) -> Result<(), moment_servo_core::servo::PlantError> {
+            self.starts.push(std::time::Instant::now());
+            self.plant.apply(u, dt_s)
+        }
+        fn stop(&mut self) {
+            self.plant.stop()
+        }
+    }
+
+    impl TimedPlant {
+        /// The loop's period between steps: median, 99th percentile and
+        /// largest, against the scene's, in one line.
+        fn period_report(&self, nominal_s: f64) -> Option<String> {
+            let mut ms: Vec<f64> = self.starts.windows(2).map(|w| (w[1] - w[0]).as_secs_f64() * 1e3).collect();
+            if ms.is_empty() {
+                return None;
+            }
+            ms.sort_by(f64::total_cmp);
+            let at = |p: usize| ms[(ms.len() - 1) * p / 100];
+            Some(format!(
+                "loop period over {} steps: median {:.1} ms, 99th percentile {:.1} ms, max {:.1} ms (the scene's {:.1} ms)",
+                ms.len(),
+                at(50),
+                at(99),
+                ms[ms.len() - 1],
+                nominal_s * 1e3
+            ))
+        }
+    }
+
     /// The desired features come from the scene's model (rendered at the
     /// desired pose, as `servo` was built); every image of the run comes from
     /// the camera. The arm is homed and enabled by request (the server may
@@ -264,11 +315,16 @@ mod hardware {
             eprintln!("warning: the arm link has no key: anyone who can reach the arm's port can command it");
         }
         let arm_box: Box<dyn Arm> = Box::new(udp);
-        let mut plant = ArmPlant::new(arm_box, scene.robot.clone(), scene.w_t_b, scene.w_t_o).context("the arm's first state")?;
+        let plant = ArmPlant::new(arm_box, scene.robot.clone(), scene.w_t_b, scene.w_t_o).context("the arm's first state")?;
+        let mut plant = TimedPlant { plant, starts: Vec::new() };
         let mut servo = servo;
         servo.source = &frames;
         let r = run_to_dir(&servo, &mut plant, &scene.name, &scene.desired.c_t_o, images, out)
             .with_context(|| format!("writing the results to {}", out.display()))?;
+        if let Some(line) = plant.period_report(scene.period_s) {
+            eprintln!("{line}");
+        }
+        let plant = plant.plant;
         let s = plant.state();
         eprintln!(
             "arm: {} commands accepted, {} rejected, {} watchdog trips",
