@@ -659,7 +659,7 @@ fn stream(s: &mut State, out: &mut Vec<u8>) {
     let mut packages: Vec<(usize, Vec<u8>)> = Vec::new();
     for (ci, c) in s.conns.iter().enumerate() {
         let Some((recipe, divisor)) = c.output.as_ref().filter(|_| c.started && !c.closed) else { continue };
-        if ticks % divisor != 0 {
+        if !ticks.is_multiple_of(*divisor) {
             continue;
         }
         let values: Vec<Value> = recipe.names.iter().zip(&recipe.types).map(|(n, &t)| output_value(n, t, s)).collect();

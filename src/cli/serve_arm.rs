@@ -45,9 +45,6 @@ pub struct Args {
     /// The arm server's watchdog, ms (20 on a real arm; a loaded test host may need more).
     #[arg(long, default_value_t = 20)]
     watchdog_ms: u64,
-    /// Only the pendant (this process) may enable, home and reset; controllers may not ask.
-    #[arg(long)]
-    pendant_only: bool,
     /// Log every cycle, what the driver sent and what the arm reported, to this CSV file.
     #[arg(long, value_name = "FILE.csv")]
     log: Option<PathBuf>,
@@ -98,7 +95,6 @@ pub fn run(args: Args) -> Result<()> {
         clock: ArmClock::Wall,
         key,
         insecure: args.insecure,
-        remote_requests: !args.pendant_only,
         ..ArmServerConfig::loopback(safety)
     };
     let server = ArmServer::new(driver, cfg)?.spawn()?;

@@ -726,33 +726,22 @@ impl RtdeClient {
     /// The next data package or text message, waiting at most `timeout`
     /// (`None` then).
     pub fn receive(&mut self, timeout: Duration) -> Result<Option<Incoming>, RtdeError> {
-        let deadline = Instant::now() + timeout;
-        loop {
-            match self.next(deadline)? {
-                None => return Ok(None),
-                Some(Packet::Text { message, source, level }) => return Ok(Some(Incoming::Text { message, source, level })),
-                Some(Packet::Data { recipe_id, payload }) => {
-                    let Some(r) = self.output.as_ref() else {
-                        return Err(RtdeError::Protocol { addr: self.addr, detail: "a data package before any output recipe".into() });
-                    };
-                    if recipe_id != r.id {
-                        return Err(RtdeError::Protocol {
-                            addr: self.addr,
-                            detail: format!("a data package of recipe {recipe_id}, not the output recipe {}", r.id),
-                        });
-                    }
-                    return r
-                        .unpack(&payload)
-                        .map(|v| Some(Incoming::Data(v)))
-                        .map_err(|detail| RtdeError::Protocol { addr: self.addr, detail });
-                }
-                Some(other) => {
+        match self.next(Instant::now() + timeout)? {
+            None => Ok(None),
+            Some(Packet::Text { message, source, level }) => Ok(Some(Incoming::Text { message, source, level })),
+            Some(Packet::Data { recipe_id, payload }) => {
+                let Some(r) = self.output.as_ref() else {
+                    return Err(RtdeError::Protocol { addr: self.addr, detail: "a data package before any output recipe".into() });
+                };
+                if recipe_id != r.id {
                     return Err(RtdeError::Protocol {
                         addr: self.addr,
-                        detail: format!("an unexpected `{}` packet", other.kind() as char),
+                        detail: format!("a data package of recipe {recipe_id}, not the output recipe {}", r.id),
                     });
                 }
+                r.unpack(&payload).map(|v| Some(Incoming::Data(v))).map_err(|detail| RtdeError::Protocol { addr: self.addr, detail })
             }
+            Some(other) => Err(RtdeError::Protocol { addr: self.addr, detail: format!("an unexpected `{}` packet", other.kind() as char) }),
         }
     }
 }
