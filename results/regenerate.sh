@@ -259,6 +259,12 @@ if [[ $cargo == 1 ]]; then
     MS_SOAK_S=600 crg test --locked -p moment-servo --features hardware --test hardware_sim soak -- --ignored --nocapture
     text
   fi
+  section "The UR5e over RTDE: the driver against the emulated UR"
+  crg test --locked --test ur_emulated -- --nocapture --test-threads 1
+  text
+  section "The UR5e end to end: run, serve-arm, the emulated UR"
+  crg test --locked -p moment-servo --features hardware --test hardware_ur -- --nocapture --test-threads 1
+  text
   finish
 
   begin benchmarks "Benchmarks"

@@ -131,6 +131,7 @@ fn recipes_the_controller_refuses_are_named() {
     let e = UrDriver::connect(UrConfig::new(host)).err().expect("the driver must refuse");
     assert!(matches!(e, UrError::Rtde(RtdeError::Recipe { .. })), "{e}");
     let e = e.to_string();
+    eprintln!("refused recipe: {e}");
     assert!(e.contains("input_int_register_24") && e.contains("IN_USE"), "{e}");
 }
 
@@ -141,6 +142,7 @@ fn a_protective_stop_ends_the_drive_by_name_and_stops_the_arm() {
     drive(&mut d, [0.3, 0.0, 0.0, 0.0, 0.0, 0.0], 100).unwrap();
     cell.ur.protective_stop("a test's collision");
     let e = until_failure(&mut d, Duration::from_secs(1));
+    eprintln!("protective stop: {e}");
     assert!(e.contains("PROTECTIVE_STOP"), "{e}");
     assert!(d.fault().lock().unwrap().as_deref().unwrap().contains("PROTECTIVE_STOP"));
     // At 10 rad/s^2 from 0.3 rad/s: at rest within 30 ms.
@@ -157,6 +159,7 @@ fn a_dropped_connection_ends_the_drive_by_name() {
     drive(&mut d, [0.1, 0.0, 0.0, 0.0, 0.0, 0.0], 50).unwrap();
     cell.ur.drop_connections();
     let e = until_failure(&mut d, Duration::from_secs(1));
+    eprintln!("dropped connection: {e}");
     assert!(e.contains("dropped the RTDE connection"), "{e}");
     // Without commands the program's watchdog stops the arm.
     std::thread::sleep(Duration::from_millis(200));
@@ -171,6 +174,7 @@ fn a_stalled_stream_ends_the_drive_by_name() {
     drive(&mut d, [0.1, 0.0, 0.0, 0.0, 0.0, 0.0], 50).unwrap();
     cell.ur.pause_streaming(true);
     let e = until_failure(&mut d, Duration::from_secs(1));
+    eprintln!("stalled stream: {e}");
     assert!(e.contains("stopped streaming"), "{e}");
 }
 
@@ -188,6 +192,7 @@ fn the_programs_watchdog_stops_the_arm_when_the_commands_stop() {
             Ok(_) => std::thread::sleep(d.period()),
         }
     };
+    eprintln!("program watchdog: {e}");
     assert!(e.contains("watchdog"), "{e}");
     assert_eq!(cell.ur.modes().unwrap().2, status::WATCHDOG);
     assert!(cell.ur.events().iter().any(|ev| ev.contains("watchdog fired")));
