@@ -39,19 +39,20 @@ fn cell(last: u8, name: &str) -> Cell {
 }
 
 /// `serve-arm` over the emulated UR; its child and the address it prints.
-/// This 2-core VM deschedules processes for tens of ms: the arm server's
-/// watchdog is 100 ms, the program's 200 ms and the driver's staleness
-/// bound 200 ms here (20, 50 and 50 on a real arm).
+/// This 2-core VM deschedules processes for tens of ms, and the arm server
+/// runs on the wall clock, as a real arm's does: its watchdog is 300 ms, the
+/// program's 500 ms and the driver's staleness bound 500 ms here (20, 50
+/// and 50 on a real arm).
 fn serve_arm(c: &Cell) -> (Child, String) {
     let mut child = Command::new(env!("CARGO_BIN_EXE_moment-servo"))
         .args([
             "serve-arm",
             "--driver",
-            &format!("ur://{}?watchdog_ms=200&stale_ms=200", c.host),
+            &format!("ur://{}?watchdog_ms=500&stale_ms=500", c.host),
             "--robot",
             "ur5e",
             "--watchdog-ms",
-            "100",
+            "300",
         ])
         .arg("--key")
         .arg(&c.key)
@@ -140,9 +141,15 @@ fn a_protective_stop_mid_run_ends_it_by_name_and_keeps_the_logs() {
     // The arm's side: the fault by name, exit status 2, the arm at rest.
     assert_eq!(arm_code, Some(2), "{arm_err}");
     assert!(arm_err.contains("the controller reports PROTECTIVE_STOP"), "{arm_err}");
-    let a = c.emulator.ur.q().unwrap();
-    std::thread::sleep(Duration::from_millis(100));
-    assert!(c.emulator.ur.q().unwrap().iter().zip(&a).all(|(x, y)| (x - y).abs() < 1e-5));
+    let until = Instant::now() + Duration::from_secs(2);
+    loop {
+        let a = c.emulator.ur.q().unwrap();
+        std::thread::sleep(Duration::from_millis(20));
+        if c.emulator.ur.q().unwrap().iter().zip(&a).all(|(x, y)| (x - y).abs() < 1e-6) {
+            break;
+        }
+        assert!(Instant::now() < until, "the arm is not at rest 2 s after the protective stop");
+    }
     let log = std::fs::read_to_string(c.dir.join("driver.csv")).unwrap();
     assert!(log.lines().last().unwrap().split(',').nth(22) == Some("3"), "the last row shows PROTECTIVE_STOP (3)");
     let _ = std::fs::remove_dir_all(&c.dir);

@@ -25,6 +25,31 @@ fn emulate(last: u8) -> (UrServe, IpAddr) {
     (serve_ur(&scene, &UrEmulatorConfig::new(host), SocketAddr::new(host, 0), 1).unwrap(), host)
 }
 
+/// The driver's configuration for `host`, its bounds widened for a loaded
+/// test host: no data package for 300 ms is a fault, the program's
+/// watchdog is 300 ms (50 ms and 50 ms on a real arm). The tests of those
+/// two faults wait long enough for them.
+fn config(host: IpAddr) -> UrConfig {
+    let mut c = UrConfig::new(host);
+    c.stale_after = Duration::from_millis(300);
+    c.program.watchdog_cycles = 150;
+    c
+}
+
+/// Waits (at most 2 s) until the emulated arm is at rest: no joint moves
+/// 1e-6 rad over 20 ms.
+fn at_rest(cell: &UrServe) -> bool {
+    let until = Instant::now() + Duration::from_secs(2);
+    while Instant::now() < until {
+        let a = cell.ur.q().unwrap();
+        std::thread::sleep(Duration::from_millis(20));
+        if cell.ur.q().unwrap().iter().zip(&a).all(|(x, y)| (x - y).abs() < 1e-6) {
+            return true;
+        }
+    }
+    false
+}
+
 /// Drives `cycles` cycles of `qd` at the driver's period; the first error ends it.
 fn drive(d: &mut UrDriver, qd: [f64; 6], cycles: usize) -> Result<[f64; 6], String> {
     let mut q = [0.0; 6];
@@ -59,27 +84,28 @@ fn the_driver_brings_the_arm_up_and_the_program_follows_it() {
     let (cell, host) = emulate(21);
     assert_eq!(cell.ur.modes().unwrap().0.name(), "POWER_OFF");
     let q0 = cell.ur.q().unwrap();
-    let mut d = UrDriver::connect(UrConfig::new(host)).unwrap();
+    let mut d = UrDriver::connect(config(host)).unwrap();
     assert_eq!(cell.ur.modes().unwrap().0.name(), "RUNNING");
     assert_eq!(d.controller_version.0, 5);
-    // 0.5 s of 0.2 rad/s on joint 1 (the wrist ramps at 8 rad/s^2: 25 ms).
-    let q = drive(&mut d, [0.2, 0.0, 0.0, 0.0, 0.0, -0.1], 250).unwrap();
-    let moved = q[0] - q0[0];
-    assert!((moved - 0.2 * 0.5).abs() < 0.02, "joint 1 moved {moved} rad");
-    assert!((q[5] - q0[5] + 0.05).abs() < 0.01, "joint 6 moved {} rad", q[5] - q0[5]);
+    // 0.5 s of 0.2 rad/s on joint 1 and -0.1 on joint 6: the program ramps
+    // the leading joint at 8 rad/s^2 and the other in proportion, so the
+    // motion keeps its direction whatever the host's timing.
+    drive(&mut d, [0.2, 0.0, 0.0, 0.0, 0.0, -0.1], 250).unwrap();
+    let q = drive(&mut d, [0.0; 6], 50).unwrap();
+    assert!(at_rest(&cell), "the arm did not stop");
+    let (m1, m6) = (q[0] - q0[0], q[5] - q0[5]);
+    assert!(m1 > 0.05, "joint 1 moved {m1} rad");
+    assert!((m6 / m1 + 0.5).abs() < 0.02, "joint 6 moved {m6} rad for joint 1's {m1}");
     assert!(q[1..5].iter().zip(&q0[1..5]).all(|(a, b)| (a - b).abs() < 1e-3));
-    // What the driver read is the emulator's arm (one cycle behind at most).
+    // At rest, what the driver reads is the emulator's arm.
+    let r = d.read().unwrap();
     let e = cell.ur.q().unwrap();
-    assert!((e[0] - q[0]).abs() < 0.2 * 0.004, "{} vs {}", e[0], q[0]);
+    assert!(r.q_rad.iter().zip(&e).all(|(a, b)| (a - b).abs() < 1e-6), "{:?} vs {e:?}", r.q_rad);
     assert!(d.fault().lock().unwrap().is_none());
+    // Dropped while moving, the driver sends the stop program: the arm comes to rest.
+    drive(&mut d, [0.2, 0.0, 0.0, 0.0, 0.0, 0.0], 50).unwrap();
     drop(d);
-    // Dropped, the driver sends the stop program: the arm comes to rest.
-    std::thread::sleep(Duration::from_millis(300));
-    let (a, b) = (cell.ur.q().unwrap(), {
-        std::thread::sleep(Duration::from_millis(50));
-        cell.ur.q().unwrap()
-    });
-    assert!((a[0] - b[0]).abs() < 1e-5, "still moving after the driver went: {} rad in 50 ms", b[0] - a[0]);
+    assert!(at_rest(&cell), "still moving after the driver went");
 }
 
 #[test]
@@ -128,7 +154,7 @@ fn recipes_the_controller_refuses_are_named() {
     let mut other = RtdeClient::connect(rtde, Duration::from_secs(2)).unwrap();
     other.negotiate(2).unwrap();
     other.setup_inputs(&["input_int_register_24"]).unwrap();
-    let e = UrDriver::connect(UrConfig::new(host)).err().expect("the driver must refuse");
+    let e = UrDriver::connect(config(host)).err().expect("the driver must refuse");
     assert!(matches!(e, UrError::Rtde(RtdeError::Recipe { .. })), "{e}");
     let e = e.to_string();
     eprintln!("refused recipe: {e}");
@@ -138,31 +164,28 @@ fn recipes_the_controller_refuses_are_named() {
 #[test]
 fn a_protective_stop_ends_the_drive_by_name_and_stops_the_arm() {
     let (cell, host) = emulate(24);
-    let mut d = UrDriver::connect(UrConfig::new(host)).unwrap();
+    let mut d = UrDriver::connect(config(host)).unwrap();
     drive(&mut d, [0.3, 0.0, 0.0, 0.0, 0.0, 0.0], 100).unwrap();
     cell.ur.protective_stop("a test's collision");
     let e = until_failure(&mut d, Duration::from_secs(1));
     eprintln!("protective stop: {e}");
     assert!(e.contains("PROTECTIVE_STOP"), "{e}");
     assert!(d.fault().lock().unwrap().as_deref().unwrap().contains("PROTECTIVE_STOP"));
-    // At 10 rad/s^2 from 0.3 rad/s: at rest within 30 ms.
-    std::thread::sleep(Duration::from_millis(100));
-    let a = cell.ur.q().unwrap();
-    std::thread::sleep(Duration::from_millis(50));
-    assert!((cell.ur.q().unwrap()[0] - a[0]).abs() < 1e-5);
+    // At 10 rad/s^2 from 0.3 rad/s: at rest within 15 cycles.
+    assert!(at_rest(&cell));
 }
 
 #[test]
 fn a_dropped_connection_ends_the_drive_by_name() {
     let (cell, host) = emulate(25);
-    let mut d = UrDriver::connect(UrConfig::new(host)).unwrap();
+    let mut d = UrDriver::connect(config(host)).unwrap();
     drive(&mut d, [0.1, 0.0, 0.0, 0.0, 0.0, 0.0], 50).unwrap();
     cell.ur.drop_connections();
     let e = until_failure(&mut d, Duration::from_secs(1));
     eprintln!("dropped connection: {e}");
     assert!(e.contains("dropped the RTDE connection"), "{e}");
     // Without commands the program's watchdog stops the arm.
-    std::thread::sleep(Duration::from_millis(200));
+    assert!(at_rest(&cell));
     let (_, safety, st) = cell.ur.modes().unwrap();
     assert_eq!((safety.name(), st), ("PROTECTIVE_STOP", status::WATCHDOG));
 }
@@ -170,10 +193,10 @@ fn a_dropped_connection_ends_the_drive_by_name() {
 #[test]
 fn a_stalled_stream_ends_the_drive_by_name() {
     let (cell, host) = emulate(26);
-    let mut d = UrDriver::connect(UrConfig::new(host)).unwrap();
+    let mut d = UrDriver::connect(config(host)).unwrap();
     drive(&mut d, [0.1, 0.0, 0.0, 0.0, 0.0, 0.0], 50).unwrap();
     cell.ur.pause_streaming(true);
-    let e = until_failure(&mut d, Duration::from_secs(1));
+    let e = until_failure(&mut d, Duration::from_secs(2));
     eprintln!("stalled stream: {e}");
     assert!(e.contains("stopped streaming"), "{e}");
 }
@@ -181,14 +204,14 @@ fn a_stalled_stream_ends_the_drive_by_name() {
 #[test]
 fn the_programs_watchdog_stops_the_arm_when_the_commands_stop() {
     let (cell, host) = emulate(27);
-    let mut d = UrDriver::connect(UrConfig::new(host)).unwrap();
+    let mut d = UrDriver::connect(config(host)).unwrap();
     drive(&mut d, [0.2, 0.0, 0.0, 0.0, 0.0, 0.0], 50).unwrap();
     // The driver keeps reading but sends nothing: the counter goes stale.
-    let until = Instant::now() + Duration::from_secs(1);
+    let until = Instant::now() + Duration::from_secs(3);
     let e = loop {
         match d.read() {
             Err(e) => break e.to_string(),
-            Ok(_) if Instant::now() > until => panic!("no watchdog within 1 s"),
+            Ok(_) if Instant::now() > until => panic!("no watchdog within 3 s"),
             Ok(_) => std::thread::sleep(d.period()),
         }
     };

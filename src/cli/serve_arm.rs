@@ -64,6 +64,7 @@ pub fn run(args: Args) -> Result<()> {
     let scheme = moment_servo_link::uri::scheme(&args.driver).with_context(|| {
         format!("--driver `{}`: expected one of {}", args.driver, moment_servo_link::uri::SCHEMES.map(|s| format!("{s}://")).join(", "))
     })?;
+    let mut log_thread = None;
     let (driver, fault): (Box<dyn JointDriver>, Arc<Mutex<Option<String>>>) = match scheme {
         "ur" => {
             let cfg = UrConfig::from_uri(&args.driver)?;
@@ -71,7 +72,7 @@ pub fn run(args: Args) -> Result<()> {
             let mut d = UrDriver::connect(cfg).with_context(|| format!("--driver {}", args.driver))?;
             if let Some(path) = &args.log {
                 let f = std::fs::File::create(path).with_context(|| format!("cannot create {}", path.display()))?;
-                d.log_to(Box::new(f))?;
+                log_thread = Some(d.log_to(Box::new(f))?);
             }
             let (a, b, c, v) = d.controller_version;
             eprintln!("UR controller {a}.{b}.{c}.{v}: the program runs; RTDE at 500 Hz");
@@ -126,7 +127,15 @@ pub fn run(args: Args) -> Result<()> {
     if let Some(s) = server.snapshot() {
         eprintln!("arm: {}\ncounters: {}", s.state.status, s.state.counters);
     }
+    // The server's thread drops the driver, which ends the log: wait for its last rows.
     drop(server);
+    if let Some(t) = log_thread {
+        match t.join() {
+            Ok(Ok(())) => {}
+            Ok(Err(e)) => eprintln!("warning: the driver's log: {e}"),
+            Err(_) => eprintln!("warning: the driver's log thread panicked"),
+        }
+    }
     match failed {
         Some((_, why)) => bail!("the arm's driver failed: {why}"),
         None => Ok(()),
