@@ -197,6 +197,24 @@ mod tests {
         assert!(e.contains("kuka") && e.contains("puma260, ur5e"), "{e}");
     }
 
+    /// A placement from which the arm cannot reach the view names the robot
+    /// file's field, not the scene's.
+    #[test]
+    fn an_unreachable_placement_names_the_robot_files_field() {
+        let dir = std::env::temp_dir().join(format!("moment-servo-robots-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let urdf = moment_servo_core::data_dir().join("robots/ur5e.urdf");
+        let text = std::fs::read_to_string(moment_servo_core::data_dir().join("robots/ur5e.toml"))
+            .unwrap()
+            .replace("urdf = \"ur5e.urdf\"", &format!("urdf = {:?}", urdf.display().to_string()))
+            .replace("base_xyz_m = [0.4763, 0.2750, 0.0]", "base_xyz_m = [3.0, 0.0, 0.0]");
+        let file = dir.join("far.toml");
+        std::fs::write(&file, text).unwrap();
+        let e = crate::scene::Scene::open_on(Path::new("task1"), Some(&file)).unwrap_err().to_string();
+        assert!(e.contains("unreachable") && e.contains("task1.desired_q_seed_deg of the robot file"), "{e}");
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+
     #[test]
     fn bad_robot_files_are_refused_by_field() {
         let read = |_: &str| Some((PathBuf::from("x.urdf"), String::new()));

@@ -767,6 +767,11 @@ impl Scene {
             };
             Ok(DVector::from_iterator(v.len(), v.into_iter().map(f64::to_radians)))
         };
+        // Where the seed of `pose` was given, for errors.
+        let seed_field = |pose: &str| match placement {
+            None => format!("{pose}.q_seed_deg"),
+            Some((file, _)) => format!("{name}.{pose}_q_seed_deg of the robot file {}", file.shown),
+        };
         let reach = |w_t_c: &Isometry3<f64>, seed: &DVector<f64>, pose: &'static str, field: String| {
             robot
                 .inverse_kinematics(&(w_t_b.inverse() * w_t_c), seed, &PoseIkOptions::default())
@@ -797,7 +802,7 @@ impl Scene {
         let cd_t_o = desired_c_t_o(depth_m);
         in_view(&cd_t_o, "desired", &|_| "desired.depth_m".into())?;
         let w_t_cd = w_t_o * cd_t_o.inverse();
-        let q_d = reach(&w_t_cd, &seed(&d, "q_seed_deg")?, "desired", "desired.q_seed_deg".into())?;
+        let q_d = reach(&w_t_cd, &seed(&d, "q_seed_deg")?, "desired", seed_field("desired"))?;
         d.finish()?;
         let mu_d = image_moments(&target, &cd_t_o).map_err(|e| SceneError::OutOfView {
             path: p.into(),
@@ -850,7 +855,7 @@ impl Scene {
         })?;
         in_view(&c_t_o, "initial", &|axis| if axis == "u" { "initial.x_g_px".into() } else { "initial.y_g_px".into() })?;
         let w_t_c = w_t_o * c_t_o.inverse();
-        let q_i = reach(&w_t_c, &seed(&i, "q_seed_deg")?, "initial", "initial.q_seed_deg".into())?;
+        let q_i = reach(&w_t_c, &seed(&i, "q_seed_deg")?, "initial", seed_field("initial"))?;
         i.finish()?;
         let mu_i = image_moments(&target, &c_t_o).map_err(|e| SceneError::NoPose {
             path: p.into(),
