@@ -1,9 +1,9 @@
 //! CI regression of the UR5e: the paper's method on the four tasks with the
 //! UR5e in place of the PUMA 260 (robots/ur5e.toml places it), on the
 //! simulated arm through the ideal camera (the CPU rasterizer at the servo's
-//! samples per pixel), against committed golden outcomes
-//! (tests/golden/servo/outcomes_ur5e.json; tests/golden/README.md gives the
-//! command). The tasks are their features, so they carry over; a change to
+//! samples per pixel) and through the realistic camera the scenes set,
+//! against committed golden outcomes (tests/golden/servo/outcomes_ur5e.json
+//! and outcomes_ur5e_jai.json; tests/golden/README.md gives the commands). The tasks are their features, so they carry over; a change to
 //! the UR5e's model, its placement or the loop that breaks convergence or
 //! bends a path fails.
 
@@ -21,9 +21,12 @@ use std::path::Path;
 
 /// The task on the UR5e, as `run TASK --robot ur5e --ideal-camera --renderer cpu` runs it.
 fn run(task: &str, method: Method) -> Summary {
+    run_spec(task, RunSpec { ideal_camera: true, supersample: SERVO_SUPERSAMPLE, ..RunSpec::new(method, Imaging::Cpu) })
+}
+
+fn run_spec(task: &str, spec: RunSpec) -> Summary {
     let scene = Scene::open_on(&moment_servo_core::data_dir().join(format!("scenes/{task}.toml")), Some(Path::new("ur5e"))).unwrap();
     assert_eq!(scene.robot.model.name, "ur5e");
-    let spec = RunSpec { ideal_camera: true, supersample: SERVO_SUPERSAMPLE, ..RunSpec::new(method, Imaging::Cpu) };
     let run = SimRun::new(scene, spec).unwrap();
     let servo = run.servo().unwrap();
     let mut plant = run.plant().unwrap();
@@ -36,5 +39,15 @@ fn the_four_tasks_on_the_ur5e_match_their_golden_outcomes() {
     assert_eq!(golden.len(), 4);
     let results: Vec<Summary> = golden.par_iter().map(|g| run(&g.scene, g.method)).collect();
     let failures = differences(&golden, &results, 0.1);
+    assert!(failures.is_empty(), "{failures:#?}");
+}
+
+#[test]
+fn the_four_tasks_on_the_ur5e_with_the_realistic_camera_match_their_golden_outcomes() {
+    let golden = read_golden("outcomes_ur5e_jai.json");
+    assert_eq!(golden.len(), 4);
+    let results: Vec<Summary> = golden.par_iter().map(|g| run_spec(&g.scene, RunSpec::new(g.method, Imaging::Auto))).collect();
+    // The realistic camera's bound on the final pose, as for the PUMA 260: 1 mm and 1 deg.
+    let failures = differences(&golden, &results, 1.0);
     assert!(failures.is_empty(), "{failures:#?}");
 }
