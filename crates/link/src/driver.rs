@@ -1,7 +1,8 @@
 //! The seam under the arm server: whatever reads the joints and takes joint
 //! velocity setpoints. A real PUMA 260 retrofit (a Galil-class motion
-//! controller, amplifiers, quadrature encoders), the rapier simulation
-//! (`serve-sim`), or the [`KinematicDriver`] of the tests.
+//! controller, amplifiers, quadrature encoders), a UR e-Series over RTDE
+//! ([`crate::ur::driver::UrDriver`]), the rapier simulation (`serve-sim`),
+//! or the [`KinematicDriver`] of the tests.
 
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
