@@ -58,6 +58,11 @@ pub struct Args {
 pub fn run(args: Args) -> Result<()> {
     let scene = Scene::open_on(&args.scene, args.robot.as_deref())?;
     if let Some(controller) = args.emulate {
+        if args.key.is_some() || args.insecure || args.arm_port != 0 {
+            anyhow::bail!(
+                "--key, --insecure and --arm-port are the arm server's; with --emulate ur the arm speaks UR's own interfaces (give the key to serve-arm)"
+            );
+        }
         return super::serve_ur::run(controller, &scene, args.bind, args.camera_port, args.supersample, args.duration_s);
     }
     let key = match &args.key {

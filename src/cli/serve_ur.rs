@@ -21,8 +21,13 @@ pub fn run(controller: Emulate, scene: &Scene, bind: IpAddr, camera_port: u16, s
     match controller {
         Emulate::Ur => {}
     }
-    if scene.robot.dof() != 6 {
-        bail!("--emulate ur needs a six-joint arm (--robot ur5e); {} has {} joints", scene.robot.model.name, scene.robot.dof());
+    // A UR controller drives a UR arm: its URDF's robot is named ur*, with six joints.
+    if !scene.robot.model.name.starts_with("ur") || scene.robot.dof() != 6 {
+        bail!(
+            "--emulate ur needs a UR arm (--robot ur5e); the scene's robot is the {} ({} joints)",
+            scene.robot.model.name,
+            scene.robot.dof()
+        );
     }
     let cfg = UrEmulatorConfig::new(bind);
     let served = serve_ur(scene, &cfg, SocketAddr::new(bind, camera_port), supersample)
