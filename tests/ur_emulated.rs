@@ -220,3 +220,25 @@ fn the_programs_watchdog_stops_the_arm_when_the_commands_stop() {
     assert_eq!(cell.ur.modes().unwrap().2, status::WATCHDOG);
     assert!(cell.ur.events().iter().any(|ev| ev.contains("watchdog fired")));
 }
+
+/// `serve-sim --emulate ur` refuses, by name and before binding anything,
+/// an arm that is not a UR, an address beyond loopback, and the arm
+/// server's options; `serve-arm` refuses a driver URI it cannot read.
+#[test]
+fn the_commands_refuse_what_they_cannot_serve() {
+    let cmd = |args: &[&str]| {
+        let out = std::process::Command::new(env!("CARGO_BIN_EXE_moment-servo")).args(args).output().unwrap();
+        (out.status.code(), String::from_utf8_lossy(&out.stderr).into_owned())
+    };
+    let base = ["serve-sim", "task1", "--emulate", "ur", "--duration-s", "1"];
+    let (code, err) = cmd(&[&base[..], &["--bind", "127.0.0.28"]].concat());
+    assert!(code == Some(2) && err.contains("needs a UR arm (--robot ur5e)"), "{err}");
+    let (code, err) = cmd(&[&base[..], &["--robot", "ur5e", "--bind", "10.1.2.3"]].concat());
+    assert!(code == Some(2) && err.contains("loopback addresses only"), "{err}");
+    let (code, err) = cmd(&[&base[..], &["--robot", "ur5e", "--bind", "127.0.0.28", "--insecure"]].concat());
+    assert!(code == Some(2) && err.contains("the arm server's"), "{err}");
+    let (code, err) = cmd(&["serve-arm", "--driver", "ur://robot.local"]);
+    assert!(code == Some(2) && err.contains("HOST must be an IP address"), "{err}");
+    let (code, err) = cmd(&["serve-arm", "--driver", "franka://127.0.0.1"]);
+    assert!(code == Some(2) && err.contains("expected one of ur://"), "{err}");
+}
