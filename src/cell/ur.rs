@@ -193,8 +193,10 @@ pub fn output_type(name: &str) -> Option<RtdeType> {
     if register("output_double_register_").is_some() || register("input_double_register_").is_some() {
         return Some(Double);
     }
-    if let Some(n) = register("output_bit_register_").or_else(|| register("input_bit_register_")) {
-        return (64..128).contains(&(n + 64)).then_some(Bool);
+    // The single bit registers are numbered 64 to 127 (0 to 63 are the 32-bit words' bits).
+    let bit = |prefix: &str| name.strip_prefix(prefix).and_then(|n| n.parse::<usize>().ok()).filter(|n| (64..128).contains(n));
+    if bit("output_bit_register_").or_else(|| bit("input_bit_register_")).is_some() {
+        return Some(Bool);
     }
     Some(match name {
         "timestamp"
@@ -1030,4 +1032,37 @@ pub fn serve_ur(
     let renderer = super::camera::sim_camera_renderer(scene.camera, supersample)?;
     let camera = super::camera::spawn_sim_camera(world.clone(), scene.target.clone(), renderer, camera_bind)?;
     Ok(UrServe { ur, camera, world })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// UR's names and types, as its RTDE guide lists them.
+    #[test]
+    fn outputs_and_inputs_have_urs_types() {
+        use RtdeType::*;
+        for (name, t) in [
+            ("timestamp", Some(Double)),
+            ("actual_q", Some(Vector6d)),
+            ("actual_TCP_pose", Some(Vector6d)),
+            ("robot_mode", Some(Int32)),
+            ("joint_mode", Some(Vector6Int32)),
+            ("actual_digital_input_bits", Some(Uint64)),
+            ("runtime_state", Some(Uint32)),
+            ("actual_tool_accelerometer", Some(Vector3d)),
+            ("output_int_register_47", Some(Int32)),
+            ("output_int_register_48", None),
+            ("output_double_register_24", Some(Double)),
+            ("output_bit_register_64", Some(Bool)),
+            ("output_bit_register_63", None),
+            ("input_int_register_24", Some(Int32)),
+            ("actual_qq", None),
+        ] {
+            assert_eq!(output_type(name), t, "{name}");
+        }
+        assert_eq!(input_type("input_double_register_29"), Some(Double));
+        assert_eq!(input_type("speed_slider_fraction"), Some(Double));
+        assert_eq!(input_type("actual_q"), None);
+    }
 }
