@@ -1,11 +1,11 @@
 //! `serve-sim`: the rapier simulation of a scene behind the same interfaces a
 //! real cell has: the arm server (protocol v2 over UDP, keyed sessions, every safety rule on
 //! the arm side) over a [`SimDriver`], and the simulator's camera over TCP
-//! ([`camera`]), both sharing one world; or ([`ur`]) the arm behind a UR
-//! controller's own interfaces (RTDE, dashboard, script ports).
+//! ([`camera`]), both sharing one world.
 
 pub mod camera;
 pub mod driver;
+/// `serve-sim --emulate ur`: the arm behind a UR controller's own interfaces.
 pub mod ur;
 
 use camera::{SimCameraHandle, sim_camera_renderer, spawn_sim_camera};
