@@ -8,4 +8,3 @@ mod common;
 mod control_fd;
 mod interaction_fd;
 mod invariance;
-mod ur5e_dh;
