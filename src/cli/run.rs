@@ -230,12 +230,12 @@ mod hardware {
     /// The plant, with the host time of each step (each `apply`): the loop's
     /// period on the wall clock, which on hardware is the camera's and the
     /// link's, not only the scene's.
-    struct TimedPlant {
-        plant: ArmPlant,
+    struct TimedPlant<'a> {
+        plant: &'a mut ArmPlant,
         starts: Vec<std::time::Instant>,
     }
 
-    impl moment_servo_core::servo::Plant for TimedPlant {
+    impl moment_servo_core::servo::Plant for TimedPlant<'_> {
         fn c_t_o(&self) -> nalgebra::Isometry3<f64> {
             self.plant.c_t_o()
         }
@@ -257,7 +257,7 @@ mod hardware {
         }
     }
 
-    impl TimedPlant {
+    impl TimedPlant<'_> {
         /// The loop's period between steps: median, 99th percentile and
         /// largest, against the scene's, in one line.
         fn period_report(&self, nominal_s: f64) -> Option<String> {
@@ -315,10 +315,10 @@ mod hardware {
             eprintln!("warning: the arm link has no key: anyone who can reach the arm's port can command it");
         }
         let arm_box: Box<dyn Arm> = Box::new(udp);
-        let plant = ArmPlant::new(arm_box, scene.robot.clone(), scene.w_t_b, scene.w_t_o).context("the arm's first state")?;
-        let mut plant = TimedPlant { plant, starts: Vec::new() };
+        let mut plant = ArmPlant::new(arm_box, scene.robot.clone(), scene.w_t_b, scene.w_t_o).context("the arm's first state")?;
         let mut servo = servo;
         servo.source = &frames;
+        let mut plant = TimedPlant { plant: &mut plant, starts: Vec::new() };
         let r = run_to_dir(&servo, &mut plant, &scene.name, &scene.desired.c_t_o, images, out)
             .with_context(|| format!("writing the results to {}", out.display()))?;
         if let Some(line) = plant.period_report(scene.period_s) {
