@@ -10,8 +10,11 @@ mod keygen;
 #[cfg(feature = "sim")]
 mod render;
 mod run;
+mod serve_arm;
 #[cfg(feature = "sim")]
 mod serve_sim;
+#[cfg(feature = "sim")]
+mod serve_ur;
 mod source;
 mod sweep;
 mod train;
@@ -71,7 +74,7 @@ enum Command {
     Tabulate(train::TabulateArgs),
     /// Test a tilt network on the half-step grid (and off the training manifold); CSV and heat maps to --out (default out/eval).
     Eval(eval::Args),
-    /// One servo run of a scene (simulated PUMA 260, or --backend hardware); log, summary and plots to --out (default out/run).
+    /// One servo run of a scene (the simulated arm, or --backend hardware); log, summary and plots to --out (default out/run).
     Run(run::Args),
     /// Tasks x methods in parallel; compare.md, compare.json and each run to --out (default out/compare).
     #[cfg(feature = "sim")]
@@ -79,6 +82,8 @@ enum Command {
     /// The simulated arm and camera of a scene behind the hardware interfaces (UDP arm server, TCP camera); prints their addresses.
     #[cfg(feature = "sim")]
     ServeSim(serve_sim::Args),
+    /// The arm server over a real arm's joint driver (--driver ur://HOST: a UR e-Series over RTDE); prints its address.
+    ServeArm(serve_arm::Args),
     /// Servo runs from random initial poses (free camera): success rates, times, maps to --out (default out/sweep); shardable.
     Sweep(sweep::Args),
     /// Joins the outputs of `sweep --shard K/N` into the result of one sweep, in --out (default out/sweep).
@@ -103,6 +108,7 @@ pub fn main() -> ExitCode {
         Command::Compare(args) => compare::run(args),
         #[cfg(feature = "sim")]
         Command::ServeSim(args) => serve_sim::run(args),
+        Command::ServeArm(args) => serve_arm::run(args),
         Command::Sweep(args) => sweep::run(args),
         Command::Merge(args) => sweep::merge(args),
         Command::Keygen(args) => keygen::run(args),

@@ -20,6 +20,11 @@ pub struct Args {
     /// The servo method.
     #[arg(long, value_parser = super::choice::<Method>(), default_value = "nn")]
     pub method: Method,
+    /// The arm: a shipped robot (puma260, ur5e) or a robot file (robots/NAME.toml:
+    /// its URDF and, per task, its base and IK branches); default: the scene's own
+    /// (the PUMA 260 in the shipped tasks).
+    #[arg(long, value_name = "NAME|FILE.toml")]
+    pub robot: Option<PathBuf>,
     /// Output directory: log.csv, summary.json, feature_errors.png,
     /// estimates.png, camera_path.png, images.png.
     #[arg(long, default_value = "out/run")]
@@ -81,7 +86,7 @@ pub fn estimator(method: Method, scene: &Scene, net: Option<&Path>) -> Result<Op
 }
 
 pub fn run(args: Args) -> Result<()> {
-    let scene = Scene::open(&args.scene)?;
+    let scene = Scene::open_on(&args.scene, args.robot.as_deref())?;
     let (src, images_desc) = scene_source(args.renderer, &scene, args.supersample, args.ideal_camera)?;
     let est = estimator(args.method, &scene, args.net.as_deref())?;
     let servo = Servo::new(
@@ -222,6 +227,57 @@ mod hardware {
     use moment_servo_link::key::ArmKey;
     use std::net::{SocketAddr, ToSocketAddrs};
 
+    /// The plant, with the host time of each step (each `apply`): the loop's
+    /// period on the wall clock, which on hardware is the camera's and the
+    /// link's, not only the scene's.
+    struct TimedPlant<'a> {
+        plant: &'a mut ArmPlant,
+        starts: Vec<std::time::Instant>,
+    }
+
+    impl moment_servo_core::servo::Plant for TimedPlant<'_> {
+        fn c_t_o(&self) -> nalgebra::Isometry3<f64> {
+            self.plant.c_t_o()
+        }
+        fn b_t_c(&self) -> nalgebra::Isometry3<f64> {
+            self.plant.b_t_c()
+        }
+        fn joints(&self) -> Option<(Vec<f64>, Vec<f64>)> {
+            self.plant.joints()
+        }
+        fn clearance_m(&self) -> Option<f64> {
+            self.plant.clearance_m()
+        }
+        fn apply(&mut self, u: &nalgebra::Vector6<f64>, dt_s: f64) -> Result<(), moment_servo_core::servo::PlantError> {
+            self.starts.push(std::time::Instant::now());
+            self.plant.apply(u, dt_s)
+        }
+        fn stop(&mut self) {
+            self.plant.stop()
+        }
+    }
+
+    impl TimedPlant<'_> {
+        /// The loop's period between steps: median, 99th percentile and
+        /// largest, against the scene's, in one line.
+        fn period_report(&self, nominal_s: f64) -> Option<String> {
+            let mut ms: Vec<f64> = self.starts.windows(2).map(|w| (w[1] - w[0]).as_secs_f64() * 1e3).collect();
+            if ms.is_empty() {
+                return None;
+            }
+            ms.sort_by(f64::total_cmp);
+            let at = |p: usize| ms[(ms.len() - 1) * p / 100];
+            Some(format!(
+                "loop period over {} steps: median {:.1} ms, 99th percentile {:.1} ms, max {:.1} ms (the scene's {:.1} ms)",
+                ms.len(),
+                at(50),
+                at(99),
+                ms[ms.len() - 1],
+                nominal_s * 1e3
+            ))
+        }
+    }
+
     /// The desired features come from the scene's model (rendered at the
     /// desired pose, as `servo` was built); every image of the run comes from
     /// the camera. The arm is homed and enabled by request (the server may
@@ -262,8 +318,13 @@ mod hardware {
         let mut plant = ArmPlant::new(arm_box, scene.robot.clone(), scene.w_t_b, scene.w_t_o).context("the arm's first state")?;
         let mut servo = servo;
         servo.source = &frames;
+        let mut plant = TimedPlant { plant: &mut plant, starts: Vec::new() };
         let r = run_to_dir(&servo, &mut plant, &scene.name, &scene.desired.c_t_o, images, out)
             .with_context(|| format!("writing the results to {}", out.display()))?;
+        if let Some(line) = plant.period_report(scene.period_s) {
+            eprintln!("{line}");
+        }
+        let plant = plant.plant;
         let s = plant.state();
         eprintln!(
             "arm: {} commands accepted, {} rejected, {} watchdog trips",

@@ -17,6 +17,11 @@ pub struct Args {
     /// The scene: a TOML file or a shipped task (task1..task4); the arm starts at its initial configuration.
     #[arg(default_value = "task1")]
     scene: PathBuf,
+    /// The arm: a shipped robot (puma260, ur5e) or a robot file (robots/NAME.toml:
+    /// its URDF and, per task, its base and IK branches); default: the scene's own
+    /// (the PUMA 260 in the shipped tasks).
+    #[arg(long, value_name = "NAME|FILE.toml")]
+    robot: Option<PathBuf>,
     /// Address to listen on. Beyond loopback the arm needs `--key` (or `--insecure`).
     #[arg(long, default_value = "127.0.0.1")]
     bind: IpAddr,
@@ -43,10 +48,23 @@ pub struct Args {
     /// Stop after this many seconds (default: serve until killed).
     #[arg(long)]
     duration_s: Option<f64>,
+    /// Serve the arm behind a real controller's own interfaces instead of the
+    /// arm server: `ur`, a UR e-Series (RTDE 30004, dashboard 29999, script
+    /// 30002 and 30003, on --bind, a loopback address).
+    #[arg(long, value_enum, value_name = "CONTROLLER")]
+    emulate: Option<super::serve_ur::Emulate>,
 }
 
 pub fn run(args: Args) -> Result<()> {
-    let scene = Scene::open(&args.scene)?;
+    let scene = Scene::open_on(&args.scene, args.robot.as_deref())?;
+    if let Some(controller) = args.emulate {
+        if args.key.is_some() || args.insecure || args.arm_port != 0 {
+            anyhow::bail!(
+                "--key, --insecure and --arm-port are the arm server's; with --emulate ur the arm speaks UR's own interfaces (give the key to serve-arm)"
+            );
+        }
+        return super::serve_ur::run(controller, &scene, args.bind, args.camera_port, args.supersample, args.duration_s);
+    }
     let key = match &args.key {
         Some(path) => ArmKey::load(path)?,
         None => ArmKey::UNKEYED,
