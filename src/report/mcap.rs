@@ -32,6 +32,7 @@ use moment_servo_core::camera::Intrinsics;
 use moment_servo_core::moments::{CentralMoments, Moments};
 use moment_servo_core::robot::Robot;
 use moment_servo_core::servo::Step;
+use moment_servo_core::source::SegmentedImage;
 use moment_servo_core::target::{Target, project_polygon};
 use nalgebra::{DVector, Isometry3};
 use serde_json::{Value, json};
@@ -274,10 +275,12 @@ impl<'a> McapLog<'a> {
         Ok(())
     }
 
-    /// Writes one step: the camera image rendered at the step's pose (when
-    /// given), calibration, annotations, frames, joints and the servo's
+    /// Writes one step: the camera image (when given: the frame the servo
+    /// segmented where `segmented` is given, else one rendered at the step's
+    /// pose), calibration, annotations, frames, joints and the servo's
     /// numbers.
-    pub fn step(&mut self, s: &Step, image: Option<&GrayImage>) -> Result<(), McapLogError> {
+    pub fn step(&mut self, s: &Step, image: Option<&GrayImage>, segmented: Option<&SegmentedImage>) -> Result<(), McapLogError> {
+        let image = segmented.map(|g| &g.image).or(image);
         let t = stamp(s.t_s);
         let cam = self.scene.cam;
         // The arm plants report the camera's pose in the world as b_T_c.
@@ -294,7 +297,7 @@ impl<'a> McapLog<'a> {
                             "distortion_model": "plumb_bob", "D": [0.0, 0.0, 0.0, 0.0, 0.0], "K": k,
                             "R": [1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0], "P": p });
         self.put("/camera/calibration", s.t_s, &calib)?;
-        self.put("/camera/annotations", s.t_s, &self.annotations(&t, &c_t_o))?;
+        self.put("/camera/annotations", s.t_s, &self.annotations(&t, &c_t_o, segmented))?;
 
         // The frame tree: world -> root link -> ... -> camera, world -> target.
         let mut frames =
@@ -343,8 +346,10 @@ impl<'a> McapLog<'a> {
     }
 
     /// The target's projected outline (a red line loop) and the centroid of
-    /// its exact image (a green circle), in pixels.
-    fn annotations(&self, t: &Value, c_t_o: &Isometry3<f64>) -> Value {
+    /// its exact image (a green circle), in pixels; for a segmented frame
+    /// also the region's boundary pixels (blue points), its centroid (a blue
+    /// circle) and the window read out (a grey line loop).
+    fn annotations(&self, t: &Value, c_t_o: &Isometry3<f64>, segmented: Option<&SegmentedImage>) -> Value {
         let cam = self.scene.cam;
         let red = json!({ "r": 0.9, "g": 0.15, "b": 0.15, "a": 1.0 });
         let green = json!({ "r": 0.15, "g": 0.85, "b": 0.15, "a": 1.0 });
@@ -365,6 +370,19 @@ impl<'a> McapLog<'a> {
             if let Some(mu) = Moments::from_polygon(&poly, 1).ok().and_then(|m| CentralMoments::from_raw(&m).ok()) {
                 let (u, v) = (cam.u0 + cam.px * mu.xg() + 0.5, cam.v0 + cam.py * mu.yg() + 0.5);
                 circles.push(json!({ "timestamp": t, "position": { "x": u, "y": v }, "diameter": 8.0, "thickness": 2.0, "fill_color": none, "outline_color": green }));
+            }
+        }
+        if let Some(g) = segmented {
+            let blue = json!({ "r": 0.2, "g": 0.45, "b": 1.0, "a": 1.0 });
+            let grey = json!({ "r": 0.6, "g": 0.6, "b": 0.6, "a": 1.0 });
+            let px: Vec<Value> = g.outline_px.iter().map(|p| json!({ "x": p[0] + 0.5, "y": p[1] + 0.5 })).collect();
+            points.push(json!({ "timestamp": t, "type": 1, "points": px, "outline_color": blue, "outline_colors": [], "fill_color": none, "thickness": 1.0 }));
+            let [x0, y0, w, h] = g.window.map(f64::from);
+            let corners: Vec<Value> =
+                [(x0, y0), (x0 + w, y0), (x0 + w, y0 + h), (x0, y0 + h)].iter().map(|(x, y)| json!({ "x": x, "y": y })).collect();
+            points.push(json!({ "timestamp": t, "type": 2, "points": corners, "outline_color": grey, "outline_colors": [], "fill_color": none, "thickness": 1.0 }));
+            if let Some([u, v]) = g.centroid_px {
+                circles.push(json!({ "timestamp": t, "position": { "x": u + 0.5, "y": v + 0.5 }, "diameter": 8.0, "thickness": 2.0, "fill_color": none, "outline_color": blue }));
             }
         }
         json!({ "circles": circles, "points": points, "texts": [] })

@@ -89,6 +89,10 @@ pub fn run_to_dir_with(
     let n_joints = plant.joints().map_or(0, |(q, _)| q.len());
     let mut log = CsvLog::create(&out.join("log.csv"), n_joints)?;
     let c_t_o_start = plant.c_t_o();
+    // A source that segments frames: the desired view's frame (imaged when
+    // the loop was set up), the first step's and the last step's.
+    let seg_desired = servo.source.last_segmented();
+    let mut seg_initial = None;
     let mut steps: Vec<Step> = Vec::new();
     let mut norms = Vec::new();
     let mut write_err: Option<std::io::Error> = None;
@@ -99,13 +103,19 @@ pub fn run_to_dir_with(
             write_err = Some(e);
         }
         norms.push(servo.scaled(&s.e).norm());
+        if steps.is_empty() {
+            seg_initial = servo.source.last_segmented();
+        }
         if let Some((m, _, w_t_o)) = &mut mcap_log
             && mcap_err.is_none()
         {
             // The arm plants' b_T_c is the camera in the world.
             let c_t_o = s.b_t_c.inverse() * *w_t_o;
-            let img = images.and_then(|r| r.image(servo.target, &c_t_o).ok());
-            if let Err(e) = m.step(s, img.as_ref()) {
+            // A source that segments frames gives the frame it segmented;
+            // another is imaged at the step's pose.
+            let seg = servo.source.last_segmented();
+            let img = if seg.is_some() { None } else { images.and_then(|r| r.image(servo.target, &c_t_o).ok()) };
+            if let Err(e) = m.step(s, img.as_ref(), seg.as_ref()) {
                 mcap_err = Some(e);
             }
         }
@@ -143,7 +153,24 @@ pub fn run_to_dir_with(
             warnings.push(format!("camera_path.png: {e}"));
         }
     }
-    if let Some(r) = images {
+    let seg_final = servo.source.last_segmented();
+    if let (Some(i), Some(d), Some(f)) = (seg_initial, seg_desired, seg_final) {
+        let mut views = Vec::new();
+        for (caption, pose, g) in [("initial", c_t_o_start, i), ("desired", *cd_t_o, d), ("final", c_t_o_end, f)] {
+            let mut img = plots::annotate(&g.image, servo.target, &cam, &pose, g.centroid_px.map(|[u, v]| (u, v)));
+            for [u, v] in &g.outline_px {
+                img.put_pixel(*u as u32, *v as u32, image::Rgb([60, 120, 255]));
+            }
+            views.push((caption.to_string(), img));
+        }
+        let what = format!(
+            "the frames the servo segmented ({} x {} px; outline projected red, segmented blue, segmented centroid green)",
+            cam.width, cam.height
+        );
+        if let Err(e) = plots::side_by_side(&p("images.png"), &title(&what), &views) {
+            warnings.push(format!("images.png: {e}"));
+        }
+    } else if let Some(r) = images {
         let mut views = Vec::new();
         for (caption, pose) in [("initial", c_t_o_start), ("desired", *cd_t_o), ("final", c_t_o_end)] {
             match r.image(servo.target, &pose) {

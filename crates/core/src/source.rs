@@ -60,6 +60,28 @@ pub trait MomentSource: Sync {
     fn image_border_px(&self) -> Option<f64> {
         None
     }
+
+    /// For a source of real images: the last frame it segmented, as the
+    /// pipeline saw it, and the region it found there. `None` (the default)
+    /// for sources that image a known pose.
+    fn last_segmented(&self) -> Option<SegmentedImage> {
+        None
+    }
+}
+
+/// A frame as a source segmented it ([`MomentSource::last_segmented`]).
+#[derive(Debug, Clone, PartialEq)]
+pub struct SegmentedImage {
+    /// The sensor's image, 8 bits (the top 8 of its bit depth); pixels
+    /// outside `window` were not read out and are 0.
+    pub image: GrayImage,
+    /// The window read out: x0, y0, width, height, pixels.
+    pub window: [u32; 4],
+    /// The centres of the region's boundary pixels (inside the region,
+    /// with a 4-neighbour outside it), where a region was found.
+    pub outline_px: Vec<[f64; 2]>,
+    /// The region's centroid, pixels.
+    pub centroid_px: Option<[f64; 2]>,
 }
 
 /// A source that also gives the image itself (a renderer): what a run's
