@@ -60,6 +60,14 @@ pub trait MomentSource: Sync {
     fn image_border_px(&self) -> Option<f64> {
         None
     }
+
+    /// For a source of real frames: when the last frame read was captured,
+    /// on this host's monotonic clock (the loop measures each step's
+    /// latency from it). `None` (the default) for sources that image a pose
+    /// at the moment they are asked, whose frames are never old.
+    fn capture_time(&self) -> Option<std::time::Instant> {
+        None
+    }
 }
 
 /// A source that also gives the image itself (a renderer): what a run's

@@ -26,7 +26,7 @@ const VECTORS: [VectorColumns; 4] = [
 const FEATURES: [&str; 6] = ["1", "2", "3", "4", "5", "6"];
 
 /// The scalar columns after the joints, each with how it is read from a step.
-const SCALARS: [(&str, Read<f64>); 22] = [
+const SCALARS: [(&str, Read<f64>); 25] = [
     ("cam_x_m", |s| s.b_t_c.translation.vector.x),
     ("cam_y_m", |s| s.b_t_c.translation.vector.y),
     ("cam_z_m", |s| s.b_t_c.translation.vector.z),
@@ -49,6 +49,9 @@ const SCALARS: [(&str, Read<f64>); 22] = [
     ("cond_j", |s| s.cond),
     ("cond_j_scaled", |s| s.cond_scaled),
     ("border_px", |s| s.border_px),
+    ("step_s", |s| s.step_s),
+    ("latency_s", |s| s.latency_s),
+    ("deadline_missed", |s| if s.deadline_missed { 1.0 } else { 0.0 }),
 ];
 
 /// The CSV header: one column per logged number, in the order of `VECTORS`,
@@ -133,6 +136,18 @@ pub fn exponential_fit(t: &[f64], norm: &[f64]) -> Option<(f64, f64)> {
     Some((-sxy / sxx, sxy * sxy / (sxx * syy)))
 }
 
+/// The median of the finite values: the middle one of the n sorted, or the
+/// mean of the two middle ones for even n; NaN when there are none.
+pub fn median(values: impl Iterator<Item = f64>) -> f64 {
+    let mut v: Vec<f64> = values.filter(|x| x.is_finite()).collect();
+    if v.is_empty() {
+        return f64::NAN;
+    }
+    v.sort_by(f64::total_cmp);
+    let n = v.len();
+    if n % 2 == 1 { v[n / 2] } else { 0.5 * (v[n / 2 - 1] + v[n / 2]) }
+}
+
 /// `summary.json`.
 #[derive(Debug, Clone, Serialize)]
 pub struct Summary {
@@ -163,6 +178,15 @@ pub struct Summary {
     /// Rate lambda (1/s) and R^2 of the fit ||e|| ~ exp(-lambda t).
     pub exp_fit_rate_per_s: Option<f64>,
     pub exp_fit_r2: Option<f64>,
+    /// The longest step, t_k - t_(k-1), seconds: the period in simulation.
+    pub max_step_s: f64,
+    /// The median and the largest latency from a frame's capture to its
+    /// command, seconds, over the steps ([`super::Step::latency_s`]; 0 in
+    /// simulation).
+    pub latency_median_s: f64,
+    pub latency_max_s: f64,
+    /// Steps whose command left after its deadline ([`super::Step::deadline_missed`]).
+    pub deadline_misses: usize,
 }
 
 impl Summary {
@@ -220,6 +244,20 @@ impl Summary {
             max_depth_error_m: fold_max(&|s| (s.z_est - s.z_true).abs()),
             exp_fit_rate_per_s: fit.map(|f| f.0),
             exp_fit_r2: fit.map(|f| f.1),
+            max_step_s: fold_max(&|s| s.step_s),
+            latency_median_s: median(steps.iter().map(|s| s.latency_s)),
+            latency_max_s: fold_max(&|s| s.latency_s),
+            deadline_misses: steps.iter().filter(|s| s.deadline_missed).count(),
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn the_median_skips_non_finite_values_and_averages_the_middle_pair() {
+        assert_eq!(super::median([3.0, 1.0, f64::NAN, 2.0].into_iter()), 2.0);
+        assert_eq!(super::median([4.0, 1.0, 3.0, 2.0].into_iter()), 2.5);
+        assert!(super::median(std::iter::empty()).is_nan());
     }
 }

@@ -43,7 +43,12 @@ use serde::{Deserialize, Serialize};
 ///    [`Law::max_condition`] (judged without units:
 ///    [`crate::control::scaled_condition_number`]);
 /// 5. `diverged`: the scaled error beyond `divergence_factor` times its start;
-/// 6. `timeout` after `timeout_s`; then the plant moves (`joint_limit`,
+/// 6. `latency_bound`: on a plant with a real clock ([`Plant::clock_s`]),
+///    the step's frame older than `max_latency_s` when its command would
+///    leave: the command is not sent (a law acting on so old an image would
+///    move the arm on a view it no longer has);
+/// 7. `timeout` after `timeout_s` (simulated time, or the real plant's
+///    clock); then the plant moves (`joint_limit`,
 ///    `collision` when the simulated arm touches the table or the card,
 ///    `plant_failure`).
 ///
@@ -71,6 +76,10 @@ pub struct StopRules {
     pub divergence_factor: f64,
     /// Failure: no convergence within this simulated time, seconds.
     pub timeout_s: f64,
+    /// Safe stop: the frame of a step older than this when its command would
+    /// leave (capture to command), seconds; `None`: no bound. Judged on
+    /// plants with a real clock only (a simulated frame is never old).
+    pub max_latency_s: Option<f64>,
 }
 
 impl Default for StopRules {
@@ -84,6 +93,7 @@ impl Default for StopRules {
             border_margin_px: 1.0,
             divergence_factor: 10.0,
             timeout_s: 40.0,
+            max_latency_s: None,
         }
     }
 }
@@ -108,6 +118,10 @@ pub enum StopReason {
     /// The simulated arm touched the table or the target card.
     Collision,
     PlantFailure,
+    /// A safe stop on a real clock: a step's frame was older than
+    /// [`StopRules::max_latency_s`] when its command would have left, so
+    /// the command was not sent.
+    LatencyBound,
     /// The features or the law could not be computed from the image's
     /// moments: an undefined orientation, a feature or an interaction matrix
     /// that is not finite ([`ControlError`]; an ill-conditioned J is
@@ -195,6 +209,18 @@ pub struct Step {
     /// The arm's clearance to the table and the card, metres
     /// ([`Plant::clearance_m`]); NaN when the plant does not know it.
     pub clearance_m: f64,
+    /// The step's duration on the loop's clock: t_k - t_(k-1), seconds (0 at
+    /// the first step): the period in simulation, the real time on a plant
+    /// with a clock.
+    pub step_s: f64,
+    /// The age of the step's frame when its command left: t_sent -
+    /// t_capture, seconds, on the host's clock; at a step that sends no
+    /// command, its age when the loop stopped. 0 in simulation and for a
+    /// source that images a pose when asked ([`MomentSource::capture_time`]).
+    pub latency_s: f64,
+    /// The step's command left after its deadline (the end of its period):
+    /// the step took longer than the period ([`Plant::last_command`]).
+    pub deadline_missed: bool,
 }
 
 /// What a run produced.
@@ -475,8 +501,18 @@ impl<'a> Servo<'a> {
         let mut settled = 0;
         let mut e_prev: Option<Vector6<f64>> = None;
         let mut start_norm = None;
-        let end = |reason, detail: String, k: usize| Outcome { reason, detail, steps: k, t_s: k as f64 * cfg.period_s };
+        // The loop's clock: the plant's own where it has one (a real arm),
+        // else the count of periods (simulated time).
+        let clock0 = plant.clock_s();
+        let clock = |plant: &dyn Plant, k: usize| match (clock0, plant.clock_s()) {
+            (Some(c0), Some(c)) => c - c0,
+            _ => k as f64 * cfg.period_s,
+        };
+        let mut t_prev: Option<f64> = None;
+        let end = |reason, detail: String, k: usize, t_s: f64| Outcome { reason, detail, steps: k, t_s };
         for k in 0..=max_steps {
+            let t_s = clock(plant, k);
+            let end = |reason, detail: String, k: usize| end(reason, detail, k, t_s);
             let c_t_o = plant.c_t_o();
             let truth = Truth::of(&c_t_o);
             let order = self.estimator.map_or(ORDER, |e| e.moment_order().max(ORDER));
@@ -517,13 +553,16 @@ impl<'a> Servo<'a> {
             let norm = scaled.norm();
             let start = *start_norm.get_or_insert(norm);
             let j = self.law_matrix(&m.j);
-            let law = cfg.law.twist(&j, &e, e_prev.as_ref(), cfg.period_s, &tol);
+            // The law's time step: the real one on a plant with a clock.
+            let step_s = t_prev.map_or(0.0, |t| t_s - t);
+            let dt_law = if clock0.is_some() && step_s > 0.0 { step_s } else { cfg.period_s };
+            let law = cfg.law.twist(&j, &e, e_prev.as_ref(), dt_law, &tol);
             let (u, cond) = match &law {
                 Ok((u, c)) => (*u, *c),
                 Err(_) => (Vector6::zeros(), Conditioning { raw: condition_number(&j), scaled: scaled_condition_number(&j, &tol) }),
             };
-            let step = Step {
-                t_s: k as f64 * cfg.period_s,
+            let mut step = Step {
+                t_s,
                 s: m.s,
                 s_star: self.s_star,
                 e,
@@ -542,42 +581,77 @@ impl<'a> Servo<'a> {
                 cond_scaled: cond.scaled,
                 border_px: border,
                 clearance_m: plant.clearance_m().unwrap_or(f64::NAN),
+                step_s,
+                latency_s: 0.0,
+                deadline_missed: false,
             };
-            on_step(&step);
-            // 2. Convergence before any other stop of the same step.
+            t_prev = Some(t_s);
+            // The frame's age at `at`, on the host's clock (0 for a source
+            // that images a pose when asked).
+            let captured = self.source.capture_time();
+            let age = |at: std::time::Instant| captured.map_or(0.0, |c| at.saturating_duration_since(c).as_secs_f64());
+            // 2. Convergence before any other stop of the same step; 3.-5.
             settled = if scaled.amax() < 1.0 { settled + 1 } else { 0 };
-            if settled >= cfg.stop.settle_steps {
-                return end(StopReason::Converged, format!("all features within tolerance for {settled} steps"), k);
-            }
-            // 3.-6.
-            if left {
-                return end(StopReason::LeftFieldOfView, left_msg(), k);
-            }
-            match law {
-                Ok(_) => {}
-                Err(ControlError::IllConditioned { cond, max }) => {
-                    return end(StopReason::IllConditioned, format!("cond(J scaled by the tolerances) = {cond:.3e} > {max:.1e}"), k);
+            let stop = if settled >= cfg.stop.settle_steps {
+                Some((StopReason::Converged, format!("all features within tolerance for {settled} steps")))
+            } else if left {
+                Some((StopReason::LeftFieldOfView, left_msg()))
+            } else if let Err(err) = &law {
+                Some(match err {
+                    ControlError::IllConditioned { cond, max } => {
+                        (StopReason::IllConditioned, format!("cond(J scaled by the tolerances) = {cond:.3e} > {max:.1e}"))
+                    }
+                    err => (StopReason::ControlFailure, err.to_string()),
+                })
+            } else if norm > cfg.stop.divergence_factor * start.max(1.0) {
+                Some((StopReason::Diverged, format!("scaled error {norm:.3e} > {} x its start", cfg.stop.divergence_factor)))
+            } else {
+                None
+            };
+            let stop = stop.or_else(|| {
+                // 6. The frame's age, judged before the command leaves.
+                let bound = cfg.stop.max_latency_s.filter(|_| clock0.is_some())?;
+                let a = age(std::time::Instant::now());
+                (a > bound).then(|| {
+                    (StopReason::LatencyBound, format!("the frame was {:.1} ms old, beyond the bound of {:.1} ms", a * 1e3, bound * 1e3))
+                })
+            });
+            // 7. The timeout: on the plant's clock where it has one.
+            let timed_out = k == max_steps || (clock0.is_some() && t_s >= cfg.stop.timeout_s);
+            let stop = match stop {
+                Some(s) => Some(s),
+                None if timed_out => Some((StopReason::Timeout, format!("not converged within {} s", cfg.stop.timeout_s))),
+                None => match plant.apply(&u, cfg.period_s) {
+                    Ok(()) => None,
+                    Err(err) => {
+                        let reason = match err {
+                            PlantError::JointLimit { .. } => StopReason::JointLimit,
+                            PlantError::Singular { .. } => StopReason::IllConditioned,
+                            PlantError::Collision { .. } => StopReason::Collision,
+                            PlantError::Other(_) => StopReason::PlantFailure,
+                        };
+                        Some((reason, err.to_string()))
+                    }
+                },
+            };
+            // The step is logged once its command has left (or the run stops).
+            match (&stop, plant.last_command()) {
+                (None, Some(sent)) => {
+                    step.latency_s = age(sent.sent);
+                    step.deadline_missed = sent.deadline_missed;
                 }
-                Err(err) => return end(StopReason::ControlFailure, err.to_string(), k),
+                _ if clock0.is_some() => step.latency_s = age(std::time::Instant::now()),
+                _ => {}
             }
-            if norm > cfg.stop.divergence_factor * start.max(1.0) {
-                return end(StopReason::Diverged, format!("scaled error {norm:.3e} > {} x its start", cfg.stop.divergence_factor), k);
-            }
-            if k == max_steps {
-                break;
-            }
-            if let Err(err) = plant.apply(&u, cfg.period_s) {
-                let reason = match err {
-                    PlantError::JointLimit { .. } => StopReason::JointLimit,
-                    PlantError::Singular { .. } => StopReason::IllConditioned,
-                    PlantError::Collision { .. } => StopReason::Collision,
-                    PlantError::Other(_) => StopReason::PlantFailure,
-                };
-                return end(reason, err.to_string(), k);
+            on_step(&step);
+            if let Some((reason, detail)) = stop {
+                // A timeout in simulated time counts the periods the run was given.
+                let k = if reason == StopReason::Timeout && clock0.is_none() { max_steps } else { k };
+                return end(reason, detail, k);
             }
             e_prev = Some(e);
         }
-        end(StopReason::Timeout, format!("not converged within {} s", cfg.stop.timeout_s), max_steps)
+        end(StopReason::Timeout, format!("not converged within {} s", cfg.stop.timeout_s), max_steps, max_steps as f64 * cfg.period_s)
     }
 }
 
@@ -626,6 +700,7 @@ mod tests {
             (StopReason::LeftFieldOfView, "left_field_of_view"),
             (StopReason::EstimatorFailure, "estimator_failure"),
             (StopReason::ControlFailure, "control_failure"),
+            (StopReason::LatencyBound, "latency_bound"),
         ] {
             assert_eq!(r.to_string(), name);
             assert_eq!(r.name(), name);

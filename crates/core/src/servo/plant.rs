@@ -44,6 +44,32 @@ pub trait Plant {
     fn apply(&mut self, u: &Vector6<f64>, dt_s: f64) -> Result<(), PlantError>;
     /// Commands zero velocity (end of run, or a safe stop).
     fn stop(&mut self);
+    /// A plant that moves in real time (a real arm): its clock, seconds
+    /// since an origin of its own. The loop then stamps each step with this
+    /// clock (t_k = clock at the step's start - clock at the run's start)
+    /// instead of counting periods (t_k = k T), so that its time, and the
+    /// velocity it commands, are those the arm integrates whatever each step
+    /// took. `None` (the default): the plant's time is the loop's count of
+    /// periods (the simulations, whose time is simulated).
+    fn clock_s(&self) -> Option<f64> {
+        None
+    }
+    /// What the last [`Plant::apply`] measured of its command: when it was
+    /// handed to the arm and whether that was after the step's deadline.
+    /// `None` (the default) for a plant with no real clock.
+    fn last_command(&self) -> Option<CommandTiming> {
+        None
+    }
+}
+
+/// When a command left, on a plant with a real clock ([`Plant::last_command`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct CommandTiming {
+    /// The moment the command was handed to the arm's link.
+    pub sent: std::time::Instant,
+    /// The command left after its step's slot had ended: the step took longer
+    /// than the period, and the slots it overran were skipped.
+    pub deadline_missed: bool,
 }
 
 /// A camera that moves exactly as commanded (ViSP's free-flying camera): the

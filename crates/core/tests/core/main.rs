@@ -8,3 +8,4 @@ mod common;
 mod control_fd;
 mod interaction_fd;
 mod invariance;
+mod servo_clock;
