@@ -1,18 +1,24 @@
 //! The hardware backend end to end against the simulator: `serve-sim`'s arm
 //! server and camera (in this process, on loopback, keyed) driven by the
 //! `moment-servo run --backend hardware --key FILE` process, against the same
-//! task run in-process on the simulated arm. Same outcome, and final camera
-//! poses within 1 mm and 0.1 deg of each other; a controller with the wrong
-//! key (or none) refused without motion; and the controller process killed
-//! mid-run, the simulated arm at rest within its stop bound.
+//! task run in-process on the simulated arm: Task 1 converging at camera
+//! latencies of 0 to 100 ms, in the in-process run's time and along its path,
+//! the run without latency ending within 1 mm and 0.1 deg of it; a frame
+//! beyond the latency bound a safe stop before the arm moves; a controller
+//! with the wrong key (or none) refused without motion; and the controller
+//! process killed mid-run, the simulated arm at rest within its stop bound.
+//! These run on the ideal camera (the realistic one is one run, in release:
+//! `realistic_frames_*`).
 #![cfg(feature = "hardware")]
 
+use moment_servo::cell::camera::CameraTiming;
 use moment_servo::cell::{SimServeConfig, serve_sim};
 use moment_servo_link::key::ArmKey;
 use moment_servo_workbench::scene::Scene;
 use nalgebra::{Quaternion, UnitQuaternion, Vector3};
 use std::path::Path;
 use std::process::Command;
+use std::time::Duration;
 
 /// The last camera pose of a log.csv: position (m) and orientation.
 fn last_pose(log: &Path) -> (Vector3<f64>, UnitQuaternion<f64>, String) {
@@ -48,69 +54,158 @@ fn summary(dir: &Path) -> serde_json::Value {
     serde_json::from_str(&std::fs::read_to_string(dir.join("summary.json")).unwrap()).unwrap()
 }
 
-#[test]
-fn a_task_through_the_hardware_backend_converges_like_the_in_process_run() {
-    let _one = serial();
-    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
-    let scene = Scene::load(&root.join("scenes/task1.toml")).unwrap();
-    let tmp = std::env::temp_dir().join(format!("moment-servo-hw-sim-{}", std::process::id()));
-    let (dir_hw, dir_sim) = (tmp.join("hardware"), tmp.join("sim"));
-    let (key, key_path) = key_file(&tmp, "arm.key");
-
-    let served = serve_sim(&scene, &SimServeConfig { key, ..SimServeConfig::default() }).unwrap();
+/// The controller process on `served`, `scene` through the hardware
+/// backend with `extra` arguments, into `out`: its exit status and stderr.
+fn controller(root: &Path, served: &moment_servo::cell::SimServe, key: &Path, extra: &[&str], out: &Path) -> (bool, String) {
     let out = Command::new(env!("CARGO_BIN_EXE_moment-servo"))
         .current_dir(root)
-        .args(["run", "scenes/task1.toml", "--ideal-camera", "--method", "nn", "--backend", "hardware", "--key"])
-        .arg(&key_path)
+        .args(["run", "scenes/task1.toml", "--method", "nn", "--backend", "hardware", "--key"])
+        .arg(key)
         .args(["--arm", &format!("udp://{}", served.arm.addr()), "--camera", &format!("sim://{}", served.camera.addr())])
         // This VM deschedules processes for tens of ms even when idle (35 ms
         // measured); the simulated arm runs on its cycle clock, the link
         // timeout is the controller's wall clock.
         .args(["--link-timeout-ms", "500"])
+        .args(extra)
         .arg("--out")
-        .arg(&dir_hw)
+        .arg(out)
         .output()
         .unwrap();
-    let err = String::from_utf8_lossy(&out.stderr);
-    assert!(out.status.success(), "{err}");
-    let snap = served.arm.snapshot().unwrap();
-    drop(served);
+    (out.status.success(), String::from_utf8_lossy(&out.stderr).into_owned())
+}
 
-    let out = Command::new(env!("CARGO_BIN_EXE_moment-servo"))
+/// The in-process run of Task 1, `extra` its camera's arguments, into `out`.
+fn in_process(root: &Path, extra: &[&str], out: &Path) {
+    let run = Command::new(env!("CARGO_BIN_EXE_moment-servo"))
         .current_dir(root)
-        .args(["run", "scenes/task1.toml", "--ideal-camera", "--method", "nn", "--renderer", "cpu", "--out"])
-        .arg(&dir_sim)
+        .args(["run", "scenes/task1.toml", "--method", "nn", "--renderer", "cpu"])
+        .args(extra)
+        .arg("--out")
+        .arg(out)
         .output()
         .unwrap();
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(run.status.success(), "{}", String::from_utf8_lossy(&run.stderr));
+}
 
-    let (hw, sim) = (summary(&dir_hw), summary(&dir_sim));
-    eprintln!(
-        "hardware backend: {} at {} s, pose error {:.3} mm {:.3} deg, path ratio {:.3}",
-        hw["reason"],
-        hw["time_s"],
-        hw["final_pose_error_mm"].as_f64().unwrap(),
-        hw["final_pose_error_deg"].as_f64().unwrap(),
-        hw["path_ratio"].as_f64().unwrap()
-    );
-    eprintln!(
-        "in process:       {} at {} s, pose error {:.3} mm {:.3} deg, path ratio {:.3}",
+fn f(v: &serde_json::Value, k: &str) -> f64 {
+    v[k].as_f64().unwrap_or(f64::NAN)
+}
+
+/// Task 1 through the hardware backend, the camera's frames 0, 30, 60 and
+/// 100 ms old (+- 10 ms of jitter beyond 0), against the same task run in
+/// process. Each converges; the loop keeps its clock (its time is the
+/// arm's: each run converges within 15 % of the in-process run's time, so
+/// it is not the count of periods of a loop whose steps overran); its path
+/// is within 5 % of the in-process run's length (the path ratio here is
+/// path length over the in-process run's); the run without latency ends
+/// within 1 mm and 0.1 deg of the in-process run's final pose, and every
+/// run's median latency is at least the camera's. Prints the table.
+#[test]
+fn task1_converges_through_the_hardware_backend_at_each_camera_latency() {
+    let _one = serial();
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let scene = Scene::load(&root.join("scenes/task1.toml")).unwrap();
+    let tmp = std::env::temp_dir().join(format!("moment-servo-hw-sim-{}", std::process::id()));
+    let (key, key_path) = key_file(&tmp, "arm.key");
+    let dir_sim = tmp.join("sim");
+    in_process(root, &["--ideal-camera"], &dir_sim);
+    let sim = summary(&dir_sim);
+    let mut table = vec![format!(
+        "in process: {} at {:.2} s, pose error {:.3} mm {:.3} deg, path {:.4} m",
         sim["reason"],
-        sim["time_s"],
-        sim["final_pose_error_mm"].as_f64().unwrap(),
-        sim["final_pose_error_deg"].as_f64().unwrap(),
-        sim["path_ratio"].as_f64().unwrap()
-    );
-    eprintln!("arm server: {:?}", snap.state.counters);
-    eprintln!("controller: {}", err.lines().filter(|l| l.starts_with("arm") || l.starts_with("link")).collect::<Vec<_>>().join("\n  "));
-    assert_eq!(hw["reason"], "converged", "{err}");
-    assert_eq!(hw["reason"], sim["reason"]);
-    let ((p1, q1, t1), (p2, q2, t2)) = (last_pose(&dir_hw.join("log.csv")), last_pose(&dir_sim.join("log.csv")));
-    let (dp_mm, dr_deg) = ((p1 - p2).norm() * 1000.0, q1.angle_to(&q2).to_degrees());
-    eprintln!("final camera poses (at {t1} s and {t2} s) differ by {dp_mm:.3} mm and {dr_deg:.4} deg");
-    assert!(dp_mm <= 1.0 && dr_deg <= 0.1, "{dp_mm} mm, {dr_deg} deg");
-    assert_eq!(snap.state.counters.watchdog_trips, 0);
-    assert_eq!(snap.state.counters.handshakes, 1, "one controller, one handshake");
+        f(&sim, "time_s"),
+        f(&sim, "final_pose_error_mm"),
+        f(&sim, "final_pose_error_deg"),
+        f(&sim, "path_length_m")
+    )];
+    table.push("| camera latency | outcome | time | path / in-process | path / straight | latency median, max | deadline misses |".into());
+    table.push("|---|---|---|---|---|---|---|".into());
+    let mut failures = Vec::new();
+    for latency_ms in [0u64, 30, 60, 100] {
+        let jitter_ms = if latency_ms == 0 { 0 } else { 10 };
+        let timing = CameraTiming {
+            latency: Duration::from_millis(latency_ms),
+            jitter: Duration::from_millis(jitter_ms),
+            ..CameraTiming::default()
+        };
+        let cfg = SimServeConfig { key: key.clone(), ideal_camera: true, camera_timing: timing, ..SimServeConfig::default() };
+        let served = serve_sim(&scene, &cfg).unwrap();
+        let dir = tmp.join(format!("hardware_{latency_ms}ms"));
+        let (ok, err) = controller(root, &served, &key_path, &["--ideal-camera", "--max-latency-ms", "1000"], &dir);
+        assert!(ok, "{err}");
+        let snap = served.arm.snapshot().unwrap();
+        drop(served);
+        let hw = summary(&dir);
+        let ratio = f(&hw, "path_length_m") / f(&sim, "path_length_m");
+        table.push(format!(
+            "| {latency_ms} +- {jitter_ms} ms | {} | {:.2} s | {ratio:.4} | {:.4} | {:.1}, {:.1} ms | {} of {} |",
+            hw["reason"],
+            f(&hw, "time_s"),
+            f(&hw, "path_ratio"),
+            f(&hw, "latency_median_s") * 1e3,
+            f(&hw, "latency_max_s") * 1e3,
+            hw["deadline_misses"],
+            hw["steps"]
+        ));
+        eprintln!("{latency_ms} ms: arm server {:?}", snap.state.counters);
+        eprintln!("  controller: {}", err.lines().filter(|l| l.starts_with("clock") || l.starts_with("link")).collect::<Vec<_>>().join("\n  "));
+        let t_ratio = f(&hw, "time_s") / f(&sim, "time_s");
+        if hw["reason"] != "converged" {
+            failures.push(format!("{latency_ms} ms: {} ({})", hw["reason"], hw["detail"]));
+        }
+        if !((0.85..=1.15).contains(&t_ratio) && (0.95..=1.05).contains(&ratio)) {
+            failures.push(format!("{latency_ms} ms: time {t_ratio:.3} and path {ratio:.4} of the in-process run's"));
+        }
+        if f(&hw, "latency_median_s") < (latency_ms.saturating_sub(jitter_ms)) as f64 / 1e3 {
+            failures.push(format!("{latency_ms} ms: median latency {} s", hw["latency_median_s"]));
+        }
+        if snap.state.counters.watchdog_trips != 0 || snap.state.counters.handshakes != 1 {
+            failures.push(format!("{latency_ms} ms: {:?}", snap.state.counters));
+        }
+        if latency_ms == 0 {
+            let ((p1, q1, t1), (p2, q2, t2)) = (last_pose(&dir.join("log.csv")), last_pose(&dir_sim.join("log.csv")));
+            let (dp_mm, dr_deg) = ((p1 - p2).norm() * 1000.0, q1.angle_to(&q2).to_degrees());
+            eprintln!("final camera poses (at {t1} s and {t2} s) differ by {dp_mm:.3} mm and {dr_deg:.4} deg");
+            if !(dp_mm <= 1.0 && dr_deg <= 0.1) {
+                failures.push(format!("0 ms: final poses {dp_mm} mm, {dr_deg} deg apart"));
+            }
+        }
+    }
+    eprintln!("{}", table.join("\n"));
+    assert!(failures.is_empty(), "{failures:#?}");
+    let _ = std::fs::remove_dir_all(&tmp);
+}
+
+/// A camera whose frames are 100 ms old, a controller whose bound is 60 ms:
+/// the run stops `latency_bound` at its first step, before any command
+/// moves the arm, and its log holds that step with the frame's age.
+#[test]
+fn a_frame_beyond_the_latency_bound_stops_the_run_before_the_arm_moves() {
+    let _one = serial();
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let scene = Scene::load(&root.join("scenes/task1.toml")).unwrap();
+    let tmp = std::env::temp_dir().join(format!("moment-servo-hw-latency-{}", std::process::id()));
+    let (key, key_path) = key_file(&tmp, "arm.key");
+    let timing = CameraTiming { latency: Duration::from_millis(100), ..CameraTiming::default() };
+    let served = serve_sim(&scene, &SimServeConfig { key, ideal_camera: true, camera_timing: timing, ..SimServeConfig::default() }).unwrap();
+    let q0 = served.arm.wait_for(Duration::from_secs(2), |_| true).unwrap().state.q_rad;
+    let (ok, err) = controller(root, &served, &key_path, &["--ideal-camera", "--max-latency-ms", "60"], &tmp.join("out"));
+    assert!(ok, "a stopped run is a result: {err}");
+    let hw = summary(&tmp.join("out"));
+    eprintln!("{}: {}", hw["reason"], hw["detail"]);
+    assert_eq!(hw["reason"], "latency_bound", "{err}");
+    assert_eq!(hw["steps"], 0);
+    let log = std::fs::read_to_string(tmp.join("out/log.csv")).unwrap();
+    let (head, rows): (Vec<&str>, Vec<&str>) = (log.lines().next().unwrap().split(',').collect(), log.lines().skip(1).collect());
+    assert_eq!(rows.len(), 1, "one step logged");
+    let at = head.iter().position(|h| *h == "latency_s").unwrap();
+    let age: f64 = rows[0].split(',').nth(at).unwrap().parse().unwrap();
+    assert!(age >= 0.1, "the frame's age {age} s");
+    std::thread::sleep(Duration::from_millis(200));
+    assert!(served.arm.trace().iter().all(|t| t.qd_out_rad_s.iter().all(|v| *v == 0.0)), "the drives were commanded");
+    let s = served.arm.snapshot().unwrap().state;
+    let moved = s.q_rad.iter().zip(&q0).fold(0.0f64, |m, (a, b)| m.max((a - b).abs()));
+    assert!(moved < 1e-3, "the arm moved {moved} rad");
     let _ = std::fs::remove_dir_all(&tmp);
 }
 
@@ -124,7 +219,7 @@ fn a_controller_without_the_arms_key_is_refused_without_motion() {
     let tmp = std::env::temp_dir().join(format!("moment-servo-hw-key-{}", std::process::id()));
     let (key, _) = key_file(&tmp, "arm.key");
     let (_, wrong) = key_file(&tmp, "wrong.key");
-    let served = serve_sim(&scene, &SimServeConfig { key, ..SimServeConfig::default() }).unwrap();
+    let served = serve_sim(&scene, &SimServeConfig { key, ideal_camera: true, ..SimServeConfig::default() }).unwrap();
     let q0 = served.arm.wait_for(std::time::Duration::from_secs(2), |_| true).unwrap().state.q_rad;
     let attempt = |key: Option<&Path>| {
         let mut cmd = Command::new(env!("CARGO_BIN_EXE_moment-servo"));
@@ -167,7 +262,7 @@ fn a_killed_controller_stops_the_simulated_arm_within_the_stop_bound() {
     let scene = Scene::load(&root.join("scenes/task1.toml")).unwrap();
     let out = std::env::temp_dir().join(format!("moment-servo-hw-kill-{}", std::process::id()));
     let (key, key_path) = key_file(&out, "arm.key");
-    let cfg = SimServeConfig { key, ..SimServeConfig::default() };
+    let cfg = SimServeConfig { key, ideal_camera: true, ..SimServeConfig::default() };
     let served = serve_sim(&scene, &cfg).unwrap();
     let robot = served.world.lock().unwrap().robot.clone();
     let bound = cfg.safety(&robot).stop_bound();
@@ -247,7 +342,7 @@ fn soak_through_the_fault_proxy() {
     let tmp = std::env::temp_dir().join(format!("moment-servo-soak-{}", std::process::id()));
     let (key, _) = key_file(&tmp, "arm.key");
     // On the wall clock, so that the arm measures round trips in wall time.
-    let served = serve_sim(&scene, &SimServeConfig { key: key.clone(), clock: ArmClock::Wall, ..SimServeConfig::default() }).unwrap();
+    let served = serve_sim(&scene, &SimServeConfig { key: key.clone(), clock: ArmClock::Wall, ideal_camera: true, ..SimServeConfig::default() }).unwrap();
     let faults = LinkFaults { drop: 0.05, duplicate: 0.05, reorder: 0.05, reorder_delay: Duration::from_millis(3), ..LinkFaults::NONE };
     let proxy = FaultProxy::spawn(served.arm.addr(), ProxyConfig::symmetric(2026, faults)).unwrap();
     let cfg = UdpArmConfig { key, link_timeout: Duration::from_millis(500), ..UdpArmConfig::new(proxy.addr(), scene.robot.dof()) };

@@ -1,13 +1,15 @@
 //! The rapier simulation as the arm server's joint driver (`serve-sim`): each
 //! servo cycle reads rapier's joints and holds the supervisor's output on the
 //! simulated motors for one cycle of physics, so the simulated arm moves in
-//! step with the server's clock, as a real one would.
+//! step with the server's clock, as a real one would. Each cycle it also
+//! records the camera's pose, with the time, for the simulated camera.
 
+use super::camera::PoseHistory;
 use moment_servo_link::driver::{DriverError, JointDriver, JointReading};
 use moment_servo_sim::world::SimWorld;
 use nalgebra::DVector;
 use std::sync::{Arc, Mutex};
-use std::time::Duration;
+use std::time::{Duration, Instant};
 
 /// The simulated PUMA 260 behind the arm server. The world is shared with
 /// the simulated camera, which images the target at the arm's current pose.
@@ -16,6 +18,7 @@ pub struct SimDriver {
     period: Duration,
     steps: usize,
     joints: usize,
+    history: Option<Arc<Mutex<PoseHistory>>>,
 }
 
 impl SimDriver {
@@ -31,7 +34,16 @@ impl SimDriver {
         if steps == 0 || (ratio - steps as f64).abs() > 1e-9 {
             return Err(DriverError::Other(format!("the servo period {period:?} is not a whole number of {dt} s physics steps")));
         }
-        Ok(Self { world, period, steps, joints })
+        Ok(Self { world, period, steps, joints, history: None })
+    }
+
+    /// Records the camera's pose c_T_o after every cycle into `history`,
+    /// stamped with the host's clock (and once now, the arm at rest).
+    pub fn recording(mut self, history: Arc<Mutex<PoseHistory>>) -> Result<Self, DriverError> {
+        let pose = self.lock()?.c_t_o();
+        history.lock().map_err(|_| DriverError::Other("the pose history lock is poisoned".into()))?.push(Instant::now(), pose);
+        self.history = Some(history);
+        Ok(self)
     }
 
     fn lock(&self) -> Result<std::sync::MutexGuard<'_, SimWorld>, DriverError> {
@@ -57,6 +69,13 @@ impl JointDriver for SimDriver {
     fn write_velocity(&mut self, qd_rad_s: &[f64]) -> Result<(), DriverError> {
         let steps = self.steps;
         let qd = DVector::from_column_slice(qd_rad_s);
-        self.lock()?.hold(&qd, steps).map(|_| ()).map_err(|e| DriverError::Other(e.to_string()))
+        let mut world = self.lock()?;
+        world.hold(&qd, steps).map_err(|e| DriverError::Other(e.to_string()))?;
+        if let Some(h) = &self.history {
+            let pose = world.c_t_o();
+            drop(world);
+            h.lock().map_err(|_| DriverError::Other("the pose history lock is poisoned".into()))?.push(Instant::now(), pose);
+        }
+        Ok(())
     }
 }

@@ -1,19 +1,23 @@
 //! `serve-sim`: the rapier simulation of a scene behind the same interfaces a
 //! real cell has: the arm server (protocol v2 over UDP, keyed sessions, every safety rule on
 //! the arm side) over a [`SimDriver`], and the simulator's camera over TCP
-//! ([`camera`]), both sharing one world.
+//! ([`camera`]: the scene's camera model or the ideal camera, with a
+//! latency of its own), both sharing one world.
 
 pub mod camera;
 pub mod driver;
 
-use camera::{SimCameraHandle, sim_camera_renderer, spawn_sim_camera};
+use camera::{CameraTiming, PoseHistory, SimCameraHandle, SimImaging, sim_camera_renderer, spawn_sim_camera};
 use driver::SimDriver;
 use moment_servo_arm::CameraError;
 use moment_servo_link::arm_server::{ArmClock, ArmServer, ArmServerConfig, ArmServerHandle, ServerError};
 use moment_servo_link::driver::DriverError;
 use moment_servo_link::key::ArmKey;
 use moment_servo_link::safety::SafetyConfig;
+use moment_servo_sim::render::RealisticCamera;
 use moment_servo_sim::world::{SimConfig, SimError, SimWorld};
+use moment_servo_vision::sensor::CameraModel;
+use moment_servo_workbench::resolve::{self, Imaging};
 use moment_servo_workbench::scene::Scene;
 use std::net::SocketAddr;
 use std::sync::{Arc, Mutex};
@@ -26,8 +30,12 @@ pub struct SimServeConfig {
     pub camera_bind: SocketAddr,
     /// The arm's servo period (2 ms: 500 Hz).
     pub period: Duration,
-    /// Samples per pixel side of the camera images.
+    /// Samples per pixel side of the ideal camera's images.
     pub supersample: u32,
+    /// The ideal camera even where the scene sets a camera model.
+    pub ideal_camera: bool,
+    /// The camera's latency, jitter and slow frames.
+    pub camera_timing: CameraTiming,
     /// The arm's watchdog. 100 ms by default, not a real arm's 20 ms
     /// ([`SafetyConfig::puma260`]): the simulator shares the machine with the
     /// controller and with rapier and the renderer, and on a loaded 2-core
@@ -52,6 +60,8 @@ impl Default for SimServeConfig {
             camera_bind: lo(0),
             period: Duration::from_millis(2),
             supersample: moment_servo_sim::render::SERVO_SUPERSAMPLE,
+            ideal_camera: false,
+            camera_timing: CameraTiming::default(),
             watchdog: Duration::from_millis(100),
             key: ArmKey::UNKEYED,
             insecure: false,
@@ -101,12 +111,19 @@ pub struct SimServe {
 
 /// Serves `scene`: the arm at the scene's initial configuration, limits from
 /// its URDF ([`SafetyConfig::from_joint_ranges`]), remote enable/home/reset allowed
-/// (a simulator has no pendant), safety on `cfg.clock` (the cycle clock by default).
+/// (a simulator has no pendant), safety on `cfg.clock` (the cycle clock by
+/// default); the camera through the scene's camera model (the ideal one
+/// with `cfg.ideal_camera` or where the scene sets none), timed by
+/// `cfg.camera_timing`.
 pub fn serve_sim(scene: &Scene, cfg: &SimServeConfig) -> Result<SimServe, ServeSimError> {
     let world = SimWorld::for_scene(scene, SimConfig::default())?;
     let safety = cfg.safety(&world.robot);
     let world = Arc::new(Mutex::new(world));
-    let driver = SimDriver::new(world.clone(), cfg.period)?;
+    // Poses back over the longest latency asked, and a second more.
+    let timing = cfg.camera_timing;
+    let span = timing.latency + timing.jitter + Duration::from_secs(1);
+    let history = Arc::new(Mutex::new(PoseHistory::new(span)));
+    let driver = SimDriver::new(world.clone(), cfg.period)?.recording(history.clone())?;
     let server = ArmServerConfig {
         bind: cfg.arm_bind,
         clock: cfg.clock,
@@ -115,7 +132,10 @@ pub fn serve_sim(scene: &Scene, cfg: &SimServeConfig) -> Result<SimServe, ServeS
         ..ArmServerConfig::loopback(safety)
     };
     let arm = ArmServer::new(driver, server)?.spawn()?;
-    let camera =
-        spawn_sim_camera(world.clone(), scene.target.clone(), sim_camera_renderer(scene.camera, cfg.supersample)?, cfg.camera_bind)?;
+    let imaging = match resolve::camera_model(scene, Imaging::Cpu, cfg.ideal_camera) {
+        CameraModel::Realistic(m) => SimImaging::Realistic(Box::new(RealisticCamera::new(scene.camera, m, scene.period_s, &scene.target)?)),
+        CameraModel::Ideal => SimImaging::Ideal(sim_camera_renderer(scene.camera, cfg.supersample)?),
+    };
+    let camera = spawn_sim_camera(world.clone(), history, scene.target.clone(), imaging, timing, cfg.camera_bind)?;
     Ok(SimServe { arm, camera, world })
 }

@@ -56,6 +56,11 @@ pub struct Args {
     /// With `--backend hardware`: the run stops when the arm sends no state for this long, ms.
     #[arg(long, default_value_t = 100)]
     pub link_timeout_ms: u64,
+    /// With `--backend hardware`: a safe stop (`latency_bound`) when a step's
+    /// frame is older than this as its command would leave (capture to
+    /// command), ms; 250 by default.
+    #[arg(long, value_name = "MS")]
+    pub max_latency_ms: Option<f64>,
     /// With `--backend hardware`: the arm's key file (64 hex digits, mode 0600;
     /// `moment-servo keygen` makes one). Without it, only an arm on loopback.
     #[arg(long, value_name = "FILE")]
@@ -94,8 +99,8 @@ pub fn run(args: Args) -> Result<()> {
     let images = report_images(&scene)?;
     let (summary, warnings) = match args.backend {
         Backend::Sim => {
-            if args.arm.is_some() || args.camera.is_some() || args.key.is_some() || args.insecure {
-                bail!("--arm, --camera, --key and --insecure need --backend hardware");
+            if args.arm.is_some() || args.camera.is_some() || args.key.is_some() || args.insecure || args.max_latency_ms.is_some() {
+                bail!("--arm, --camera, --key, --insecure and --max-latency-ms need --backend hardware");
             }
             eprintln!("images: {images_desc}");
             let done = sim::run(&servo, &scene, args.method, images.as_deref(), &args.out, args.mcap.as_deref())?;
@@ -116,6 +121,16 @@ pub fn run(args: Args) -> Result<()> {
     };
     for w in &warnings {
         eprintln!("warning: {w}");
+    }
+    if args.backend == Backend::Hardware {
+        eprintln!(
+            "clock: longest step {:.1} ms, latency (capture to command) median {:.1} ms, max {:.1} ms; {} of {} deadlines missed",
+            summary.max_step_s * 1e3,
+            summary.latency_median_s * 1e3,
+            summary.latency_max_s * 1e3,
+            summary.deadline_misses,
+            summary.steps
+        );
     }
     let verdict = if summary.reason.is_success() { "converged" } else { "FAILED" };
     eprintln!(
@@ -220,6 +235,8 @@ mod hardware {
     use moment_servo_arm::udp_arm::{UdpArm, UdpArmConfig};
     use moment_servo_core::servo::log::Summary;
     use moment_servo_link::key::ArmKey;
+    use moment_servo_vision::segment::PipelineConfig;
+    use moment_servo_vision::sensor::CameraModel;
     use std::net::{SocketAddr, ToSocketAddrs};
 
     /// The desired features come from the scene's model (rendered at the
@@ -238,7 +255,14 @@ mod hardware {
             .strip_prefix("udp://")
             .and_then(|a| a.to_socket_addrs().ok()?.next())
             .with_context(|| format!("--arm `{arm}`: expected udp://HOST:PORT"))?;
-        let frames = FrameSource::new(open_camera(camera).with_context(|| format!("opening the camera {camera}"))?, scene.camera);
+        let mut frames = FrameSource::new(open_camera(camera).with_context(|| format!("opening the camera {camera}"))?, scene.camera);
+        let model = match resolve::camera_model(scene, args.renderer, args.ideal_camera) {
+            CameraModel::Realistic(m) => Some(m),
+            CameraModel::Ideal => None,
+        };
+        if let Some(m) = &model {
+            frames.config = Some(frame_pipeline(m, scene));
+        }
         let link_timeout = std::time::Duration::from_millis(args.link_timeout_ms);
         let cfg = UdpArmConfig { link_timeout, key, insecure: args.insecure, ..UdpArmConfig::new(addr, scene.robot.dof()) };
         let mut udp = UdpArm::connect(cfg).with_context(|| format!("connecting to the arm at {addr}"))?;
@@ -260,7 +284,20 @@ mod hardware {
         }
         let arm_box: Box<dyn Arm> = Box::new(udp);
         let mut plant = ArmPlant::new(arm_box, scene.robot.clone(), scene.w_t_b, scene.w_t_o).context("the arm's first state")?;
+        // The target where the arm's kinematics put it in the first frame:
+        // the acquisition's seed, as an operator's selection of the target.
+        let c = moment_servo_core::servo::Plant::c_t_o(&plant).translation.vector;
+        if c.z > 0.0 {
+            let d = model.map_or(moment_servo_vision::lens::Distortion::NONE, |m| m.distortion);
+            let q = d.project(&scene.camera, moment_servo_core::camera::NormalizedPoint::new(c.x / c.z, c.y / c.z));
+            frames.seed_px = Some((q.u, q.v));
+        }
+        let max_latency_s = args.max_latency_ms.unwrap_or(250.0);
+        if !(max_latency_s.is_finite() && max_latency_s > 0.0) {
+            bail!("--max-latency-ms must be a positive number of milliseconds, got {max_latency_s}");
+        }
         let mut servo = servo;
+        servo.config.stop.max_latency_s = Some(max_latency_s / 1e3);
         servo.source = &frames;
         let r = run_to_dir(&servo, &mut plant, &scene.name, &scene.desired.c_t_o, images, out)
             .with_context(|| format!("writing the results to {}", out.display()))?;
@@ -275,5 +312,18 @@ mod hardware {
             eprintln!("link: {link}");
         }
         Ok(r)
+    }
+
+    /// The segmentation of a camera with the scene's model: its dark level
+    /// and full scale, its lens' distortion, and the sub-pixel band of its
+    /// blur at the desired depth, 3 sigma (at least 2 pixels) plus one, as
+    /// the realistic camera segments its own frames (a real cell's pipeline
+    /// is configured for its lens alike).
+    fn frame_pipeline(m: &moment_servo_vision::sensor::SensorModel, scene: &Scene) -> PipelineConfig {
+        let mut cfg = PipelineConfig::new(m.dark_level_dn, m.max_dn());
+        cfg.distortion = m.distortion;
+        cfg.correct_distortion = m.correct_distortion;
+        cfg.band_px = ((3.0 * m.blur_sigma_px(scene.depth_m)).ceil() as usize).max(2) + 1;
+        cfg
     }
 }

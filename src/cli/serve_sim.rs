@@ -1,8 +1,10 @@
 //! `moment-servo serve-sim`: the simulated cell of a scene behind the
 //! hardware interfaces: the arm server (protocol v2, UDP) over the rapier arm,
-//! and the simulator's camera (TCP). Prints the two addresses, then serves
-//! until killed or for `--duration-s`.
+//! and the simulator's camera (TCP: the scene's camera model, or the ideal
+//! camera; with a latency, jitter and slow frames of its own). Prints the
+//! two addresses, then serves until killed or for `--duration-s`.
 
+use crate::cell::camera::CameraTiming;
 use crate::cell::{SimServeConfig, serve_sim};
 use anyhow::{Context, Result};
 use moment_servo_link::key::ArmKey;
@@ -34,9 +36,27 @@ pub struct Args {
     /// TCP port of the camera (0: any free port).
     #[arg(long, default_value_t = 0)]
     camera_port: u16,
-    /// Samples per pixel side of the camera images.
+    /// Samples per pixel side of the ideal camera's images.
     #[arg(long, default_value_t = super::source::SERVO_SUPERSAMPLE)]
     supersample: u32,
+    /// Stream the ideal camera's frames (the rasterizer's coverage) even where
+    /// the scene sets its realistic camera model.
+    #[arg(long)]
+    ideal_camera: bool,
+    /// Each frame is this old when its request comes, ms (a camera's
+    /// exposure-to-delivery latency).
+    #[arg(long, default_value_t = 0.0, value_name = "MS")]
+    camera_latency_ms: f64,
+    /// The latency varies by up to this either way, uniformly, ms.
+    #[arg(long, default_value_t = 0.0, value_name = "MS")]
+    camera_jitter_ms: f64,
+    /// Every N-th frame leaves `--slow-frame-ms` late, which makes its
+    /// controller step slow (0: none).
+    #[arg(long, default_value_t = 0, value_name = "N")]
+    slow_frame_every: u64,
+    /// How late a slow frame leaves, ms.
+    #[arg(long, default_value_t = 100.0, value_name = "MS")]
+    slow_frame_ms: f64,
     /// The arm's watchdog, ms (a real arm's is about 20).
     #[arg(long, default_value_t = 100)]
     watchdog_ms: u64,
@@ -51,7 +71,22 @@ pub fn run(args: Args) -> Result<()> {
         Some(path) => ArmKey::load(path)?,
         None => ArmKey::UNKEYED,
     };
+    let ms = |name: &str, v: f64| -> Result<Duration> {
+        if !(v.is_finite() && (0.0..=10_000.0).contains(&v)) {
+            anyhow::bail!("--{name} must be between 0 and 10000 ms, got {v}");
+        }
+        Ok(Duration::from_secs_f64(v / 1e3))
+    };
+    let camera_timing = CameraTiming {
+        latency: ms("camera-latency-ms", args.camera_latency_ms)?,
+        jitter: ms("camera-jitter-ms", args.camera_jitter_ms)?,
+        slow_every: args.slow_frame_every,
+        slow: ms("slow-frame-ms", args.slow_frame_ms)?,
+        ..CameraTiming::default()
+    };
     let cfg = SimServeConfig {
+        ideal_camera: args.ideal_camera,
+        camera_timing,
         key,
         insecure: args.insecure,
         arm_bind: SocketAddr::new(args.bind, args.arm_port),
@@ -66,6 +101,18 @@ pub fn run(args: Args) -> Result<()> {
     writeln!(out, "camera sim://{}", served.camera.addr())?;
     out.flush()?;
     eprintln!("serving {} ({} at {:?} per servo cycle); Ctrl-C stops", scene.name, scene.robot.tip_name(), cfg.period);
+    let model = moment_servo_workbench::resolve::camera_model(&scene, moment_servo_workbench::resolve::Imaging::Cpu, args.ideal_camera);
+    let t = &cfg.camera_timing;
+    eprintln!(
+        "camera: {}; latency {:?} +- {:?}{}",
+        match model {
+            moment_servo_vision::sensor::CameraModel::Realistic(m) => format!("the scene's camera model (seed {}, {} bits)", m.seed, m.bit_depth),
+            moment_servo_vision::sensor::CameraModel::Ideal => format!("the ideal camera ({0} x {0} samples)", args.supersample),
+        },
+        t.latency,
+        t.jitter,
+        if t.slow_every > 0 { format!(", every {}th frame {:?} late", t.slow_every, t.slow) } else { String::new() }
+    );
     if args.key.is_none() {
         eprintln!("warning: the arm has no key: every process that reaches its port can command it");
     }

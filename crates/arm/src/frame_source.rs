@@ -18,6 +18,7 @@ use moment_servo_vision::lens::Distortion;
 use moment_servo_vision::segment::{Pipeline, PipelineConfig, SegmentError};
 use nalgebra::Isometry3;
 use std::sync::Mutex;
+use std::time::Instant;
 
 /// A camera as a moment source.
 pub struct FrameSource {
@@ -31,6 +32,15 @@ pub struct FrameSource {
     pipeline: Mutex<Option<Pipeline>>,
     /// The lens' distortion (from the calibration file), which the pipeline undoes.
     pub distortion: Distortion,
+    /// The segmentation's settings, where the camera's are known (a
+    /// simulated camera's model, a calibrated cell); `None`: Otsu's defaults
+    /// over `black_level` and `distortion` ([`PipelineConfig::new`]).
+    pub config: Option<PipelineConfig>,
+    /// Where the target first appears, pixels: the acquisition picks the
+    /// component nearest it ([`Pipeline::seed`]), as an operator's selection
+    /// of the target would.
+    pub seed_px: Option<(f64, f64)>,
+    captured_at: Mutex<Option<Instant>>,
 }
 
 /// What the last frame showed.
@@ -50,6 +60,9 @@ impl FrameSource {
             last: Mutex::new(None),
             pipeline: Mutex::new(None),
             distortion: Distortion::NONE,
+            config: None,
+            seed_px: None,
+            captured_at: Mutex::new(None),
         }
     }
 
@@ -103,12 +116,22 @@ impl MomentSource for FrameSource {
                 frame.width, frame.height, self.cam.width, self.cam.height
             )));
         }
+        if let Ok(mut c) = self.captured_at.lock() {
+            *c = Some(frame.captured_at);
+        }
         let full = f64::from((1u32 << frame.significant_bits) - 1);
         let mut guard = self.pipeline.lock().map_err(|_| SourceError::Frame("the pipeline lock is poisoned".into()))?;
         let pipeline = guard.get_or_insert_with(|| {
-            let mut cfg = PipelineConfig::new(self.black_level * full, full);
-            cfg.distortion = self.distortion;
-            Pipeline::new(cfg, self.cam)
+            let cfg = self.config.unwrap_or_else(|| {
+                let mut cfg = PipelineConfig::new(self.black_level * full, full);
+                cfg.distortion = self.distortion;
+                cfg
+            });
+            let mut p = Pipeline::new(cfg, self.cam);
+            if let Some(seed) = self.seed_px {
+                p.seed(seed);
+            }
+            p
         });
         match pipeline.process(&frame.view(), order) {
             Ok((m, region)) => {
@@ -129,5 +152,10 @@ impl MomentSource for FrameSource {
 
     fn image_border_px(&self) -> Option<f64> {
         self.last().map(|l| l.border_px)
+    }
+
+    /// The last frame's capture time, as its camera dated it on this host's clock.
+    fn capture_time(&self) -> Option<Instant> {
+        *self.captured_at.lock().ok()?
     }
 }

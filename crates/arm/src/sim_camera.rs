@@ -15,8 +15,13 @@
 //! | 12 | 4 | height, u32 |
 //! | 16 | 8 | frame sequence, u64, from 1 |
 //! | 24 | 8 | capture time, u64 ns on the server's clock |
-//! | 32 | w h c / 8 | pixels, row-major |
+//! | 32 | 8 | age, u64 ns: the server's time of sending less the capture time |
+//! | 40 | w h c / 8 | pixels, row-major |
 //! | end | 4 | CRC-32 of all the bytes before |
+//!
+//! The client dates a frame on its own clock by the age: captured at its
+//! arrival less the age (the transfer over loopback is not counted), so the
+//! two processes need no common clock.
 
 use crate::{Camera, CameraError, Frame, Pixels, SimStreamError};
 use std::io::Read;
@@ -26,12 +31,13 @@ use std::time::{Duration, Instant};
 
 pub const REQUEST: &[u8; 4] = b"MSCR";
 pub const MAGIC: &[u8; 4] = b"MSCF";
-pub const VERSION: u16 = 1;
-const HEADER: usize = 32;
+pub const VERSION: u16 = 2;
+const HEADER: usize = 40;
 
-/// Encodes a Mono8 or Mono16 frame. The format carries whole frames: a
+/// Encodes a Mono8 or Mono16 frame captured at `capture_ns` on the server's
+/// clock and `age_ns` old as it leaves. The format carries whole frames: a
 /// window of a sensor goes as a frame of the window's size.
-pub fn encode_frame(frame: &Frame, capture_ns: u64) -> Vec<u8> {
+pub fn encode_frame(frame: &Frame, capture_ns: u64, age_ns: u64) -> Vec<u8> {
     let (container, body): (u8, Vec<u8>) = match &frame.pixels {
         Pixels::Mono8(p) => (8, p.clone()),
         Pixels::Mono16(p) => (16, p.iter().flat_map(|x| x.to_le_bytes()).collect()),
@@ -45,6 +51,7 @@ pub fn encode_frame(frame: &Frame, capture_ns: u64) -> Vec<u8> {
     out.extend_from_slice(&frame.h.to_le_bytes());
     out.extend_from_slice(&frame.sequence.to_le_bytes());
     out.extend_from_slice(&capture_ns.to_le_bytes());
+    out.extend_from_slice(&age_ns.to_le_bytes());
     out.extend_from_slice(&body);
     let crc = crc32fast::hash(&out);
     out.extend_from_slice(&crc.to_le_bytes());
@@ -64,11 +71,14 @@ fn u64_at(b: &[u8], at: usize) -> u64 {
 }
 
 /// Reads one frame message: header checks, then the body and the CRC.
-/// Returns the frame (captured at `captured_at`) and its capture time in ns.
-pub fn read_frame(r: &mut impl Read, captured_at: Instant) -> Result<(Frame, u64), CameraError> {
+/// Returns the frame, dated on this host's clock at its header's arrival
+/// less its age (t_capture = t_arrival - age), and its capture time in ns on
+/// the server's clock.
+pub fn read_frame(r: &mut impl Read) -> Result<(Frame, u64), CameraError> {
     let io = |source| CameraError::Io { context: "reading a sim camera frame", source };
     let mut head = [0u8; HEADER];
     r.read_exact(&mut head).map_err(io)?;
+    let arrived = Instant::now();
     if &head[0..4] != MAGIC {
         return Err(bad(SimStreamError::Magic));
     }
@@ -96,6 +106,8 @@ pub fn read_frame(r: &mut impl Read, captured_at: Instant) -> Result<(Frame, u64
     } else {
         Pixels::Mono16(body.chunks_exact(2).map(|c| u16::from_le_bytes([c[0], c[1]])).collect())
     };
+    let age = Duration::from_nanos(u64_at(&head, 32));
+    let captured_at = arrived.checked_sub(age).unwrap_or(arrived);
     let mut f = Frame::new(w, h, pixels, bits, captured_at, u64_at(&head, 16))?;
     let ns = u64_at(&head, 24);
     f.device_timestamp_ns = Some(ns);
@@ -122,9 +134,8 @@ impl SimCamera {
 
 impl Camera for SimCamera {
     fn frame(&mut self) -> Result<Frame, CameraError> {
-        let at = Instant::now();
         self.stream.write_all(REQUEST).map_err(|source| CameraError::Io { context: "requesting a sim camera frame", source })?;
-        Ok(read_frame(&mut self.stream, at)?.0)
+        Ok(read_frame(&mut self.stream)?.0)
     }
 }
 
@@ -139,19 +150,23 @@ mod tests {
             Frame::new(3, 2, Pixels::Mono8(vec![0, 1, 2, 3, 4, 255]), 8, t, 7).unwrap(),
             Frame::new(2, 2, Pixels::Mono16(vec![0, 1023, 512, 3]), 10, t, 9).unwrap(),
         ] {
-            let bytes = encode_frame(&f, 42);
-            let (back, ns) = read_frame(&mut bytes.as_slice(), t).unwrap();
+            let bytes = encode_frame(&f, 42, 30_000_000);
+            let before = Instant::now();
+            let (back, ns) = read_frame(&mut bytes.as_slice()).unwrap();
             assert_eq!(
                 (back.pixels.clone(), back.width, back.height, back.sequence, back.significant_bits, ns),
                 (f.pixels.clone(), f.width, f.height, f.sequence, f.significant_bits, 42)
             );
+            // Dated 30 ms before its arrival, on this host's clock.
+            assert!(back.captured_at + Duration::from_millis(30) >= before);
+            assert!(back.captured_at + Duration::from_millis(30) <= Instant::now());
             let mut bad = bytes.clone();
             bad[HEADER] ^= 1;
-            assert!(matches!(read_frame(&mut bad.as_slice(), t), Err(CameraError::SimStream(SimStreamError::Checksum))));
-            let mut v2 = bytes.clone();
-            v2[4] = 2;
-            assert!(matches!(read_frame(&mut v2.as_slice(), t), Err(CameraError::SimStream(SimStreamError::Version { found: 2, .. }))));
-            assert!(read_frame(&mut &bytes[..bytes.len() - 1], t).is_err());
+            assert!(matches!(read_frame(&mut bad.as_slice()), Err(CameraError::SimStream(SimStreamError::Checksum))));
+            let mut v1 = bytes.clone();
+            v1[4] = 1;
+            assert!(matches!(read_frame(&mut v1.as_slice()), Err(CameraError::SimStream(SimStreamError::Version { found: 1, .. }))));
+            assert!(read_frame(&mut &bytes[..bytes.len() - 1]).is_err());
         }
     }
 }
