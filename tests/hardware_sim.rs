@@ -92,10 +92,13 @@ fn f(v: &serde_json::Value, k: &str) -> f64 {
 }
 
 /// Task 1 through the hardware backend, the camera's frames 0, 30, 60 and
-/// 100 ms old (+- 10 ms of jitter beyond 0), against the same task run in
-/// process. Each converges; the loop keeps its clock (its time is the
+/// 100 ms old (+- 10 ms of jitter beyond 0), and fresh but every fourth
+/// one 100 ms late (its step misses its deadline), against the same task
+/// run in process. Each converges; the loop keeps its clock (its time is the
 /// arm's: each run converges within 15 % of the in-process run's time, so
-/// it is not the count of periods of a loop whose steps overran); its path
+/// it is not the count of periods of a loop whose steps overran; with slow
+/// steps, in up to 35 % more, as the arm waits out each slow step once the
+/// command before it has expired); its path
 /// is within 5 % of the in-process run's length (the path ratio here is
 /// path length over the in-process run's); the run without latency ends
 /// within 1 mm and 0.1 deg of the in-process run's final pose, and every
@@ -121,16 +124,21 @@ fn task1_converges_through_the_hardware_backend_at_each_camera_latency() {
     table.push("| camera latency | outcome | time | path / in-process | path / straight | latency median, max | deadline misses |".into());
     table.push("|---|---|---|---|---|---|---|".into());
     let mut failures = Vec::new();
-    for latency_ms in [0u64, 30, 60, 100] {
-        let jitter_ms = if latency_ms == 0 { 0 } else { 10 };
+    // (latency, jitter, every n-th frame 100 ms late): the last row's
+    // slow steps miss their deadlines.
+    for (latency_ms, jitter_ms, slow_every) in [(0u64, 0u64, 0u64), (30, 10, 0), (60, 10, 0), (100, 10, 0), (0, 0, 4)] {
         let timing = CameraTiming {
             latency: Duration::from_millis(latency_ms),
             jitter: Duration::from_millis(jitter_ms),
+            slow_every,
+            slow: Duration::from_millis(100),
             ..CameraTiming::default()
         };
         let cfg = SimServeConfig { key: key.clone(), ideal_camera: true, camera_timing: timing, ..SimServeConfig::default() };
         let served = serve_sim(&scene, &cfg).unwrap();
-        let dir = tmp.join(format!("hardware_{latency_ms}ms"));
+        let name =
+            if slow_every > 0 { format!("{latency_ms} ms, every {slow_every}th frame 100 ms late") } else { format!("{latency_ms} ms") };
+        let dir = tmp.join(format!("hardware_{latency_ms}ms_{slow_every}"));
         let (ok, err) = controller(root, &served, &key_path, &["--ideal-camera", "--max-latency-ms", "1000"], &dir);
         assert!(ok, "{err}");
         let snap = served.arm.snapshot().unwrap();
@@ -138,7 +146,7 @@ fn task1_converges_through_the_hardware_backend_at_each_camera_latency() {
         let hw = summary(&dir);
         let ratio = f(&hw, "path_length_m") / f(&sim, "path_length_m");
         table.push(format!(
-            "| {latency_ms} +- {jitter_ms} ms | {} | {:.2} s | {ratio:.4} | {:.4} | {:.1}, {:.1} ms | {} of {} |",
+            "| {name} +- {jitter_ms} ms | {} | {:.2} s | {ratio:.4} | {:.4} | {:.1}, {:.1} ms | {} of {} |",
             hw["reason"],
             f(&hw, "time_s"),
             f(&hw, "path_ratio"),
@@ -147,22 +155,31 @@ fn task1_converges_through_the_hardware_backend_at_each_camera_latency() {
             hw["deadline_misses"],
             hw["steps"]
         ));
-        eprintln!("{latency_ms} ms: arm server {:?}", snap.state.counters);
-        eprintln!("  controller: {}", err.lines().filter(|l| l.starts_with("clock") || l.starts_with("link")).collect::<Vec<_>>().join("\n  "));
+        eprintln!("{name}: arm server {:?}", snap.state.counters);
+        eprintln!(
+            "  controller: {}",
+            err.lines().filter(|l| l.starts_with("clock") || l.starts_with("link")).collect::<Vec<_>>().join("\n  ")
+        );
         let t_ratio = f(&hw, "time_s") / f(&sim, "time_s");
         if hw["reason"] != "converged" {
-            failures.push(format!("{latency_ms} ms: {} ({})", hw["reason"], hw["detail"]));
+            failures.push(format!("{name}: {} ({})", hw["reason"], hw["detail"]));
         }
-        if !((0.85..=1.15).contains(&t_ratio) && (0.95..=1.05).contains(&ratio)) {
-            failures.push(format!("{latency_ms} ms: time {t_ratio:.3} and path {ratio:.4} of the in-process run's"));
+        // A slow step outlasts its predecessor's command (valid 2 T), and the
+        // arm waits for the next: more real time, along the same path.
+        let t_max = if slow_every > 0 { 1.35 } else { 1.15 };
+        if !((0.85..=t_max).contains(&t_ratio) && (0.95..=1.05).contains(&ratio)) {
+            failures.push(format!("{name}: time {t_ratio:.3} and path {ratio:.4} of the in-process run's"));
         }
         if f(&hw, "latency_median_s") < (latency_ms.saturating_sub(jitter_ms)) as f64 / 1e3 {
-            failures.push(format!("{latency_ms} ms: median latency {} s", hw["latency_median_s"]));
+            failures.push(format!("{name}: median latency {} s", hw["latency_median_s"]));
         }
         if snap.state.counters.watchdog_trips != 0 || snap.state.counters.handshakes != 1 {
-            failures.push(format!("{latency_ms} ms: {:?}", snap.state.counters));
+            failures.push(format!("{name}: {:?}", snap.state.counters));
         }
-        if latency_ms == 0 {
+        if slow_every > 0 && hw["deadline_misses"].as_u64().unwrap_or(0) * slow_every < hw["steps"].as_u64().unwrap_or(0) / 2 {
+            failures.push(format!("{name}: only {} deadlines missed", hw["deadline_misses"]));
+        }
+        if latency_ms == 0 && slow_every == 0 {
             let ((p1, q1, t1), (p2, q2, t2)) = (last_pose(&dir.join("log.csv")), last_pose(&dir_sim.join("log.csv")));
             let (dp_mm, dr_deg) = ((p1 - p2).norm() * 1000.0, q1.angle_to(&q2).to_degrees());
             eprintln!("final camera poses (at {t1} s and {t2} s) differ by {dp_mm:.3} mm and {dr_deg:.4} deg");
@@ -173,6 +190,55 @@ fn task1_converges_through_the_hardware_backend_at_each_camera_latency() {
     }
     eprintln!("{}", table.join("\n"));
     assert!(failures.is_empty(), "{failures:#?}");
+    let _ = std::fs::remove_dir_all(&tmp);
+}
+
+/// Task 1 on realistic frames: `serve-sim`'s camera streams the scene's
+/// camera model (the JAI CM-030 GE's frames, Mono8, seeded as the
+/// in-process run's), which the controller segments as the model's own
+/// pipeline does. The run converges within the sweep's success bound (1 mm,
+/// 1 deg) of the desired pose, with its path ratio (over the straight
+/// line) within 5 % of the in-process run's, as golden in
+/// tests/golden/servo/outcomes_jai.json (`servo_golden_jai` asserts it).
+/// One run: whole frames cost 0.1-0.3 s each in the test profile, so the
+/// steps overrun and the loop keeps its clock through them.
+#[test]
+fn realistic_frames_through_the_hardware_backend_converge_like_the_in_process_run() {
+    let _one = serial();
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let scene = Scene::load(&root.join("scenes/task1.toml")).unwrap();
+    let tmp = std::env::temp_dir().join(format!("moment-servo-hw-real-{}", std::process::id()));
+    let (key, key_path) = key_file(&tmp, "arm.key");
+    let served = serve_sim(&scene, &SimServeConfig { key, ..SimServeConfig::default() }).unwrap();
+    let (ok, err) = controller(root, &served, &key_path, &["--max-latency-ms", "2000"], &tmp.join("out"));
+    assert!(ok, "{err}");
+    let snap = served.arm.snapshot().unwrap();
+    drop(served);
+    let hw = summary(&tmp.join("out"));
+    let golden: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(root.join("tests/golden/servo/outcomes_jai.json")).unwrap()).unwrap();
+    let sim = golden.as_array().unwrap().iter().find(|g| g["scene"] == "task1" && g["method"] == "nn").unwrap();
+    eprintln!(
+        "hardware backend, realistic frames: {} at {:.2} s, pose error {:.3} mm {:.3} deg, path ratio {:.4}; \
+         latency median {:.1} ms, max {:.1} ms; {} of {} deadlines missed",
+        hw["reason"],
+        f(&hw, "time_s"),
+        f(&hw, "final_pose_error_mm"),
+        f(&hw, "final_pose_error_deg"),
+        f(&hw, "path_ratio"),
+        f(&hw, "latency_median_s") * 1e3,
+        f(&hw, "latency_max_s") * 1e3,
+        hw["deadline_misses"],
+        hw["steps"]
+    );
+    eprintln!("in process (golden): {} at {:.2} s, path ratio {:.4}", sim["reason"], f(sim, "time_s"), f(sim, "path_ratio"));
+    eprintln!("controller: {}", err.lines().filter(|l| l.starts_with("clock") || l.starts_with("arm")).collect::<Vec<_>>().join("\n  "));
+    assert_eq!(hw["reason"], "converged", "{err}");
+    assert_eq!(hw["reason"], sim["reason"]);
+    assert!(f(&hw, "final_pose_error_mm") <= 1.0 && f(&hw, "final_pose_error_deg") <= 1.0);
+    let ratio = f(&hw, "path_ratio") / f(sim, "path_ratio");
+    assert!((0.95..=1.05).contains(&ratio), "path ratio {} against {}", hw["path_ratio"], sim["path_ratio"]);
+    assert_eq!(snap.state.counters.watchdog_trips, 0);
     let _ = std::fs::remove_dir_all(&tmp);
 }
 
@@ -187,7 +253,8 @@ fn a_frame_beyond_the_latency_bound_stops_the_run_before_the_arm_moves() {
     let tmp = std::env::temp_dir().join(format!("moment-servo-hw-latency-{}", std::process::id()));
     let (key, key_path) = key_file(&tmp, "arm.key");
     let timing = CameraTiming { latency: Duration::from_millis(100), ..CameraTiming::default() };
-    let served = serve_sim(&scene, &SimServeConfig { key, ideal_camera: true, camera_timing: timing, ..SimServeConfig::default() }).unwrap();
+    let served =
+        serve_sim(&scene, &SimServeConfig { key, ideal_camera: true, camera_timing: timing, ..SimServeConfig::default() }).unwrap();
     let q0 = served.arm.wait_for(Duration::from_secs(2), |_| true).unwrap().state.q_rad;
     let (ok, err) = controller(root, &served, &key_path, &["--ideal-camera", "--max-latency-ms", "60"], &tmp.join("out"));
     assert!(ok, "a stopped run is a result: {err}");
@@ -342,7 +409,9 @@ fn soak_through_the_fault_proxy() {
     let tmp = std::env::temp_dir().join(format!("moment-servo-soak-{}", std::process::id()));
     let (key, _) = key_file(&tmp, "arm.key");
     // On the wall clock, so that the arm measures round trips in wall time.
-    let served = serve_sim(&scene, &SimServeConfig { key: key.clone(), clock: ArmClock::Wall, ideal_camera: true, ..SimServeConfig::default() }).unwrap();
+    let served =
+        serve_sim(&scene, &SimServeConfig { key: key.clone(), clock: ArmClock::Wall, ideal_camera: true, ..SimServeConfig::default() })
+            .unwrap();
     let faults = LinkFaults { drop: 0.05, duplicate: 0.05, reorder: 0.05, reorder_delay: Duration::from_millis(3), ..LinkFaults::NONE };
     let proxy = FaultProxy::spawn(served.arm.addr(), ProxyConfig::symmetric(2026, faults)).unwrap();
     let cfg = UdpArmConfig { key, link_timeout: Duration::from_millis(500), ..UdpArmConfig::new(proxy.addr(), scene.robot.dof()) };

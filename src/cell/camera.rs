@@ -244,7 +244,15 @@ impl Served {
                     Ok(f) => mono8(f, t_cap)?,
                     // A view the model cannot render (the target behind the
                     // camera): a dark frame, which the pipeline reads as lost.
-                    Err(_) => Frame::new(cam_px.width, cam_px.height, Pixels::Mono8(vec![0; cam_px.width as usize * cam_px.height as usize]), 8, t_cap, k).ok()?,
+                    Err(_) => Frame::new(
+                        cam_px.width,
+                        cam_px.height,
+                        Pixels::Mono8(vec![0; cam_px.width as usize * cam_px.height as usize]),
+                        8,
+                        t_cap,
+                        k,
+                    )
+                    .ok()?,
                 }
             }
         };
@@ -273,9 +281,7 @@ impl Served {
         if m == 1 {
             return vec![*c_t_o];
         }
-        (0..m)
-            .filter_map(|j| t_cap.checked_sub(exposure.mul_f64((j as f64 + 0.5) / m as f64)).and_then(|t| self.pose_at(t)))
-            .collect()
+        (0..m).filter_map(|j| t_cap.checked_sub(exposure.mul_f64((j as f64 + 0.5) / m as f64)).and_then(|t| self.pose_at(t))).collect()
     }
 }
 

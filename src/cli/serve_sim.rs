@@ -106,7 +106,8 @@ pub fn run(args: Args) -> Result<()> {
     eprintln!(
         "camera: {}; latency {:?} +- {:?}{}",
         match model {
-            moment_servo_vision::sensor::CameraModel::Realistic(m) => format!("the scene's camera model (seed {}, {} bits)", m.seed, m.bit_depth),
+            moment_servo_vision::sensor::CameraModel::Realistic(m) =>
+                format!("the scene's camera model (seed {}, {} bits)", m.seed, m.bit_depth),
             moment_servo_vision::sensor::CameraModel::Ideal => format!("the ideal camera ({0} x {0} samples)", args.supersample),
         },
         t.latency,
