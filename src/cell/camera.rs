@@ -57,7 +57,7 @@ impl Drop for SimCameraHandle {
 /// How the sim camera makes its frames.
 pub enum SimImaging {
     /// The ideal camera: the CPU rasterizer's coverage (Mono8).
-    Ideal(Renderer),
+    Ideal(Box<Renderer>),
     /// The scene's camera model: the realistic camera's whole frames, the
     /// exposure spanning the poses the arm really went through, and frame
     /// k's noise drawn for frame number k (sequences from 1), as an

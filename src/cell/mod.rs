@@ -134,7 +134,7 @@ pub fn serve_sim(scene: &Scene, cfg: &SimServeConfig) -> Result<SimServe, ServeS
     let arm = ArmServer::new(driver, server)?.spawn()?;
     let imaging = match resolve::camera_model(scene, Imaging::Cpu, cfg.ideal_camera) {
         CameraModel::Realistic(m) => SimImaging::Realistic(Box::new(RealisticCamera::new(scene.camera, m, scene.period_s, &scene.target)?)),
-        CameraModel::Ideal => SimImaging::Ideal(sim_camera_renderer(scene.camera, cfg.supersample)?),
+        CameraModel::Ideal => SimImaging::Ideal(Box::new(sim_camera_renderer(scene.camera, cfg.supersample)?)),
     };
     let camera = spawn_sim_camera(world.clone(), history, scene.target.clone(), imaging, timing, cfg.camera_bind)?;
     Ok(SimServe { arm, camera, world })

@@ -554,7 +554,7 @@ impl<'a> Servo<'a> {
             let start = *start_norm.get_or_insert(norm);
             let j = self.law_matrix(&m.j);
             // The law's time step: the real one on a plant with a clock.
-            let step_s = t_prev.map_or(0.0, |t| t_s - t);
+            let step_s = t_prev.map_or(0.0, |t| if clock0.is_some() { t_s - t } else { cfg.period_s });
             let dt_law = if clock0.is_some() && step_s > 0.0 { step_s } else { cfg.period_s };
             let law = cfg.law.twist(&j, &e, e_prev.as_ref(), dt_law, &tol);
             let (u, cond) = match &law {

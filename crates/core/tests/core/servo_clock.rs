@@ -36,7 +36,7 @@ impl Plant for ClockedCamera {
     }
     fn apply(&mut self, u: &Vector6<f64>, _dt_s: f64) -> Result<(), PlantError> {
         self.applied += 1;
-        let held = if self.applied % self.slow_every == 0 { self.slow } else { self.step };
+        let held = if self.applied.is_multiple_of(self.slow_every) { self.slow } else { self.step };
         self.last = Some(CommandTiming { sent: Instant::now(), deadline_missed: held > self.step });
         // The camera moves at u for as long as the command is held.
         self.cam.apply(u, held.as_secs_f64())?;
