@@ -29,7 +29,7 @@ struct Cell {
 fn cell(last: u8, name: &str) -> Cell {
     let host = IpAddr::from([127, 0, 0, last]);
     let scene = Scene::open_on(Path::new("task1"), Some(Path::new("ur5e"))).unwrap();
-    let emulator = serve_ur(&scene, &UrEmulatorConfig::new(host), SocketAddr::new(host, 0), 15).unwrap();
+    let emulator = serve_ur(&scene, &UrEmulatorConfig::new(host), SocketAddr::new(host, 0), 15, true).unwrap();
     let dir = std::env::temp_dir().join(format!("moment-servo-hw-ur-{name}-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&dir);
     std::fs::create_dir_all(&dir).unwrap();

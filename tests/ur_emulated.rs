@@ -22,7 +22,7 @@ use std::time::{Duration, Instant};
 fn emulate(last: u8) -> (UrServe, IpAddr) {
     let host = IpAddr::from([127, 0, 0, last]);
     let scene = Scene::open_on(Path::new("task1"), Some(Path::new("ur5e"))).unwrap();
-    (serve_ur(&scene, &UrEmulatorConfig::new(host), SocketAddr::new(host, 0), 1).unwrap(), host)
+    (serve_ur(&scene, &UrEmulatorConfig::new(host), SocketAddr::new(host, 0), 1, true).unwrap(), host)
 }
 
 /// The driver's configuration for `host`, its bounds widened for a loaded

@@ -450,7 +450,11 @@ fn accept_loop(l: TcpListener, stop: Arc<AtomicBool>, serve: impl Fn(TcpStream) 
 
 /// Starts the emulated controller over `world` (a six-joint arm; the TCP is
 /// the link `flange` of its URDF).
-pub fn spawn_ur_emulator(world: Arc<Mutex<SimWorld>>, cfg: UrEmulatorConfig) -> Result<UrEmulatorHandle, UrEmulatorError> {
+pub fn spawn_ur_emulator(
+    world: Arc<Mutex<SimWorld>>,
+    history: Arc<Mutex<super::camera::PoseHistory>>,
+    cfg: UrEmulatorConfig,
+) -> Result<UrEmulatorHandle, UrEmulatorError> {
     let is_loopback = match cfg.bind {
         IpAddr::V4(a) => a.is_loopback(),
         IpAddr::V6(a) => a.is_loopback(),
@@ -512,7 +516,7 @@ pub fn spawn_ur_emulator(world: Arc<Mutex<SimWorld>>, cfg: UrEmulatorConfig) -> 
     };
     {
         let (state, stop, overruns) = (state.clone(), stop.clone(), overruns.clone());
-        threads.push(spawn("ur-emu-cycle", Box::new(move || controller(world, flange, steps, state, stop, overruns)))?);
+        threads.push(spawn("ur-emu-cycle", Box::new(move || controller(world, history, flange, steps, state, stop, overruns)))?);
     }
     for (l, what) in listeners {
         let (state, stop2) = (state.clone(), stop.clone());
@@ -544,6 +548,7 @@ fn update_tcp(s: &mut State, flange: &Robot) {
 /// The controller cycle thread. See the module doc.
 fn controller(
     world: Arc<Mutex<SimWorld>>,
+    history: Arc<Mutex<super::camera::PoseHistory>>,
     flange: Robot,
     steps: usize,
     state: Arc<Mutex<State>>,
@@ -563,7 +568,16 @@ fn controller(
             program_step(&mut s, dt, &limits);
             s.qd_cmd
         };
-        let measured = world.lock().ok().and_then(|mut w| w.hold(&DVector::from_column_slice(&qd_cmd), steps).ok());
+        // The camera images the arm where it was when a frame was captured:
+        // the camera's pose after every cycle, stamped with the host's clock.
+        let measured =
+            world.lock().ok().and_then(|mut w| w.hold(&DVector::from_column_slice(&qd_cmd), steps).ok().map(|js| (js, w.c_t_o())));
+        let measured = measured.map(|(js, pose)| {
+            if let Ok(mut h) = history.lock() {
+                h.push(Instant::now(), pose);
+            }
+            js
+        });
         let Ok(mut s) = state.lock() else { return };
         match measured {
             Some(js) => {
@@ -1020,17 +1034,39 @@ pub enum UrServeError {
 }
 
 /// Serves `scene` (its arm at its initial configuration) behind the
-/// emulated UR of `cfg`, and the simulator's camera at `camera_bind`.
+/// emulated UR of `cfg`, and the simulator's camera at `camera_bind`:
+/// through the scene's camera model, or with `ideal_camera` the ideal one
+/// (the CPU rasterizer at `supersample`).
 pub fn serve_ur(
     scene: &moment_servo_workbench::scene::Scene,
     cfg: &UrEmulatorConfig,
     camera_bind: SocketAddr,
     supersample: u32,
+    ideal_camera: bool,
 ) -> Result<UrServe, UrServeError> {
+    use moment_servo_vision::sensor::CameraModel;
+    use moment_servo_workbench::resolve::{self, Imaging};
     let world = Arc::new(Mutex::new(SimWorld::for_scene(scene, moment_servo_sim::world::SimConfig::default())?));
-    let ur = spawn_ur_emulator(world.clone(), cfg.clone())?;
-    let renderer = super::camera::sim_camera_renderer(scene.camera, supersample)?;
-    let camera = super::camera::spawn_sim_camera(world.clone(), scene.target.clone(), renderer, camera_bind)?;
+    let timing = super::camera::CameraTiming::default();
+    let span = timing.latency + timing.jitter + Duration::from_secs(1);
+    let history = Arc::new(Mutex::new(super::camera::PoseHistory::new(span)));
+    if let Ok(w) = world.lock()
+        && let Ok(mut h) = history.lock()
+    {
+        h.push(Instant::now(), w.c_t_o());
+    }
+    let ur = spawn_ur_emulator(world.clone(), history.clone(), cfg.clone())?;
+    // The scene's camera model, as serve-sim's camera images it.
+    let imaging = match resolve::camera_model(scene, Imaging::Cpu, ideal_camera) {
+        CameraModel::Realistic(m) => super::camera::SimImaging::Realistic(Box::new(moment_servo_sim::render::RealisticCamera::new(
+            scene.camera,
+            m,
+            scene.period_s,
+            &scene.target,
+        )?)),
+        CameraModel::Ideal => super::camera::SimImaging::Ideal(Box::new(super::camera::sim_camera_renderer(scene.camera, supersample)?)),
+    };
+    let camera = super::camera::spawn_sim_camera(world.clone(), history, scene.target.clone(), imaging, timing, camera_bind)?;
     Ok(UrServe { ur, camera, world })
 }
 

@@ -83,7 +83,7 @@ pub fn run(args: Args) -> Result<()> {
                 "--key, --insecure and --arm-port are the arm server's; with --emulate ur the arm speaks UR's own interfaces (give the key to serve-arm)"
             );
         }
-        return super::serve_ur::run(controller, &scene, args.bind, args.camera_port, args.supersample, args.duration_s);
+        return super::serve_ur::run(controller, &scene, args.bind, args.camera_port, args.supersample, args.ideal_camera, args.duration_s);
     }
     let key = match &args.key {
         Some(path) => ArmKey::load(path)?,

@@ -17,7 +17,15 @@ pub enum Emulate {
     Ur,
 }
 
-pub fn run(controller: Emulate, scene: &Scene, bind: IpAddr, camera_port: u16, supersample: u32, duration_s: Option<f64>) -> Result<()> {
+pub fn run(
+    controller: Emulate,
+    scene: &Scene,
+    bind: IpAddr,
+    camera_port: u16,
+    supersample: u32,
+    ideal_camera: bool,
+    duration_s: Option<f64>,
+) -> Result<()> {
     match controller {
         Emulate::Ur => {}
     }
@@ -30,7 +38,7 @@ pub fn run(controller: Emulate, scene: &Scene, bind: IpAddr, camera_port: u16, s
         );
     }
     let cfg = UrEmulatorConfig::new(bind);
-    let served = serve_ur(scene, &cfg, SocketAddr::new(bind, camera_port), supersample)
+    let served = serve_ur(scene, &cfg, SocketAddr::new(bind, camera_port), supersample, ideal_camera)
         .with_context(|| format!("serving {} behind an emulated UR", scene.shown()))?;
     let mut out = std::io::stdout();
     writeln!(
