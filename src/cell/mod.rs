@@ -6,7 +6,7 @@
 
 pub mod camera;
 pub mod driver;
-/// `serve-sim --emulate ur`: the arm behind a UR controller's own interfaces.
+// `serve-sim --emulate ur`: the arm behind a UR controller's own interfaces.
 pub mod ur;
 
 use camera::{CameraTiming, PoseHistory, SimCameraHandle, SimImaging, sim_camera_renderer, spawn_sim_camera};
