@@ -67,6 +67,14 @@ pub trait MomentSource: Sync {
     fn last_segmented(&self) -> Option<SegmentedImage> {
         None
     }
+
+    /// For a source of real frames: when the last frame read was captured,
+    /// on this host's monotonic clock (the loop measures each step's
+    /// latency from it). `None` (the default) for sources that image a pose
+    /// at the moment they are asked, whose frames are never old.
+    fn capture_time(&self) -> Option<std::time::Instant> {
+        None
+    }
 }
 
 /// A frame as a source segmented it ([`MomentSource::last_segmented`]).
