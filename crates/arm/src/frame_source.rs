@@ -12,10 +12,10 @@
 use crate::{Camera, CameraError, Frame, Pixels};
 use moment_servo_core::camera::Intrinsics;
 use moment_servo_core::moments::Moments;
-use moment_servo_core::source::{MomentSource, SourceError};
+use moment_servo_core::source::{MomentSource, SegmentedImage, SourceError};
 use moment_servo_core::target::Target;
 use moment_servo_vision::lens::Distortion;
-use moment_servo_vision::segment::{Pipeline, PipelineConfig, SegmentError};
+use moment_servo_vision::segment::{Pipeline, PipelineConfig, Region, SegmentError, segmented_image};
 use nalgebra::Isometry3;
 use std::sync::Mutex;
 use std::time::Instant;
@@ -41,6 +41,9 @@ pub struct FrameSource {
     /// of the target would.
     pub seed_px: Option<(f64, f64)>,
     captured_at: Mutex<Option<Instant>>,
+    /// The last frame segmented and the region found in it (the report's
+    /// and the MCAP's images).
+    segmented: Mutex<Option<(Frame, Option<Region>)>>,
 }
 
 /// What the last frame showed.
@@ -58,6 +61,7 @@ impl FrameSource {
             cam,
             black_level: 0.0,
             last: Mutex::new(None),
+            segmented: Mutex::new(None),
             pipeline: Mutex::new(None),
             distortion: Distortion::NONE,
             config: None,
@@ -133,17 +137,22 @@ impl MomentSource for FrameSource {
             }
             p
         });
-        match pipeline.process(&frame.view(), order) {
+        let (out, region) = match pipeline.process(&frame.view(), order) {
             Ok((m, region)) => {
                 *self.last.lock().expect("frame info lock") = Some(FrameInfo { sequence: frame.sequence, border_px: region.border_px });
-                Ok(m)
+                (Ok(m), Some(region))
             }
-            Err(SegmentError::BadFrame(e)) => Err(SourceError::Frame(e)),
+            Err(SegmentError::BadFrame(e)) => return Err(SourceError::Frame(e)),
             Err(e) => {
                 *self.last.lock().expect("frame info lock") = None;
-                Err(SourceError::LostTarget(e.to_string()))
+                (Err(SourceError::LostTarget(e.to_string())), None)
             }
+        };
+        // Kept (moved, not copied) for the report's and the MCAP's images.
+        if let Ok(mut s) = self.segmented.lock() {
+            *s = Some((frame, region));
         }
+        out
     }
 
     fn intrinsics(&self) -> &Intrinsics {
@@ -152,6 +161,12 @@ impl MomentSource for FrameSource {
 
     fn image_border_px(&self) -> Option<f64> {
         self.last().map(|l| l.border_px)
+    }
+
+    fn last_segmented(&self) -> Option<SegmentedImage> {
+        let s = self.segmented.lock().ok()?;
+        let (f, region) = s.as_ref()?;
+        Some(segmented_image(f, region.as_ref()))
     }
 
     /// The last frame's capture time, as its camera dated it on this host's clock.

@@ -43,10 +43,12 @@
 //!    ∬ x^i y^j = |a x b| (f(c) + (1/24) (a^T H a + b^T H b)), H the Hessian of
 //!    f = x^i y^j (exact for a square and i + j <= 3).
 
-use crate::frame::FrameView;
+use crate::frame::{Frame, FrameView};
 use crate::lens::Distortion;
+use image::GrayImage;
 use moment_servo_core::camera::{Intrinsics, NormalizedPoint, PixelPoint};
 use moment_servo_core::moments::{Moments, triangle_index, triangle_len};
+use moment_servo_core::source::SegmentedImage;
 use std::sync::{Arc, OnceLock};
 use thiserror::Error;
 
@@ -931,6 +933,32 @@ pub fn mask_shape(mask: &[bool], w: usize) -> Option<[f64; 2]> {
         c.n += 1;
     }
     (c.n > 0).then(|| c.shape())
+}
+
+/// A segmented frame as the loop's reports draw it: the window placed in
+/// the sensor's image, and the region's boundary (the pixels of weight
+/// >= 1/2 with a 4-neighbour below 1/2).
+pub fn segmented_image(f: &Frame, region: Option<&Region>) -> SegmentedImage {
+    let mut image = GrayImage::new(f.width, f.height);
+    if let Some(win) = GrayImage::from_raw(f.w, f.h, f.to_gray8()) {
+        image::imageops::replace(&mut image, &win, i64::from(f.x0), i64::from(f.y0));
+    }
+    let mut outline_px = Vec::new();
+    if let Some(r) = region {
+        let [bx0, by0, bx1, by1] = r.weights_box;
+        let (bw, bh) = (bx1 - bx0 + 1, by1 - by0 + 1);
+        let inside = |x: isize, y: isize| {
+            x >= 0 && y >= 0 && (x as usize) < bw && (y as usize) < bh && r.weights[y as usize * bw + x as usize] >= 0.5
+        };
+        for y in 0..bh as isize {
+            for x in 0..bw as isize {
+                if inside(x, y) && !(inside(x - 1, y) && inside(x + 1, y) && inside(x, y - 1) && inside(x, y + 1)) {
+                    outline_px.push([(bx0 as isize + x) as f64, (by0 as isize + y) as f64]);
+                }
+            }
+        }
+    }
+    SegmentedImage { image, window: [f.x0, f.y0, f.w, f.h], outline_px, centroid_px: region.map(|r| [r.centroid_px.0, r.centroid_px.1]) }
 }
 
 #[cfg(test)]

@@ -8,7 +8,7 @@ mod realistic;
 pub use cpu::CpuRenderer;
 pub use gpu::{ADAPTER_PACKAGES, GpuRenderer};
 use moment_servo_vision::{Density, FrameView, ImageMoments};
-pub use realistic::{RealisticCamera, StillFrames, gray_image, segmented_image};
+pub use realistic::{RealisticCamera, StillFrames, gray_image};
 
 use image::GrayImage;
 use moment_servo_core::camera::{CameraError, Intrinsics};

@@ -757,33 +757,8 @@ impl MomentSource for RealisticCamera {
     fn last_segmented(&self) -> Option<SegmentedImage> {
         let st = self.state.lock().ok()?;
         let f = st.last_frame.as_ref()?;
-        Some(segmented_image(f, st.last_region.as_ref()))
+        Some(moment_servo_vision::segment::segmented_image(f, st.last_region.as_ref()))
     }
-}
-
-/// A segmented frame as the loop's reports draw it: the window placed in
-/// the sensor's image, and the region's boundary (the pixels of weight
-/// >= 1/2 with a 4-neighbour below 1/2).
-pub fn segmented_image(f: &Frame, region: Option<&Region>) -> SegmentedImage {
-    let mut image = GrayImage::new(f.width, f.height);
-    let win = gray_image(f);
-    image::imageops::replace(&mut image, &win, i64::from(f.x0), i64::from(f.y0));
-    let mut outline_px = Vec::new();
-    if let Some(r) = region {
-        let [bx0, by0, bx1, by1] = r.weights_box;
-        let (bw, bh) = (bx1 - bx0 + 1, by1 - by0 + 1);
-        let inside = |x: isize, y: isize| {
-            x >= 0 && y >= 0 && (x as usize) < bw && (y as usize) < bh && r.weights[y as usize * bw + x as usize] >= 0.5
-        };
-        for y in 0..bh as isize {
-            for x in 0..bw as isize {
-                if inside(x, y) && !(inside(x - 1, y) && inside(x + 1, y) && inside(x, y - 1) && inside(x, y + 1)) {
-                    outline_px.push([(bx0 as isize + x) as f64, (by0 as isize + y) as f64]);
-                }
-            }
-        }
-    }
-    SegmentedImage { image, window: [f.x0, f.y0, f.w, f.h], outline_px, centroid_px: region.map(|r| [r.centroid_px.0, r.centroid_px.1]) }
 }
 
 impl ImageSource for RealisticCamera {
