@@ -203,7 +203,7 @@ fn render_draws_each_tasks_views() {
             let out = std::process::Command::new(env!("CARGO_BIN_EXE_moment-servo"))
                 .arg("render")
                 .arg(&scene_path)
-                .args(["--at", at, "--renderer", "cpu", "--out"])
+                .args(["--at", at, "--ideal-camera", "--renderer", "cpu", "--out"])
                 .arg(&png)
                 .output()
                 .unwrap();
@@ -218,4 +218,45 @@ fn render_draws_each_tasks_views() {
             assert!((mu.area() - exact.area()).abs() < 0.01 * exact.area(), "task{t} {at} area");
         }
     }
+}
+
+/// Without `--ideal-camera` a task scene is imaged by its own camera, the
+/// realistic one: the card on a textured, cluttered table, and the pipeline
+/// finds the target where it projects.
+#[test]
+fn render_images_a_scene_with_its_camera() {
+    use moment_servo_workbench::scene::Scene;
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
+    let dir = std::env::temp_dir().join(format!("moment-servo-scene-camera-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let scene_path = root.join("scenes/task3.toml");
+    let scene = Scene::load(&scene_path).unwrap();
+    let png = dir.join("task3_initial.png");
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_moment-servo"))
+        .arg("render")
+        .arg(&scene_path)
+        .args(["--at", "initial", "--out"])
+        .arg(&png)
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "{err}");
+    assert!(err.contains("realistic JAI CM-030 GE"), "{err}");
+    // The table fills most of the frame: far from the ideal image's black.
+    let img = image::open(&png).unwrap().to_luma8();
+    let lit = img.pixels().filter(|p| p.0[0] > 20).count();
+    assert!(lit > img.len() / 2, "{lit} of {} pixels above 20 DN", img.len());
+    // "segmented: N px at (u, v) px, ...": the target's centroid within 1 px of its projection's.
+    let at = err.split("segmented: ").nth(1).and_then(|s| s.split(" at (").nth(1)).expect("the segmentation line");
+    let uv: Vec<f64> = at.split(") px").next().unwrap().split(", ").map(|x| x.parse().unwrap()).collect();
+    let exact =
+        CentralMoments::from_raw(&ExactCamera { cam: scene.camera }.moments(&scene.target, &scene.initial.c_t_o, 1).unwrap()).unwrap();
+    // Projected through the lens (the segmented centroid is in the frame's distorted pixels).
+    let moment_servo_vision::sensor::CameraModel::Realistic(m) =
+        moment_servo_workbench::resolve::camera_model(&scene, moment_servo_workbench::resolve::Imaging::Auto, false)
+    else {
+        panic!("task3 images with the realistic camera")
+    };
+    let q = m.distortion.project(&scene.camera, moment_servo_core::camera::NormalizedPoint::new(exact.xg(), exact.yg()));
+    assert!((uv[0] - q.u).hypot(uv[1] - q.v) < 1.0, "segmented at {uv:?}, projected at ({:.1}, {:.1})", q.u, q.v);
 }

@@ -557,11 +557,13 @@ impl RealisticCamera {
     }
 
     /// Renders the whole frame at c_T_o (no motion) and segments it with a
-    /// fresh pipeline: the frame and, where the target is found, its region.
+    /// fresh pipeline that acquires the target as a new view does (seeded
+    /// with its projected centre): the frame and, where the target is found,
+    /// its region.
     pub fn frame_and_region(&self, target: &Target, c_t_o: &Isometry3<f64>) -> Result<(Frame, Option<Region>), RenderError> {
         let f = self.render(target, &[*c_t_o], None, 0)?;
         let mut p = self.state.lock().map_err(|_| RenderError::Poisoned("camera state"))?.pipeline.clone();
-        p.reset();
+        self.acquire_anew(&mut p, c_t_o);
         p.config.band_px = self.band_px(c_t_o);
         let region = p.process(&f.view(), 2).ok().map(|(_, r)| r);
         Ok((f, region))
