@@ -272,6 +272,12 @@ mod hardware {
         fn stop(&mut self) {
             self.plant.stop()
         }
+        fn clock_s(&self) -> Option<f64> {
+            self.plant.clock_s()
+        }
+        fn last_command(&self) -> Option<moment_servo_core::servo::plant::CommandTiming> {
+            self.plant.last_command()
+        }
     }
 
     impl TimedPlant<'_> {
