@@ -40,6 +40,15 @@ pub enum RobotMode {
     UpdatingFirmware,
 }
 
+/// The row of a mode's table (mode, RTDE's number, the dashboard's name)
+/// that `pick` picks. Every mode is in its table (the tests check it).
+fn row<T>(
+    all: &'static [(T, i32, &'static str)],
+    pick: impl Fn(&(T, i32, &'static str)) -> bool,
+) -> Option<&'static (T, i32, &'static str)> {
+    all.iter().find(|m| pick(m))
+}
+
 impl RobotMode {
     const ALL: [(RobotMode, i32, &'static str); 10] = [
         (RobotMode::NoController, -1, "NO_CONTROLLER"),
@@ -56,17 +65,17 @@ impl RobotMode {
 
     /// RTDE's number.
     pub fn code(self) -> i32 {
-        Self::ALL.iter().find(|m| m.0 == self).map(|m| m.1).expect("listed")
+        row(&Self::ALL, |m| m.0 == self).map_or(i32::MIN, |m| m.1)
     }
     pub fn from_code(c: i32) -> Option<Self> {
-        Self::ALL.iter().find(|m| m.1 == c).map(|m| m.0)
+        row(&Self::ALL, |m| m.1 == c).map(|m| m.0)
     }
     /// The dashboard's name.
     pub fn name(self) -> &'static str {
-        Self::ALL.iter().find(|m| m.0 == self).map(|m| m.2).expect("listed")
+        row(&Self::ALL, |m| m.0 == self).map_or("?", |m| m.2)
     }
     pub fn from_name(n: &str) -> Option<Self> {
-        Self::ALL.iter().find(|m| m.2 == n).map(|m| m.0)
+        row(&Self::ALL, |m| m.2 == n).map(|m| m.0)
     }
 }
 
@@ -106,17 +115,19 @@ impl SafetyMode {
         (SafetyMode::SystemThreePositionEnablingStop, 13, "SYSTEM_THREE_POSITION_ENABLING_STOP"),
     ];
 
+    /// RTDE's number.
     pub fn code(self) -> i32 {
-        Self::ALL.iter().find(|m| m.0 == self).map(|m| m.1).expect("listed")
+        row(&Self::ALL, |m| m.0 == self).map_or(i32::MIN, |m| m.1)
     }
     pub fn from_code(c: i32) -> Option<Self> {
-        Self::ALL.iter().find(|m| m.1 == c).map(|m| m.0)
+        row(&Self::ALL, |m| m.1 == c).map(|m| m.0)
     }
+    /// The dashboard's name.
     pub fn name(self) -> &'static str {
-        Self::ALL.iter().find(|m| m.0 == self).map(|m| m.2).expect("listed")
+        row(&Self::ALL, |m| m.0 == self).map_or("?", |m| m.2)
     }
     pub fn from_name(n: &str) -> Option<Self> {
-        Self::ALL.iter().find(|m| m.2 == n).map(|m| m.0)
+        row(&Self::ALL, |m| m.2 == n).map(|m| m.0)
     }
     /// The arm may move in this mode.
     pub fn allows_motion(self) -> bool {
