@@ -270,7 +270,7 @@ impl Served {
     /// t_cap - (j + 1/2) / m exposure, m the pixels the target's centre
     /// moved over the exposure (1 to 8; one pose when under a pixel).
     fn exposure_poses(&self, cam: &RealisticCamera, t_cap: Instant, c_t_o: &Isometry3<f64>) -> Vec<Isometry3<f64>> {
-        let exposure = Duration::from_secs_f64(cam.model.exposure_s.min(cam.period_s).max(0.0));
+        let exposure = Duration::from_secs_f64(cam.model().exposure_s.min(cam.period_s).max(0.0));
         let k = cam.intrinsics();
         let proj = |p: &Isometry3<f64>| {
             let c = p.translation.vector;
