@@ -117,7 +117,8 @@ type RunOut = (Vec<String>, Vec<Vec<f64>>, String);
 ///
 /// Returns `(log, summary)`: `log` a dict of 1-D arrays, one per column of
 /// the run's log.csv (t_s, s_1..s_6, s_star_*, e_*, u_*, joints, camera
-/// pose, true and estimated tilt, depth, plane, cond_j, border_px; angles
+/// pose, true and estimated tilt, depth, plane, cond_j, border_px, step_s,
+/// latency_s, deadline_missed; angles
 /// in degrees where the name says `_deg`), and `summary` the dict of its
 /// summary.json. A run that does not converge is a result, not an error.
 #[pyfunction]
