@@ -136,8 +136,9 @@ fn task1_converges_through_the_hardware_backend_at_each_camera_latency() {
         };
         let cfg = SimServeConfig { key: key.clone(), ideal_camera: true, camera_timing: timing, ..SimServeConfig::default() };
         let served = serve_sim(&scene, &cfg).unwrap();
-        let name =
-            if slow_every > 0 { format!("{latency_ms} ms, every {slow_every}th frame 100 ms late") } else { format!("{latency_ms} ms") };
+        let jitter = if jitter_ms > 0 { format!(" +- {jitter_ms}") } else { String::new() };
+        let slow = if slow_every > 0 { format!(", every {slow_every}th frame 100 ms late") } else { String::new() };
+        let name = format!("{latency_ms}{jitter} ms{slow}");
         let dir = tmp.join(format!("hardware_{latency_ms}ms_{slow_every}"));
         let (ok, err) = controller(root, &served, &key_path, &["--ideal-camera", "--max-latency-ms", "1000"], &dir);
         assert!(ok, "{err}");
@@ -146,7 +147,7 @@ fn task1_converges_through_the_hardware_backend_at_each_camera_latency() {
         let hw = summary(&dir);
         let ratio = f(&hw, "path_length_m") / f(&sim, "path_length_m");
         table.push(format!(
-            "| {name} +- {jitter_ms} ms | {} | {:.2} s | {ratio:.4} | {:.4} | {:.1}, {:.1} ms | {} of {} |",
+            "| {name} | {} | {:.2} s | {ratio:.4} | {:.4} | {:.1}, {:.1} ms | {} of {} |",
             hw["reason"],
             f(&hw, "time_s"),
             f(&hw, "path_ratio"),
