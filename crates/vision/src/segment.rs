@@ -404,7 +404,7 @@ fn chessboard(inside: &[bool], w: usize, h: usize, edge_false: bool) -> Vec<u32>
             d[i] = d[i].min(m.saturating_add(1));
         }
     }
-    (0..w * h).map(|i| d[(i / w + 1) * pw + i % w + 1]).collect()
+    (1..=h).flat_map(|y| d[y * pw + 1..y * pw + 1 + w].iter().copied()).collect()
 }
 
 impl Pipeline {
@@ -675,43 +675,57 @@ impl Pipeline {
         }
         // Fill holes: background reachable from the box's edge (4-connected) stays.
         let mut outside = vec![false; bw * bh];
-        let mut stack: Vec<usize> =
-            (0..bw * bh).filter(|&i| (i % bw == 0 || i % bw == bw - 1 || i / bw == 0 || i / bw == bh - 1) && !region[i]).collect();
-        for &i in &stack {
-            outside[i] = true;
+        let mut stack: Vec<(usize, usize)> = Vec::new();
+        let edge = (0..bw).flat_map(|x| [(x, 0), (x, bh - 1)]).chain((1..bh.saturating_sub(1)).flat_map(|y| [(0, y), (bw - 1, y)]));
+        for (x, y) in edge {
+            let i = y * bw + x;
+            if !region[i] && !outside[i] {
+                outside[i] = true;
+                stack.push((x, y));
+            }
         }
-        while let Some(i) = stack.pop() {
-            let (x, y) = (i % bw, i / bw);
-            let nb = [(x > 0).then(|| i - 1), (x + 1 < bw).then(|| i + 1), (y > 0).then(|| i - bw), (y + 1 < bh).then(|| i + bw)];
-            for j in nb.into_iter().flatten() {
+        while let Some((x, y)) = stack.pop() {
+            let nb = [
+                (x > 0).then(|| (x - 1, y)),
+                (x + 1 < bw).then(|| (x + 1, y)),
+                (y > 0).then(|| (x, y - 1)),
+                (y + 1 < bh).then(|| (x, y + 1)),
+            ];
+            for (nx, ny) in nb.into_iter().flatten() {
+                let j = ny * bw + nx;
                 if !region[j] && !outside[j] {
                     outside[j] = true;
-                    stack.push(j);
+                    stack.push((nx, ny));
                 }
             }
         }
-        for i in 0..bw * bh {
-            if !outside[i] {
-                region[i] = true;
-            }
+        for (r, o) in region.iter_mut().zip(&outside) {
+            *r = !*o;
         }
         let d_in = chessboard(&region, bw, bh, true);
-        let not_region: Vec<bool> = region.iter().map(|&b| !b).collect();
-        let d_out = chessboard(&not_region, bw, bh, false);
-        let vals: Vec<f64> = (0..bw * bh).map(|i| level(f.get(bx0 + i % bw - f.x0, by0 + i / bw - f.y0))).collect();
-        let val = |i: usize| vals[i];
+        let d_out = chessboard(&outside, bw, bh, false);
+        let mut vals: Vec<f64> = Vec::with_capacity(bw * bh);
+        for y in by0..=by1 {
+            f.extend_row(y - f.y0, bx0 - f.x0..=bx1 - f.x0, &mut vals, level);
+        }
         let (uc, vc) = comp.centroid();
         let scale = ((bw.max(bh)) as f64 / 2.0).max(1.0);
+        // A box pixel's coordinates about the centroid, in half-box units.
+        let at = |x: usize, y: usize| (((bx0 + x) as f64 - uc) / scale, ((by0 + y) as f64 - vc) / scale);
         let (mut fgs, mut bgs, mut all) = (Vec::new(), Vec::new(), Vec::new());
-        for i in 0..bw * bh {
-            let (x, y) = (((bx0 + i % bw) as f64 - uc) / scale, ((by0 + i / bw) as f64 - vc) / scale);
-            if region[i] {
-                all.push(val(i));
-                if d_in[i] as usize > band {
-                    fgs.push((x, y, val(i)));
+        for y in 0..bh {
+            for x in 0..bw {
+                let i = y * bw + x;
+                if region[i] {
+                    all.push(vals[i]);
+                    if d_in[i] as usize > band {
+                        let (px, py) = at(x, y);
+                        fgs.push((px, py, vals[i]));
+                    }
+                } else if (d_out[i] as usize) > band && (d_out[i] as usize) <= band + 2 {
+                    let (px, py) = at(x, y);
+                    bgs.push((px, py, vals[i]));
                 }
-            } else if (d_out[i] as usize) > band && (d_out[i] as usize) <= band + 2 {
-                bgs.push((x, y, val(i)));
             }
         }
         let bg_fit =
@@ -744,32 +758,37 @@ impl Pipeline {
             Threshold::Otsu => (fg + bg) / 2.0,
         };
         let (mut n_next, mut area) = (0usize, 0.0);
-        for i in 0..bw * bh {
-            let w = if region[i] && d_in[i] as usize > band {
-                1.0
-            } else if (region[i] && d_in[i] as usize <= band) || (!region[i] && d_out[i] as usize <= band) {
-                let (x, y) = (((bx0 + i % bw) as f64 - uc) / scale, ((by0 + i / bw) as f64 - vc) / scale);
-                let (f1, b1) = (fg_fit.at(x, y), bg_fit.at(x, y));
-                if f1 > b1 { (val(i) - b1) / (f1 - b1) } else { (val(i) - bg) / (fg - bg) }
-            } else {
-                continue;
-            };
-            if region[i] {
-                cnt += 1;
-                cu += (bx0 + i % bw) as f64;
-                cv += (by0 + i / bw) as f64;
+        for y in 0..bh {
+            let v = by0 + y;
+            let geom_row = geom.map(|g| &g.row(v)[bx0..=bx1]);
+            for x in 0..bw {
+                let i = y * bw + x;
+                let w = if region[i] && d_in[i] as usize > band {
+                    1.0
+                } else if (region[i] && d_in[i] as usize <= band) || (!region[i] && d_out[i] as usize <= band) {
+                    let (px, py) = at(x, y);
+                    let (f1, b1) = (fg_fit.at(px, py), bg_fit.at(px, py));
+                    if f1 > b1 { (vals[i] - b1) / (f1 - b1) } else { (vals[i] - bg) / (fg - bg) }
+                } else {
+                    continue;
+                };
+                let u = bx0 + x;
+                if region[i] {
+                    cnt += 1;
+                    cu += u as f64;
+                    cv += v as f64;
+                }
+                if vals[i] > next_t {
+                    n_next += 1;
+                }
+                area += w;
+                weights[i] = w as f32;
+                let g = match geom_row {
+                    Some(r) => r[x],
+                    None => pixel_geometry(&self.cam, &Distortion::NONE, u as f64, v as f64),
+                };
+                sums.add(w, &g);
             }
-            if val(i) > next_t {
-                n_next += 1;
-            }
-            area += w;
-            weights[i] = w as f32;
-            let (u, v) = (bx0 + i % bw, by0 + i / bw);
-            let g = match geom {
-                Some(g) => g.row(v)[u],
-                None => pixel_geometry(&self.cam, &Distortion::NONE, u as f64, v as f64),
-            };
-            sums.add(w, &g);
         }
         let centroid = (cu / cnt as f64, cv / cnt as f64);
         let motion = self.track.map_or((0.0, 0.0), |tr| (centroid.0 - tr.centroid.0, centroid.1 - tr.centroid.1));
@@ -854,19 +873,29 @@ impl MomentSums {
             return;
         }
         let area = (ax * by - ay * bx).abs() * w;
-        let (px, py) = (&mut self.px, &mut self.py);
-        px[0] = 1.0;
-        py[0] = 1.0;
-        for k in 1..=self.order {
-            px[k] = px[k - 1] * x;
-            py[k] = py[k - 1] * y;
-        }
-        let (kxx, kyy, kxy) = (area * (ax * ax + bx * bx) / 24.0, area * (ay * ay + by * by) / 24.0, area * (ax * ay + bx * by) / 12.0);
+        let k = [area * (ax * ax + bx * bx) / 24.0, area * (ay * ay + by * by) / 24.0, area * (ax * ay + bx * by) / 12.0];
         match self.order {
-            // The servo's orders, with the loops' bounds known to the compiler.
-            3 => add_fixed::<10, 3>(self, area, [kxx, kyy, kxy]),
-            5 => add_fixed::<21, 10>(self, area, [kxx, kyy, kxy]),
-            _ => add_fixed::<0, 0>(self, area, [kxx, kyy, kxy]),
+            // The servo's orders, on the stack with the loops' bounds known
+            // to the compiler.
+            3 => add_fixed::<4, 10, 3>(self, x, y, area, k),
+            5 => add_fixed::<6, 21, 10>(self, x, y, area, k),
+            _ => {
+                let (px, py) = (&mut self.px, &mut self.py);
+                px[0] = 1.0;
+                py[0] = 1.0;
+                for k in 1..=self.order {
+                    px[k] = px[k - 1] * x;
+                    py[k] = py[k - 1] * y;
+                }
+                let mut i = 0;
+                for o in 0..=self.order {
+                    for j in 0..=o {
+                        self.f[i] = self.px[o - j] * self.py[j];
+                        i += 1;
+                    }
+                }
+                accumulate(&mut self.s, &mut self.sxx, &mut self.syy, &mut self.sxy, &self.f, area, k);
+            }
         }
     }
 
@@ -892,29 +921,39 @@ impl MomentSums {
     }
 }
 
-/// [`MomentSums::add`] after the powers: the monomials f in triangular
-/// order (those of total order <= order - 2 first: the second-order
-/// families'), then S += A f and Sxx, Syy, Sxy += (k_xx, k_yy, k_xy) f.
-/// `N` and `L` are the two triangles' lengths when known (0: any order).
+/// [`MomentSums::add`] for order P - 1: the powers x^k, y^k (k < P) and
+/// the N monomials f = x^i y^j in triangular order (the L of total order
+/// <= P - 3 first: the second-order families'), on the stack, then
+/// [`accumulate`].
 #[inline(always)]
-fn add_fixed<const N: usize, const L: usize>(m: &mut MomentSums, area: f64, [kxx, kyy, kxy]: [f64; 3]) {
-    let (n, l) = if N == 0 { (m.s.len(), m.sxx.len()) } else { (N, L) };
-    let mut k = 0;
-    for o in 0..=m.order {
+fn add_fixed<const P: usize, const N: usize, const L: usize>(m: &mut MomentSums, x: f64, y: f64, area: f64, k: [f64; 3]) {
+    let (mut px, mut py) = ([1.0f64; P], [1.0f64; P]);
+    for i in 1..P {
+        px[i] = px[i - 1] * x;
+        py[i] = py[i - 1] * y;
+    }
+    let mut f = [0.0f64; N];
+    let mut i = 0;
+    for o in 0..P {
         for j in 0..=o {
-            m.f[k] = m.px[o - j] * m.py[j];
-            k += 1;
+            f[i] = px[o - j] * py[j];
+            i += 1;
         }
     }
-    let (f, s) = (&m.f[..n], &mut m.s[..n]);
-    for k in 0..n {
-        s[k] += area * f[k];
+    accumulate(&mut m.s[..N], &mut m.sxx[..L], &mut m.syy[..L], &mut m.sxy[..L], &f, area, k);
+}
+
+/// S += A f over S's length and Sxx, Syy, Sxy += (k_xx, k_yy, k_xy) f over
+/// theirs (f in triangular order, so the lower orders come first).
+#[inline(always)]
+fn accumulate(s: &mut [f64], sxx: &mut [f64], syy: &mut [f64], sxy: &mut [f64], f: &[f64], area: f64, [kxx, kyy, kxy]: [f64; 3]) {
+    for (a, &b) in s.iter_mut().zip(f) {
+        *a += area * b;
     }
-    let (sxx, syy, sxy) = (&mut m.sxx[..l], &mut m.syy[..l], &mut m.sxy[..l]);
-    for k in 0..l {
-        sxx[k] += kxx * f[k];
-        syy[k] += kyy * f[k];
-        sxy[k] += kxy * f[k];
+    for (((a, b), c), &v) in sxx.iter_mut().zip(syy.iter_mut()).zip(sxy.iter_mut()).zip(f) {
+        *a += kxx * v;
+        *b += kyy * v;
+        *c += kxy * v;
     }
 }
 

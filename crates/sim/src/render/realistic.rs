@@ -360,14 +360,57 @@ impl RealisticCamera {
             paint(out, &tgt, weight * (RHO_TARGET - RHO_CARD) as f32 * inv_n);
             return Ok(());
         }
-        // The coverages of the target, the card, and the distractors (their
-        // sum, and their sum weighted by reflectance).
         let mut ct = vec![0f32; w * h];
         paint(&mut ct, &tgt, inv_n);
+        // The point on the plane that pixel centre (x, y) of the window sees.
+        let on_plane = |x: f64, y: f64| {
+            let p = inv * Vector3::new(x0 as f64 + x + 0.5, y0 as f64 + y + 0.5, 1.0);
+            if p.z.abs() > 1e-15 { (p.x / p.z, p.y / p.z) } else { (1e3, 1e3) }
+        };
+        // Illumination: a linear fall-off across the table and a radial one
+        // from its centre, E = max(0.15, 1 + slope (x cos phi + y sin phi) / 0.2 - 0.25 r^2 / 0.3^2),
+        // evaluated on a grid of ILLUMINATION_STEP pixels and interpolated
+        // bilinearly (it varies by less than 1e-5 of itself between nodes).
+        let (phi, slope) = self.shading;
+        let (cphi, sphi) = (phi.cos(), phi.sin());
+        let illum =
+            |(xo, yo): (f64, f64)| (1.0 + slope * (xo * cphi + yo * sphi) / 0.2 - 0.25 * (xo * xo + yo * yo) / (0.3 * 0.3)).max(0.15);
+        let g = ILLUMINATION_STEP;
+        let (gw, gh) = ((w - 1) / g + 2, (h - 1) / g + 2);
+        let grid: Vec<f32> = (0..gw * gh).map(|k| illum(on_plane(((k % gw) * g) as f64, ((k / gw) * g) as f64)) as f32).collect();
+        let mut row_e = vec![0f32; gw];
+        let illumination_row = |y: usize, row_e: &mut [f32]| {
+            let (j, fy) = (y / g, (y % g) as f32 / g as f32);
+            for (i, e) in row_e.iter_mut().enumerate() {
+                *e = grid[j * gw + i] * (1.0 - fy) + grid[(j + 1) * gw + i] * fy;
+            }
+        };
+        let e_at = |row_e: &[f32], x: usize| {
+            let fx = (x % g) as f32 / g as f32;
+            row_e[x / g] * (1.0 - fx) + row_e[x / g + 1] * fx
+        };
         let m = self.card_margin;
         let card_pts = [Point2::new(-m, -m), Point2::new(m, -m), Point2::new(m, m), Point2::new(-m, m)];
+        let card_in_front = in_front(&card_pts);
+        if card_in_front && window_inside(&card_pts.map(|q| apply(&hm, &q)), win) {
+            // The window lies on the card: c_card = 1 in every pixel, and no
+            // distractor reaches it (they lie beyond the card's
+            // circumscribed circle), so the radiance is
+            // E (rho_card (1 - c_target) + rho_target c_target).
+            for y in 0..h {
+                illumination_row(y, &mut row_e);
+                for x in 0..w {
+                    let (i, t) = (y * w + x, ct[y * w + x]);
+                    let rad = RHO_CARD as f32 * (1.0 - t).max(0.0) + RHO_TARGET as f32 * t;
+                    out[i] += weight * e_at(&row_e, x) * rad;
+                }
+            }
+            return Ok(());
+        }
+        // The coverages of the card and the distractors (their sum, and
+        // their sum weighted by reflectance).
         let mut cc = vec![0f32; w * h];
-        if in_front(&card_pts) {
+        if card_in_front {
             paint(&mut cc, &cover(&card_pts), inv_n);
         } else {
             cc.fill(1.0);
@@ -382,28 +425,8 @@ impl RealisticCamera {
             }
         }
         let [tex4, tex1] = &self.texture;
-        let (phi, slope) = self.shading;
-        let (cphi, sphi) = (phi.cos(), phi.sin());
-        // The point on the plane that pixel centre (x, y) of the window sees.
-        let on_plane = |x: f64, y: f64| {
-            let p = inv * Vector3::new(x0 as f64 + x + 0.5, y0 as f64 + y + 0.5, 1.0);
-            if p.z.abs() > 1e-15 { (p.x / p.z, p.y / p.z) } else { (1e3, 1e3) }
-        };
-        // Illumination: a linear fall-off across the table and a radial one
-        // from its centre, E = max(0.15, 1 + slope (x cos phi + y sin phi) / 0.2 - 0.25 r^2 / 0.3^2),
-        // evaluated on a grid of ILLUMINATION_STEP pixels and interpolated
-        // bilinearly (it varies by less than 1e-5 of itself between nodes).
-        let illum =
-            |(xo, yo): (f64, f64)| (1.0 + slope * (xo * cphi + yo * sphi) / 0.2 - 0.25 * (xo * xo + yo * yo) / (0.3 * 0.3)).max(0.15);
-        let g = ILLUMINATION_STEP;
-        let (gw, gh) = ((w - 1) / g + 2, (h - 1) / g + 2);
-        let grid: Vec<f32> = (0..gw * gh).map(|k| illum(on_plane(((k % gw) * g) as f64, ((k / gw) * g) as f64)) as f32).collect();
-        let mut row_e = vec![0f32; gw];
         for y in 0..h {
-            let (j, fy) = (y / g, (y % g) as f32 / g as f32);
-            for (i, e) in row_e.iter_mut().enumerate() {
-                *e = grid[j * gw + i] * (1.0 - fy) + grid[(j + 1) * gw + i] * fy;
-            }
+            illumination_row(y, &mut row_e);
             for x in 0..w {
                 let i = y * w + x;
                 let (t, c) = (ct[i], cc[i]);
@@ -421,10 +444,8 @@ impl RealisticCamera {
                 } else {
                     0.0
                 };
-                let fx = (x % g) as f32 / g as f32;
-                let e = row_e[x / g] * (1.0 - fx) + row_e[x / g + 1] * fx;
                 let rad = tex * table + RHO_CARD as f32 * (c - t).max(0.0) + RHO_TARGET as f32 * t + rd * scale;
-                out[i] += weight * e * rad;
+                out[i] += weight * e_at(&row_e, x) * rad;
             }
         }
         Ok(())
@@ -600,6 +621,28 @@ impl RealisticCamera {
     fn band_px(&self, c_t_o: &Isometry3<f64>) -> usize {
         ((3.0 * self.model.blur_sigma_px(c_t_o.translation.vector.z.max(MIN_DEPTH_M))).ceil() as usize).max(2) + 1
     }
+}
+
+/// Whether the canvas pixels x0..=x1, y0..=y1 of `win` (the framebuffer
+/// rectangle [x0, x1 + 1] x [y0, y1 + 1]) lie inside the convex polygon
+/// `quad`: every corner c on the inner side of every edge (a, b),
+/// (b - a) x (c - a) of one sign for all of them.
+fn window_inside(quad: &[Point2<f64>; 4], win: [usize; 4]) -> bool {
+    let [x0, y0, x1, y1] = win.map(|v| v as f64);
+    let corners = [(x0, y0), (x1 + 1.0, y0), (x1 + 1.0, y1 + 1.0), (x0, y1 + 1.0)];
+    let side = |a: &Point2<f64>, b: &Point2<f64>, (cx, cy): (f64, f64)| (b.x - a.x) * (cy - a.y) - (b.y - a.y) * (cx - a.x);
+    let mut sign = 0.0;
+    for k in 0..4 {
+        let (a, b) = (&quad[k], &quad[(k + 1) % 4]);
+        for &c in &corners {
+            let s = side(a, b, c);
+            if !(s.abs() > 0.0) || (sign != 0.0 && s.signum() != sign) {
+                return false;
+            }
+            sign = s.signum();
+        }
+    }
+    true
 }
 
 /// Blurs the w x h image in place by the normalized Gaussian of `sigma`
