@@ -9,8 +9,9 @@
 //!   with the scene, motion blur, distortion, optical blur, vignetting,
 //!   noise and quantization; the segmentation runs untimed;
 //! - `realistic segment`: [`RealisticCamera::segment`] of those frames, the
-//!   image pipeline to the order-5 moments (the hardware path's per-frame
-//!   cost); the rendering runs untimed;
+//!   image pipeline to the moments of the order the loop asks (11 for the
+//!   shipped re-centred networks: the hardware path's per-frame cost); the
+//!   rendering runs untimed;
 //! - `ideal cpu render (baseline)`: the ideal camera's CPU rasterizer at the
 //!   servo's samples per pixel, render and moments of the same poses.
 //!
@@ -33,15 +34,18 @@ use nalgebra::Isometry3;
 use std::sync::Mutex;
 use std::time::{Duration, Instant};
 
-/// The realistic camera, recording the poses it is asked to image.
+/// The realistic camera, recording the poses it is asked to image and the
+/// order of the moments asked.
 struct Recorder<'a> {
     cam: &'a RealisticCamera,
     poses: Mutex<Vec<Isometry3<f64>>>,
+    order: Mutex<usize>,
 }
 
 impl MomentSource for Recorder<'_> {
     fn moments(&self, t: &Target, p: &Isometry3<f64>, order: usize) -> Result<Moments, SourceError> {
         self.poses.lock().unwrap().push(*p);
+        *self.order.lock().unwrap() = order;
         self.cam.moments(t, p, order)
     }
     fn intrinsics(&self) -> &moment_servo_core::camera::Intrinsics {
@@ -57,18 +61,20 @@ fn camera(scene: &Scene) -> RealisticCamera {
     RealisticCamera::new(scene.camera, m, scene.period_s, &scene.target).expect("task1's camera")
 }
 
-/// Task 1's loop poses (the desired view first, as the loop images it).
-fn task1_poses() -> (Scene, Vec<Isometry3<f64>>) {
+/// Task 1's loop poses (the desired view first, as the loop images it) and
+/// the order of the moments it takes of each frame.
+fn task1_poses() -> (Scene, Vec<Isometry3<f64>>, usize) {
     let run = SimRun::new(Scene::shipped("task1").unwrap(), RunSpec::new(Method::NN, Imaging::Auto)).expect("task1 assembles");
     let cam = camera(&run.scene);
-    let rec = Recorder { cam: &cam, poses: Mutex::new(Vec::new()) };
+    let rec = Recorder { cam: &cam, poses: Mutex::new(Vec::new()), order: Mutex::new(0) };
     let servo = Servo::new(run.scene.servo_config(Method::NN), &run.scene.target, &rec, run.tilt_estimator(), &run.scene.desired.c_t_o)
         .expect("task1's loop");
     let mut plant = run.plant().expect("task1's arm");
     let out = servo.run(&mut plant, |_| {});
     eprintln!("task1: {} after {} steps ({:.2} s simulated)", out.reason.name(), out.steps, out.t_s);
-    let poses = rec.poses.into_inner().unwrap();
-    (run.scene, poses)
+    let order = rec.order.into_inner().unwrap();
+    eprintln!("moments of order {order} per frame");
+    (run.scene, rec.poses.into_inner().unwrap(), order)
 }
 
 /// The calling thread's CPU time.
@@ -82,7 +88,7 @@ fn thread_cpu() -> Duration {
 /// Replays `poses` through `cam` for `iters` frames, cyclically (a fresh
 /// camera each cycle), and returns the time spent in render and in segment
 /// by `clock`.
-fn replay_by(scene: &Scene, poses: &[Isometry3<f64>], iters: u64, clock: &dyn Fn() -> Duration) -> (Duration, Duration) {
+fn replay_by(scene: &Scene, poses: &[Isometry3<f64>], order: usize, iters: u64, clock: &dyn Fn() -> Duration) -> (Duration, Duration) {
     let (mut tr, mut ts) = (Duration::ZERO, Duration::ZERO);
     let mut cam = camera(scene);
     for k in 0..iters as usize {
@@ -92,7 +98,7 @@ fn replay_by(scene: &Scene, poses: &[Isometry3<f64>], iters: u64, clock: &dyn Fn
         let t0 = clock();
         let f = cam.capture(&scene.target, &poses[k % poses.len()]).expect("a frame");
         let t1 = clock();
-        let _ = std::hint::black_box(cam.segment(f, 5));
+        let _ = std::hint::black_box(cam.segment(f, order));
         ts += clock() - t1;
         tr += t1 - t0;
     }
@@ -104,23 +110,23 @@ fn wall() -> Duration {
     T0.with(|t| t.elapsed())
 }
 
-fn replay(scene: &Scene, poses: &[Isometry3<f64>], iters: u64) -> (Duration, Duration) {
-    replay_by(scene, poses, iters, &wall)
+fn replay(scene: &Scene, poses: &[Isometry3<f64>], order: usize, iters: u64) -> (Duration, Duration) {
+    replay_by(scene, poses, order, iters, &wall)
 }
 
 fn bench(c: &mut Criterion) {
-    let (scene, poses) = task1_poses();
+    let (scene, poses, order) = task1_poses();
     let mut g = c.benchmark_group("realistic_task1_per_frame");
     g.sample_size(20).measurement_time(Duration::from_secs(8));
-    g.bench_function("realistic render", |b| b.iter_custom(|n| replay(&scene, &poses, n).0));
-    g.bench_function("realistic segment", |b| b.iter_custom(|n| replay(&scene, &poses, n).1));
+    g.bench_function("realistic render", |b| b.iter_custom(|n| replay(&scene, &poses, order, n).0));
+    g.bench_function("realistic segment", |b| b.iter_custom(|n| replay(&scene, &poses, order, n).1));
     let cpu = CpuRenderer::new(scene.camera, SERVO_SUPERSAMPLE).expect("valid camera");
     let r = moment_servo_sim::render::Renderer::Cpu(cpu);
     let mut k = 0usize;
     g.bench_function("ideal cpu render (baseline)", |b| {
         b.iter(|| {
             k += 1;
-            std::hint::black_box(r.moments(&scene.target, &poses[k % poses.len()], 5))
+            std::hint::black_box(r.moments(&scene.target, &poses[k % poses.len()], order))
         })
     });
     g.finish();
@@ -128,10 +134,10 @@ fn bench(c: &mut Criterion) {
     // by the wall clock and by the thread's CPU clock.
     let per = |d: Duration| d.as_secs_f64() * 1e3 / poses.len() as f64;
     for (name, clock) in [("wall", &wall as &dyn Fn() -> Duration), ("thread cpu", &thread_cpu)] {
-        let (tr, ts) = replay_by(&scene, &poses, poses.len() as u64, clock);
+        let (tr, ts) = replay_by(&scene, &poses, order, poses.len() as u64, clock);
         let t0 = clock();
         for p in &poses {
-            let _ = std::hint::black_box(r.moments(&scene.target, p, 5));
+            let _ = std::hint::black_box(r.moments(&scene.target, p, order));
         }
         let ti = clock() - t0;
         eprintln!(
@@ -151,7 +157,7 @@ fn bench(c: &mut Criterion) {
         .map(|p| {
             let f = cam.capture(&scene.target, p).expect("a frame");
             let n = (f.w * f.h) as usize;
-            let _ = cam.segment(f, 5);
+            let _ = cam.segment(f, order);
             n
         })
         .sum();

@@ -830,40 +830,43 @@ fn pixel_geometry(cam: &Intrinsics, d: &Distortion, u: f64, v: f64) -> Geom {
     [p.x, p.y, inv[(0, 0)] / cam.px, inv[(1, 0)] / cam.px, inv[(0, 1)] / cam.py, inv[(1, 1)] / cam.py]
 }
 
+/// Pixels per product of [`MomentSums`].
+const BATCH: usize = 256;
+
 /// The sums behind the moments of step 6, by family: with A = |a x b| w a
 /// pixel's weighted area and f = x^i y^j at its centre,
 /// S_ij = sum A f, and the second-order terms Sxx_ij = sum A c_xx f,
 /// Syy_ij = sum A c_yy f, Sxy_ij = sum A c_xy f (c_xx = (a_x^2 + b_x^2)/24,
-/// c_yy = (a_y^2 + b_y^2)/24, c_xy = (a_x a_y + b_x b_y)/12), each in the
-/// triangular order of [`triangle_index`]. Then
+/// c_yy = (a_y^2 + b_y^2)/24, c_xy = (a_x a_y + b_x b_y)/12). Then
 /// m_ij = S_ij + i(i-1) Sxx_(i-2)j + j(j-1) Syy_i(j-2) + ij Sxy_(i-1)(j-1)
-/// ([`MomentSums::moments`]): the same sum as pixel by pixel, with every
-/// pixel's work a run of multiply-adds.
+/// ([`MomentSums::moments`]).
+///
+/// Every family is a product of two factors over the pixels: with the
+/// left rows l = (A x^i | A c_xx x^k | A c_yy x^k | A c_xy x^k)
+/// (i <= order, k <= order - 2) and the right rows r = (y^j) (j <= order),
+/// the stacked sums are L^T R, accumulated over batches of [`BATCH`]
+/// pixels by `matrixmultiply`'s blocked product.
 struct MomentSums {
     order: usize,
-    s: Vec<f64>,
-    sxx: Vec<f64>,
-    syy: Vec<f64>,
-    sxy: Vec<f64>,
-    px: Vec<f64>,
-    py: Vec<f64>,
-    /// One pixel's monomials x^i y^j, in triangular order.
-    f: Vec<f64>,
+    /// Powers per factor row, order + 1, and those of the second-order
+    /// families, order - 1 (0 below order 2).
+    p: usize,
+    q: usize,
+    /// The batch's left rows (p + 3q each) and right rows (p each), and
+    /// how many pixels they hold.
+    left: Vec<f64>,
+    right: Vec<f64>,
+    n: usize,
+    /// L^T R so far, (p + 3q) x p row-major: S_ij at row i, Sxx_ij at row
+    /// p + i, Syy_ij at p + q + i, Sxy_ij at p + 2q + i; column j.
+    acc: Vec<f64>,
 }
 
 impl MomentSums {
     fn new(order: usize) -> Self {
-        let low = if order >= 2 { triangle_len(order - 2) } else { 0 };
-        Self {
-            order,
-            s: vec![0.0; triangle_len(order)],
-            sxx: vec![0.0; low],
-            syy: vec![0.0; low],
-            sxy: vec![0.0; low],
-            px: vec![0.0; order + 1],
-            py: vec![0.0; order + 1],
-            f: vec![0.0; triangle_len(order)],
-        }
+        let (p, q) = (order + 1, order.saturating_sub(1));
+        let cols = p + 3 * q;
+        Self { order, p, q, left: vec![0.0; BATCH * cols], right: vec![0.0; BATCH * p], n: 0, acc: vec![0.0; cols * p] }
     }
 
     /// Adds one pixel of weight `w` and geometry `g` (module doc, step 6).
@@ -874,86 +877,83 @@ impl MomentSums {
         }
         let area = (ax * by - ay * bx).abs() * w;
         let k = [area * (ax * ax + bx * bx) / 24.0, area * (ay * ay + by * by) / 24.0, area * (ax * ay + bx * by) / 12.0];
-        match self.order {
-            // The servo's orders, on the stack with the loops' bounds known
-            // to the compiler.
-            3 => add_fixed::<4, 10, 3>(self, x, y, area, k),
-            5 => add_fixed::<6, 21, 10>(self, x, y, area, k),
-            _ => {
-                let (px, py) = (&mut self.px, &mut self.py);
-                px[0] = 1.0;
-                py[0] = 1.0;
-                for k in 1..=self.order {
-                    px[k] = px[k - 1] * x;
-                    py[k] = py[k - 1] * y;
+        let (p, q) = (self.p, self.q);
+        let cols = p + 3 * q;
+        let l = &mut self.left[self.n * cols..(self.n + 1) * cols];
+        let r = &mut self.right[self.n * p..(self.n + 1) * p];
+        let (mut xi, mut yj) = (1.0, 1.0);
+        for i in 0..p {
+            l[i] = area * xi;
+            if i < q {
+                for (f, kf) in k.iter().enumerate() {
+                    l[p + f * q + i] = kf * xi;
                 }
-                let mut i = 0;
-                for o in 0..=self.order {
-                    for j in 0..=o {
-                        self.f[i] = self.px[o - j] * self.py[j];
-                        i += 1;
-                    }
-                }
-                accumulate(&mut self.s, &mut self.sxx, &mut self.syy, &mut self.sxy, &self.f, area, k);
             }
+            r[i] = yj;
+            xi *= x;
+            yj *= y;
+        }
+        self.n += 1;
+        if self.n == BATCH {
+            self.flush();
         }
     }
 
-    /// The moments m_ij of the sums.
-    fn moments(&self) -> Vec<f64> {
-        let mut m = self.s.clone();
-        for n in 2..=self.order {
+    /// acc += L^T R over the batch, and the batch emptied.
+    fn flush(&mut self) {
+        let (p, cols, n) = (self.p, self.p + 3 * self.q, self.n);
+        if n == 0 {
+            return;
+        }
+        // SAFETY: L^T is cols x n with element (c, b) at left[b cols + c]
+        // (row stride 1, column stride cols), R is n x p with (b, j) at
+        // right[b p + j], and acc is cols x p with (c, j) at acc[c p + j]:
+        // every element addressed lies within its vector, and acc aliases
+        // neither factor.
+        unsafe {
+            matrixmultiply::dgemm(
+                cols,
+                n,
+                p,
+                1.0,
+                self.left.as_ptr(),
+                1,
+                cols as isize,
+                self.right.as_ptr(),
+                p as isize,
+                1,
+                1.0,
+                self.acc.as_mut_ptr(),
+                p as isize,
+                1,
+            );
+        }
+        self.n = 0;
+    }
+
+    /// The moments m_ij of the sums, in the triangular order of [`triangle_index`].
+    fn moments(mut self) -> Vec<f64> {
+        self.flush();
+        let (p, q) = (self.p, self.q);
+        let sum = |family: usize, i: usize, j: usize| self.acc[(if family == 0 { i } else { p + (family - 1) * q + i }) * p + j];
+        let mut m = vec![0.0; triangle_len(self.order)];
+        for n in 0..=self.order {
             for j in 0..=n {
                 let i = n - j;
-                let k = triangle_index(i, j);
+                let mut v = sum(0, i, j);
                 if i >= 2 {
-                    m[k] += (i * (i - 1)) as f64 * self.sxx[triangle_index(i - 2, j)];
+                    v += (i * (i - 1)) as f64 * sum(1, i - 2, j);
                 }
                 if j >= 2 {
-                    m[k] += (j * (j - 1)) as f64 * self.syy[triangle_index(i, j - 2)];
+                    v += (j * (j - 1)) as f64 * sum(2, i, j - 2);
                 }
                 if i >= 1 && j >= 1 {
-                    m[k] += (i * j) as f64 * self.sxy[triangle_index(i - 1, j - 1)];
+                    v += (i * j) as f64 * sum(3, i - 1, j - 1);
                 }
+                m[triangle_index(i, j)] = v;
             }
         }
         m
-    }
-}
-
-/// [`MomentSums::add`] for order P - 1: the powers x^k, y^k (k < P) and
-/// the N monomials f = x^i y^j in triangular order (the L of total order
-/// <= P - 3 first: the second-order families'), on the stack, then
-/// [`accumulate`].
-#[inline(always)]
-fn add_fixed<const P: usize, const N: usize, const L: usize>(m: &mut MomentSums, x: f64, y: f64, area: f64, k: [f64; 3]) {
-    let (mut px, mut py) = ([1.0f64; P], [1.0f64; P]);
-    for i in 1..P {
-        px[i] = px[i - 1] * x;
-        py[i] = py[i - 1] * y;
-    }
-    let mut f = [0.0f64; N];
-    let mut i = 0;
-    for o in 0..P {
-        for j in 0..=o {
-            f[i] = px[o - j] * py[j];
-            i += 1;
-        }
-    }
-    accumulate(&mut m.s[..N], &mut m.sxx[..L], &mut m.syy[..L], &mut m.sxy[..L], &f, area, k);
-}
-
-/// S += A f over S's length and Sxx, Syy, Sxy += (k_xx, k_yy, k_xy) f over
-/// theirs (f in triangular order, so the lower orders come first).
-#[inline(always)]
-fn accumulate(s: &mut [f64], sxx: &mut [f64], syy: &mut [f64], sxy: &mut [f64], f: &[f64], area: f64, [kxx, kyy, kxy]: [f64; 3]) {
-    for (a, &b) in s.iter_mut().zip(f) {
-        *a += area * b;
-    }
-    for (((a, b), c), &v) in sxx.iter_mut().zip(syy.iter_mut()).zip(sxy.iter_mut()).zip(f) {
-        *a += kxx * v;
-        *b += kyy * v;
-        *c += kxy * v;
     }
 }
 
@@ -1019,13 +1019,13 @@ mod tests {
     /// servo asks for and one it does not.
     #[test]
     fn moment_sums_are_the_per_pixel_formula() {
-        let px: Vec<(f64, Geom)> = (0..40)
+        let px: Vec<(f64, Geom)> = (0..600)
             .map(|k| {
                 let t = k as f64;
                 (0.3 + 0.7 * (t * 0.37).sin().abs(), [0.1 * (t * 0.7).sin(), 0.08 * (t * 1.3).cos(), 0.011, 0.0007, -0.0005, 0.009])
             })
             .collect();
-        for order in [3, 4, 5] {
+        for order in [0, 1, 2, 3, 5, 6, 11] {
             let mut sums = MomentSums::new(order);
             let mut want = vec![0.0; triangle_len(order)];
             for (w, g) in &px {
