@@ -369,6 +369,63 @@ fn median(v: &mut [f64]) -> Option<f64> {
     Some(v[k])
 }
 
+/// Fills the holes of `region` (w x h, row-major) and returns what stays
+/// outside: the background runs of each row, each joined (union-find) to
+/// the background runs of the row above that share a column with it
+/// (4-connected), are outside where their component reaches the grid's
+/// edge; the other background pixels become region.
+fn fill_holes(region: &mut [bool], w: usize, h: usize) -> Vec<bool> {
+    // (row, first column, one past the last).
+    let mut runs: Vec<(usize, usize, usize)> = Vec::new();
+    let mut parent: Vec<u32> = Vec::new();
+    let mut edge: Vec<bool> = Vec::new();
+    let mut above = 0..0;
+    for y in 0..h {
+        let here = runs.len();
+        let mut k = above.start;
+        let mut x = 0;
+        while x < w {
+            if region[y * w + x] {
+                x += 1;
+                continue;
+            }
+            let x0 = x;
+            while x < w && !region[y * w + x] {
+                x += 1;
+            }
+            let id = runs.len() as u32;
+            parent.push(id);
+            edge.push(y == 0 || y + 1 == h || x0 == 0 || x == w);
+            // The runs above are sorted and disjoint: skip those that end
+            // before this one starts, join those that start before it ends.
+            while k < above.end && runs[k].2 <= x0 {
+                k += 1;
+            }
+            let mut j = k;
+            while j < above.end && runs[j].1 < x {
+                let (a, b) = (find(&mut parent, id), find(&mut parent, j as u32));
+                if a != b {
+                    parent[a.max(b) as usize] = a.min(b);
+                }
+                j += 1;
+            }
+            runs.push((y, x0, x));
+        }
+        above = here..runs.len();
+    }
+    for i in 0..runs.len() {
+        let r = find(&mut parent, i as u32) as usize;
+        edge[r] |= edge[i];
+    }
+    let mut outside = vec![false; w * h];
+    for (i, &(y, x0, x1)) in runs.iter().enumerate() {
+        let r = find(&mut parent, i as u32) as usize;
+        let mask: &mut [bool] = if edge[r] { &mut outside } else { region };
+        mask[y * w + x0..y * w + x1].fill(true);
+    }
+    outside
+}
+
 /// Chessboard distance to the nearest pixel where `inside` is false (0 on
 /// such pixels), two passes over a w x h grid; beyond the grid counts as false
 /// when `edge_false`, else as true.
@@ -674,34 +731,7 @@ impl Pipeline {
             }
         }
         // Fill holes: background reachable from the box's edge (4-connected) stays.
-        let mut outside = vec![false; bw * bh];
-        let mut stack: Vec<(usize, usize)> = Vec::new();
-        let edge = (0..bw).flat_map(|x| [(x, 0), (x, bh - 1)]).chain((1..bh.saturating_sub(1)).flat_map(|y| [(0, y), (bw - 1, y)]));
-        for (x, y) in edge {
-            let i = y * bw + x;
-            if !region[i] && !outside[i] {
-                outside[i] = true;
-                stack.push((x, y));
-            }
-        }
-        while let Some((x, y)) = stack.pop() {
-            let nb = [
-                (x > 0).then(|| (x - 1, y)),
-                (x + 1 < bw).then(|| (x + 1, y)),
-                (y > 0).then(|| (x, y - 1)),
-                (y + 1 < bh).then(|| (x, y + 1)),
-            ];
-            for (nx, ny) in nb.into_iter().flatten() {
-                let j = ny * bw + nx;
-                if !region[j] && !outside[j] {
-                    outside[j] = true;
-                    stack.push((nx, ny));
-                }
-            }
-        }
-        for (r, o) in region.iter_mut().zip(&outside) {
-            *r = !*o;
-        }
+        let outside = fill_holes(&mut region, bw, bh);
         let d_in = chessboard(&region, bw, bh, true);
         let d_out = chessboard(&outside, bw, bh, false);
         let mut vals: Vec<f64> = Vec::with_capacity(bw * bh);
@@ -1048,6 +1078,44 @@ mod tests {
             for (k, (a, b)) in sums.moments().iter().zip(&want).enumerate() {
                 assert!((a - b).abs() <= 1e-13 * b.abs().max(1e-12), "order {order}, moment {k}: {a} vs {b}");
             }
+        }
+    }
+
+    /// The run-based hole filling against a pixel flood fill from the
+    /// edge (4-connected) on random masks with holes, touching the edge or
+    /// not, of all shapes down to one row and one column.
+    #[test]
+    fn holes_fill_as_a_flood_fill_from_the_edge() {
+        let mut state = 7u64;
+        let mut next = || {
+            state = state.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            (state >> 33) as usize
+        };
+        for case in 0..300 {
+            let (w, h) = (1 + next() % 23, 1 + next() % 19);
+            let density = case % 5;
+            let mask: Vec<bool> = (0..w * h).map(|_| next() % 5 < density).collect();
+            let mut outside = vec![false; w * h];
+            let mut stack: Vec<usize> =
+                (0..w * h).filter(|&i| (i % w == 0 || i % w == w - 1 || i / w == 0 || i / w == h - 1) && !mask[i]).collect();
+            for &i in &stack {
+                outside[i] = true;
+            }
+            while let Some(i) = stack.pop() {
+                let (x, y) = (i % w, i / w);
+                let nb = [(x > 0).then(|| i - 1), (x + 1 < w).then(|| i + 1), (y > 0).then(|| i - w), (y + 1 < h).then(|| i + w)];
+                for j in nb.into_iter().flatten() {
+                    if !mask[j] && !outside[j] {
+                        outside[j] = true;
+                        stack.push(j);
+                    }
+                }
+            }
+            let mut region = mask.clone();
+            let got = fill_holes(&mut region, w, h);
+            assert_eq!(got, outside, "case {case}: {w} x {h}");
+            let want: Vec<bool> = outside.iter().map(|o| !o).collect();
+            assert_eq!(region, want, "case {case}: {w} x {h}");
         }
     }
 
