@@ -39,12 +39,20 @@ pub fn puma260_urdf_path() -> PathBuf {
 }
 
 #[cfg(test)]
+mod fr3_dh;
+#[cfg(test)]
 mod ur5e_dh;
 
 /// The shipped UR5e model, robots/ur5e.urdf (UR's DH table; the flange is
 /// the controller's default TCP).
 pub fn ur5e_urdf_path() -> PathBuf {
     crate::data_dir().join("robots/ur5e.urdf")
+}
+
+/// The shipped FR3 model, robots/fr3.urdf (Franka's DH table, Craig's
+/// convention; the flange is FCI's O_T_EE with no end effector set).
+pub fn fr3_urdf_path() -> PathBuf {
+    crate::data_dir().join("robots/fr3.urdf")
 }
 
 /// Errors of robot models, kinematics and inverse kinematics.
