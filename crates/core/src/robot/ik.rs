@@ -21,11 +21,18 @@ pub struct IkOptions {
     pub refinements: usize,
     /// Stop refining when the remaining body error is below this (m and rad).
     pub tolerance: f64,
+    /// Gain k of the null-space motion of a redundant arm (more joints than
+    /// the twist's 6), rad^2/s: each step also asks for
+    /// z = -k dt grad H(q), H(q) = 1/2 sum_i ((q_i - c_i)/h_i)^2 with c_i the
+    /// middle of joint i's range and h_i its half-width (Liegeois 1977), and
+    /// the damped least squares keeps of z only what does not change the
+    /// twist. Unused with 6 joints or fewer.
+    pub null_space_gain: f64,
 }
 
 impl Default for IkOptions {
     fn default() -> Self {
-        Self { singular_threshold: 0.02, max_damping: 0.02, refinements: 3, tolerance: 1e-12 }
+        Self { singular_threshold: 0.02, max_damping: 0.02, refinements: 3, tolerance: 1e-12, null_space_gain: 1.0 }
     }
 }
 
@@ -64,8 +71,11 @@ fn damping_sq(s_min: f64, opts: &IkOptions) -> f64 {
 }
 
 /// Damped least squares solution of J x = e with x_i held at `fixed[i]` where
-/// `Some`: x_free = J_f^T (J_f J_f^T + lambda^2 I)^-1 (e - J_c x_c).
-fn dls(j: &DMatrix<f64>, e: &Vector6<f64>, fixed: &[Option<f64>], opts: &IkOptions) -> DVector<f64> {
+/// `Some`, nearest to the preferred step `z` (zero when `None`):
+/// x_free = z_f + J_f^T (J_f J_f^T + lambda^2 I)^-1 (e - J_c x_c - J_f z_f),
+/// the minimiser of |J x - e|^2 + lambda^2 |x - z|^2. For lambda -> 0 this is
+/// J^+ e + (I - J^+ J) z: z moves the joints only in the null space of J.
+fn dls(j: &DMatrix<f64>, e: &Vector6<f64>, fixed: &[Option<f64>], z: Option<&DVector<f64>>, opts: &IkOptions) -> DVector<f64> {
     let n = j.ncols();
     let mut jf = j.clone();
     let mut rhs = DVector::from_column_slice(e.as_slice());
@@ -74,6 +84,9 @@ fn dls(j: &DMatrix<f64>, e: &Vector6<f64>, fixed: &[Option<f64>], opts: &IkOptio
             rhs -= j.column(i) * *v;
             jf.column_mut(i).fill(0.0);
         }
+    }
+    if let Some(z) = z {
+        rhs -= &jf * z;
     }
     let jjt: Matrix6<f64> = (&jf * jf.transpose()).fixed_view::<6, 6>(0, 0).into_owned();
     // Singular values of J_f are the square roots of the eigenvalues of J_f J_f^T.
@@ -84,6 +97,9 @@ fn dls(j: &DMatrix<f64>, e: &Vector6<f64>, fixed: &[Option<f64>], opts: &IkOptio
         a.pseudo_inverse(1e-12).map(|p| p * Vector6::from_column_slice(rhs.as_slice())).unwrap_or_else(|_| Vector6::zeros())
     });
     let mut x = jf.transpose() * DVector::from_column_slice(y.as_slice());
+    if let Some(z) = z {
+        x += z;
+    }
     for (i, f) in fixed.iter().enumerate() {
         if let Some(v) = f {
             x[i] = *v;
@@ -95,13 +111,21 @@ fn dls(j: &DMatrix<f64>, e: &Vector6<f64>, fixed: &[Option<f64>], opts: &IkOptio
 
 /// Damped least squares with box bounds lo <= x <= hi, by clamping: solve,
 /// hold the joint that overshoots its bound the most at that bound, solve for
-/// the others, until none overshoots (at most n rounds).
-fn dls_bounded(j: &DMatrix<f64>, e: &Vector6<f64>, lo: &DVector<f64>, hi: &DVector<f64>, opts: &IkOptions) -> (DVector<f64>, Vec<usize>) {
+/// the others, until none overshoots (at most n rounds). `z` is the preferred
+/// step of [`dls`].
+fn dls_bounded(
+    j: &DMatrix<f64>,
+    e: &Vector6<f64>,
+    lo: &DVector<f64>,
+    hi: &DVector<f64>,
+    z: Option<&DVector<f64>>,
+    opts: &IkOptions,
+) -> (DVector<f64>, Vec<usize>) {
     let n = j.ncols();
     let mut fixed: Vec<Option<f64>> = vec![None; n];
     let mut clamped = Vec::new();
     loop {
-        let x = dls(j, e, &fixed, opts);
+        let x = dls(j, e, &fixed, z, opts);
         let mut worst: Option<(usize, f64, f64)> = None;
         for i in 0..n {
             if fixed[i].is_some() {
@@ -124,7 +148,7 @@ fn dls_bounded(j: &DMatrix<f64>, e: &Vector6<f64>, lo: &DVector<f64>, hi: &DVect
                 fixed[i] = Some(bound);
                 clamped.push(i);
                 if clamped.len() == n {
-                    let x = dls(j, e, &fixed, opts);
+                    let x = dls(j, e, &fixed, z, opts);
                     return (x, clamped);
                 }
             }
@@ -154,19 +178,31 @@ impl<'a> DiffIk<'a> {
     /// e = log(b_T_c(q + dq)^-1 b_T_target), each increment a bounded damped
     /// least squares solve of c_J(q + dq) delta = e. The first increment alone is
     /// the classic q_dot = J^+ twist; the refinements remove the O(dt^2) error
-    /// of holding q_dot constant while J changes.
-    fn step(&self, q: &DVector<f64>, target: &Isometry3<f64>, lo: &DVector<f64>, hi: &DVector<f64>) -> (DVector<f64>, Vec<usize>, f64) {
+    /// of holding q_dot constant while J changes. On a redundant arm (n > 6)
+    /// the first increment also carries the null-space step
+    /// z = -k dt grad H(q) of [`IkOptions::null_space_gain`]; the refinements
+    /// are minimum-norm corrections, so they keep it.
+    fn step(
+        &self,
+        q: &DVector<f64>,
+        target: &Isometry3<f64>,
+        lo: &DVector<f64>,
+        hi: &DVector<f64>,
+        dt: f64,
+    ) -> (DVector<f64>, Vec<usize>, f64) {
         let n = q.len();
         let mut dq = DVector::zeros(n);
         let mut clamped = Vec::new();
-        for _ in 0..self.options.refinements.max(1) {
+        let null = (n > 6).then(|| self.null_space_step(q, dt));
+        for k in 0..self.options.refinements.max(1) {
             let qc = q + &dq;
             let (t, j) = self.robot.jacobian_tip(&qc);
             let e = se3::log(&(t.inverse() * target));
             if e.norm() < self.options.tolerance {
                 break;
             }
-            let (delta, c) = dls_bounded(&j, &e, &(lo - &dq), &(hi - &dq), &self.options);
+            let z = if k == 0 { null.as_ref() } else { None };
+            let (delta, c) = dls_bounded(&j, &e, &(lo - &dq), &(hi - &dq), z, &self.options);
             dq += delta;
             for i in c {
                 if !clamped.contains(&i) {
@@ -177,6 +213,21 @@ impl<'a> DiffIk<'a> {
         let t = self.robot.fk(&(q + &dq));
         let residual = se3::log(&(t.inverse() * target)).norm();
         (dq, clamped, residual)
+    }
+
+    /// The null-space step towards mid-range over `dt`:
+    /// z_i = -k dt (q_i - c_i) / h_i^2, the gradient of
+    /// H(q) = 1/2 sum_i ((q_i - c_i)/h_i)^2 (c_i the middle of joint i's
+    /// range, h_i its half-width) scaled by -k dt.
+    fn null_space_step(&self, q: &DVector<f64>, dt: f64) -> DVector<f64> {
+        let k = self.options.null_space_gain;
+        DVector::from_iterator(
+            q.len(),
+            self.robot.limits().iter().zip(q.iter()).map(|(l, &qi)| {
+                let (c, h) = (0.5 * (l.upper + l.lower), 0.5 * (l.upper - l.lower));
+                if h.is_finite() && h > 0.0 { -k * dt * (qi - c) / (h * h) } else { 0.0 }
+            }),
+        )
     }
 
     /// Bounds on dq over a step of `dt`: the position limits and +-v_max dt.
@@ -198,7 +249,7 @@ impl<'a> DiffIk<'a> {
         let target = self.robot.fk(q) * se3::exp(&(twist * dt));
         let n = q.len();
         let inf = DVector::from_element(n, f64::INFINITY);
-        let (dq, _, residual) = self.step(q, &target, &(-&inf), &inf);
+        let (dq, _, residual) = self.step(q, &target, &(-&inf), &inf, dt);
         let qd = dq / dt;
         let names = self.robot.joint_names();
         for (i, l) in self.robot.limits().iter().enumerate() {
@@ -225,7 +276,7 @@ impl<'a> DiffIk<'a> {
         let n = q.len();
         let t0 = self.robot.fk(q);
         let inf = DVector::from_element(n, f64::INFINITY);
-        let (dq_free, _, _) = self.step(q, &(t0 * se3::exp(&(twist * dt))), &(-&inf), &inf);
+        let (dq_free, _, _) = self.step(q, &(t0 * se3::exp(&(twist * dt))), &(-&inf), &inf, dt);
         let mut scale: f64 = 1.0;
         for (i, l) in self.robot.limits().iter().enumerate() {
             let v = (dq_free[i] / dt).abs();
@@ -235,7 +286,7 @@ impl<'a> DiffIk<'a> {
         }
         let (lo, hi) = self.bounds(q, dt);
         let target = t0 * se3::exp(&(twist * (dt * scale)));
-        let (dq, clamped, residual) = self.step(q, &target, &lo, &hi);
+        let (dq, clamped, residual) = self.step(q, &target, &lo, &hi, dt);
         Ok(IkSolution { qd: dq / dt, twist_scale: scale, clamped, residual })
     }
 }
@@ -284,7 +335,7 @@ impl Robot {
             // Levenberg-Marquardt-like: damping no larger than the error, so the
             // last iterations are Gauss-Newton steps even near a singularity.
             let o = IkOptions { max_damping: ik.options.max_damping.min(err.norm()), ..ik.options };
-            let (mut dq, _) = dls_bounded(&j, &err, &lo, &hi, &o);
+            let (mut dq, _) = dls_bounded(&j, &err, &lo, &hi, None, &o);
             // Keep the direction if a step is too long (damped Newton).
             let m = dq.amax();
             if m > opts.max_step {
@@ -374,6 +425,101 @@ mod tests {
         let r = puma();
         let far = r.fk(&q0()) * nalgebra::Translation3::new(0.0, 0.0, 2.0);
         assert!(matches!(r.inverse_kinematics(&far, &q0(), &PoseIkOptions::default()), Err(RobotError::Unreachable { .. })));
+    }
+
+    fn fr3() -> Robot {
+        Robot::from_urdf_file(&crate::robot::fr3_urdf_path(), "camera").unwrap()
+    }
+
+    /// Franka's ready pose, turned a little so no joint sits at mid-range.
+    fn fr3_q0() -> DVector<f64> {
+        DVector::from_vec(vec![0.3, -0.6, 0.4, -2.2, 0.2, 1.9, 0.5])
+    }
+
+    /// Smallest distance of any joint to either end of its range, rad.
+    fn margin(r: &Robot, q: &DVector<f64>) -> f64 {
+        r.limits().iter().zip(q.iter()).map(|(l, &v)| (v - l.lower).min(l.upper - v)).fold(f64::INFINITY, f64::min)
+    }
+
+    /// On the FR3 the step still reaches exp(dt [twist]) to the 6-joint
+    /// arms' 1e-10, and the extra joint moves towards mid-range: H(q) falls
+    /// where the minimum-norm step (gain 0) leaves it.
+    #[test]
+    fn redundant_arm_meets_the_twist_and_pulls_towards_mid_range() {
+        let r = fr3();
+        let q = fr3_q0();
+        let tw = Vector6::new(0.05, -0.02, 0.03, 0.2, -0.1, 0.3);
+        let h = |q: &DVector<f64>| -> f64 {
+            r.limits()
+                .iter()
+                .zip(q.iter())
+                .map(|(l, &v)| ((v - 0.5 * (l.upper + l.lower)) / (0.5 * (l.upper - l.lower))).powi(2))
+                .sum::<f64>()
+                / 2.0
+        };
+        let want = r.fk(&q) * se3::exp(&(tw * 0.05));
+        let mut ik = DiffIk::new(&r);
+        let s = ik.solve(&q, &tw, 0.05).unwrap();
+        let (dp, dr) = se3::pose_distance(&r.fk(&(&q + &s.qd * 0.05)), &want);
+        assert!(dp < 1e-10 && dr < 1e-10, "{dp} {dr}");
+        ik.options.null_space_gain = 0.0;
+        let m = ik.solve(&q, &tw, 0.05).unwrap();
+        let (dp, dr) = se3::pose_distance(&r.fk(&(&q + &m.qd * 0.05)), &want);
+        assert!(dp < 1e-10 && dr < 1e-10, "{dp} {dr}");
+        assert!((&s.qd - &m.qd).norm() > 1e-3, "the null-space term moved nothing");
+        assert!(h(&(&q + &s.qd * 0.05)) < h(&(&q + &m.qd * 0.05)));
+    }
+
+    /// A long run on the FR3: 200 s (25 laps) of a closed camera path,
+    /// T(t) = T0 exp(xi(t)) with xi periodic (5 cm and 0.3 rad), at 100 Hz
+    /// through the checked solver (which fails on any limit), each step the
+    /// body twist log(T_c(q)^-1 T(t + dt)) / dt. Every step meets its twist to
+    /// the 6-joint arms' 1e-10 and every joint stays inside its range with a
+    /// margin; the minimum-norm solver (gain 0) on the same camera path
+    /// drifts further through the null space and comes closer to a limit.
+    #[test]
+    fn a_long_run_keeps_every_fr3_joint_inside_its_limits() {
+        let r = fr3();
+        let dt = 0.01;
+        let t0 = r.fk(&fr3_q0());
+        let w = 2.0 * std::f64::consts::PI / 8.0;
+        let path = |t: f64| {
+            let (s1, s2, c1) = ((w * t).sin(), (2.0 * w * t).sin(), (w * t).cos() - 1.0);
+            t0 * se3::exp(&Vector6::new(0.05 * s1, 0.05 * s2, 0.03 * c1, 0.3 * s2, 0.2 * c1, 0.3 * s1))
+        };
+        let run = |gain: f64| -> (f64, f64, f64, Result<(), RobotError>) {
+            let mut ik = DiffIk::new(&r);
+            ik.options.null_space_gain = gain;
+            let mut q = fr3_q0();
+            let (mut worst, mut min_margin, mut drift) = (0.0f64, margin(&r, &q), 0.0f64);
+            for k in 0..20_000 {
+                let want = path((k + 1) as f64 * dt);
+                let tw = se3::log(&(r.fk(&q).inverse() * want)) / dt;
+                match ik.solve(&q, &tw, dt) {
+                    Ok(s) => q += s.qd * dt,
+                    Err(e) => return (worst, min_margin, drift, Err(e)),
+                }
+                let (dp, dr) = se3::pose_distance(&r.fk(&q), &want);
+                worst = worst.max(dp).max(dr);
+                min_margin = min_margin.min(margin(&r, &q));
+                if k % 800 == 799 {
+                    // Back at T0 after each lap: how far the joints have wandered.
+                    drift = drift.max((&q - fr3_q0()).amax());
+                }
+            }
+            (worst, min_margin, drift, Ok(()))
+        };
+        let (worst, min_margin, drift, result) = run(DiffIk::new(&r).options.null_space_gain);
+        let (worst0, min_margin0, drift0, result0) = run(0.0);
+        println!(
+            "FR3, 25 laps of a closed camera path, 20000 steps of 10 ms:\n  null-space gain 1: largest pose error per step {worst:.2e}, \
+             smallest limit margin {min_margin:.3} rad, largest joint drift after a lap {drift:.3} rad, {result:?}\n  \
+             gain 0 (minimum norm): {worst0:.2e}, {min_margin0:.3} rad, {drift0:.3} rad, {result0:?}"
+        );
+        result.unwrap();
+        assert!(worst < 1e-10, "{worst}");
+        assert!(min_margin > 0.1 && min_margin > min_margin0, "{min_margin} {min_margin0}");
+        assert!(drift < 0.1 && drift < drift0, "{drift} {drift0}");
     }
 
     #[test]
