@@ -9,14 +9,14 @@
 //! least squares IK damps below 0.02), joint limit margins, joint speeds
 //! against their limits and the elbow / wrist heights above the table.
 //!
-//! `cargo run --profile test --example servo_placement [--robot ur5e] [TASK 1-4]`
+//! `cargo run --profile test --example servo_placement [--robot ur5e|fr3] [TASK 1-4]`
 //! prints the best layouts per task with the base pose and joint seeds to
 //! paste into scenes/taskN.toml (the PUMA 260) or robots/ROBOT.toml (another
 //! arm); `... servo_placement [--robot ur5e] scenes/task1.toml ...` scores the
 //! layouts the scene files (or the robot file, for that scene) hold.
 use moment_servo_core::control::Law;
 use moment_servo_core::control::tahri::InvariantPair;
-use moment_servo_core::robot::{PoseIkOptions, Robot, puma260_urdf_path, se3, ur5e_urdf_path};
+use moment_servo_core::robot::{PoseIkOptions, Robot, fr3_urdf_path, puma260_urdf_path, se3, ur5e_urdf_path};
 use moment_servo_core::servo::{FreeCamera, Method, Servo, ServoConfig, StopRules};
 use moment_servo_core::source::ExactCamera;
 use moment_servo_core::target::Target;
@@ -163,10 +163,13 @@ fn main() {
     if !files.is_empty() {
         return check_scenes(&files, robot_name.as_deref());
     }
-    let ur = robot_name.as_deref() == Some("ur5e");
-    let robot = Robot::from_urdf_file(&if ur { ur5e_urdf_path() } else { puma260_urdf_path() }, "camera").unwrap();
-    // The UR5e reaches 0.85 m: its base stands further off.
-    let radii: &[f64] = if ur { &[0.35, 0.40, 0.45, 0.50, 0.55] } else { &[0.25, 0.30, 0.35, 0.40, 0.45] };
+    let (urdf, radii): (_, &[f64]) = match robot_name.as_deref() {
+        // The UR5e and the FR3 reach 0.85 m: their bases stand further off.
+        Some("ur5e") => (ur5e_urdf_path(), &[0.35, 0.40, 0.45, 0.50, 0.55]),
+        Some("fr3") => (fr3_urdf_path(), &[0.35, 0.40, 0.45, 0.50]),
+        _ => (puma260_urdf_path(), &[0.25, 0.30, 0.35, 0.40, 0.45]),
+    };
+    let robot = Robot::from_urdf_file(&urdf, "camera").unwrap();
     let cam = moment_servo_core::camera::Intrinsics::default();
     let only: Option<usize> = args.first().map(|s| s.parse().unwrap());
     let w_t_o = se3::pose_from_xyz_rpy([0.0, 0.0, 0.002], [std::f64::consts::PI, 0.0, 0.0]);
@@ -178,7 +181,7 @@ fn main() {
         (state >> 11) as f64 / (1u64 << 53) as f64
     };
     let seeds: Vec<DVector<f64>> = (0..32)
-        .map(|_| DVector::from_iterator(6, robot.limits().iter().map(|l| l.lower + (l.upper - l.lower) * (0.1 + 0.8 * rnd()))))
+        .map(|_| DVector::from_iterator(robot.dof(), robot.limits().iter().map(|l| l.lower + (l.upper - l.lower) * (0.1 + 0.8 * rnd()))))
         .collect();
     for (ti, (name, shape, f)) in TASKS.iter().enumerate() {
         if only.is_some_and(|o| o != ti + 1) {

@@ -31,6 +31,7 @@
 
 pub mod arm_server;
 pub mod driver;
+pub mod franka;
 pub mod key;
 pub mod protocol;
 pub mod proxy;
