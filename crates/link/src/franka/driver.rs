@@ -579,6 +579,10 @@ impl Loop {
                     if finished_sent.is_some() {
                         continue;
                     }
+                    // A closed connection explains the silence better than lost states.
+                    if let Err(why) = self.tcp.poll() {
+                        return Some(why);
+                    }
                     self.stop_move();
                     return Some(format!("{} consecutive robot states missed: no state for {} ms", self.lost, self.lost));
                 }
@@ -632,6 +636,7 @@ impl Loop {
             let stopping = self.shared.stop.load(Ordering::SeqCst);
             let t = self.shared.start.elapsed().as_secs_f64();
             let target = if stopping { [0.0; JOINTS] } else { self.shared.setpoints.lock().map(|s| s.target(t)).unwrap_or([0.0; JOINTS]) };
+            self.shaper.resume(&state.dq_d, &state.ddq_d);
             let dq_c = self.shaper.step(&target, &state.q, 1e-3);
             let finish = stopping && self.shaper.at_rest();
             let cmd = RobotCommand { message_id: state.message_id, dq_c, finished: finish };
@@ -668,5 +673,110 @@ impl Loop {
     /// stream can no longer be answered.
     fn stop_move(&mut self) {
         let _ = self.tcp.send(Command::StopMove, &[]);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::net::TcpListener;
+
+    /// A fake robot on 127.0.0.1 for the connect sequence: answers Connect
+    /// with `connect_status`, sends one state in `mode`, then answers
+    /// AutomaticErrorRecovery with `recovery` and Move with `move_status`.
+    fn fake(connect_status: u8, mode: u8, recovery: u8, move_status: u8) -> u16 {
+        let listener = TcpListener::bind("127.0.0.1:0").unwrap();
+        let port = listener.local_addr().unwrap().port();
+        std::thread::spawn(move || {
+            let (mut tcp, peer) = listener.accept().unwrap();
+            let udp = UdpSocket::bind("127.0.0.1:0").unwrap();
+            tcp.set_read_timeout(Some(Duration::from_secs(5))).unwrap();
+            let mut client = Tcp { stream: tcp.try_clone().unwrap(), host: peer.ip(), next_id: 0, pending: Vec::new() };
+            for _ in 0..4 {
+                let Ok((h, p)) = client.receive() else { return };
+                let answer = |payload: &[u8]| {
+                    let mut m = Header { command: h.command, command_id: h.command_id, size: (fci::HEADER_LEN + payload.len()) as u32 }
+                        .encode()
+                        .to_vec();
+                    m.extend_from_slice(payload);
+                    m
+                };
+                match h.command {
+                    Command::Connect => {
+                        let port = u16::from_le_bytes([p[2], p[3]]);
+                        // A server of another version answers with its own.
+                        let version = if connect_status == 1 { 9 } else { 10 };
+                        tcp.write_all(&answer(&[connect_status, version, 0])).unwrap();
+                        let mut s = RobotState::at_rest(1, [0.0, 0.0, 0.0, -1.6, 0.0, 1.6, 0.8]);
+                        s.robot_mode = mode;
+                        s.errors[6] = mode == MODE_REFLEX;
+                        udp.send_to(&s.encode(), (peer.ip(), port)).unwrap();
+                        s.robot_mode = 1;
+                        s.errors[6] = false;
+                        s.message_id = 2;
+                        std::thread::sleep(Duration::from_millis(50));
+                        udp.send_to(&s.encode(), (peer.ip(), port)).unwrap();
+                    }
+                    Command::AutomaticErrorRecovery => tcp.write_all(&answer(&[recovery, 0, 0, 0])).unwrap(),
+                    Command::Move => tcp.write_all(&answer(&[move_status, 0, 0, 0])).unwrap(),
+                    _ => return,
+                }
+            }
+        });
+        port
+    }
+
+    fn connect(port: u16, recover: bool) -> Result<FrankaDriver, FrankaError> {
+        let mut cfg = FrankaConfig::new(IpAddr::from([127, 0, 0, 1]));
+        cfg.port = port;
+        cfg.recover = recover;
+        cfg.timeout = Duration::from_secs(2);
+        FrankaDriver::connect(cfg)
+    }
+
+    #[test]
+    fn refused_commands_are_named() {
+        let e = connect(fake(1, 1, 0, 1), false).err().unwrap().to_string();
+        assert!(e.contains("speaks FCI version 9, this driver version 10"), "{e}");
+        let e = connect(fake(0, 1, 0, 4), false).err().unwrap().to_string();
+        assert!(e.contains("refused Move: CommandRejectedDueToActivatedSafetyFunctions"), "{e}");
+        let e = connect(fake(0, MODE_USER_STOPPED, 0, 1), false).err().unwrap().to_string();
+        assert!(e.contains("UserStopped"), "{e}");
+    }
+
+    #[test]
+    fn a_reflex_is_recovered_only_when_asked() {
+        let e = connect(fake(0, MODE_REFLEX, 0, 1), false).err().unwrap().to_string();
+        assert!(e.contains("in a reflex (joint_reflex)") && e.contains("recover=1"), "{e}");
+        let e = connect(fake(0, MODE_REFLEX, 2, 1), true).err().unwrap().to_string();
+        assert!(e.contains("refused AutomaticErrorRecovery: ManualErrorRecoveryRequiredRejected"), "{e}");
+        // Recovered and started; the fake sends no more states, so the loop
+        // ends on lost states, by name.
+        let d = connect(fake(0, MODE_REFLEX, 0, 1), true).unwrap();
+        let f = d.fault();
+        let until = Instant::now() + Duration::from_secs(2);
+        while f.lock().unwrap().is_none() {
+            assert!(Instant::now() < until);
+            std::thread::sleep(Duration::from_millis(5));
+        }
+        let why = f.lock().unwrap().clone().unwrap();
+        assert!(why.contains("20 consecutive robot states missed") || why.contains("closed"), "{why}");
+    }
+
+    #[test]
+    fn uris_are_checked_by_key() {
+        let c = FrankaConfig::from_uri("franka://172.16.0.2?speed=0.1&recover=1&lost=30&port=1400&stale_ms=80").unwrap();
+        assert_eq!((c.speed, c.recover, c.lost, c.port, c.stale_after), (0.1, true, 30, 1400, Duration::from_millis(80)));
+        for (uri, want) in [
+            ("ur://1.2.3.4", "franka://HOST"),
+            ("franka://robot.local", "IP address"),
+            ("franka://1.2.3.4?speed=2", "speed"),
+            ("franka://1.2.3.4?recover=yes", "recover"),
+            ("franka://1.2.3.4?lost=0", "lost"),
+            ("franka://1.2.3.4?rate=1", "unknown key"),
+        ] {
+            let e = FrankaConfig::from_uri(uri).unwrap_err().to_string();
+            assert!(e.contains(want), "{uri}: {e}");
+        }
     }
 }

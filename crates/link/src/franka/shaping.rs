@@ -54,6 +54,20 @@ impl Shaper {
         self.v
     }
 
+    /// Continues from the command the robot reports it applied (its echo
+    /// dq_d, ddq_d): where a command was lost and the robot extrapolated, the
+    /// next one is shaped from what it did, so the differences the robot
+    /// takes stay within the limits (libfranka's rule: limit against the
+    /// echoed command, not the one sent).
+    pub fn resume(&mut self, v: &[f64; JOINTS], a: &[f64; JOINTS]) {
+        for i in 0..JOINTS {
+            if v[i].is_finite() && a[i].is_finite() {
+                self.v[i] = v[i];
+                self.a[i] = a[i];
+            }
+        }
+    }
+
     /// At rest: v = 0 and a = 0.
     pub fn at_rest(&self) -> bool {
         self.v.iter().chain(&self.a).all(|x| *x == 0.0)
