@@ -17,7 +17,7 @@ pub struct Args {
     /// Scenes to run: files, or shipped tasks by name (default: the paper's four tasks, shipped).
     #[arg(default_values = ["task1", "task2", "task3", "task4"])]
     scenes: Vec<PathBuf>,
-    /// The arm: a shipped robot (puma260, ur5e) or a robot file (robots/NAME.toml:
+    /// The arm: a shipped robot (puma260, ur5e, fr3) or a robot file (robots/NAME.toml:
     /// its URDF and, per task, its base and IK branches); default: the scene's own
     /// (the PUMA 260 in the shipped tasks).
     #[arg(long, value_name = "NAME|FILE.toml")]

@@ -20,7 +20,7 @@ pub struct Args {
     /// The servo method.
     #[arg(long, value_parser = super::choice::<Method>(), default_value = "nn")]
     pub method: Method,
-    /// The arm: a shipped robot (puma260, ur5e) or a robot file (robots/NAME.toml:
+    /// The arm: a shipped robot (puma260, ur5e, fr3) or a robot file (robots/NAME.toml:
     /// its URDF and, per task, its base and IK branches); default: the scene's own
     /// (the PUMA 260 in the shipped tasks).
     #[arg(long, value_name = "NAME|FILE.toml")]

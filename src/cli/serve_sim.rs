@@ -19,7 +19,7 @@ pub struct Args {
     /// The scene: a TOML file or a shipped task (task1..task4); the arm starts at its initial configuration.
     #[arg(default_value = "task1")]
     scene: PathBuf,
-    /// The arm: a shipped robot (puma260, ur5e) or a robot file (robots/NAME.toml:
+    /// The arm: a shipped robot (puma260, ur5e, fr3) or a robot file (robots/NAME.toml:
     /// its URDF and, per task, its base and IK branches); default: the scene's own
     /// (the PUMA 260 in the shipped tasks).
     #[arg(long, value_name = "NAME|FILE.toml")]

@@ -1,4 +1,4 @@
-//! The robots a task runs on, chosen by name (`--robot puma260 | ur5e`): a
+//! The robots a task runs on, chosen by name (`--robot puma260 | ur5e | fr3`): a
 //! robot file `robots/NAME.toml` names the arm's URDF and camera link and,
 //! for each task, where its base stands and which IK branches reach the
 //! desired and initial views. A task is defined by its features, so it
@@ -179,6 +179,18 @@ mod tests {
         assert!(e.contains("task9") && e.contains("task1, task2"), "{e}");
     }
 
+    #[test]
+    fn the_shipped_fr3_places_every_task_with_seven_joints() {
+        let r = RobotFile::open(Path::new("fr3")).unwrap();
+        assert_eq!((r.name.as_str(), r.urdf.as_path()), ("fr3", Path::new("robots/fr3.urdf")));
+        for task in crate::shipped::SCENES {
+            let p = r.placement(task).unwrap();
+            assert_eq!((p.desired_q_seed_deg.len(), p.initial_q_seed_deg.len()), (7, 7), "{task}");
+            let s = crate::scene::Scene::open_on(Path::new(task), Some(Path::new("fr3"))).unwrap();
+            assert_eq!(s.robot.dof(), 7);
+        }
+    }
+
     /// `--robot puma260` is the shipped tasks' own robot; `ur5e` replaces
     /// it, with the same camera poses; an unknown name says which exist.
     #[test]
@@ -194,7 +206,7 @@ mod tests {
         let (a, b) = (own.initial.w_t_c, ur.initial.w_t_c);
         assert!((a.translation.vector - b.translation.vector).norm() < 1e-6 && a.rotation.angle_to(&b.rotation) < 1e-6);
         let e = Scene::open_on(Path::new("task1"), Some(Path::new("kuka"))).unwrap_err().to_string();
-        assert!(e.contains("kuka") && e.contains("puma260, ur5e"), "{e}");
+        assert!(e.contains("kuka") && e.contains("puma260, ur5e, fr3"), "{e}");
     }
 
     /// A placement from which the arm cannot reach the view names the robot

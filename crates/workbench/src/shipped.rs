@@ -1,7 +1,7 @@
 //! The project's data files compiled into the library, so that a binary
 //! copied anywhere (as `cargo install` leaves it) still has its defaults: the
 //! four task scenes, the two targets, the tilt networks, the PUMA 260's
-//! URDF, and the UR5e's URDF and robot file. Each file is the one in the repository at build time, under the
+//! URDF, and the UR5e's and the FR3's URDFs and robot files. Each file is the one in the repository at build time, under the
 //! same relative path; a file on disk always takes precedence where a
 //! command is given a path.
 //!
@@ -24,11 +24,13 @@ pub const FILES: &[(&str, &str)] = &[
     ("robots/puma260.urdf", include_str!("../../../robots/puma260.urdf")),
     ("robots/ur5e.urdf", include_str!("../../../robots/ur5e.urdf")),
     ("robots/ur5e.toml", include_str!("../../../robots/ur5e.toml")),
+    ("robots/fr3.urdf", include_str!("../../../robots/fr3.urdf")),
+    ("robots/fr3.toml", include_str!("../../../robots/fr3.toml")),
 ];
 
 /// The names of the shipped robots: the PUMA 260 the tasks place in their
 /// own `[robot]` tables, and the arms of `robots/NAME.toml` ([`crate::robots`]).
-pub const ROBOTS: [&str; 2] = ["puma260", "ur5e"];
+pub const ROBOTS: [&str; 3] = ["puma260", "ur5e", "fr3"];
 
 /// The names of the shipped scenes.
 pub const SCENES: [&str; 4] = ["task1", "task2", "task3", "task4"];

@@ -337,7 +337,10 @@ impl SimWorld {
             time_s: 0.0,
             obstacles: [table_c, card_c],
         };
-        sim.set_configuration(&DVector::zeros(n))?;
+        // The zero configuration, or where a joint's range excludes 0 (the
+        // FR3's joints 4 and 6) the nearest end of that range.
+        let q0 = sim.robot.clamp_to_limits(&DVector::zeros(n));
+        sim.set_configuration(&q0)?;
         Ok(sim)
     }
 
