@@ -220,3 +220,101 @@ fn a_dropped_connection_ends_the_drive_by_name() {
     println!("dropped connection: {why}");
     assert!(why.contains("the robot closed the FCI connection") || why.contains("the FCI connection failed"), "{why}");
 }
+
+/// Drives the arm to `q` (rad) with a joint-space P law, 1 /s gain and at
+/// most 0.4 rad/s per joint, within `timeout`; then ends the motion.
+#[cfg(feature = "sim")]
+fn move_to(q: &[f64], timeout: Duration) {
+    let mut d = connect(&config());
+    let until = Instant::now() + timeout;
+    loop {
+        let now = d.read().unwrap().q_rad;
+        let err: Vec<f64> = q.iter().zip(&now).map(|(a, b)| a - b).collect();
+        if err.iter().all(|e| e.abs() < 2e-3) {
+            break;
+        }
+        assert!(Instant::now() < until, "the arm did not reach {q:?} within {timeout:?}: at {now:?}");
+        let qd: [f64; 7] = std::array::from_fn(|i| err[i].clamp(-0.4, 0.4));
+        d.write_velocity(&qd).unwrap();
+        std::thread::sleep(Duration::from_millis(2));
+    }
+}
+
+/// Median, 99th percentile and largest of the gaps between `host_s`
+/// (the driver log's first column), ms; and the last row's `missed`.
+fn period_stats(csv: &str) -> (f64, f64, f64, u64, usize) {
+    let rows: Vec<Vec<&str>> = csv.lines().skip(1).map(|l| l.split(',').collect()).collect();
+    let t: Vec<f64> = rows.iter().map(|r| r[0].parse().unwrap()).collect();
+    let mut gaps: Vec<f64> = t.windows(2).map(|w| (w[1] - w[0]) * 1e3).collect();
+    gaps.sort_by(f64::total_cmp);
+    let at = |p: usize| gaps[(gaps.len() - 1) * p / 100];
+    let missed = rows.last().unwrap().last().unwrap().parse().unwrap();
+    (at(50), at(99), gaps[gaps.len() - 1], missed, rows.len())
+}
+
+/// Task 1 on the FR3 end to end: the controller (`run --backend hardware
+/// --key`), the keyed link, the arm server over the Franka driver
+/// (`serve-arm --driver franka://127.0.0.1`), FCI and franka-sim, with the
+/// simulator's camera on the joints franka-sim reports (its MuJoCo arm has
+/// no camera). The arm is first driven to the task's initial pose. It
+/// converges; the driver's log holds every robot state, what was sent and
+/// what was reported; the 1 kHz loop's period is printed.
+#[cfg(feature = "sim")]
+#[test]
+fn task1_on_the_fr3_converges_through_franka_sim() {
+    use std::io::{BufRead, BufReader};
+    let _one = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+    let Some(py) = python() else { return };
+    let _sim = start(&py, &["--enforce-motion-limits"]);
+    let scene = moment_servo_workbench::scene::Scene::open_on(std::path::Path::new("task1"), Some(std::path::Path::new("fr3"))).unwrap();
+    move_to(scene.initial.q.as_slice(), Duration::from_secs(40));
+    let dir = std::env::temp_dir().join(format!("moment-servo-fr3-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    let key = dir.join("arm.key");
+    moment_servo_link::key::ArmKey::generate().unwrap().write_new(&key).unwrap();
+    // A loaded 2-core host, where franka-sim (Python) and the camera's
+    // renderer share the cores: 1000 lost states (1 s), 500 ms staleness and
+    // a 300 ms watchdog (20, 50 and 20 on a real arm).
+    let mut arm_child = Command::new(env!("CARGO_BIN_EXE_moment-servo"))
+        .args(["serve-arm", "--driver", "franka://127.0.0.1?lost=1000&stale_ms=500", "--robot", "fr3", "--watchdog-ms", "300"])
+        .args(["--sim-camera", "task1", "--ideal-camera", "--duration-s", "120", "--key"])
+        .arg(&key)
+        .arg("--log")
+        .arg(dir.join("driver.csv"))
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let mut lines = BufReader::new(arm_child.stdout.take().unwrap()).lines();
+    let arm = lines.next().unwrap().unwrap().strip_prefix("arm ").unwrap().to_string();
+    let camera = lines.next().unwrap().unwrap().strip_prefix("camera ").unwrap().to_string();
+    let run = Command::new(env!("CARGO_BIN_EXE_moment-servo"))
+        .args(["run", "task1", "--robot", "fr3", "--ideal-camera", "--backend", "hardware", "--key"])
+        .arg(&key)
+        // Frames up to 1 s old (250 ms by default): the loaded host again.
+        .args(["--arm", &arm, "--camera", &camera, "--link-timeout-ms", "500", "--max-latency-ms", "1000", "--out"])
+        .arg(dir.join("run"))
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&run.stderr).into_owned();
+    let _ = arm_child.kill();
+    let arm_out = arm_child.wait_with_output().unwrap();
+    eprintln!("run:\n{err}\nserve-arm:\n{}", String::from_utf8_lossy(&arm_out.stderr));
+    assert_eq!(run.status.code(), Some(0), "{err}");
+    let s: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(dir.join("run/summary.json")).unwrap()).unwrap();
+    let (mm, deg) = (s["final_pose_error_mm"].as_f64().unwrap(), s["final_pose_error_deg"].as_f64().unwrap());
+    println!("task1 on the FR3 through franka-sim: {} at {} s, final pose error {mm:.3} mm, {deg:.3} deg", s["reason"], s["time_s"]);
+    assert_eq!(s["reason"], "converged", "{err}");
+    assert!(mm < 1.0 && deg < 0.1, "{s}");
+    let log = std::fs::read_to_string(dir.join("driver.csv")).unwrap();
+    assert!(log.starts_with("host_s,message_id,dq_c_1"), "{}", &log[..80]);
+    let (median, p99, max, missed, rows) = period_stats(&log);
+    println!(
+        "FCI loop over {rows} robot states: period median {median:.3} ms, 99th percentile {p99:.3} ms, max {max:.2} ms; {missed} states missed"
+    );
+    assert!(rows > 5000 && (0.8..1.2).contains(&median), "{rows} rows, median {median} ms");
+    let _ = std::fs::remove_dir_all(&dir);
+}

@@ -6,6 +6,7 @@
 
 pub mod camera;
 pub mod driver;
+pub mod joint_camera;
 // `serve-sim --emulate ur`: the arm behind a UR controller's own interfaces.
 pub mod ur;
 

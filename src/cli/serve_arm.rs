@@ -1,14 +1,18 @@
 //! `moment-servo serve-arm --driver URI`: the arm server (protocol v2 over
 //! UDP, keyed sessions, the supervisor's every safety rule) over a real
-//! arm's joint driver, named by a URI (`ur://HOST`: a UR e-Series over RTDE,
-//! `moment_servo_link::uri`). The program that runs next to the arm: prints
-//! the server's address, then serves until killed, for `--duration-s`, or
-//! until the driver fails (its reason named, exit status 2).
+//! arm's joint driver, named by a URI (`ur://HOST`: a UR e-Series over RTDE;
+//! `franka://HOST`: a Franka Research 3 over FCI; `moment_servo_link::uri`).
+//! The program that runs next to the arm: prints the server's address, then
+//! serves until killed, for `--duration-s`, or until the driver fails (its
+//! reason named, exit status 2). With `--sim-camera SCENE` it also serves
+//! the simulator's camera on the arm's reported joints (for an arm
+//! simulator without a camera) and prints its address.
 
 use anyhow::{Context, Result, bail};
 use moment_servo_core::robot::Robot;
 use moment_servo_link::arm_server::{ArmClock, ArmServer, ArmServerConfig};
 use moment_servo_link::driver::JointDriver;
+use moment_servo_link::franka::driver::{FrankaConfig, FrankaDriver, LoopStats};
 use moment_servo_link::key::ArmKey;
 use moment_servo_link::safety::SafetyConfig;
 use moment_servo_link::ur::driver::{UrConfig, UrDriver};
@@ -22,7 +26,10 @@ use std::time::{Duration, Instant};
 #[derive(clap::Args)]
 pub struct Args {
     /// The arm's joint driver: ur://HOST (a UR e-Series: RTDE 30004,
-    /// dashboard 29999, script 30002; ?rtde=P&dashboard=P&script=P for other ports).
+    /// dashboard 29999, script 30002; ?rtde=P&dashboard=P&script=P for other
+    /// ports) or franka://HOST (a Franka Research 3 over FCI, port 1337;
+    /// ?speed=F for a fraction of its velocity limits, ?recover=1 for one
+    /// error recovery at connect).
     #[arg(long, value_name = "URI")]
     driver: String,
     /// The arm's model, whose URDF gives the limits: a shipped robot or a robot file.
@@ -51,6 +58,16 @@ pub struct Args {
     /// Stop after this many seconds (default: serve until killed).
     #[arg(long)]
     duration_s: Option<f64>,
+    /// Also serve the simulator's camera of this scene on the arm's reported
+    /// joints (for an arm simulator without a camera): prints `camera
+    /// sim://HOST:PORT` after the arm's address.
+    #[cfg(feature = "sim")]
+    #[arg(long, value_name = "SCENE")]
+    sim_camera: Option<PathBuf>,
+    /// With --sim-camera: the ideal camera even where the scene sets a camera model.
+    #[cfg(feature = "sim")]
+    #[arg(long)]
+    ideal_camera: bool,
 }
 
 pub fn run(args: Args) -> Result<()> {
@@ -65,6 +82,7 @@ pub fn run(args: Args) -> Result<()> {
         format!("--driver `{}`: expected one of {}", args.driver, moment_servo_link::uri::SCHEMES.map(|s| format!("{s}://")).join(", "))
     })?;
     let mut log_thread = None;
+    let mut stats: Option<Arc<Mutex<LoopStats>>> = None;
     let (driver, fault): (Box<dyn JointDriver>, Arc<Mutex<Option<String>>>) = match scheme {
         "ur" => {
             let cfg = UrConfig::from_uri(&args.driver)?;
@@ -79,7 +97,30 @@ pub fn run(args: Args) -> Result<()> {
             let fault = d.fault();
             (Box::new(d), fault)
         }
+        "franka" => {
+            let cfg = FrankaConfig::from_uri(&args.driver)?;
+            eprintln!("connecting to the FR3 at {} (FCI version 10, joint velocity control at {:.0} % speed)", cfg.host, cfg.speed * 100.0);
+            let mut d = FrankaDriver::connect(cfg).with_context(|| format!("--driver {}", args.driver))?;
+            if let Some(path) = &args.log {
+                let f = std::fs::File::create(path).with_context(|| format!("cannot create {}", path.display()))?;
+                log_thread = Some(d.log_to(Box::new(f))?);
+            }
+            eprintln!("FR3: motion started; the 1 kHz loop answers every robot state");
+            stats = Some(d.stats());
+            let fault = d.fault();
+            (Box::new(d), fault)
+        }
         other => bail!("--driver {}: no driver for {other}://", args.driver),
+    };
+    #[cfg(feature = "sim")]
+    let (driver, camera): (Box<dyn JointDriver>, _) = match &args.sim_camera {
+        Some(scene) => {
+            let scene = moment_servo_workbench::scene::Scene::open_on(scene, Some(&args.robot))?;
+            let bind = SocketAddr::new(args.bind, 0);
+            let (d, cam) = crate::cell::joint_camera::joint_camera(driver, &scene, bind, args.ideal_camera)?;
+            (Box::new(d), Some(cam))
+        }
+        None => (driver, None),
     };
     if driver.joint_count() != robot.dof() {
         bail!("the driver has {} joints, the robot {} has {}", driver.joint_count(), robot_file.name, robot.dof());
@@ -101,6 +142,10 @@ pub fn run(args: Args) -> Result<()> {
     let server = ArmServer::new(driver, cfg)?.spawn()?;
     let mut out = std::io::stdout();
     writeln!(out, "arm udp://{}", server.addr())?;
+    #[cfg(feature = "sim")]
+    if let Some(cam) = &camera {
+        writeln!(out, "camera sim://{}", cam.addr())?;
+    }
     out.flush()?;
     eprintln!("serving the {} behind the arm server; Ctrl-C stops", robot_file.name);
     if args.key.is_none() {
@@ -135,6 +180,9 @@ pub fn run(args: Args) -> Result<()> {
             Ok(Err(e)) => eprintln!("warning: the driver's log: {e}"),
             Err(_) => eprintln!("warning: the driver's log thread panicked"),
         }
+    }
+    if let Some(line) = stats.and_then(|s| s.lock().ok().map(|s| s.line())) {
+        eprintln!("{line}");
     }
     match failed {
         Some((_, why)) => bail!("the arm's driver failed: {why}"),

@@ -5,6 +5,7 @@
 //! | URI | driver |
 //! |---|---|
 //! | `ur://HOST[?rtde=P&dashboard=P&script=P]` | [`crate::ur::driver::UrDriver`]: a UR e-Series over RTDE |
+//! | `franka://HOST[?speed=F&recover=1&port=P]` | [`crate::franka::driver::FrankaDriver`]: a Franka Research 3 over FCI |
 //!
 //! A boxed driver is itself a [`JointDriver`], so the server takes either.
 
@@ -30,7 +31,7 @@ impl JointDriver for Box<dyn JointDriver> {
 }
 
 /// The schemes [`scheme`] knows.
-pub const SCHEMES: [&str; 1] = ["ur"];
+pub const SCHEMES: [&str; 2] = ["ur", "franka"];
 
 /// The scheme of a driver URI, if it is one of [`SCHEMES`].
 pub fn scheme(uri: &str) -> Option<&'static str> {

@@ -636,7 +636,6 @@ impl Loop {
             let stopping = self.shared.stop.load(Ordering::SeqCst);
             let t = self.shared.start.elapsed().as_secs_f64();
             let target = if stopping { [0.0; JOINTS] } else { self.shared.setpoints.lock().map(|s| s.target(t)).unwrap_or([0.0; JOINTS]) };
-            self.shaper.resume(&state.dq_d, &state.ddq_d);
             let dq_c = self.shaper.step(&target, &state.q, 1e-3);
             let finish = stopping && self.shaper.at_rest();
             let cmd = RobotCommand { message_id: state.message_id, dq_c, finished: finish };

@@ -27,9 +27,16 @@ pub const FR3: Fr3Limits = Fr3Limits {
     qddd_max: [5000.0; JOINTS],
 };
 
-/// The fraction of each limit the shaper uses: a 10 % margin, so rounding
-/// and the f32 of the robot's echo never reach a limit.
+/// The fraction of the velocity limit the shaper uses: a 10 % margin.
 pub const MARGIN: f64 = 0.9;
+
+/// The fraction of the acceleration and jerk limits the shaper uses. The
+/// robot differences the commands it applies; where one arrives too late
+/// for its cycle, the robot extrapolates and the next difference it takes
+/// spans two commands, so acceleration and jerk must stay under half their
+/// limits: 0.4 leaves 20 % for a doubled difference (measured on
+/// franka-sim: at 0.9 a late command gave 9000 rad/s^3 against 5000).
+pub const MARGIN_RATE: f64 = 0.4;
 
 /// The command shaper: the last commanded velocity v and acceleration a
 /// per joint.
@@ -54,34 +61,20 @@ impl Shaper {
         self.v
     }
 
-    /// Continues from the command the robot reports it applied (its echo
-    /// dq_d, ddq_d): where a command was lost and the robot extrapolated, the
-    /// next one is shaped from what it did, so the differences the robot
-    /// takes stay within the limits (libfranka's rule: limit against the
-    /// echoed command, not the one sent).
-    pub fn resume(&mut self, v: &[f64; JOINTS], a: &[f64; JOINTS]) {
-        for i in 0..JOINTS {
-            if v[i].is_finite() && a[i].is_finite() {
-                self.v[i] = v[i];
-                self.a[i] = a[i];
-            }
-        }
-    }
-
     /// At rest: v = 0 and a = 0.
     pub fn at_rest(&self) -> bool {
         self.v.iter().chain(&self.a).all(|x| *x == 0.0)
     }
 
     /// The velocity bound of joint i at position q: the joint must be able to
-    /// stop before its limit at the deceleration d = MARGIN qdd_max / 2 (half,
-    /// because the jerk limit takes time to build it), so
+    /// stop before its limit at the deceleration d = MARGIN_RATE qdd_max / 2
+    /// (half, because the jerk limit takes time to build it), so
     /// v_hi = min(s MARGIN qd_max, sqrt(2 d (q_max - q))) and
     /// v_lo = -min(s MARGIN qd_max, sqrt(2 d (q - q_min))), 0 beyond a limit.
     pub fn bounds(&self, i: usize, q: f64) -> (f64, f64) {
         let l = &self.limits;
         let vmax = self.speed * MARGIN * l.qd_max[i];
-        let d = MARGIN * l.qdd_max[i] / 2.0;
+        let d = MARGIN_RATE * l.qdd_max[i] / 2.0;
         let hi = vmax.min((2.0 * d * (l.q_max[i] - q).max(0.0)).sqrt());
         let lo = -vmax.min((2.0 * d * (q - l.q_min[i]).max(0.0)).sqrt());
         (lo, hi)
@@ -94,15 +87,15 @@ impl Shaper {
     /// the acceleration can fall back to 0 in steps of j dt while v covers
     /// no more than dv (a^2 / 2j + a dt / 2 = |dv|): no overshoot; then
     /// a <- a + clamp(a* - a, -j dt, j dt), clamped to +-A; v <- v + a dt, with
-    /// A = MARGIN qdd_max and j = MARGIN qddd_max. Below 1e-9 rad/s of the
+    /// A = MARGIN_RATE qdd_max and j = MARGIN_RATE qddd_max. Below 1e-9 rad/s of the
     /// target with a below j dt, v and a snap to it (exactly at rest at 0).
     /// Non-finite targets count as 0.
     pub fn step(&mut self, target: &[f64; JOINTS], q: &[f64; JOINTS], dt: f64) -> [f64; JOINTS] {
         for i in 0..JOINTS {
             let (lo, hi) = self.bounds(i, q[i]);
             let t = if target[i].is_finite() { target[i].clamp(lo, hi) } else { 0.0 };
-            let amax = MARGIN * self.limits.qdd_max[i];
-            let j = MARGIN * self.limits.qddd_max[i];
+            let amax = MARGIN_RATE * self.limits.qdd_max[i];
+            let j = MARGIN_RATE * self.limits.qddd_max[i];
             let dv = t - self.v[i];
             if dv.abs() < 1e-9 && self.a[i].abs() <= j * dt {
                 self.v[i] = t;
@@ -187,7 +180,7 @@ mod tests {
     #[test]
     fn steps_and_reversals_stay_within_frankas_limits() {
         // Full-speed steps of every sign, reversals, and back to rest.
-        let seq = (0..5000).map(|k| {
+        let seq = (0..6000).map(|k| {
             let s = match k / 500 {
                 0 => 1.0,
                 1 => -1.0,
@@ -203,7 +196,7 @@ mod tests {
         let (v, a, j, last) = worst(seq, 1.0);
         // Acceleration and jerk within the margin; the velocity overshoots a
         // moving bound by less than 0.1 % of the limit.
-        assert!(v <= MARGIN + 1e-3 && a <= MARGIN + 1e-9 && j <= MARGIN + 1e-6, "{v} {a} {j}");
+        assert!(v <= MARGIN + 1e-3 && a <= MARGIN_RATE + 1e-9 && j <= MARGIN_RATE + 1e-6, "{v} {a} {j}");
         assert!(last.iter().all(|x| *x == 0.0), "not at rest: {last:?}");
         // At 10 % speed the velocity stays under 10 % of the limit.
         let (v, _, _, _) = worst((0..500).map(|_| FR3.qd_max), 0.1);
@@ -226,8 +219,8 @@ mod tests {
     fn a_joint_slows_before_its_limit() {
         let s = Shaper::new(FR3, 1.0);
         let (lo, hi) = s.bounds(0, FR3.q_max[0] - 0.01);
-        // sqrt(2 * 4.5 * 0.01) = 0.3 rad/s.
-        assert!((hi - 0.3).abs() < 1e-12 && lo < -2.0, "{lo} {hi}");
+        // sqrt(2 * 2 * 0.01) = 0.2 rad/s.
+        assert!((hi - 0.2).abs() < 1e-12 && lo < -2.0, "{lo} {hi}");
         assert_eq!(s.bounds(0, FR3.q_max[0] + 0.1).1, 0.0);
     }
 
