@@ -8,7 +8,11 @@ rotor inertia, and franka-sim's velocity servo, tau = K_v (dq_c - dq) applied
 explicitly at 1 ms steps, is unstable on the wrist's few 1e-4 kg m^2
 (joint 7 ran away at 50 rad/s): each joint gets the armature K_v * 1 ms, so
 the velocity error falls by the factor 1 - K_v dt / (I + armature) in [0, 1)
-each step (the real FR3's reflected rotor inertia is of that order).
+each step (the real FR3's reflected rotor inertia is of that order). The
+URDF's Coulomb friction (0.2 N m per joint) is removed: that servo is
+proportional only, so friction makes a dead zone |dq_c| < 0.2 N m / K_v
+(0.4-1 mrad/s) in which a visual servo's last, small commands stall (a real
+FR3's joint controller integrates its error away).
 
     python tools/franka-sim/fr3_mjcf.py OUT.xml
 """
@@ -39,6 +43,7 @@ def main(out: str) -> None:
     assert len(joints) == len(ARM_VELOCITY_KV), [j.get("name") for j in joints]
     for j, kv in zip(joints, ARM_VELOCITY_KV):
         j.set("armature", f"{kv * DEFAULT_DT:.4g}")
+        j.set("frictionloss", "0")
     mjcf.write(out_path)
     model = mujoco.MjModel.from_xml_path(str(out_path))
     print(f"{out_path}: {model.njnt} joints, {model.nbody} bodies")
