@@ -11,6 +11,7 @@ mod realistic;
 mod robot_kinematics;
 mod scenes;
 mod servo_golden;
+mod servo_golden_fr3;
 mod servo_golden_jai;
 mod servo_golden_ur5e;
 mod servo_tasks;
