@@ -173,11 +173,21 @@ fn a_reflex_ends_the_drive_by_name() {
     cfg.limits.qdd_max = [1000.0; 7];
     cfg.limits.qddd_max = [500_000.0; 7];
     let mut d = connect(&cfg);
+    let log_path = std::env::temp_dir().join(format!("moment-servo-fr3-reflex-{}.csv", std::process::id()));
+    let log = d.log_to(Box::new(std::fs::File::create(&log_path).unwrap())).unwrap();
     let why = until_failure(&mut d, [1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0], Duration::from_secs(5));
     println!("reflex: {why}");
     assert!(why.contains("reflex") || why.contains("ReflexAborted"), "{why}");
     assert!(why.contains("joint_motion_generator_acceleration_discontinuity"), "{why}");
     drop(d);
+    // Nothing logged is lost: every row through the reflex state itself
+    // (robot mode 4, answered by nothing), whole.
+    log.join().unwrap().unwrap();
+    let text = std::fs::read_to_string(&log_path).unwrap();
+    let last: Vec<&str> = text.lines().last().unwrap().split(',').collect();
+    assert_eq!(last.len(), 2 + 3 * 7 + 3, "{text}");
+    assert_eq!(last[2 + 3 * 7], "4", "the last row is the reflex state: {last:?}");
+    let _ = std::fs::remove_file(&log_path);
     // franka-sim clears a reflex for each new client (a real FR3 keeps it
     // until an error recovery; the driver's refusal of a robot found in a
     // reflex is tested against a fake server in moment_servo_link): asked

@@ -616,6 +616,9 @@ impl Loop {
             if let Ok(mut l) = self.shared.latest.lock() {
                 *l = state.clone();
             }
+            if reflex || mode == MODE_USER_STOPPED {
+                self.log_row(self.shared.start.elapsed().as_secs_f64(), &state, [0.0; JOINTS], missed);
+            }
             if reflex {
                 return Some(format!("the robot stopped in a reflex: {}", if names.is_empty() { "no reason given".into() } else { names }));
             }
@@ -646,24 +649,31 @@ impl Loop {
             if finish {
                 finished_sent = Some(Instant::now());
             }
-            if let Ok(l) = self.log.lock()
-                && let Some(tx) = l.as_ref()
+            self.log_row(t, &state, dq_c, missed);
+        }
+    }
+
+    /// Hands the log thread the row of `state` answered with `dq_c` (zero
+    /// for a state that ends the loop, which is answered by nothing); a row
+    /// it cannot take in time is counted, never written half.
+    fn log_row(&self, t: f64, state: &RobotState, dq_c: [f64; JOINTS], missed: u64) {
+        if let Ok(l) = self.log.lock()
+            && let Some(tx) = l.as_ref()
+        {
+            let row = FrankaLogRow {
+                host_s: t,
+                message_id: state.message_id,
+                dq_c,
+                q: state.q,
+                dq: state.dq,
+                robot_mode: state.robot_mode,
+                success_rate: state.control_command_success_rate,
+                missed,
+            };
+            if tx.try_send(row).is_err()
+                && let Ok(mut st) = self.shared.stats.lock()
             {
-                let row = FrankaLogRow {
-                    host_s: t,
-                    message_id: state.message_id,
-                    dq_c,
-                    q: state.q,
-                    dq: state.dq,
-                    robot_mode: mode,
-                    success_rate: state.control_command_success_rate,
-                    missed,
-                };
-                if tx.try_send(row).is_err()
-                    && let Ok(mut st) = self.shared.stats.lock()
-                {
-                    st.log_dropped += 1;
-                }
+                st.log_dropped += 1;
             }
         }
     }
