@@ -29,7 +29,7 @@
 //! - a dropped connection: "the robot closed the FCI connection";
 //! - a refused command: the answer's status by name;
 //! - the user stop (the enabling device released or the e-stop pressed):
-//!   "the robot reports UserStopped", also the reading's `estop`.
+//!   "the robot reports UserStopped".
 //!
 //! Dropped (or at the end of a run), the loop brings dq_c to 0 within the
 //! limits and sends the motion's last command (motion_generation_finished),
@@ -489,7 +489,8 @@ impl JointDriver for FrankaDriver {
             return Err(self.failed(&why));
         }
         let s = self.shared.latest.lock().map_err(|_| self.failed("the 1 kHz loop panicked"))?;
-        Ok(JointReading { q_rad: s.q.to_vec(), qd_rad_s: s.dq.to_vec(), homed: true, estop: s.robot_mode == MODE_USER_STOPPED })
+        // A user stop ends the loop as a fault before any reading shows it: estop stays false.
+        Ok(JointReading { q_rad: s.q.to_vec(), qd_rad_s: s.dq.to_vec(), homed: true, estop: false })
     }
 
     fn write_velocity(&mut self, qd_rad_s: &[f64]) -> Result<(), DriverError> {
