@@ -239,6 +239,8 @@ fn the_commands_refuse_what_they_cannot_serve() {
     assert!(code == Some(2) && err.contains("the arm server's"), "{err}");
     let (code, err) = cmd(&["serve-arm", "--driver", "ur://robot.local"]);
     assert!(code == Some(2) && err.contains("HOST must be an IP address"), "{err}");
-    let (code, err) = cmd(&["serve-arm", "--driver", "franka://127.0.0.1"]);
-    assert!(code == Some(2) && err.contains("expected one of ur://"), "{err}");
+    let (code, err) = cmd(&["serve-arm", "--driver", "kuka://127.0.0.1"]);
+    assert!(code == Some(2) && err.contains("expected one of ur://, franka://"), "{err}");
+    let (code, err) = cmd(&["serve-arm", "--driver", "franka://127.0.0.1?speed=2", "--robot", "fr3"]);
+    assert!(code == Some(2) && err.contains("`speed` must be in (0, 1]"), "{err}");
 }
