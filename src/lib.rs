@@ -16,10 +16,12 @@
 //!   camera sources.
 //!
 //! This crate adds what a user runs: [`cli`], the subcommands, [`report`],
-//! the files and plots of a run, and `cell` (feature `sim`), the simulated
+//! the files and plots of a run, [`ros2`], the ROS 2 messages, bags and
+//! (feature `ros2`) the servo node, and `cell` (feature `sim`), the simulated
 //! cell behind the arm's wire protocol that `serve-sim` runs.
 
 #[cfg(feature = "sim")]
 pub mod cell;
 pub mod cli;
 pub mod report;
+pub mod ros2;

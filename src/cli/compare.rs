@@ -2,7 +2,7 @@
 
 use super::source::{Imaging, SERVO_SUPERSAMPLE};
 use crate::report::figures::{MethodRun, write_task_figures};
-use crate::report::{McapOut, mcap_scene, run_to_dir_with};
+use crate::report::{McapOut, RecordFormat, mcap_scene, run_to_dir_with};
 use anyhow::{Context, Result};
 use moment_servo_core::servo::log::Summary;
 use moment_servo_core::servo::{Method, Step};
@@ -44,7 +44,7 @@ pub struct Args {
     /// figures/SCENE/: views, depth, feature_errors_METHOD, camera_paths.
     #[arg(long)]
     figures: bool,
-    /// Also write each run as SCENE_METHOD/run.mcap (as `run --mcap`).
+    /// Also write each run as SCENE_METHOD/run.mcap (ROS 2 messages, as `run --mcap`).
     #[arg(long)]
     mcap: bool,
 }
@@ -70,7 +70,11 @@ fn one(scene_path: &Path, method: Method, args: &Args) -> (Cell, Vec<Step>) {
         let servo = run.servo()?;
         let mut plant = run.plant()?;
         let images = moment_servo_sim::assemble::report_renderer(scene.camera)?;
-        let mcap = args.mcap.then(|| McapOut { path: dir.join("run.mcap"), scene: mcap_scene(scene, method) });
+        let mcap: Vec<McapOut> = args
+            .mcap
+            .then(|| McapOut { path: dir.join("run.mcap"), format: RecordFormat::McapRos2, scene: mcap_scene(scene, method) })
+            .into_iter()
+            .collect();
         let (summary, _, steps) = run_to_dir_with(&servo, &mut plant, &scene.name, &scene.desired.c_t_o, Some(&images), &dir, mcap)
             .with_context(|| format!("writing {}", dir.display()))?;
         Ok((summary, steps))

@@ -54,10 +54,20 @@ pub struct Args {
     /// The camera: aravis://[DEVICE], v4l2:///dev/videoN or sim://HOST:PORT (with `--backend hardware`).
     #[arg(long, value_name = "URI")]
     pub camera: Option<String>,
-    /// Also write the run as an MCAP file (Foxglove schemas; docs/reference/formats.md):
-    /// each step's camera image, calibration, frames, joints and the servo's numbers.
+    /// Also write the run as an MCAP file (docs/reference/formats.md): each step's
+    /// camera image, calibration, frames, joints, command and the servo's numbers.
     #[arg(long, value_name = "FILE.mcap")]
     pub mcap: Option<PathBuf>,
+    /// What `--mcap` holds: `ros2`, ROS 2 messages (CDR under ros2msg schemas, as
+    /// rosbag2 stores them: ROS 2 tools, Foxglove and Rerun decode them), or
+    /// `json`, JSON under Foxglove's JSON schemas.
+    #[arg(long, value_enum, default_value = "ros2")]
+    pub mcap_profile: McapProfile,
+    /// Also write the run as a rosbag2 folder (metadata.yaml and MCAP storage,
+    /// the messages of `--mcap-profile ros2`), which `ros2 bag play` replays; DIR
+    /// must be new or empty.
+    #[arg(long, value_name = "DIR")]
+    pub rosbag: Option<PathBuf>,
     /// With `--backend hardware`: the run stops when the arm sends no state for this long, ms.
     #[arg(long, default_value_t = 100)]
     pub link_timeout_ms: u64,
@@ -74,6 +84,12 @@ pub struct Args {
     /// the same (anyone on the network can then command it).
     #[arg(long)]
     pub insecure: bool,
+}
+
+#[derive(Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum McapProfile {
+    Ros2,
+    Json,
 }
 
 #[derive(Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
@@ -108,7 +124,17 @@ pub fn run(args: Args) -> Result<()> {
                 bail!("--arm, --camera, --key, --insecure and --max-latency-ms need --backend hardware");
             }
             eprintln!("images: {images_desc}");
-            let done = sim::run(&servo, &scene, args.method, images.as_deref(), &args.out, args.mcap.as_deref())?;
+            let profile = match args.mcap_profile {
+                McapProfile::Ros2 => crate::report::RecordFormat::McapRos2,
+                McapProfile::Json => crate::report::RecordFormat::McapJson,
+            };
+            let records: Vec<(PathBuf, crate::report::RecordFormat)> = args
+                .mcap
+                .iter()
+                .map(|p| (p.clone(), profile))
+                .chain(args.rosbag.iter().map(|p| (p.clone(), crate::report::RecordFormat::Rosbag2)))
+                .collect();
+            let done = sim::run(&servo, &scene, args.method, images.as_deref(), &args.out, &records)?;
             let distortion = match resolve::camera_model(&scene, args.renderer, args.ideal_camera) {
                 moment_servo_vision::sensor::CameraModel::Realistic(m) => Some(m.distortion),
                 moment_servo_vision::sensor::CameraModel::Ideal => None,
@@ -117,8 +143,8 @@ pub fn run(args: Args) -> Result<()> {
             done
         }
         Backend::Hardware => {
-            if args.mcap.is_some() {
-                bail!("--mcap is written by --backend sim runs only");
+            if args.mcap.is_some() || args.rosbag.is_some() {
+                bail!("--mcap and --rosbag are written by --backend sim runs only");
             }
             eprintln!("desired view: {images_desc}");
             hardware::run(servo, &scene, &args, images.as_deref())?
@@ -199,10 +225,17 @@ mod sim {
         method: Method,
         images: Option<&dyn ImageSource>,
         out: &Path,
-        mcap: Option<&Path>,
+        records: &[(PathBuf, crate::report::RecordFormat)],
     ) -> Result<(Summary, Vec<String>)> {
         let mut plant = RobotPlant::new(SimWorld::for_scene(scene, SimConfig::default())?);
-        let mcap = mcap.map(|path| crate::report::McapOut { path: path.to_path_buf(), scene: crate::report::mcap_scene(scene, method) });
+        let mcap = records
+            .iter()
+            .map(|(path, format)| crate::report::McapOut {
+                path: path.clone(),
+                format: *format,
+                scene: crate::report::mcap_scene(scene, method),
+            })
+            .collect();
         crate::report::run_to_dir_with(servo, &mut plant, &scene.name, &scene.desired.c_t_o, images, out, mcap)
             .map(|(summary, warnings, _)| (summary, warnings))
             .with_context(|| format!("writing the results to {}", out.display()))
@@ -214,7 +247,14 @@ mod sim {
     use super::*;
     use moment_servo_core::servo::log::Summary;
 
-    pub fn run(_: &Servo, _: &Scene, _: Method, _: Option<&dyn ImageSource>, _: &Path, _: Option<&Path>) -> Result<(Summary, Vec<String>)> {
+    pub fn run(
+        _: &Servo,
+        _: &Scene,
+        _: Method,
+        _: Option<&dyn ImageSource>,
+        _: &Path,
+        _: &[(PathBuf, crate::report::RecordFormat)],
+    ) -> Result<(Summary, Vec<String>)> {
         bail!("this build has no simulator: build with the default feature `sim`, or use `--backend hardware`")
     }
 }

@@ -43,6 +43,7 @@ use std::path::Path;
 
 /// What stays fixed over a run: the camera, the target and the frames the
 /// scene places.
+#[derive(Clone)]
 pub struct McapScene<'a> {
     pub cam: Intrinsics,
     pub target: &'a Target,

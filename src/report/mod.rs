@@ -4,6 +4,7 @@
 
 pub mod maps;
 pub mod mcap;
+pub mod ros2;
 
 pub mod figures;
 pub mod plots;
@@ -40,7 +41,7 @@ pub fn run_to_dir(
     images: Option<&dyn ImageSource>,
     out: &Path,
 ) -> std::io::Result<(Summary, Vec<String>)> {
-    run_to_dir_with(servo, plant, scene, cd_t_o, images, out, None).map(|(summary, warnings, _)| (summary, warnings))
+    run_to_dir_with(servo, plant, scene, cd_t_o, images, out, Vec::new()).map(|(summary, warnings, _)| (summary, warnings))
 }
 
 /// The fixed part of a scene's MCAP: its camera, target, frames and robot,
@@ -59,10 +60,79 @@ pub fn mcap_scene(scene: &moment_servo_workbench::scene::Scene, method: Method) 
     }
 }
 
-/// Where a run's MCAP goes, and the frames it places ([`mcap::McapScene`]).
+/// Where a run's record goes, in which form, and the frames it places
+/// ([`mcap::McapScene`]).
 pub struct McapOut<'a> {
     pub path: PathBuf,
+    pub format: RecordFormat,
     pub scene: mcap::McapScene<'a>,
+}
+
+/// The forms a run's record takes.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum RecordFormat {
+    /// An MCAP file of JSON under Foxglove's JSON schemas ([`mcap`]).
+    McapJson,
+    /// An MCAP file of ROS 2 messages, CDR under `ros2msg` schemas ([`ros2`]).
+    McapRos2,
+    /// A rosbag2 folder: `metadata.yaml` and the MCAP of [`RecordFormat::McapRos2`].
+    Rosbag2,
+}
+
+/// A record being written, one step at a time.
+enum Record<'a> {
+    Json(mcap::McapLog<'a>),
+    Ros2(ros2::Ros2Log<'a>),
+}
+
+impl<'a> Record<'a> {
+    fn create(m: McapOut<'a>) -> Result<(Self, PathBuf), String> {
+        let path = m.path.clone();
+        let err = |e: &dyn std::fmt::Display| format!("{}: {e}", path.display());
+        let r = match m.format {
+            RecordFormat::McapJson => Record::Json(mcap::McapLog::create(&m.path, m.scene).map_err(|e| err(&e))?),
+            RecordFormat::McapRos2 => {
+                Record::Ros2(ros2::Ros2Log::new(crate::ros2::bag::BagWriter::create_mcap(&m.path).map_err(|e| err(&e))?, m.scene))
+            }
+            RecordFormat::Rosbag2 => {
+                Record::Ros2(ros2::Ros2Log::new(crate::ros2::bag::BagWriter::create_rosbag(&m.path).map_err(|e| err(&e))?, m.scene))
+            }
+        };
+        Ok((r, m.path))
+    }
+
+    fn step(
+        &mut self,
+        s: &Step,
+        img: Option<&image::GrayImage>,
+        seg: Option<&moment_servo_core::source::SegmentedImage>,
+    ) -> Result<(), String> {
+        match self {
+            Record::Json(m) => m.step(s, img, seg).map_err(|e| e.to_string()),
+            Record::Ros2(m) => m.step(s, img, seg).map_err(|e| e.to_string()),
+        }
+    }
+
+    /// Closes the record; a line saying what it holds.
+    fn finish(self, path: &Path) -> Result<String, String> {
+        let bytes = |p: &Path| std::fs::metadata(p).map(|m| m.len()).unwrap_or(0) as f64 / 1e6;
+        match self {
+            Record::Json(m) => {
+                let stats = m.finish().map_err(|e| e.to_string())?;
+                Ok(format!("mcap: {} ({} steps, {} messages, {:.1} MB)", path.display(), stats.steps, stats.messages, bytes(path)))
+            }
+            Record::Ros2(m) => {
+                let stats = m.finish().map_err(|e| e.to_string())?;
+                Ok(format!(
+                    "ros2: {} ({} topics, {} messages, {:.1} MB)",
+                    stats.path.display(),
+                    stats.topics.len(),
+                    stats.messages,
+                    bytes(&stats.path)
+                ))
+            }
+        }
+    }
 }
 
 /// [`run_to_dir`], and with `mcap` the run as an MCAP file too: each step's
@@ -75,17 +145,15 @@ pub fn run_to_dir_with(
     cd_t_o: &Isometry3<f64>,
     images: Option<&dyn ImageSource>,
     out: &Path,
-    mcap: Option<McapOut<'_>>,
+    mcap: Vec<McapOut<'_>>,
 ) -> std::io::Result<(Summary, Vec<String>, Vec<Step>)> {
     std::fs::create_dir_all(out)?;
-    let mut mcap_log = match mcap {
-        Some(m) => {
-            let w_t_o = m.scene.w_t_o;
-            Some((mcap::McapLog::create(&m.path, m.scene).map_err(std::io::Error::other)?, m.path, w_t_o))
-        }
-        None => None,
-    };
-    let mut mcap_err: Option<mcap::McapLogError> = None;
+    let w_t_o = mcap.first().map(|m| m.scene.w_t_o);
+    let mut records = Vec::new();
+    for m in mcap {
+        records.push(Record::create(m).map_err(std::io::Error::other)?);
+    }
+    let mut record_err: Option<String> = None;
     let n_joints = plant.joints().map_or(0, |(q, _)| q.len());
     let mut log = CsvLog::create(&out.join("log.csv"), n_joints)?;
     let c_t_o_start = plant.c_t_o();
@@ -106,17 +174,19 @@ pub fn run_to_dir_with(
         if steps.is_empty() {
             seg_initial = servo.source.last_segmented();
         }
-        if let Some((m, _, w_t_o)) = &mut mcap_log
-            && mcap_err.is_none()
+        if let Some(w_t_o) = w_t_o
+            && record_err.is_none()
         {
             // The arm plants' b_T_c is the camera in the world.
-            let c_t_o = s.b_t_c.inverse() * *w_t_o;
+            let c_t_o = s.b_t_c.inverse() * w_t_o;
             // A source that segments frames gives the frame it segmented;
             // another is imaged at the step's pose.
             let seg = servo.source.last_segmented();
             let img = if seg.is_some() { None } else { images.and_then(|r| r.image(servo.target, &c_t_o).ok()) };
-            if let Err(e) = m.step(s, img.as_ref(), seg.as_ref()) {
-                mcap_err = Some(e);
+            for (r, path) in &mut records {
+                if let Err(e) = r.step(s, img.as_ref(), seg.as_ref()) {
+                    record_err = Some(format!("{}: {e}", path.display()));
+                }
             }
         }
         steps.push(s.clone());
@@ -128,13 +198,12 @@ pub fn run_to_dir_with(
         return Err(e);
     }
     let mut warnings = Vec::new();
-    if let Some((m, path, _)) = mcap_log {
-        if let Some(e) = mcap_err {
-            return Err(std::io::Error::other(format!("{}: {e}", path.display())));
-        }
-        let stats = m.finish().map_err(|e| std::io::Error::other(format!("{}: {e}", path.display())))?;
-        let bytes = std::fs::metadata(&path).map(|m| m.len()).unwrap_or(0);
-        eprintln!("mcap: {} ({} steps, {} messages, {:.1} MB)", path.display(), stats.steps, stats.messages, bytes as f64 / 1e6);
+    if let Some(e) = record_err {
+        return Err(std::io::Error::other(e));
+    }
+    for (r, path) in records {
+        let line = r.finish(&path).map_err(|e| std::io::Error::other(format!("{}: {e}", path.display())))?;
+        eprintln!("{line}");
     }
     let cam = *servo.source.intrinsics();
     let (names, scale, units) = feature_axes(servo.config.method, cam.px, cam.py);
