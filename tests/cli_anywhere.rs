@@ -89,68 +89,97 @@ fn a_file_overrides_the_shipped_scene_of_the_same_name() {
     std::fs::remove_dir_all(&dir).unwrap();
 }
 
-/// `run --mcap`: read back with the mcap crate, one image per step at the
-/// step's time, time never going back, and the camera the frame tree places
-/// (world -> base_link -> links -> camera) where the log has it.
-#[test]
-fn the_mcap_of_a_run_holds_each_step_and_its_frames() {
+/// One step's frames: child frame -> (parent, pose in parent).
+type Frames = std::collections::HashMap<String, (String, nalgebra::Isometry3<f64>)>;
+
+/// `run --mcap` with `profile`: read back with the mcap crate, the images'
+/// log times and each step's frame tree, decoded from JSON or from CDR.
+fn mcap_of_a_run(profile: &str) -> (Vec<u64>, Vec<Frames>, Vec<Vec<f64>>, Vec<String>) {
+    use moment_servo::ros2::msg::{Image, TfMessage, from_cdr};
     use nalgebra::{Isometry3, Quaternion, Translation3, UnitQuaternion};
-    use std::collections::HashMap;
-    let (dir, bin) = sandbox("mcap");
-    run(&bin, &dir, &["run", "task1", "--renderer", "exact", "--out", "r", "--mcap", "r/run.mcap"]);
+    let (dir, bin) = sandbox(&format!("mcap-{profile}"));
+    run(&bin, &dir, &["run", "task1", "--renderer", "exact", "--out", "r", "--mcap", "r/run.mcap", "--mcap-profile", profile]);
     let bytes = std::fs::read(dir.join("r/run.mcap")).unwrap();
     let log = std::fs::read_to_string(dir.join("r/log.csv")).unwrap();
-    let head: Vec<&str> = log.lines().next().unwrap().split(',').collect();
-    let col = |name: &str| head.iter().position(|h| *h == name).unwrap();
+    let head: Vec<String> = log.lines().next().unwrap().split(',').map(String::from).collect();
     let rows: Vec<Vec<f64>> = log.lines().skip(1).map(|l| l.split(',').map(|v| v.parse().unwrap()).collect()).collect();
     let mut images = Vec::new();
     let mut last = 0;
-    // Per step: child frame -> (parent, pose in parent).
-    let mut tf: Vec<HashMap<String, (String, Isometry3<f64>)>> = Vec::new();
+    let mut tf: Vec<Frames> = Vec::new();
+    let pose = |t: [f64; 3], q: [f64; 4]| {
+        Isometry3::from_parts(Translation3::new(t[0], t[1], t[2]), UnitQuaternion::from_quaternion(Quaternion::new(q[3], q[0], q[1], q[2])))
+    };
     for m in mcap::MessageStream::new(&bytes).unwrap() {
         let m = m.unwrap();
         assert!(m.log_time >= last, "time went back");
         last = m.log_time;
-        let v: serde_json::Value = serde_json::from_slice(&m.data).unwrap();
-        match m.channel.topic.as_str() {
-            "/camera/image" => {
-                assert_eq!(m.channel.schema.as_ref().unwrap().name, "foxglove.RawImage");
+        let schema = m.channel.schema.as_ref().unwrap();
+        match (profile, m.channel.topic.as_str()) {
+            ("json", "/camera/image") => {
+                let v: serde_json::Value = serde_json::from_slice(&m.data).unwrap();
+                assert_eq!(schema.name, "foxglove.RawImage");
                 assert_eq!((v["encoding"].as_str(), v["width"].as_u64(), v["height"].as_u64()), (Some("mono8"), Some(656), Some(494)));
                 images.push(m.log_time);
-                tf.push(HashMap::new());
+                tf.push(Frames::new());
             }
-            "/tf" => {
+            ("json", "/tf") => {
+                let v: serde_json::Value = serde_json::from_slice(&m.data).unwrap();
                 let f = |k: &str, c: &str| v[k][c].as_f64().unwrap();
-                let pose = Isometry3::from_parts(
-                    Translation3::new(f("translation", "x"), f("translation", "y"), f("translation", "z")),
-                    UnitQuaternion::from_quaternion(Quaternion::new(
-                        f("rotation", "w"),
-                        f("rotation", "x"),
-                        f("rotation", "y"),
-                        f("rotation", "z"),
-                    )),
+                let p = pose(
+                    [f("translation", "x"), f("translation", "y"), f("translation", "z")],
+                    [f("rotation", "x"), f("rotation", "y"), f("rotation", "z"), f("rotation", "w")],
                 );
                 let step = tf.last_mut().expect("an image opens each step");
-                step.insert(v["child_frame_id"].as_str().unwrap().into(), (v["parent_frame_id"].as_str().unwrap().into(), pose));
+                step.insert(v["child_frame_id"].as_str().unwrap().into(), (v["parent_frame_id"].as_str().unwrap().into(), p));
+            }
+            ("ros2", "/camera/image_raw") => {
+                assert_eq!((schema.name.as_str(), schema.encoding.as_str(), m.channel.message_encoding.as_str()), ("sensor_msgs/msg/Image", "ros2msg", "cdr"));
+                let img: Image = from_cdr(&m.data).unwrap();
+                assert_eq!((img.encoding.as_str(), img.width, img.height, img.data.len()), ("mono8", 656, 494, 656 * 494));
+                assert_eq!(img.header.stamp.nanos(), m.log_time);
+                images.push(m.log_time);
+            }
+            ("ros2", "/tf") => {
+                let msg: TfMessage = from_cdr(&m.data).unwrap();
+                let mut step = Frames::new();
+                for t in msg.transforms {
+                    let (v, q) = (t.transform.translation, t.transform.rotation);
+                    step.insert(t.child_frame_id, (t.header.frame_id, pose([v.x, v.y, v.z], [q.x, q.y, q.z, q.w])));
+                }
+                tf.push(step);
             }
             _ => {}
         }
     }
-    assert_eq!(images.len(), rows.len(), "one image per step");
-    for (k, row) in rows.iter().enumerate() {
-        assert_eq!(images[k], (row[col("t_s")] * 1e9).round() as u64);
-        let (mut frame, mut w_t_c) = ("camera".to_string(), Isometry3::identity());
-        while frame != "world" {
-            let (parent, pose) = tf[k][&frame].clone();
-            w_t_c = pose * w_t_c;
-            frame = parent;
-        }
-        let p = w_t_c.translation.vector;
-        let want = [row[col("cam_x_m")], row[col("cam_y_m")], row[col("cam_z_m")]];
-        for i in 0..3 {
-            assert!((p[i] - want[i]).abs() < 1e-6, "step {k}: camera at {p:?}, log {want:?}");
-        }
-        assert!(tf[k].contains_key("target"));
-    }
     std::fs::remove_dir_all(&dir).unwrap();
+    (images, tf, rows, head)
+}
+
+/// `run --mcap`, both profiles: one image per step at the step's time, time
+/// never going back, and the camera the frame tree places (world ->
+/// base_link -> links -> camera) where the log has it.
+#[test]
+fn the_mcap_of_a_run_holds_each_step_and_its_frames() {
+    use nalgebra::Isometry3;
+    for profile in ["ros2", "json"] {
+        let (images, tf, rows, head) = mcap_of_a_run(profile);
+        let col = |name: &str| head.iter().position(|h| h == name).unwrap();
+        assert_eq!(images.len(), rows.len(), "{profile}: one image per step");
+        assert_eq!(tf.len(), rows.len(), "{profile}: one frame tree per step");
+        for (k, row) in rows.iter().enumerate() {
+            assert_eq!(images[k], (row[col("t_s")] * 1e9).round() as u64);
+            let (mut frame, mut w_t_c) = ("camera".to_string(), Isometry3::identity());
+            while frame != "world" {
+                let (parent, pose) = tf[k][&frame].clone();
+                w_t_c = pose * w_t_c;
+                frame = parent;
+            }
+            let p = w_t_c.translation.vector;
+            let want = [row[col("cam_x_m")], row[col("cam_y_m")], row[col("cam_z_m")]];
+            for i in 0..3 {
+                assert!((p[i] - want[i]).abs() < 1e-6, "{profile} step {k}: camera at {p:?}, log {want:?}");
+            }
+            assert!(tf[k].contains_key("target"));
+        }
+    }
 }

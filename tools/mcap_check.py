@@ -1,13 +1,17 @@
 #!/usr/bin/env python3
 """Reads back the MCAP of a `moment-servo run --mcap` with Python's `mcap`
-package (pip install mcap) and checks it against the run's log.csv.
+package (pip install mcap; for the ROS 2 profile also rosbags, whose
+typestore decodes the CDR) and checks it against the run's log.csv.
 
 usage: mcap_check.py RUN.mcap LOG.csv
 
-Checks: the channels and their schemas; one foxglove.RawImage per step (the
-rows of log.csv), mono8 of width x height bytes, its log time the step's t;
-log times non-decreasing in file order; the frame tree from world to the
-camera. Prints what it found; exits 1 on the first failure.
+The file's profile says which form it is: `ros2` (the default of
+`--mcap-profile`: ROS 2 messages, CDR under ros2msg schemas) or none (JSON
+under Foxglove's JSON schemas). Checks: the channels, their schemas and
+encodings; one mono8 image per step (the rows of log.csv) of width x height
+bytes, its log time and stamp the step's t; log times non-decreasing in file
+order; the frame tree from world to the camera. Prints what it found; exits
+1 on the first failure.
 """
 
 import base64
@@ -16,6 +20,20 @@ import json
 import sys
 
 from mcap.reader import make_reader
+
+EXPECTED_ROS2 = {
+    "/camera/image_raw": "sensor_msgs/msg/Image",
+    "/camera/camera_info": "sensor_msgs/msg/CameraInfo",
+    "/servo/image_annotated": "sensor_msgs/msg/Image",
+    "/tf": "tf2_msgs/msg/TFMessage",
+    "/joint_states": "sensor_msgs/msg/JointState",
+    "/servo/joint_velocity": "std_msgs/msg/Float64MultiArray",
+    "/servo/twist": "geometry_msgs/msg/TwistStamped",
+    "/servo/features": "std_msgs/msg/Float64MultiArray",
+    "/servo/error": "std_msgs/msg/Float64MultiArray",
+    "/servo/estimate": "std_msgs/msg/Float64MultiArray",
+    "/servo/truth": "std_msgs/msg/Float64MultiArray",
+}
 
 EXPECTED = {
     "/camera/image": "foxglove.RawImage",
@@ -45,6 +63,8 @@ def main(mcap_path, log_path):
     children = {}
     with open(mcap_path, "rb") as f:
         reader = make_reader(f)
+        if reader.get_header().profile == "ros2":
+            return check_ros2(reader, mcap_path, times)
         summary = reader.get_summary()
         channels = {c.topic: summary.schemas[c.schema_id].name for c in summary.channels.values()}
         if channels != EXPECTED:
@@ -83,6 +103,53 @@ def main(mcap_path, log_path):
     print(f"{mcap_path}: {len(channels)} channels, {sum(counts.values())} messages")
     for topic in sorted(counts):
         print(f"  {topic:22} {EXPECTED[topic]:28} {counts[topic]}")
+    print(f"  {len(images)} images for {len(times)} steps, log times non-decreasing, t = {times[0]:.2f}..{times[-1]:.2f} s")
+    print(f"  frames: {' -> '.join(chain)}; world -> target")
+
+
+def check_ros2(reader, mcap_path, times):
+    """The ROS 2 profile: schemas `ros2msg`, messages `cdr`, each decoded by
+    rosbags' ROS 2 Humble typestore."""
+    from rosbags.typesys import Stores, get_typestore
+
+    store = get_typestore(Stores.ROS2_HUMBLE)
+    summary = reader.get_summary()
+    channels = {c.topic: summary.schemas[c.schema_id].name for c in summary.channels.values()}
+    if channels != EXPECTED_ROS2:
+        fail(f"channels {channels}")
+    for c in summary.channels.values():
+        if c.message_encoding != "cdr" or summary.schemas[c.schema_id].encoding != "ros2msg":
+            fail(f"{c.topic}: encoding {c.message_encoding} / {summary.schemas[c.schema_id].encoding}")
+    counts, images, children, last = {}, [], {}, -1
+    for schema, channel, message in reader.iter_messages(log_time_order=False):
+        if message.log_time < last:
+            fail(f"log time {message.log_time} after {last} on {channel.topic}")
+        last = message.log_time
+        counts[channel.topic] = counts.get(channel.topic, 0) + 1
+        m = store.deserialize_cdr(message.data, schema.name)
+        if channel.topic == "/camera/image_raw":
+            if m.encoding != "mono8" or len(m.data) != m.width * m.height or m.step != m.width:
+                fail(f"image {m.width}x{m.height} {m.encoding} with {len(m.data)} bytes")
+            stamp = m.header.stamp.sec * 10**9 + m.header.stamp.nanosec
+            images.append((message.log_time, stamp, int(m.data.max())))
+        elif channel.topic == "/tf" and not children:
+            children = {t.child_frame_id: t.header.frame_id for t in m.transforms}
+    if len(images) != len(times):
+        fail(f"{len(images)} images for {len(times)} steps")
+    for (log_time, stamp, _), t in zip(images, times):
+        if abs(log_time - t * 1e9) > 1.0 or stamp != log_time:
+            fail(f"image at {log_time} ns for the step at {t} s (stamp {stamp})")
+    if not any(peak > 0 for _, _, peak in images):
+        fail("every image is black")
+    frame, chain = "camera", ["camera"]
+    while frame in children:
+        frame = children[frame]
+        chain.append(frame)
+    if chain[-1] != "world" or "target" not in children:
+        fail(f"frame tree: camera -> {' -> '.join(chain[1:])}; target {'in' if 'target' in children else 'missing'}")
+    print(f"{mcap_path}: profile ros2, {len(channels)} channels, {sum(counts.values())} messages, each decoded from CDR")
+    for topic in sorted(counts):
+        print(f"  {topic:24} {EXPECTED_ROS2[topic]:32} {counts[topic]}")
     print(f"  {len(images)} images for {len(times)} steps, log times non-decreasing, t = {times[0]:.2f}..{times[-1]:.2f} s")
     print(f"  frames: {' -> '.join(chain)}; world -> target")
 
