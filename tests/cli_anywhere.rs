@@ -133,7 +133,10 @@ fn mcap_of_a_run(profile: &str) -> (Vec<u64>, Vec<Frames>, Vec<Vec<f64>>, Vec<St
                 step.insert(v["child_frame_id"].as_str().unwrap().into(), (v["parent_frame_id"].as_str().unwrap().into(), p));
             }
             ("ros2", "/camera/image_raw") => {
-                assert_eq!((schema.name.as_str(), schema.encoding.as_str(), m.channel.message_encoding.as_str()), ("sensor_msgs/msg/Image", "ros2msg", "cdr"));
+                assert_eq!(
+                    (schema.name.as_str(), schema.encoding.as_str(), m.channel.message_encoding.as_str()),
+                    ("sensor_msgs/msg/Image", "ros2msg", "cdr")
+                );
                 let img: Image = from_cdr(&m.data).unwrap();
                 assert_eq!((img.encoding.as_str(), img.width, img.height, img.data.len()), ("mono8", 656, 494, 656 * 494));
                 assert_eq!(img.header.stamp.nanos(), m.log_time);

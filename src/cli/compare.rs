@@ -2,7 +2,7 @@
 
 use super::source::{Imaging, SERVO_SUPERSAMPLE};
 use crate::report::figures::{MethodRun, write_task_figures};
-use crate::report::{McapOut, RecordFormat, mcap_scene, run_to_dir_with};
+use crate::report::{McapOut, RecordFormat, mcap_scene, open_records, run_to_dir_with};
 use anyhow::{Context, Result};
 use moment_servo_core::servo::log::Summary;
 use moment_servo_core::servo::{Method, Step};
@@ -75,7 +75,8 @@ fn one(scene_path: &Path, method: Method, args: &Args) -> (Cell, Vec<Step>) {
             .then(|| McapOut { path: dir.join("run.mcap"), format: RecordFormat::McapRos2, scene: mcap_scene(scene, method) })
             .into_iter()
             .collect();
-        let (summary, _, steps) = run_to_dir_with(&servo, &mut plant, &scene.name, &scene.desired.c_t_o, Some(&images), &dir, mcap)
+        let sinks = open_records(mcap).with_context(|| format!("writing {}", dir.display()))?;
+        let (summary, _, steps) = run_to_dir_with(&servo, &mut plant, &scene.name, &scene.desired.c_t_o, Some(&images), &dir, sinks)
             .with_context(|| format!("writing {}", dir.display()))?;
         Ok((summary, steps))
     })();

@@ -9,6 +9,7 @@ mod inspect;
 mod keygen;
 #[cfg(feature = "sim")]
 mod render;
+mod ros2;
 mod run;
 mod serve_arm;
 #[cfg(feature = "sim")]
@@ -82,6 +83,8 @@ enum Command {
     /// The simulated arm and camera of a scene behind the hardware interfaces (UDP arm server, TCP camera); prints their addresses.
     #[cfg(feature = "sim")]
     ServeSim(serve_sim::Args),
+    /// The servo as a ROS 2 node (feature `ros2`): image, CameraInfo and /joint_states in, joint velocities or a camera twist out; log to --out (default out/ros2).
+    Ros2(ros2::Args),
     /// The arm server over a real arm's joint driver (--driver ur://HOST: a UR e-Series over RTDE); prints its address.
     ServeArm(serve_arm::Args),
     /// Servo runs from random initial poses (free camera): success rates, times, maps to --out (default out/sweep); shardable.
@@ -109,6 +112,7 @@ pub fn main() -> ExitCode {
         #[cfg(feature = "sim")]
         Command::ServeSim(args) => serve_sim::run(args),
         Command::ServeArm(args) => serve_arm::run(args),
+        Command::Ros2(args) => ros2::run(args),
         Command::Sweep(args) => sweep::run(args),
         Command::Merge(args) => sweep::merge(args),
         Command::Keygen(args) => keygen::run(args),

@@ -236,7 +236,8 @@ mod sim {
                 scene: crate::report::mcap_scene(scene, method),
             })
             .collect();
-        crate::report::run_to_dir_with(servo, &mut plant, &scene.name, &scene.desired.c_t_o, images, out, mcap)
+        let sinks = crate::report::open_records(mcap)?;
+        crate::report::run_to_dir_with(servo, &mut plant, &scene.name, &scene.desired.c_t_o, images, out, sinks)
             .map(|(summary, warnings, _)| (summary, warnings))
             .with_context(|| format!("writing the results to {}", out.display()))
     }
@@ -270,7 +271,7 @@ mod hardware {
 }
 
 #[cfg(feature = "hardware")]
-mod hardware {
+pub(crate) mod hardware {
     use super::*;
     use crate::report::run_to_dir;
     use moment_servo_arm::Arm;
@@ -426,7 +427,7 @@ mod hardware {
     /// blur at the desired depth, 3 sigma (at least 2 pixels) plus one, as
     /// the realistic camera segments its own frames (a real cell's pipeline
     /// is configured for its lens alike).
-    fn frame_pipeline(m: &moment_servo_vision::sensor::SensorModel, scene: &Scene) -> PipelineConfig {
+    pub(crate) fn frame_pipeline(m: &moment_servo_vision::sensor::SensorModel, scene: &Scene) -> PipelineConfig {
         let mut cfg = PipelineConfig::new(m.dark_level_dn, m.max_dn());
         cfg.distortion = m.distortion;
         cfg.correct_distortion = m.correct_distortion;

@@ -79,50 +79,81 @@ pub enum RecordFormat {
     Rosbag2,
 }
 
-/// A record being written, one step at a time.
-enum Record<'a> {
+/// What takes a run's steps as they come: a record of the run (the MCAP,
+/// the rosbag2 folder) or a live output (the ROS 2 node's topics).
+pub trait StepSink {
+    /// One step; `image` is the step's frame imaged at its pose where the
+    /// source gives no segmented frame.
+    fn step(
+        &mut self,
+        s: &Step,
+        image: Option<&image::GrayImage>,
+        segmented: Option<&moment_servo_core::source::SegmentedImage>,
+    ) -> Result<(), String>;
+    /// The end of the run: a line saying what was written.
+    fn finish(self: Box<Self>) -> Result<String, String>;
+}
+
+/// Opens each record of `outs` as a [`StepSink`].
+pub fn open_records<'a>(outs: Vec<McapOut<'a>>) -> std::io::Result<Vec<Box<dyn StepSink + 'a>>> {
+    let mut v: Vec<Box<dyn StepSink + 'a>> = Vec::new();
+    for m in outs {
+        v.push(Box::new(Record::create(m).map_err(std::io::Error::other)?));
+    }
+    Ok(v)
+}
+
+/// A record being written, one step at a time, and its path.
+struct Record<'a>(RecordKind<'a>, PathBuf);
+
+enum RecordKind<'a> {
     Json(mcap::McapLog<'a>),
     Ros2(ros2::Ros2Log<'a>),
 }
 
 impl<'a> Record<'a> {
-    fn create(m: McapOut<'a>) -> Result<(Self, PathBuf), String> {
+    fn create(m: McapOut<'a>) -> Result<Self, String> {
         let path = m.path.clone();
         let err = |e: &dyn std::fmt::Display| format!("{}: {e}", path.display());
         let r = match m.format {
-            RecordFormat::McapJson => Record::Json(mcap::McapLog::create(&m.path, m.scene).map_err(|e| err(&e))?),
+            RecordFormat::McapJson => RecordKind::Json(mcap::McapLog::create(&m.path, m.scene).map_err(|e| err(&e))?),
             RecordFormat::McapRos2 => {
-                Record::Ros2(ros2::Ros2Log::new(crate::ros2::bag::BagWriter::create_mcap(&m.path).map_err(|e| err(&e))?, m.scene))
+                RecordKind::Ros2(ros2::Ros2Log::new(crate::ros2::bag::BagWriter::create_mcap(&m.path).map_err(|e| err(&e))?, m.scene))
             }
             RecordFormat::Rosbag2 => {
-                Record::Ros2(ros2::Ros2Log::new(crate::ros2::bag::BagWriter::create_rosbag(&m.path).map_err(|e| err(&e))?, m.scene))
+                RecordKind::Ros2(ros2::Ros2Log::new(crate::ros2::bag::BagWriter::create_rosbag(&m.path).map_err(|e| err(&e))?, m.scene))
             }
         };
-        Ok((r, m.path))
+        Ok(Record(r, m.path))
     }
+}
 
+impl StepSink for Record<'_> {
     fn step(
         &mut self,
         s: &Step,
         img: Option<&image::GrayImage>,
         seg: Option<&moment_servo_core::source::SegmentedImage>,
     ) -> Result<(), String> {
-        match self {
-            Record::Json(m) => m.step(s, img, seg).map_err(|e| e.to_string()),
-            Record::Ros2(m) => m.step(s, img, seg).map_err(|e| e.to_string()),
-        }
+        let r = match &mut self.0 {
+            RecordKind::Json(m) => m.step(s, img, seg).map_err(|e| e.to_string()),
+            RecordKind::Ros2(m) => m.step(s, img, seg).map_err(|e| e.to_string()),
+        };
+        r.map_err(|e| format!("{}: {e}", self.1.display()))
     }
 
     /// Closes the record; a line saying what it holds.
-    fn finish(self, path: &Path) -> Result<String, String> {
+    fn finish(self: Box<Self>) -> Result<String, String> {
+        let Record(kind, path) = *self;
         let bytes = |p: &Path| std::fs::metadata(p).map(|m| m.len()).unwrap_or(0) as f64 / 1e6;
-        match self {
-            Record::Json(m) => {
-                let stats = m.finish().map_err(|e| e.to_string())?;
-                Ok(format!("mcap: {} ({} steps, {} messages, {:.1} MB)", path.display(), stats.steps, stats.messages, bytes(path)))
+        let err = |e: &dyn std::fmt::Display| format!("{}: {e}", path.display());
+        match kind {
+            RecordKind::Json(m) => {
+                let stats = m.finish().map_err(|e| err(&e))?;
+                Ok(format!("mcap: {} ({} steps, {} messages, {:.1} MB)", path.display(), stats.steps, stats.messages, bytes(&path)))
             }
-            Record::Ros2(m) => {
-                let stats = m.finish().map_err(|e| e.to_string())?;
+            RecordKind::Ros2(m) => {
+                let stats = m.finish().map_err(|e| err(&e))?;
                 Ok(format!(
                     "ros2: {} ({} topics, {} messages, {:.1} MB)",
                     stats.path.display(),
@@ -135,8 +166,9 @@ impl<'a> Record<'a> {
     }
 }
 
-/// [`run_to_dir`], and with `mcap` the run as an MCAP file too: each step's
-/// camera image rendered by `images` at the step's true pose. Returns the
+/// [`run_to_dir`], and each step to `sinks` too (the run's records,
+/// [`open_records`]): each step's camera image the frame the source
+/// segmented, or rendered by `images` at the step's true pose. Returns the
 /// steps as well, for figures over several runs.
 pub fn run_to_dir_with(
     servo: &Servo,
@@ -145,14 +177,11 @@ pub fn run_to_dir_with(
     cd_t_o: &Isometry3<f64>,
     images: Option<&dyn ImageSource>,
     out: &Path,
-    mcap: Vec<McapOut<'_>>,
+    mut sinks: Vec<Box<dyn StepSink + '_>>,
 ) -> std::io::Result<(Summary, Vec<String>, Vec<Step>)> {
     std::fs::create_dir_all(out)?;
-    let w_t_o = mcap.first().map(|m| m.scene.w_t_o);
-    let mut records = Vec::new();
-    for m in mcap {
-        records.push(Record::create(m).map_err(std::io::Error::other)?);
-    }
+    // The arm plants' b_T_c is the camera in the world.
+    let w_t_o = plant.b_t_c() * plant.c_t_o();
     let mut record_err: Option<String> = None;
     let n_joints = plant.joints().map_or(0, |(q, _)| q.len());
     let mut log = CsvLog::create(&out.join("log.csv"), n_joints)?;
@@ -174,18 +203,15 @@ pub fn run_to_dir_with(
         if steps.is_empty() {
             seg_initial = servo.source.last_segmented();
         }
-        if let Some(w_t_o) = w_t_o
-            && record_err.is_none()
-        {
-            // The arm plants' b_T_c is the camera in the world.
+        if !sinks.is_empty() && record_err.is_none() {
             let c_t_o = s.b_t_c.inverse() * w_t_o;
             // A source that segments frames gives the frame it segmented;
             // another is imaged at the step's pose.
             let seg = servo.source.last_segmented();
             let img = if seg.is_some() { None } else { images.and_then(|r| r.image(servo.target, &c_t_o).ok()) };
-            for (r, path) in &mut records {
+            for r in &mut sinks {
                 if let Err(e) = r.step(s, img.as_ref(), seg.as_ref()) {
-                    record_err = Some(format!("{}: {e}", path.display()));
+                    record_err = Some(e);
                 }
             }
         }
@@ -201,9 +227,8 @@ pub fn run_to_dir_with(
     if let Some(e) = record_err {
         return Err(std::io::Error::other(e));
     }
-    for (r, path) in records {
-        let line = r.finish(&path).map_err(|e| std::io::Error::other(format!("{}: {e}", path.display())))?;
-        eprintln!("{line}");
+    for r in sinks {
+        eprintln!("{}", r.finish().map_err(std::io::Error::other)?);
     }
     let cam = *servo.source.intrinsics();
     let (names, scale, units) = feature_axes(servo.config.method, cam.px, cam.py);

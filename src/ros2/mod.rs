@@ -4,4 +4,8 @@
 //! (`ros2-client` over RustDDS).
 
 pub mod bag;
+#[cfg(feature = "ros2")]
+pub mod dds;
 pub mod msg;
+#[cfg(feature = "ros2")]
+pub mod node;

@@ -1,0 +1,336 @@
+//! `moment-servo ros2`: the servo as a ROS 2 node (cargo feature `ros2`):
+//! a camera driver's image and `CameraInfo` and `/joint_states` in, the
+//! command out to a velocity `forward_command_controller` (joint
+//! velocities) or MoveIt Servo (the camera's twist), and the servo's
+//! features, errors, estimate, tf and annotated image out (docs/guides/ros2.md).
+//! The log, summary and plots of the run go to `--out` as `run` writes them.
+
+use super::source::Imaging;
+use anyhow::Result;
+use moment_servo_core::servo::Method;
+use std::net::IpAddr;
+use std::path::PathBuf;
+
+/// The DDS side shared by the node and `serve-sim --ros2`.
+#[derive(clap::Args, Clone, Debug)]
+pub struct DdsArgs {
+    /// The ROS domain ID (as `ROS_DOMAIN_ID`).
+    #[arg(long, default_value_t = 0, value_parser = clap::value_parser!(u16).range(0..=232))]
+    pub domain_id: u16,
+    /// The interfaces DDS may use, by address (repeatable). The default keeps
+    /// every participant on loopback; a real cell names its robot network's
+    /// address here.
+    #[arg(long = "interface", value_name = "IP", default_values_t = [IpAddr::from([127, 0, 0, 1])])]
+    pub interfaces: Vec<IpAddr>,
+}
+
+/// Topic names, shared by the node and `serve-sim --ros2`.
+#[derive(clap::Args, Clone, Debug)]
+pub struct TopicArgs {
+    /// The camera's image (sensor_msgs/Image, mono8 or mono16; sensor-data QoS).
+    #[arg(long, default_value = "/camera/image_raw")]
+    pub image_topic: String,
+    /// The camera's calibration (sensor_msgs/CameraInfo: K, D plumb_bob, size).
+    #[arg(long, default_value = "/camera/camera_info")]
+    pub camera_info_topic: String,
+    /// The arm's joint states (sensor_msgs/JointState, read by joint name).
+    #[arg(long, default_value = "/joint_states")]
+    pub joint_states_topic: String,
+    /// Joint velocities (std_msgs/Float64MultiArray, the robot model's joint
+    /// order, rad/s; reliable QoS): a velocity forward_command_controller's topic.
+    #[arg(long, default_value = "/forward_velocity_controller/commands")]
+    pub joint_command_topic: String,
+}
+
+#[derive(clap::Args)]
+pub struct Args {
+    /// The scene: a TOML file, or a shipped task by name (task1..task4): the
+    /// target, the desired view, the robot model and its limits.
+    #[arg(default_value = "task1")]
+    pub scene: PathBuf,
+    /// The servo method.
+    #[arg(long, value_parser = super::choice::<Method>(), default_value = "nn")]
+    pub method: Method,
+    /// The arm: a shipped robot (puma260, ur5e) or a robot file (robots/NAME.toml).
+    #[arg(long, value_name = "NAME|FILE.toml")]
+    pub robot: Option<PathBuf>,
+    /// The tilt network: a file, or a shipped network by name.
+    #[arg(long, value_name = "NET.json")]
+    pub net: Option<PathBuf>,
+    /// Output directory: log.csv, summary.json and the plots, as `run` writes them.
+    #[arg(long, default_value = "out/ros2")]
+    pub out: PathBuf,
+    /// How the desired view is imaged (the scene's model).
+    #[arg(long, value_parser = super::choice::<Imaging>(), default_value = "auto")]
+    pub renderer: Imaging,
+    /// Segment with Otsu's defaults and the CameraInfo's distortion, not the
+    /// scene's camera model (a camera the scene does not describe).
+    #[arg(long)]
+    pub ideal_camera: bool,
+    #[command(flatten)]
+    pub dds: DdsArgs,
+    #[command(flatten)]
+    pub topics: TopicArgs,
+    /// What the command is: `joint-velocity` (Float64MultiArray on
+    /// --joint-command-topic) or `twist` (TwistStamped in the camera frame on
+    /// --twist-command-topic, for MoveIt Servo).
+    #[arg(long, value_enum, default_value = "joint-velocity")]
+    pub command: Command,
+    /// The camera twist command (geometry_msgs/TwistStamped; reliable QoS).
+    #[arg(long, default_value = "/servo_node/delta_twist_cmds")]
+    pub twist_command_topic: String,
+    /// The prefix of the servo's own topics: features, error, estimate,
+    /// truth, twist, image_annotated.
+    #[arg(long, default_value = "/servo")]
+    pub output_prefix: String,
+    /// The camera's optical frame (the twist's and tf's frame); default: the
+    /// CameraInfo's frame_id, else `camera`.
+    #[arg(long)]
+    pub camera_frame: Option<String>,
+    /// Zero velocity when no image has come for this long, ms.
+    #[arg(long, default_value_t = 200)]
+    pub image_timeout_ms: u64,
+    /// Zero velocity when /joint_states has been silent this long, ms.
+    #[arg(long, default_value_t = 200)]
+    pub joint_timeout_ms: u64,
+    /// How long to wait for the first CameraInfo and joint state, s.
+    #[arg(long, default_value_t = 10.0)]
+    pub startup_timeout_s: f64,
+    /// A safe stop when a frame is older than this as its command leaves (received to published), ms.
+    #[arg(long, default_value_t = 250.0)]
+    pub max_latency_ms: f64,
+    /// Also record the run as a rosbag2 folder (as `run --rosbag`).
+    #[arg(long, value_name = "DIR")]
+    pub rosbag: Option<PathBuf>,
+}
+
+#[derive(Clone, Copy, PartialEq, Eq, Debug, clap::ValueEnum)]
+pub enum Command {
+    JointVelocity,
+    Twist,
+}
+
+#[cfg(not(feature = "ros2"))]
+pub fn run(_: Args) -> Result<()> {
+    anyhow::bail!("this build has no ROS 2 node: build with `cargo build --release --features ros2`")
+}
+
+#[cfg(feature = "ros2")]
+pub use node::run;
+
+#[cfg(feature = "ros2")]
+mod node {
+    use super::*;
+    use crate::report::{McapOut, RecordFormat, StepSink, mcap_scene, open_records, run_to_dir_with};
+    use crate::ros2::dds::{self, Network};
+    use crate::ros2::msg::{CameraInfo, Float64MultiArray, Image, JointState, TfMessage, TwistStamped};
+    use crate::ros2::node::{CommandKind, CommandOut, Counters, Outputs, RosArm, RosCamera, spawn_watchdog};
+    use anyhow::{Context, bail};
+    use moment_servo_arm::arm_plant::ArmPlant;
+    use moment_servo_arm::frame_source::FrameSource;
+    use moment_servo_core::camera::Intrinsics;
+    use moment_servo_core::servo::{Servo, TiltEstimator};
+    use moment_servo_vision::lens::Distortion;
+    use moment_servo_vision::sensor::CameraModel;
+    use moment_servo_workbench::resolve;
+    use moment_servo_workbench::scene::Scene;
+    use std::sync::Arc;
+    use std::sync::atomic::{AtomicBool, Ordering};
+    use std::time::{Duration, Instant};
+
+    /// Intrinsics and distortion of a CameraInfo: px = K[0], py = K[4],
+    /// u0 = K[2], v0 = K[5]; D as plumb_bob (k1 k2 p1 p2 k3), none when empty.
+    pub fn intrinsics_of(ci: &CameraInfo) -> Result<(Intrinsics, Distortion)> {
+        let k = &ci.k;
+        if !(k[0] > 0.0 && k[4] > 0.0 && k.iter().all(|v| v.is_finite()) && ci.width > 0 && ci.height > 0) {
+            bail!("CameraInfo: K = {k:?} at {} x {}: no pinhole camera", ci.width, ci.height);
+        }
+        let d = match ci.d.as_slice() {
+            [] => Distortion::NONE,
+            d if matches!(ci.distortion_model.as_str(), "plumb_bob" | "rational_polynomial") => {
+                Distortion::from_opencv(d).with_context(|| format!("CameraInfo: D = {d:?}"))?
+            }
+            _ => bail!("CameraInfo: distortion model `{}` (the node reads plumb_bob)", ci.distortion_model),
+        };
+        Ok((Intrinsics { width: ci.width, height: ci.height, px: k[0], py: k[4], u0: k[2], v0: k[5] }, d))
+    }
+
+    /// The first message of `sub` within `timeout`, polling every [`crate::ros2::node::POLL`].
+    fn first<M: for<'de> serde::Deserialize<'de> + 'static>(
+        sub: &ros2_client::dds::Subscription<M>,
+        timeout: Duration,
+        what: &str,
+        stop: &AtomicBool,
+    ) -> Result<M> {
+        let start = Instant::now();
+        while start.elapsed() < timeout && !stop.load(Ordering::SeqCst) {
+            if let Some((m, _)) = sub.take().map_err(|e| anyhow::anyhow!("reading {what}: {e:?}"))? {
+                return Ok(m);
+            }
+            std::thread::sleep(crate::ros2::node::POLL);
+        }
+        bail!("no {what} within {timeout:?}")
+    }
+
+    fn ms_stats(mut v: Vec<f64>) -> Option<(f64, f64, f64)> {
+        if v.is_empty() {
+            return None;
+        }
+        v.sort_by(f64::total_cmp);
+        let at = |p: usize| v[(v.len() - 1) * p / 100];
+        Some((at(50), at(99), v[v.len() - 1]))
+    }
+
+    pub fn run(args: Args) -> Result<()> {
+        let scene = Scene::open_on(&args.scene, args.robot.as_deref())?;
+        let (src, images_desc) =
+            super::super::source::scene_source(args.renderer, &scene, super::super::source::SERVO_SUPERSAMPLE, args.ideal_camera)?;
+        let est = super::super::run::estimator(args.method, &scene, args.net.as_deref())?;
+        let mut servo = Servo::new(
+            scene.servo_config(args.method),
+            &scene.target,
+            src.as_ref(),
+            est.as_ref().map(|e| e as &dyn TiltEstimator),
+            &scene.desired.c_t_o,
+        )?;
+        if !(args.max_latency_ms.is_finite() && args.max_latency_ms > 0.0) {
+            bail!("--max-latency-ms must be a positive number of milliseconds, got {}", args.max_latency_ms);
+        }
+        if !(args.startup_timeout_s.is_finite() && (0.0..=600.0).contains(&args.startup_timeout_s)) {
+            bail!("--startup-timeout-s must be between 0 and 600, got {}", args.startup_timeout_s);
+        }
+        servo.config.stop.max_latency_s = Some(args.max_latency_ms / 1e3);
+        let startup = Duration::from_secs_f64(args.startup_timeout_s);
+        eprintln!("desired view: {images_desc}");
+
+        let stop = Arc::new(AtomicBool::new(false));
+        {
+            let stop = stop.clone();
+            ctrlc::set_handler(move || stop.store(true, Ordering::SeqCst)).context("installing the Ctrl-C handler")?;
+        }
+        let net = Network { domain_id: args.dds.domain_id, only: args.dds.interfaces.clone() };
+        let mut node = dds::node("moment_servo", &net)?;
+        let t = &args.topics;
+        let info_sub = dds::subscription::<CameraInfo>(&mut node, &t.camera_info_topic, dds::reliable())?;
+        let image_sub = dds::subscription::<Image>(&mut node, &t.image_topic, dds::sensor_data())?;
+        let js_sub = dds::subscription::<JointState>(&mut node, &t.joint_states_topic, dds::reliable())?;
+        let p = |name: &str| format!("{}/{name}", args.output_prefix.trim_end_matches('/'));
+        let kind = match args.command {
+            Command::JointVelocity => CommandKind::JointVelocity,
+            Command::Twist => CommandKind::Twist,
+        };
+        let joint_pub = match kind {
+            CommandKind::JointVelocity => Some(dds::publisher::<Float64MultiArray>(&mut node, &t.joint_command_topic, dds::reliable())?),
+            CommandKind::Twist => None,
+        };
+        let twist_cmd = match kind {
+            CommandKind::Twist => Some(dds::publisher::<TwistStamped>(&mut node, &args.twist_command_topic, dds::reliable())?),
+            CommandKind::JointVelocity => None,
+        };
+        eprintln!(
+            "ros2: domain {}, interfaces {:?}; waiting for {} and {} ({:?} at most)",
+            net.domain_id, net.only, t.camera_info_topic, t.joint_states_topic, startup
+        );
+        let info = first(&info_sub, startup, &t.camera_info_topic, &stop)?;
+        let (cam, distortion) = intrinsics_of(&info)?;
+        let camera_frame = args
+            .camera_frame
+            .clone()
+            .unwrap_or_else(|| if info.header.frame_id.is_empty() { "camera".into() } else { info.header.frame_id.clone() });
+        eprintln!(
+            "camera: {} x {}, px {:.1} py {:.1} u0 {:.1} v0 {:.1}, frame `{camera_frame}`; command: {:?}",
+            cam.width, cam.height, cam.px, cam.py, cam.u0, cam.v0, kind
+        );
+
+        let counters = Arc::new(Counters::default());
+        let out = Arc::new(CommandOut::new(kind, joint_pub, twist_cmd, scene.robot.dof(), &camera_frame, counters.clone()));
+        let watchdog_stop = Arc::new(AtomicBool::new(false));
+        let watchdog = spawn_watchdog(out.clone(), watchdog_stop.clone()).context("starting the command watchdog")?;
+        let arm = RosArm::new(
+            js_sub,
+            out.clone(),
+            scene.robot.clone(),
+            Duration::from_millis(args.joint_timeout_ms.max(1)),
+            startup,
+            counters.clone(),
+        );
+        let camera = RosCamera::new(image_sub, Duration::from_millis(args.image_timeout_ms.max(1)), stop.clone(), counters.clone());
+        let mut frames = FrameSource::new(Box::new(camera), cam);
+        frames.distortion = distortion;
+        let model = match resolve::camera_model(&scene, args.renderer, args.ideal_camera) {
+            CameraModel::Realistic(m) => Some(m),
+            CameraModel::Ideal => None,
+        };
+        if let Some(m) = &model {
+            frames.config = Some(super::super::run::hardware::frame_pipeline(m, &scene));
+        }
+        let mut plant =
+            ArmPlant::new(Box::new(arm), scene.robot.clone(), scene.w_t_b, scene.w_t_o).context("the arm's first joint state")?;
+        let c = moment_servo_core::servo::Plant::c_t_o(&plant).translation.vector;
+        if c.z > 0.0 {
+            let q = distortion.project(&cam, moment_servo_core::camera::NormalizedPoint::new(c.x / c.z, c.y / c.z));
+            frames.seed_px = Some((q.u, q.v));
+        }
+        servo.source = &frames;
+
+        let (names, _, _) = crate::report::feature_axes(args.method, cam.px, cam.py);
+        let outputs = Outputs {
+            features: dds::publisher(&mut node, &p("features"), dds::reliable())?,
+            error: dds::publisher(&mut node, &p("error"), dds::reliable())?,
+            estimate: dds::publisher(&mut node, &p("estimate"), dds::reliable())?,
+            truth: dds::publisher(&mut node, &p("truth"), dds::reliable())?,
+            twist: match kind {
+                CommandKind::JointVelocity => Some(dds::publisher(&mut node, &p("twist"), dds::reliable())?),
+                CommandKind::Twist => None,
+            },
+            tf: dds::publisher::<TfMessage>(&mut node, "/tf", dds::reliable())?,
+            annotated: dds::publisher(&mut node, &p("image_annotated"), dds::sensor_data())?,
+            camera_frame: camera_frame.clone(),
+            target: &scene.target,
+            cam,
+            feature_names: names,
+            w_t_o: scene.w_t_o,
+            start: Instant::now(),
+            published: 0,
+        };
+        let mut sinks: Vec<Box<dyn StepSink + '_>> = vec![Box::new(outputs)];
+        if let Some(dir) = &args.rosbag {
+            let mut ms = mcap_scene(&scene, args.method);
+            ms.cam = cam;
+            sinks.extend(open_records(vec![McapOut { path: dir.clone(), format: RecordFormat::Rosbag2, scene: ms }])?);
+        }
+        let t0 = Instant::now();
+        let result = run_to_dir_with(&servo, &mut plant, &scene.name, &scene.desired.c_t_o, None, &args.out, sinks);
+        // Whatever ended the run: zero velocity, again, and the watchdog off.
+        let _ = out.zero();
+        watchdog_stop.store(true, Ordering::SeqCst);
+        let _ = watchdog.join();
+        let (summary, warnings, steps) = result.with_context(|| format!("writing the results to {}", args.out.display()))?;
+        for w in &warnings {
+            eprintln!("warning: {w}");
+        }
+        let lat: Vec<f64> = steps.iter().filter(|s| s.latency_s > 0.0).map(|s| s.latency_s * 1e3).collect();
+        let c = &counters;
+        println!(
+            "ros2: {} ({}) after {:.2} s ({} steps): final pose error {:.3} mm {:.3} deg, feature error {:?}; frames received {}, joint states {}, commands sent {}, zero commands {}",
+            summary.outcome,
+            summary.detail,
+            t0.elapsed().as_secs_f64(),
+            steps.len(),
+            summary.final_pose_error_mm,
+            summary.final_pose_error_deg,
+            summary.final_feature_error,
+            c.frames_received.load(Ordering::Relaxed),
+            c.joint_states_received.load(Ordering::Relaxed),
+            c.commands_sent.load(Ordering::Relaxed),
+            c.zeros_sent.load(Ordering::Relaxed)
+        );
+        if let Some((med, p99, max)) = ms_stats(lat) {
+            println!("ros2: latency image received to command published: median {med:.2} ms, p99 {p99:.2} ms, max {max:.2} ms");
+        }
+        if stop.load(Ordering::SeqCst) {
+            eprintln!("ros2: stopped by Ctrl-C; zero velocity sent");
+        }
+        Ok(())
+    }
+}
