@@ -228,34 +228,11 @@ impl Served {
         let t_cap = self.last_capture.map_or(t_cap, |l| t_cap.max(l));
         self.last_capture = Some(t_cap);
         let c_t_o = self.pose_at(t_cap)?;
-        let frame = match &self.imaging {
-            SimImaging::Ideal(r) => {
-                let img = r.render(&self.target, &c_t_o).unwrap_or_else(|_| {
-                    let cam = r.intrinsics();
-                    image::GrayImage::new(cam.width, cam.height)
-                });
-                let (w, h) = img.dimensions();
-                Frame::new(w, h, Pixels::Mono8(img.into_raw()), 8, t_cap, k).ok()?
-            }
-            SimImaging::Realistic(cam) => {
-                let poses = self.exposure_poses(cam, t_cap, &c_t_o);
-                let cam_px = *cam.intrinsics();
-                match cam.render(&self.target, &poses, None, k) {
-                    Ok(f) => mono8(f, t_cap)?,
-                    // A view the model cannot render (the target behind the
-                    // camera): a dark frame, which the pipeline reads as lost.
-                    Err(_) => Frame::new(
-                        cam_px.width,
-                        cam_px.height,
-                        Pixels::Mono8(vec![0; cam_px.width as usize * cam_px.height as usize]),
-                        8,
-                        t_cap,
-                        k,
-                    )
-                    .ok()?,
-                }
-            }
+        let poses = match &self.imaging {
+            SimImaging::Realistic(cam) => self.exposure_poses(cam, t_cap, &c_t_o),
+            SimImaging::Ideal(_) => vec![c_t_o],
         };
+        let frame = render_frame(&self.imaging, &self.target, &poses, k, t_cap)?;
         if self.timing.slow_every > 0 && k.is_multiple_of(self.timing.slow_every) {
             std::thread::sleep(self.timing.slow);
         }
@@ -282,6 +259,40 @@ impl Served {
             return vec![*c_t_o];
         }
         (0..m).filter_map(|j| t_cap.checked_sub(exposure.mul_f64((j as f64 + 0.5) / m as f64)).and_then(|t| self.pose_at(t))).collect()
+    }
+}
+
+/// Frame `k` of `target` at `poses` (c_T_o at the capture first, then the
+/// poses over the exposure for the realistic camera), dated `t_cap`: the
+/// ideal camera's coverage as Mono8, or the realistic camera's frame (Mono8
+/// when of at most 8 bits); a view the model cannot render (the target
+/// behind the camera) is a dark frame, which the pipeline reads as lost.
+pub fn render_frame(imaging: &SimImaging, target: &Target, poses: &[Isometry3<f64>], k: u64, t_cap: Instant) -> Option<Frame> {
+    let c_t_o = poses.first()?;
+    match imaging {
+        SimImaging::Ideal(r) => {
+            let img = r.render(target, c_t_o).unwrap_or_else(|_| {
+                let cam = r.intrinsics();
+                image::GrayImage::new(cam.width, cam.height)
+            });
+            let (w, h) = img.dimensions();
+            Frame::new(w, h, Pixels::Mono8(img.into_raw()), 8, t_cap, k).ok()
+        }
+        SimImaging::Realistic(cam) => {
+            let cam_px = *cam.intrinsics();
+            match cam.render(target, poses, None, k) {
+                Ok(f) => mono8(f, t_cap),
+                Err(_) => Frame::new(
+                    cam_px.width,
+                    cam_px.height,
+                    Pixels::Mono8(vec![0; cam_px.width as usize * cam_px.height as usize]),
+                    8,
+                    t_cap,
+                    k,
+                )
+                .ok(),
+            }
+        }
     }
 }
 

@@ -6,6 +6,8 @@
 
 pub mod camera;
 pub mod driver;
+#[cfg(feature = "ros2")]
+pub mod ros2;
 // `serve-sim --emulate ur`: the arm behind a UR controller's own interfaces.
 pub mod ur;
 

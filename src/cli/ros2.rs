@@ -40,6 +40,17 @@ pub struct TopicArgs {
     /// order, rad/s; reliable QoS): a velocity forward_command_controller's topic.
     #[arg(long, default_value = "/forward_velocity_controller/commands")]
     pub joint_command_topic: String,
+    /// The image topic's QoS: `sensor-data` (best effort, keep last 5, as camera
+    /// drivers publish) or `reliable` (keep last 10); both ends must agree.
+    #[arg(long, value_enum, default_value = "sensor-data")]
+    pub image_qos: ImageQos,
+}
+
+/// The image topic's QoS (the CLI's names; `crate::ros2::dds::ImageQos` with feature `ros2`).
+#[derive(Clone, Copy, PartialEq, Eq, Debug, clap::ValueEnum)]
+pub enum ImageQos {
+    SensorData,
+    Reliable,
 }
 
 #[derive(clap::Args)]
@@ -99,6 +110,9 @@ pub struct Args {
     /// A safe stop when a frame is older than this as its command leaves (received to published), ms.
     #[arg(long, default_value_t = 250.0)]
     pub max_latency_ms: f64,
+    /// Stop (not converged) after this long, s; default: the scene's limit.
+    #[arg(long, value_name = "S")]
+    pub max_time_s: Option<f64>,
     /// Also record the run as a rosbag2 folder (as `run --rosbag`).
     #[arg(long, value_name = "DIR")]
     pub rosbag: Option<PathBuf>,
@@ -155,6 +169,14 @@ mod node {
         Ok((Intrinsics { width: ci.width, height: ci.height, px: k[0], py: k[4], u0: k[2], v0: k[5] }, d))
     }
 
+    /// The QoS profile of the CLI's image QoS.
+    fn image_qos(q: ImageQos) -> ros2_client::QosProfile {
+        match q {
+            ImageQos::SensorData => dds::ImageQos::SensorData.profile(),
+            ImageQos::Reliable => dds::ImageQos::Reliable.profile(),
+        }
+    }
+
     /// The first message of `sub` within `timeout`, polling every [`crate::ros2::node::POLL`].
     fn first<M: for<'de> serde::Deserialize<'de> + 'static>(
         sub: &ros2_client::dds::Subscription<M>,
@@ -200,6 +222,12 @@ mod node {
             bail!("--startup-timeout-s must be between 0 and 600, got {}", args.startup_timeout_s);
         }
         servo.config.stop.max_latency_s = Some(args.max_latency_ms / 1e3);
+        if let Some(t) = args.max_time_s {
+            if !(t.is_finite() && t > 0.0 && t <= 3600.0) {
+                bail!("--max-time-s must be between 0 and 3600 s, got {t}");
+            }
+            servo.config.stop.timeout_s = t;
+        }
         let startup = Duration::from_secs_f64(args.startup_timeout_s);
         eprintln!("desired view: {images_desc}");
 
@@ -212,7 +240,7 @@ mod node {
         let mut node = dds::node("moment_servo", &net)?;
         let t = &args.topics;
         let info_sub = dds::subscription::<CameraInfo>(&mut node, &t.camera_info_topic, dds::reliable())?;
-        let image_sub = dds::subscription::<Image>(&mut node, &t.image_topic, dds::sensor_data())?;
+        let image_sub = dds::subscription::<Image>(&mut node, &t.image_topic, image_qos(t.image_qos))?;
         let js_sub = dds::subscription::<JointState>(&mut node, &t.joint_states_topic, dds::reliable())?;
         let p = |name: &str| format!("{}/{name}", args.output_prefix.trim_end_matches('/'));
         let kind = match args.command {

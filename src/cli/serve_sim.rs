@@ -73,10 +73,29 @@ pub struct Args {
     /// 30002 and 30003, on --bind, a loopback address).
     #[arg(long, value_enum, value_name = "CONTROLLER")]
     emulate: Option<super::serve_ur::Emulate>,
+    /// Serve the cell on ROS 2 instead (feature `ros2`): the camera's image and
+    /// CameraInfo and /joint_states published, joint velocities taken as a
+    /// velocity forward_command_controller takes them (docs/guides/ros2.md).
+    #[arg(long)]
+    ros2: bool,
+    #[command(flatten)]
+    dds: super::ros2::DdsArgs,
+    #[command(flatten)]
+    topics: super::ros2::TopicArgs,
+    /// With --ros2: the camera's optical frame, the images' frame_id.
+    #[arg(long, default_value = "camera")]
+    camera_frame: String,
+    /// With --ros2: the camera stops publishing after this many seconds (a
+    /// stalled image stream); the cell reports when the command went to zero.
+    #[arg(long, value_name = "S")]
+    camera_stops_after_s: Option<f64>,
 }
 
 pub fn run(args: Args) -> Result<()> {
     let scene = Scene::open_on(&args.scene, args.robot.as_deref())?;
+    if args.ros2 {
+        return ros2(&scene, &args);
+    }
     if let Some(controller) = args.emulate {
         if args.key.is_some() || args.insecure || args.arm_port != 0 {
             anyhow::bail!(
@@ -146,4 +165,61 @@ pub fn run(args: Args) -> Result<()> {
         eprintln!("arm: {}\ncounters: {}", s.state.status, s.state.counters);
     }
     Ok(())
+}
+
+/// `serve-sim --ros2`: the cell on ROS 2 until Ctrl-C or `--duration-s`.
+#[cfg(feature = "ros2")]
+fn ros2(scene: &Scene, args: &Args) -> Result<()> {
+    use crate::cell::ros2::{Ros2CellConfig, serve_until_stopped};
+    if args.emulate.is_some() || args.key.is_some() || args.arm_port != 0 || args.camera_port != 0 {
+        anyhow::bail!("--emulate, --key, --arm-port and --camera-port are the other interfaces'; --ros2 serves on DDS");
+    }
+    let secs = |name: &str, v: f64| -> Result<Duration> {
+        if !(v.is_finite() && (0.0..=86_400.0).contains(&v)) {
+            anyhow::bail!("--{name} must be between 0 and 86400 s, got {v}");
+        }
+        Ok(Duration::from_secs_f64(v))
+    };
+    let t = &args.topics;
+    let cfg = Ros2CellConfig {
+        net: crate::ros2::dds::Network { domain_id: args.dds.domain_id, only: args.dds.interfaces.clone() },
+        image_topic: t.image_topic.clone(),
+        camera_info_topic: t.camera_info_topic.clone(),
+        joint_states_topic: t.joint_states_topic.clone(),
+        joint_command_topic: t.joint_command_topic.clone(),
+        camera_frame: args.camera_frame.clone(),
+        image_qos: match t.image_qos {
+            super::ros2::ImageQos::SensorData => crate::ros2::dds::ImageQos::SensorData,
+            super::ros2::ImageQos::Reliable => crate::ros2::dds::ImageQos::Reliable,
+        },
+        ideal_camera: args.ideal_camera,
+        supersample: args.supersample,
+        duration: secs("duration-s", args.duration_s.unwrap_or(86_400.0))?,
+        camera_stops_after: args.camera_stops_after_s.map(|v| secs("camera-stops-after-s", v)).transpose()?,
+    };
+    eprintln!(
+        "serving {} on ROS 2 (domain {}, interfaces {:?}): {} and {} published, joint velocities from {}; Ctrl-C stops",
+        scene.name, cfg.net.domain_id, cfg.net.only, t.image_topic, t.joint_states_topic, t.joint_command_topic
+    );
+    let r = serve_until_stopped(scene, &cfg)?;
+    println!(
+        "serve-sim ros2: {} periods, {} frames published, {} commands received ({} moving, {} refused), largest overrun {:.1} ms",
+        r.periods,
+        r.frames_published,
+        r.commands_received,
+        r.moving_commands,
+        r.commands_refused,
+        r.max_overrun_s * 1e3
+    );
+    if let Some(s) = r.zero_after_stall_s {
+        println!("serve-sim ros2: camera stopped; zero velocity received {:.1} ms after the last image", s * 1e3);
+    } else if cfg.camera_stops_after.is_some() {
+        println!("serve-sim ros2: camera stopped; no zero velocity received after it");
+    }
+    Ok(())
+}
+
+#[cfg(not(feature = "ros2"))]
+fn ros2(_: &Scene, _: &Args) -> Result<()> {
+    anyhow::bail!("this build has no ROS 2: build with `cargo build --release --features ros2`")
 }

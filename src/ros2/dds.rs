@@ -71,6 +71,24 @@ pub fn reliable() -> QosProfile {
         .history(ros2_client::qos::History::KeepLast { depth: 10 })
 }
 
+/// The QoS an image topic is published and read with.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ImageQos {
+    /// [`sensor_data`]: what camera drivers use; a frame with a lost fragment is lost.
+    SensorData,
+    /// [`reliable`]: every fragment repaired, at the cost of latency.
+    Reliable,
+}
+
+impl ImageQos {
+    pub fn profile(self) -> QosProfile {
+        match self {
+            ImageQos::SensorData => sensor_data(),
+            ImageQos::Reliable => reliable(),
+        }
+    }
+}
+
 fn topic_of<M: RosMessage>(node: &mut Node, topic: &str, qos: &QosProfile) -> Result<ros2_client::dds::rustdds::Topic, DdsError> {
     let (ns, base) = match topic.rfind('/') {
         Some(0) | None => ("/", topic.trim_start_matches('/')),

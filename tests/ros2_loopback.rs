@@ -1,0 +1,119 @@
+//! Task 1 end to end on ROS 2: `serve-sim --ros2` and the servo node, each
+//! a DDS participant on loopback only, inside a network namespace of their
+//! own (`unshare -rn`, then `ip link set lo up`), so no datagram can leave
+//! the machine; the namespace's counters (`/proc/net/netstat` IpExt
+//! OutMcastPkts, `/proc/net/snmp` Udp) then show that no multicast datagram
+//! was sent. Also the stall: the camera stops mid-run, and the cell reports
+//! how long after its last image the command went to zero.
+//!
+//! Needs `unshare` (util-linux) and `ip` (iproute2), and user namespaces.
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+fn bin() -> PathBuf {
+    PathBuf::from(env!("CARGO_BIN_EXE_moment-servo"))
+}
+
+fn sandbox(name: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("ms-ros2-{name}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    dir
+}
+
+/// Runs `script` (sh) in a new user and network namespace with only `lo` up;
+/// returns its stdout, which ends with the namespace's counters.
+fn in_namespace(dir: &Path, script: &str) -> String {
+    let full =
+        format!("set -e; ip link set lo up; cd {}; {script}; echo '== counters'; cat /proc/net/netstat /proc/net/snmp", dir.display());
+    let out = Command::new("timeout").args(["300", "unshare", "-rn", "sh", "-c", &full]).output().expect("unshare (util-linux) runs");
+    let stdout = String::from_utf8_lossy(&out.stdout).into_owned();
+    assert!(out.status.success(), "namespace script failed ({}):\n{stdout}\n{}", out.status, String::from_utf8_lossy(&out.stderr));
+    stdout
+}
+
+/// The value of `field` on the `prefix` lines of /proc/net/netstat or snmp
+/// (a header line of names, then a line of values).
+fn counter(text: &str, prefix: &str, field: &str) -> u64 {
+    let lines: Vec<&str> = text.lines().filter(|l| l.starts_with(prefix)).collect();
+    let names: Vec<&str> = lines[0].split_whitespace().collect();
+    let values: Vec<&str> = lines[1].split_whitespace().collect();
+    let k = names.iter().position(|n| *n == field).unwrap_or_else(|| panic!("{prefix} has no {field}"));
+    values[k].parse().unwrap()
+}
+
+/// The number after `key` in `line` (e.g. "frames received 123,").
+fn number_after(text: &str, key: &str) -> f64 {
+    let at = text.find(key).unwrap_or_else(|| panic!("no `{key}` in\n{text}")) + key.len();
+    let rest = text[at..].trim_start();
+    let end = rest.find(|c: char| !(c.is_ascii_digit() || c == '.')).unwrap_or(rest.len());
+    rest[..end].parse().unwrap_or_else(|_| panic!("no number after `{key}` in\n{text}"))
+}
+
+/// The number before `key` in `text` (e.g. "318 commands received").
+fn number_before(text: &str, key: &str) -> f64 {
+    let at = text.find(key).unwrap_or_else(|| panic!("no `{key}` in\n{text}"));
+    let head = text[..at].trim_end();
+    let start = head.rfind(|c: char| !(c.is_ascii_digit() || c == '.')).map_or(0, |k| k + 1);
+    head[start..].parse().unwrap_or_else(|_| panic!("no number before `{key}` in\n{text}"))
+}
+
+const COMMON: &str = "--ideal-camera --image-qos reliable";
+
+#[test]
+fn task1_through_the_node_and_serve_sim_on_loopback_sends_no_multicast() {
+    let dir = sandbox("task1");
+    let b = bin();
+    let b = b.display();
+    let script = format!(
+        "{b} serve-sim task1 --ros2 {COMMON} --duration-s 200 > sim.out 2> sim.err & SIM=$!; \
+         {b} ros2 task1 --method nn {COMMON} --image-timeout-ms 1000 --joint-timeout-ms 1000 --max-time-s 90 --out run --rosbag bag > node.out 2> node.err || true; \
+         kill -INT $SIM; wait $SIM || true; cat node.out sim.out"
+    );
+    let out = in_namespace(&dir, &script);
+    println!("{out}");
+    let node: String = out.lines().filter(|l| l.starts_with("ros2:")).collect::<Vec<_>>().join("\n");
+    let err = std::fs::read_to_string(dir.join("node.err")).unwrap_or_default();
+    assert!(node.contains("ros2: converged"), "the node did not converge:\n{node}\n{err}");
+    let mm = number_after(&node, "final pose error");
+    assert!(mm < 5.0, "final pose error {mm} mm");
+    let frames = number_after(&node, "frames received");
+    let commands = number_after(&node, "commands sent");
+    assert!(frames >= 20.0 && commands >= 20.0, "{frames} frames, {commands} commands");
+    let sim_cmds = number_before(&out, "commands received");
+    assert!(sim_cmds >= commands, "the cell took {sim_cmds} commands of {commands} sent");
+    let mcast = counter(&out, "IpExt:", "OutMcastPkts");
+    let udp_out = counter(&out, "Udp:", "OutDatagrams");
+    println!("multicast datagrams sent: {mcast} (OutMcastPkts; UDP datagrams sent: {udp_out}, all on lo)");
+    assert_eq!(mcast, 0, "a multicast datagram left a participant");
+    assert!(udp_out > 0, "no UDP at all: the counters are not the namespace's");
+    // The node's rosbag2 folder: its metadata and a message per step on the command topic.
+    let meta = std::fs::read_to_string(dir.join("bag/metadata.yaml")).unwrap();
+    assert!(meta.contains("name: /servo/joint_velocity"), "{meta}");
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+#[test]
+fn a_stalled_image_stream_zeroes_the_command_within_the_image_timeout() {
+    let dir = sandbox("stall");
+    let b = bin();
+    let b = b.display();
+    let timeout_ms = 300.0;
+    let script = format!(
+        "{b} serve-sim task1 --ros2 {COMMON} --duration-s 60 --camera-stops-after-s 4 > sim.out 2> sim.err & SIM=$!; \
+         {b} ros2 task1 --method nn {COMMON} --image-timeout-ms {timeout_ms} --joint-timeout-ms 1000 --out run > node.out 2> node.err || true; \
+         sleep 1; kill -INT $SIM; wait $SIM || true; cat node.out sim.out"
+    );
+    let out = in_namespace(&dir, &script);
+    println!("{out}");
+    assert!(out.contains("timed out after 300ms waiting for an image"), "the node did not stop on the stall:\n{out}");
+    let zero_ms = number_after(&out, "zero velocity received");
+    println!("stall: zero velocity {zero_ms:.1} ms after the last image (image timeout {timeout_ms} ms)");
+    // At most the image timeout, plus the step in progress and a period of
+    // the cell, plus scheduling (the watchdog zeroes sooner, once the last
+    // command's 2 to 4 periods of validity are over).
+    assert!(zero_ms <= timeout_ms + 500.0, "zero velocity {zero_ms} ms after the last image");
+    assert_eq!(counter(&out, "IpExt:", "OutMcastPkts"), 0);
+    std::fs::remove_dir_all(&dir).unwrap();
+}
