@@ -29,6 +29,7 @@ const NOTES: &[(&str, &str)] = &[
     ("run", include_str!("usage/run.md")),
     ("compare", include_str!("usage/compare.md")),
     ("serve-sim", include_str!("usage/serve_sim.md")),
+    ("ros2", include_str!("usage/ros2.md")),
     ("sweep", include_str!("usage/sweep.md")),
     ("merge", include_str!("usage/merge.md")),
     ("keygen", include_str!("usage/keygen.md")),
