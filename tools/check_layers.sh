@@ -19,10 +19,10 @@ forbid() {
   done
 }
 ms=(moment-servo moment-servo-core moment-servo-vision moment-servo-workbench moment-servo-sim moment-servo-arm moment-servo-py)
-heavy=(wgpu rapier3d rapier3d-urdf clap plotters mcap pyo3)
+heavy=(wgpu rapier3d rapier3d-urdf clap plotters mcap pyo3 ros2-client rustdds)
 # The link sits next to a real arm: no other crate of the workspace, and
 # nothing of images, parallelism or configuration files.
-forbid moment-servo-link "" "${ms[@]}" image rayon toml yaml-rust2 roxmltree serde_json
+forbid moment-servo-link "" "${ms[@]}" image rayon toml yaml-rust2 roxmltree serde_json ros2-client rustdds
 # The core is the method: no file formats beyond the network's JSON and the
 # camera's TOML, no renderer, physics or command line.
 forbid moment-servo-core "" moment-servo-vision moment-servo-workbench moment-servo-sim moment-servo-arm moment-servo-link \
@@ -30,9 +30,11 @@ forbid moment-servo-core "" moment-servo-vision moment-servo-workbench moment-se
 forbid moment-servo-vision "" moment-servo-workbench moment-servo-sim moment-servo-arm moment-servo-link "${heavy[@]}"
 forbid moment-servo-workbench "" moment-servo-sim moment-servo-arm moment-servo-link "${heavy[@]}"
 # The Python wheel links the simulator and never the arm link.
-forbid moment-servo-sim "" moment-servo-arm moment-servo-link clap plotters pyo3
-forbid moment-servo-py "" moment-servo moment-servo-arm moment-servo-link
+forbid moment-servo-sim "" moment-servo-arm moment-servo-link clap plotters pyo3 ros2-client rustdds
+forbid moment-servo-py "" moment-servo moment-servo-arm moment-servo-link ros2-client rustdds
 # A hardware-only binary carries no simulator or GPU.
-forbid moment-servo "--no-default-features --features hardware" moment-servo-sim wgpu rapier3d
+forbid moment-servo "--no-default-features --features hardware" moment-servo-sim wgpu rapier3d ros2-client rustdds
+# DDS only with the feature that asks for it: the default build links none.
+forbid moment-servo "" ros2-client rustdds
 [[ $fail == 0 ]] && echo "layering: every crate links only what it may"
 exit $fail

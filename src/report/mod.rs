@@ -94,10 +94,14 @@ pub trait StepSink {
     fn finish(self: Box<Self>) -> Result<String, String>;
 }
 
-/// Opens each record of `outs` as a [`StepSink`].
+/// Opens each record of `outs` as a [`StepSink`], creating the folder each
+/// lies in.
 pub fn open_records<'a>(outs: Vec<McapOut<'a>>) -> std::io::Result<Vec<Box<dyn StepSink + 'a>>> {
     let mut v: Vec<Box<dyn StepSink + 'a>> = Vec::new();
     for m in outs {
+        if let Some(dir) = m.path.parent().filter(|d| !d.as_os_str().is_empty()) {
+            std::fs::create_dir_all(dir)?;
+        }
         v.push(Box::new(Record::create(m).map_err(std::io::Error::other)?));
     }
     Ok(v)
