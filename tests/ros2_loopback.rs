@@ -68,7 +68,7 @@ fn task1_through_the_node_and_serve_sim_on_loopback_sends_no_multicast() {
     let b = b.display();
     let script = format!(
         "{b} serve-sim task1 --ros2 {COMMON} --duration-s 200 > sim.out 2> sim.err & SIM=$!; \
-         {b} ros2 task1 --method nn {COMMON} --image-timeout-ms 1000 --joint-timeout-ms 1000 --max-time-s 90 --out run --rosbag bag > node.out 2> node.err || true; \
+         {b} ros2 task1 --method nn {COMMON} --image-timeout-ms 1000 --joint-timeout-ms 1000 --max-time-s 90 --out run --rosbag run/rosbag > node.out 2> node.err || true; \
          kill -INT $SIM; wait $SIM || true; cat node.out sim.out"
     );
     let out = in_namespace(&dir, &script);
@@ -88,9 +88,25 @@ fn task1_through_the_node_and_serve_sim_on_loopback_sends_no_multicast() {
     println!("multicast datagrams sent: {mcast} (OutMcastPkts; UDP datagrams sent: {udp_out}, all on lo)");
     assert_eq!(mcast, 0, "a multicast datagram left a participant");
     assert!(udp_out > 0, "no UDP at all: the counters are not the namespace's");
-    // The node's rosbag2 folder: its metadata and a message per step on the command topic.
-    let meta = std::fs::read_to_string(dir.join("bag/metadata.yaml")).unwrap();
+    // The node's rosbag2 folder: its metadata, and (with MS_ROSBAGS_PYTEST, a
+    // pytest beside the rosbags package) every message decoded by rosbags
+    // against the node's log.csv. The bag's CDR is the serializer's output
+    // for the values the node publishes, the same crate (cdr-encoding) and
+    // types RustDDS puts on the wire.
+    let meta = std::fs::read_to_string(dir.join("run/rosbag/metadata.yaml")).unwrap();
     assert!(meta.contains("name: /servo/joint_velocity"), "{meta}");
+    if let Some(pytest) = std::env::var_os("MS_ROSBAGS_PYTEST") {
+        let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+        let r = Command::new(pytest)
+            .args(["tools/rosbag", "-q", "-s", "-p", "no:cacheprovider", "-k", "rosbags"])
+            .env("MS_RUN", dir.join("run"))
+            .current_dir(root)
+            .output()
+            .unwrap();
+        let text = String::from_utf8_lossy(&r.stdout);
+        println!("rosbags on the node's bag:\n{text}");
+        assert!(r.status.success(), "rosbags on the node's bag:\n{text}{}", String::from_utf8_lossy(&r.stderr));
+    }
     std::fs::remove_dir_all(&dir).unwrap();
 }
 
