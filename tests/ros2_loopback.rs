@@ -83,6 +83,7 @@ fn task1_through_the_node_and_serve_sim_on_loopback_sends_no_multicast() {
     assert!(frames >= 20.0 && commands >= 20.0, "{frames} frames, {commands} commands");
     let sim_cmds = number_before(&out, "commands received");
     assert!(sim_cmds >= commands, "the cell took {sim_cmds} commands of {commands} sent");
+    assert!(out.contains("held at the end: zero velocity"), "the cell was left moving:\n{out}");
     let mcast = counter(&out, "IpExt:", "OutMcastPkts");
     let udp_out = counter(&out, "Udp:", "OutDatagrams");
     println!("multicast datagrams sent: {mcast} (OutMcastPkts; UDP datagrams sent: {udp_out}, all on lo)");
@@ -131,5 +132,25 @@ fn a_stalled_image_stream_zeroes_the_command_within_the_image_timeout() {
     // command's 2 to 4 periods of validity are over).
     assert!(zero_ms <= timeout_ms + 500.0, "zero velocity {zero_ms} ms after the last image");
     assert_eq!(counter(&out, "IpExt:", "OutMcastPkts"), 0);
+    assert!(out.contains("held at the end: zero velocity"), "the cell was left moving:\n{out}");
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+#[test]
+fn ctrl_c_stops_the_node_with_zero_velocity() {
+    let dir = sandbox("sigint");
+    let b = bin();
+    let b = b.display();
+    let script = format!(
+        "{b} serve-sim task1 --ros2 {COMMON} --duration-s 60 > sim.out 2> sim.err & SIM=$!; \
+         {b} ros2 task1 --method nn {COMMON} --image-timeout-ms 1000 --joint-timeout-ms 1000 --out run > node.out 2> node.err & NODE=$!; \
+         sleep 4; kill -INT $NODE; wait $NODE || true; kill -INT $SIM; wait $SIM || true; cat node.out node.err sim.out"
+    );
+    let out = in_namespace(&dir, &script);
+    println!("{out}");
+    assert!(out.contains("stopped by Ctrl-C; zero velocity sent"), "{out}");
+    assert!(out.contains("held at the end: zero velocity"), "the cell was left moving:\n{out}");
+    assert!(number_after(&out, "zero commands") >= 1.0, "{out}");
+    assert!(number_after(&out, "commands sent") >= 1.0, "the node never moved before the stop:\n{out}");
     std::fs::remove_dir_all(&dir).unwrap();
 }

@@ -61,6 +61,8 @@ pub struct Ros2CellReport {
     /// With the camera stopped: from its last image to the first zero
     /// command received after it, seconds.
     pub zero_after_stall_s: Option<f64>,
+    /// The velocity held at the end was zero (no command, or a zero one last).
+    pub ends_at_rest: bool,
     /// The largest period overrun (the work of a period past T), seconds.
     pub max_overrun_s: f64,
 }
@@ -174,6 +176,7 @@ pub fn serve(scene: &Scene, cfg: &Ros2CellConfig, stop: &AtomicBool) -> Result<R
         report.max_overrun_s = report.max_overrun_s.max(now.saturating_duration_since(period_start + period).as_secs_f64());
         std::thread::sleep(next.saturating_duration_since(now));
     }
+    report.ends_at_rest = qd.iter().all(|v| *v == 0.0);
     Ok(report)
 }
 

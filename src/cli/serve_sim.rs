@@ -203,13 +203,14 @@ fn ros2(scene: &Scene, args: &Args) -> Result<()> {
     );
     let r = serve_until_stopped(scene, &cfg)?;
     println!(
-        "serve-sim ros2: {} periods, {} frames published, {} commands received ({} moving, {} refused), largest overrun {:.1} ms",
+        "serve-sim ros2: {} periods, {} frames published, {} commands received ({} moving, {} refused), largest overrun {:.1} ms; held at the end: {}",
         r.periods,
         r.frames_published,
         r.commands_received,
         r.moving_commands,
         r.commands_refused,
-        r.max_overrun_s * 1e3
+        r.max_overrun_s * 1e3,
+        if r.ends_at_rest { "zero velocity" } else { "a nonzero velocity" }
     );
     if let Some(s) = r.zero_after_stall_s {
         println!("serve-sim ros2: camera stopped; zero velocity received {:.1} ms after the last image", s * 1e3);
