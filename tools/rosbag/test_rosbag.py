@@ -142,3 +142,7 @@ def test_rerun_decodes_images_transforms_pinhole_and_scalars(tmp_path):
     assert counts["DepthImage:buffer"] >= steps and counts["Image:buffer"] >= steps
     assert counts["Transform3D:translation"] >= steps and counts["Pinhole:image_from_camera"] >= steps
     assert counts["Scalars:scalars"] >= steps
+    # The servo's numbers (Float64MultiArray) as scalars per step, to plot.
+    for topic in ("/servo/features", "/servo/error", "/servo/joint_velocity"):
+        n = out.count(f"{topic}@Scalars:scalars")
+        assert n >= steps, f"{topic}: {n} Scalars chunks for {steps} steps"
