@@ -2,7 +2,7 @@
 //! a camera driver's image and `CameraInfo` and `/joint_states` in, the
 //! command out to a velocity `forward_command_controller` (joint
 //! velocities) or MoveIt Servo (the camera's twist), and the servo's
-//! features, errors, estimate, tf and annotated image out (docs/ros2.md).
+//! features, errors, estimate, tf and annotated image out (docs/guides/ros2.md).
 //! The log, summary and plots of the run go to `--out` as `run` writes them.
 
 use super::source::Imaging;

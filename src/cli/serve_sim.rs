@@ -75,7 +75,7 @@ pub struct Args {
     emulate: Option<super::serve_ur::Emulate>,
     /// Serve the cell on ROS 2 instead (feature `ros2`): the camera's image and
     /// CameraInfo and /joint_states published, joint velocities taken as a
-    /// velocity forward_command_controller takes them (docs/ros2.md).
+    /// velocity forward_command_controller takes them (docs/guides/ros2.md).
     #[arg(long)]
     ros2: bool,
     #[command(flatten)]
