@@ -4,6 +4,7 @@
 //! parameters, at configurations spread over the joint ranges (and the
 //! camera sits 105 mm out along the flange axis).
 
+use crate::robot::dh_check::flange_against_dh;
 use crate::robot::{Robot, fr3_urdf_path};
 use nalgebra::{DVector, Isometry3, Translation3, UnitQuaternion, Vector3};
 use std::f64::consts::FRAC_PI_2;
@@ -57,25 +58,8 @@ fn configurations() -> Vec<[f64; 7]> {
 
 #[test]
 fn fr3_flange_matches_frankas_dh_table() {
-    let flange = Robot::from_urdf_file(&fr3_urdf_path(), "flange").unwrap();
-    let camera = Robot::from_urdf_file(&fr3_urdf_path(), "camera").unwrap();
-    assert_eq!(flange.dof(), 7);
-    let (mut dp, mut dr) = (0.0f64, 0.0f64);
-    for q in configurations() {
-        let qv = DVector::from_column_slice(&q);
-        let want = dh_fk(&q);
-        let got = flange.fk(&qv);
-        dp = dp.max((got.translation.vector - want.translation.vector).norm());
-        dr = dr.max(got.rotation.angle_to(&want.rotation));
-        // The camera: 105 mm along the flange's z, not turned.
-        let f_t_c = want.inverse() * camera.fk(&qv);
-        assert!((f_t_c.translation.vector - Vector3::new(0.0, 0.0, 0.105)).norm() < 1e-12);
-        assert!(f_t_c.rotation.angle() < 1e-12);
-    }
-    println!(
-        "FR3 FK against Franka's DH table over {} configurations: largest position difference {dp:.3e} m, rotation {dr:.3e} rad",
-        configurations().len()
-    );
+    let qs: Vec<Vec<f64>> = configurations().iter().map(|q| q.to_vec()).collect();
+    let (dp, dr) = flange_against_dh(&fr3_urdf_path(), "FR3", "Franka's DH table", &qs, dh_fk);
     assert!(dp < 1e-12 && dr < 1e-12, "position {dp:e} m, rotation {dr:e} rad");
 }
 

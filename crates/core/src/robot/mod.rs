@@ -39,6 +39,8 @@ pub fn puma260_urdf_path() -> PathBuf {
 }
 
 #[cfg(test)]
+mod dh_check;
+#[cfg(test)]
 mod fr3_dh;
 #[cfg(test)]
 mod ur5e_dh;

@@ -3,8 +3,9 @@
 //! Tx(a_i) Rx(alpha_i) and UR's UR5e parameters, at configurations spread
 //! over the joint ranges (and the camera sits 105 mm out along the tool axis).
 
+use crate::robot::dh_check::flange_against_dh;
 use crate::robot::{Robot, ur5e_urdf_path};
-use nalgebra::{DVector, Isometry3, Translation3, UnitQuaternion, Vector3};
+use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
 use std::f64::consts::{FRAC_PI_2, PI};
 
 /// UR's DH table of the UR5e: (a, d, alpha) per joint, metres and radians.
@@ -47,26 +48,8 @@ fn configurations() -> Vec<[f64; 6]> {
 
 #[test]
 fn ur5e_flange_matches_urs_dh_table() {
-    let flange = Robot::from_urdf_file(&ur5e_urdf_path(), "flange").unwrap();
-    let camera = Robot::from_urdf_file(&ur5e_urdf_path(), "camera").unwrap();
-    assert_eq!(flange.dof(), 6);
-    let (mut dp, mut dr) = (0.0f64, 0.0f64);
-    for q in configurations() {
-        let qv = DVector::from_column_slice(&q);
-        let want = dh_fk(&q);
-        let got = flange.fk(&qv);
-        dp = dp.max((got.translation.vector - want.translation.vector).norm());
-        dr = dr.max(got.rotation.angle_to(&want.rotation));
-        // The camera: 105 mm along the flange's z, not turned.
-        let c = camera.fk(&qv);
-        let e_t_c = want.inverse() * c;
-        assert!((e_t_c.translation.vector - Vector3::new(0.0, 0.0, 0.105)).norm() < 1e-12);
-        assert!(e_t_c.rotation.angle() < 1e-12);
-    }
-    println!(
-        "UR5e FK against UR's DH table over {} configurations: largest position difference {dp:.3e} m, rotation {dr:.3e} rad",
-        configurations().len()
-    );
+    let qs: Vec<Vec<f64>> = configurations().iter().map(|q| q.to_vec()).collect();
+    let (dp, dr) = flange_against_dh(&ur5e_urdf_path(), "UR5e", "UR's DH table", &qs, dh_fk);
     assert!(dp < 1e-12 && dr < 1e-12, "position {dp:e} m, rotation {dr:e} rad");
 }
 
