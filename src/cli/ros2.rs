@@ -62,7 +62,7 @@ pub struct Args {
     /// The servo method.
     #[arg(long, value_parser = super::choice::<Method>(), default_value = "nn")]
     pub method: Method,
-    /// The arm: a shipped robot (puma260, ur5e) or a robot file (robots/NAME.toml).
+    /// The arm: a shipped robot (puma260, ur5e, fr3) or a robot file (robots/NAME.toml).
     #[arg(long, value_name = "NAME|FILE.toml")]
     pub robot: Option<PathBuf>,
     /// The tilt network: a file, or a shipped network by name.

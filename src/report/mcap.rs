@@ -59,6 +59,36 @@ pub struct McapScene<'a> {
     pub feature_scale: [f64; 6],
 }
 
+impl McapScene<'_> {
+    /// The arm's root link ("base_link" for a free camera).
+    pub fn root_link(&self) -> String {
+        self.robot.map_or_else(|| "base_link".to_string(), |r| r.model.links[r.model.topological[0]].name.clone())
+    }
+
+    /// The frame tree at step `s`, as (parent, child, parent_T_child):
+    /// world -> the root link (w_T_b) and world -> target (w_T_o), then
+    /// every link from its joint's parent at the step's joints,
+    /// parent_T_link = (b_T_parent)^-1 b_T_link; without joints, world ->
+    /// camera.
+    pub fn frame_tree(&self, s: &Step) -> Vec<(String, String, Isometry3<f64>)> {
+        let mut tree = vec![("world".to_string(), self.root_link(), self.w_t_b), ("world".to_string(), "target".to_string(), self.w_t_o)];
+        match (self.robot, &s.joints) {
+            (Some(robot), Some((q, _))) if q.len() == robot.dof() => {
+                let m = &robot.model;
+                let poses = robot.link_poses(&DVector::from_column_slice(q));
+                for (l, link) in m.links.iter().enumerate() {
+                    if let Some(j) = link.parent_joint {
+                        let parent = m.joints[j].parent;
+                        tree.push((m.links[parent].name.clone(), link.name.clone(), poses[parent].inverse() * poses[l]));
+                    }
+                }
+            }
+            _ => tree.push(("world".to_string(), "camera".to_string(), s.b_t_c)),
+        }
+        tree
+    }
+}
+
 /// Counts of what was written.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct McapStats {
@@ -73,7 +103,6 @@ pub struct McapLog<'a> {
     channels: BTreeMap<&'static str, u16>,
     sequence: u32,
     stats: McapStats,
-    root_link: String,
 }
 
 /// Errors of writing MCAP.
@@ -263,8 +292,7 @@ impl<'a> McapLog<'a> {
             last_schema = Some(id);
             channels.insert(topic, w.add_channel(id, topic, "json", &BTreeMap::new())?);
         }
-        let root_link = scene.robot.map_or_else(|| "base_link".to_string(), |r| r.model.links[r.model.topological[0]].name.clone());
-        Ok(Self { w, scene, channels, sequence: 0, stats: McapStats { steps: 0, messages: 0 }, root_link })
+        Ok(Self { w, scene, channels, sequence: 0, stats: McapStats { steps: 0, messages: 0 } })
     }
 
     fn put(&mut self, topic: &str, t_s: f64, msg: &Value) -> Result<(), McapLogError> {
@@ -301,21 +329,7 @@ impl<'a> McapLog<'a> {
         self.put("/camera/annotations", s.t_s, &self.annotations(&t, &c_t_o, segmented))?;
 
         // The frame tree: world -> root link -> ... -> camera, world -> target.
-        let mut frames =
-            vec![transform(&t, "world", &self.root_link, &self.scene.w_t_b), transform(&t, "world", "target", &self.scene.w_t_o)];
-        match (self.scene.robot, &s.joints) {
-            (Some(robot), Some((q, _))) if q.len() == robot.dof() => {
-                let m = &robot.model;
-                let poses = robot.link_poses(&DVector::from_column_slice(q));
-                for (l, link) in m.links.iter().enumerate() {
-                    if let Some(j) = link.parent_joint {
-                        let parent = m.joints[j].parent;
-                        frames.push(transform(&t, &m.links[parent].name, &link.name, &(poses[parent].inverse() * poses[l])));
-                    }
-                }
-            }
-            _ => frames.push(transform(&t, "world", "camera", &s.b_t_c)),
-        }
+        let frames: Vec<Value> = self.scene.frame_tree(s).iter().map(|(p, c, x)| transform(&t, p, c, x)).collect();
         for f in &frames {
             self.put("/tf", s.t_s, f)?;
         }

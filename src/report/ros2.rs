@@ -34,7 +34,7 @@ use moment_servo_core::estimator::pose::{Tilt, view_pose};
 use moment_servo_core::plane::Plane;
 use moment_servo_core::servo::Step;
 use moment_servo_core::source::SegmentedImage;
-use nalgebra::{DVector, Isometry3};
+use nalgebra::Isometry3;
 
 /// The topics, as the servo node's defaults name them.
 pub mod topics {
@@ -139,13 +139,11 @@ fn stamped(header: &Header, parent: &str, child: &str, p: &Isometry3<f64>) -> Tr
 pub struct Ros2Log<'a> {
     bag: BagWriter,
     scene: McapScene<'a>,
-    root_link: String,
 }
 
 impl<'a> Ros2Log<'a> {
     pub fn new(bag: BagWriter, scene: McapScene<'a>) -> Self {
-        let root_link = scene.robot.map_or_else(|| "base_link".to_string(), |r| r.model.links[r.model.topological[0]].name.clone());
-        Self { bag, scene, root_link }
+        Self { bag, scene }
     }
 
     /// Writes one step's messages (see the module's table); the image is
@@ -163,21 +161,7 @@ impl<'a> Ros2Log<'a> {
         }
         self.bag.write(topics::CAMERA_INFO, ns, &camera_info(header.clone(), &cam, [0.0; 5]))?;
 
-        let mut tf =
-            vec![stamped(&header, "world", &self.root_link, &self.scene.w_t_b), stamped(&header, "world", "target", &self.scene.w_t_o)];
-        match (self.scene.robot, &s.joints) {
-            (Some(robot), Some((q, _))) if q.len() == robot.dof() => {
-                let m = &robot.model;
-                let poses = robot.link_poses(&DVector::from_column_slice(q));
-                for (l, link) in m.links.iter().enumerate() {
-                    if let Some(j) = link.parent_joint {
-                        let parent = m.joints[j].parent;
-                        tf.push(stamped(&header, &m.links[parent].name, &link.name, &(poses[parent].inverse() * poses[l])));
-                    }
-                }
-            }
-            _ => tf.push(stamped(&header, "world", "camera", &s.b_t_c)),
-        }
+        let mut tf: Vec<TransformStamped> = self.scene.frame_tree(s).iter().map(|(p, c, x)| stamped(&header, p, c, x)).collect();
         if self.scene.feature_names[0] == "x_g"
             && let Some(p) = target_estimate(s.s[0], s.s[1], s.z_est, s.beta_est, s.gamma_est)
         {
