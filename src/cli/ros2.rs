@@ -152,6 +152,11 @@ mod node {
     use std::sync::atomic::{AtomicBool, Ordering};
     use std::time::{Duration, Instant};
 
+    /// The zero command at the end of a run, published this many times,
+    /// this far apart, before the node goes (300 ms of linger).
+    const ZERO_LINGER_REPEATS: usize = 6;
+    const ZERO_LINGER_PERIOD: Duration = Duration::from_millis(50);
+
     /// Intrinsics and distortion of a CameraInfo: px = K[0], py = K[4],
     /// u0 = K[2], v0 = K[5]; D as plumb_bob (k1 k2 p1 p2 k3), none when empty.
     pub fn intrinsics_of(ci: &CameraInfo) -> Result<(Intrinsics, Distortion)> {
@@ -329,8 +334,15 @@ mod node {
         }
         let t0 = Instant::now();
         let result = run_to_dir_with(&servo, &mut plant, &scene.name, &scene.desired.c_t_o, None, &args.out, sinks);
-        // Whatever ended the run: zero velocity, again, and the watchdog off.
-        let _ = out.zero();
+        // Whatever ended the run: zero velocity, again, republished over a
+        // short linger (a reliable writer resends what its reader has not
+        // acknowledged only while it exists: a sample published just before
+        // the node goes can be lost, and a forward_command_controller keeps
+        // its last command), and the watchdog off.
+        for _ in 0..ZERO_LINGER_REPEATS {
+            let _ = out.zero();
+            std::thread::sleep(ZERO_LINGER_PERIOD);
+        }
         watchdog_stop.store(true, Ordering::SeqCst);
         let _ = watchdog.join();
         let (summary, warnings, steps) = result.with_context(|| format!("writing the results to {}", args.out.display()))?;
