@@ -54,6 +54,34 @@ def fail(msg):
     sys.exit(1)
 
 
+def check_steps(images, times, children):
+    """One image per step, logged and stamped at the step's t (stamps in
+    ns), not all black; the frame tree from the camera up to the world,
+    with the target in it. Returns the camera's chain of frames."""
+    if len(images) != len(times):
+        fail(f"{len(images)} images for {len(times)} steps")
+    for (log_time, stamp, _), t in zip(images, times):
+        if abs(log_time - t * 1e9) > 1.0 or stamp != log_time:
+            fail(f"image at {log_time} ns for the step at {t} s (stamp {stamp})")
+    if not any(peak > 0 for _, _, peak in images):
+        fail("every image is black")
+    frame, chain = "camera", ["camera"]
+    while frame in children:
+        frame = children[frame]
+        chain.append(frame)
+    if chain[-1] != "world" or "target" not in children:
+        fail(f"frame tree: camera -> {' -> '.join(chain[1:])}; target {'in' if 'target' in children else 'missing'}")
+    return chain
+
+
+def report(counts, expected, topic_width, type_width, images, times, chain):
+    """The messages per topic, the images and the frame tree, as read."""
+    for topic in sorted(counts):
+        print(f"  {topic:{topic_width}} {expected[topic]:{type_width}} {counts[topic]}")
+    print(f"  {len(images)} images for {len(times)} steps, log times non-decreasing, t = {times[0]:.2f}..{times[-1]:.2f} s")
+    print(f"  frames: {' -> '.join(chain)}; world -> target")
+
+
 def main(mcap_path, log_path):
     with open(log_path, newline="") as f:
         times = [float(r["t_s"]) for r in csv.DictReader(f)]
@@ -83,29 +111,14 @@ def main(mcap_path, log_path):
                 data = base64.b64decode(m["data"])
                 if m["encoding"] != "mono8" or len(data) != m["width"] * m["height"] or m["step"] != m["width"]:
                     fail(f"image {m['width']}x{m['height']} {m['encoding']} with {len(data)} bytes")
-                images.append((message.log_time, m["timestamp"], max(data)))
+                stamp = m["timestamp"]
+                images.append((message.log_time, stamp["sec"] * 10**9 + stamp["nsec"], max(data)))
             elif channel.topic == "/tf" and len(children) < 64:
                 m = json.loads(message.data)
                 children[m["child_frame_id"]] = m["parent_frame_id"]
-    if len(images) != len(times):
-        fail(f"{len(images)} images for {len(times)} steps")
-    for (log_time, stamp, _), t in zip(images, times):
-        if abs(log_time - t * 1e9) > 1.0 or stamp["sec"] * 10**9 + stamp["nsec"] != log_time:
-            fail(f"image at {log_time} ns for the step at {t} s (stamp {stamp})")
-    if not any(peak > 0 for _, _, peak in images):
-        fail("every image is black")
-    frame, chain = "camera", ["camera"]
-    while frame in children:
-        frame = children[frame]
-        chain.append(frame)
-    if chain[-1] != "world" or "target" not in children:
-        fail(f"frame tree: camera -> {' -> '.join(chain[1:])}; target {'in' if 'target' in children else 'missing'}")
+    chain = check_steps(images, times, children)
     print(f"{mcap_path}: {len(channels)} channels, {sum(counts.values())} messages")
-    for topic in sorted(counts):
-        print(f"  {topic:22} {EXPECTED[topic]:28} {counts[topic]}")
-    print(f"  {len(images)} images for {len(times)} steps, log times non-decreasing, t = {times[0]:.2f}..{times[-1]:.2f} s")
-    print(f"  frames: {' -> '.join(chain)}; world -> target")
-
+    report(counts, EXPECTED, 22, 28, images, times, chain)
 
 def check_ros2(reader, mcap_path, times):
     """The ROS 2 profile: schemas `ros2msg`, messages `cdr`, each decoded by
@@ -134,24 +147,9 @@ def check_ros2(reader, mcap_path, times):
             images.append((message.log_time, stamp, int(m.data.max())))
         elif channel.topic == "/tf" and not children:
             children = {t.child_frame_id: t.header.frame_id for t in m.transforms}
-    if len(images) != len(times):
-        fail(f"{len(images)} images for {len(times)} steps")
-    for (log_time, stamp, _), t in zip(images, times):
-        if abs(log_time - t * 1e9) > 1.0 or stamp != log_time:
-            fail(f"image at {log_time} ns for the step at {t} s (stamp {stamp})")
-    if not any(peak > 0 for _, _, peak in images):
-        fail("every image is black")
-    frame, chain = "camera", ["camera"]
-    while frame in children:
-        frame = children[frame]
-        chain.append(frame)
-    if chain[-1] != "world" or "target" not in children:
-        fail(f"frame tree: camera -> {' -> '.join(chain[1:])}; target {'in' if 'target' in children else 'missing'}")
+    chain = check_steps(images, times, children)
     print(f"{mcap_path}: profile ros2, {len(channels)} channels, {sum(counts.values())} messages, each decoded from CDR")
-    for topic in sorted(counts):
-        print(f"  {topic:24} {EXPECTED_ROS2[topic]:32} {counts[topic]}")
-    print(f"  {len(images)} images for {len(times)} steps, log times non-decreasing, t = {times[0]:.2f}..{times[-1]:.2f} s")
-    print(f"  frames: {' -> '.join(chain)}; world -> target")
+    report(counts, EXPECTED_ROS2, 24, 32, images, times, chain)
 
 
 if __name__ == "__main__":
