@@ -15,6 +15,7 @@ use moment_servo_sim::render::SERVO_SUPERSAMPLE;
 use moment_servo_workbench::resolve::Imaging;
 use moment_servo_workbench::scene::Scene;
 use rayon::prelude::*;
+use std::path::Path;
 
 /// One golden outcome: a run's stop reason and time, and for a converged
 /// run its path ratio.
@@ -83,7 +84,19 @@ pub fn task_scene(task: &str) -> Scene {
 /// assembled as `run` and `compare` assemble it (the shipped network of the
 /// scene's target).
 pub fn run_on_arm(task: &str, spec: RunSpec) -> Summary {
-    let run = SimRun::new(task_scene(task), spec).unwrap();
+    run_scene(task_scene(task), task, spec)
+}
+
+/// [`run_on_arm`] with the shipped robot `robot` in place of the scene's
+/// arm, as `run TASK --robot ROBOT` places it.
+pub fn run_on_robot(task: &str, robot: &str, spec: RunSpec) -> Summary {
+    let scene = Scene::open_on(&moment_servo_core::data_dir().join(format!("scenes/{task}.toml")), Some(Path::new(robot))).unwrap();
+    assert_eq!(scene.robot.model.name, robot);
+    run_scene(scene, task, spec)
+}
+
+fn run_scene(scene: Scene, task: &str, spec: RunSpec) -> Summary {
+    let run = SimRun::new(scene, spec).unwrap();
     let servo = run.servo().unwrap();
     let mut plant = run.plant().unwrap();
     common::run_summarised(&servo, &mut plant, task, &run.scene.desired.c_t_o, |_| {}).0

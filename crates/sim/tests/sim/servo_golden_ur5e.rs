@@ -7,17 +7,14 @@
 //! the UR5e's model, its placement or the loop that breaks convergence or
 //! bends a path fails.
 
-use crate::common;
-use crate::servo_golden::{differences, read_golden};
+use crate::servo_golden::{differences, read_golden, run_on_robot};
 
 use moment_servo_core::servo::Method;
 use moment_servo_core::servo::log::Summary;
-use moment_servo_sim::assemble::{RunSpec, SimRun};
+use moment_servo_sim::assemble::RunSpec;
 use moment_servo_sim::render::SERVO_SUPERSAMPLE;
 use moment_servo_workbench::resolve::Imaging;
-use moment_servo_workbench::scene::Scene;
 use rayon::prelude::*;
-use std::path::Path;
 
 /// The task on the UR5e, as `run TASK --robot ur5e --ideal-camera --renderer cpu` runs it.
 fn run(task: &str, method: Method) -> Summary {
@@ -25,12 +22,7 @@ fn run(task: &str, method: Method) -> Summary {
 }
 
 fn run_spec(task: &str, spec: RunSpec) -> Summary {
-    let scene = Scene::open_on(&moment_servo_core::data_dir().join(format!("scenes/{task}.toml")), Some(Path::new("ur5e"))).unwrap();
-    assert_eq!(scene.robot.model.name, "ur5e");
-    let run = SimRun::new(scene, spec).unwrap();
-    let servo = run.servo().unwrap();
-    let mut plant = run.plant().unwrap();
-    common::run_summarised(&servo, &mut plant, task, &run.scene.desired.c_t_o, |_| {}).0
+    run_on_robot(task, "ur5e", spec)
 }
 
 #[test]
