@@ -907,57 +907,26 @@ impl MomentSums {
         }
         let area = (ax * by - ay * bx).abs() * w;
         let k = [area * (ax * ax + bx * bx) / 24.0, area * (ay * ay + by * by) / 24.0, area * (ax * ay + bx * by) / 12.0];
-        match self.p {
-            // The servo's orders (11 with a re-centred network, else 6), with
-            // the loops' bounds known to the compiler.
-            12 => self.push::<12>(x, y, area, k),
-            7 => self.push::<7>(x, y, area, k),
-            _ => {
-                let (p, q) = (self.p, self.q);
-                let cols = p + 3 * q;
-                let l = &mut self.left[self.n * cols..(self.n + 1) * cols];
-                let r = &mut self.right[self.n * p..(self.n + 1) * p];
-                let (mut xi, mut yj) = (1.0, 1.0);
-                for i in 0..p {
-                    l[i] = area * xi;
-                    if i < q {
-                        for (f, kf) in k.iter().enumerate() {
-                            l[p + f * q + i] = kf * xi;
-                        }
-                    }
-                    r[i] = yj;
-                    xi *= x;
-                    yj *= y;
+        let (p, q) = (self.p, self.q);
+        let cols = p + 3 * q;
+        let l = &mut self.left[self.n * cols..(self.n + 1) * cols];
+        let r = &mut self.right[self.n * p..(self.n + 1) * p];
+        let (mut xi, mut yj) = (1.0, 1.0);
+        for i in 0..p {
+            l[i] = area * xi;
+            if i < q {
+                for (f, kf) in k.iter().enumerate() {
+                    l[p + f * q + i] = kf * xi;
                 }
             }
+            r[i] = yj;
+            xi *= x;
+            yj *= y;
         }
         self.n += 1;
         if self.n == BATCH {
             self.flush();
         }
-    }
-
-    /// The pixel's factor rows for P = order + 1 powers (the general
-    /// case's arithmetic, on the stack).
-    #[inline(always)]
-    fn push<const P: usize>(&mut self, x: f64, y: f64, area: f64, k: [f64; 3]) {
-        let q = P - 2;
-        let cols = P + 3 * q;
-        let (mut xs, mut ys) = ([1.0f64; P], [1.0f64; P]);
-        for i in 1..P {
-            xs[i] = xs[i - 1] * x;
-            ys[i] = ys[i - 1] * y;
-        }
-        let l = &mut self.left[self.n * cols..(self.n + 1) * cols];
-        for i in 0..P {
-            l[i] = area * xs[i];
-        }
-        for (f, kf) in k.iter().enumerate() {
-            for i in 0..q {
-                l[P + f * q + i] = kf * xs[i];
-            }
-        }
-        self.right[self.n * P..(self.n + 1) * P].copy_from_slice(&ys);
     }
 
     /// acc += L^T R over the batch, and the batch emptied.
