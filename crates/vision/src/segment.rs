@@ -882,11 +882,17 @@ struct MomentSums {
     /// families, order - 1 (0 below order 2).
     p: usize,
     q: usize,
-    /// The batch's left rows (p + 3q each) and right rows (p each), and
-    /// how many pixels they hold.
+    /// The batch's pixels, one per lane: the centre (x, y), the weighted
+    /// area A and A c_xx, A c_yy, A c_xy; `n` of them are filled.
+    x: Vec<f64>,
+    y: Vec<f64>,
+    area: Vec<f64>,
+    second: [Vec<f64>; 3],
+    n: usize,
+    /// The batch's factors by column: L^T (p + 3q rows of BATCH, the
+    /// powers of each family) and R^T (p rows of BATCH).
     left: Vec<f64>,
     right: Vec<f64>,
-    n: usize,
     /// L^T R so far, (p + 3q) x p row-major: S_ij at row i, Sxx_ij at row
     /// p + i, Syy_ij at p + q + i, Sxy_ij at p + 2q + i; column j.
     acc: Vec<f64>,
@@ -896,7 +902,20 @@ impl MomentSums {
     fn new(order: usize) -> Self {
         let (p, q) = (order + 1, order.saturating_sub(1));
         let cols = p + 3 * q;
-        Self { order, p, q, left: vec![0.0; BATCH * cols], right: vec![0.0; BATCH * p], n: 0, acc: vec![0.0; cols * p] }
+        let lane = || vec![0.0; BATCH];
+        Self {
+            order,
+            p,
+            q,
+            x: lane(),
+            y: lane(),
+            area: lane(),
+            second: [lane(), lane(), lane()],
+            n: 0,
+            left: vec![0.0; BATCH * cols],
+            right: vec![0.0; BATCH * p],
+            acc: vec![0.0; cols * p],
+        }
     }
 
     /// Adds one pixel of weight `w` and geometry `g` (module doc, step 6).
@@ -906,40 +925,50 @@ impl MomentSums {
             return;
         }
         let area = (ax * by - ay * bx).abs() * w;
-        let k = [area * (ax * ax + bx * bx) / 24.0, area * (ay * ay + by * by) / 24.0, area * (ax * ay + bx * by) / 12.0];
-        let (p, q) = (self.p, self.q);
-        let cols = p + 3 * q;
-        let l = &mut self.left[self.n * cols..(self.n + 1) * cols];
-        let r = &mut self.right[self.n * p..(self.n + 1) * p];
-        let (mut xi, mut yj) = (1.0, 1.0);
-        for i in 0..p {
-            l[i] = area * xi;
-            if i < q {
-                for (f, kf) in k.iter().enumerate() {
-                    l[p + f * q + i] = kf * xi;
-                }
-            }
-            r[i] = yj;
-            xi *= x;
-            yj *= y;
-        }
+        let b = self.n;
+        (self.x[b], self.y[b], self.area[b]) = (x, y, area);
+        self.second[0][b] = area * (ax * ax + bx * bx) / 24.0;
+        self.second[1][b] = area * (ay * ay + by * by) / 24.0;
+        self.second[2][b] = area * (ax * ay + bx * by) / 12.0;
         self.n += 1;
         if self.n == BATCH {
             self.flush();
         }
     }
 
-    /// acc += L^T R over the batch, and the batch emptied.
+    /// acc += L^T R over the batch, and the batch emptied. The factors are
+    /// built power by power across the batch's pixels (x^(i+1) = x^i x in
+    /// every lane at once).
     fn flush(&mut self) {
-        let (p, cols, n) = (self.p, self.p + 3 * self.q, self.n);
+        let (p, q, n) = (self.p, self.q, self.n);
+        let cols = p + 3 * q;
         if n == 0 {
             return;
         }
-        // SAFETY: L^T is cols x n with element (c, b) at left[b cols + c]
-        // (row stride 1, column stride cols), R is n x p with (b, j) at
-        // right[b p + j], and acc is cols x p with (c, j) at acc[c p + j]:
-        // every element addressed lies within its vector, and acc aliases
-        // neither factor.
+        let (mut xi, mut yj) = ([1.0f64; BATCH], [1.0f64; BATCH]);
+        let (xi, yj) = (&mut xi[..n], &mut yj[..n]);
+        for i in 0..p {
+            for ((l, a), x) in self.left[i * BATCH..][..n].iter_mut().zip(&self.area[..n]).zip(&*xi) {
+                *l = a * x;
+            }
+            if i < q {
+                for (f, k) in self.second.iter().enumerate() {
+                    for ((l, k), x) in self.left[(p + f * q + i) * BATCH..][..n].iter_mut().zip(&k[..n]).zip(&*xi) {
+                        *l = k * x;
+                    }
+                }
+            }
+            self.right[i * BATCH..][..n].copy_from_slice(yj);
+            for ((a, b), (x, y)) in xi.iter_mut().zip(yj.iter_mut()).zip(self.x[..n].iter().zip(&self.y[..n])) {
+                *a *= x;
+                *b *= y;
+            }
+        }
+        // SAFETY: L^T is cols x n with element (c, b) at left[c BATCH + b]
+        // (row stride BATCH, column stride 1), R is n x p with (b, j) at
+        // right[j BATCH + b] (row stride 1, column stride BATCH), and acc
+        // is cols x p with (c, j) at acc[c p + j]: every element addressed
+        // lies within its vector, and acc aliases neither factor.
         unsafe {
             matrixmultiply::dgemm(
                 cols,
@@ -947,11 +976,11 @@ impl MomentSums {
                 p,
                 1.0,
                 self.left.as_ptr(),
+                BATCH as isize,
                 1,
-                cols as isize,
                 self.right.as_ptr(),
-                p as isize,
                 1,
+                BATCH as isize,
                 1.0,
                 self.acc.as_mut_ptr(),
                 p as isize,

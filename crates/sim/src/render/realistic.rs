@@ -84,15 +84,21 @@ struct Distractor {
 }
 
 /// A sensor pixel's read of the canvas: its undistorted position on the
-/// canvas is (x + fx, y + fy) (x, y integer, fx, fy in [0, 1)), and
-/// `vignetting` the cos^n(theta) there.
+/// canvas is (x + fx, y + fy) (x, y integer, fx, fy in [0, 1)).
 #[derive(Debug, Clone, Copy)]
 struct Tap {
     x: u32,
     y: u32,
     fx: f32,
     fy: f32,
-    vignetting: f32,
+}
+
+/// A sensor row's taps, and each pixel's vignetting cos^n(theta) (apart,
+/// so that the sensor stage reads them as one contiguous row).
+#[derive(Debug)]
+struct TapRow {
+    taps: Box<[Tap]>,
+    vignetting: Box<[f32]>,
 }
 
 /// The realistic camera as a moment and image source.
@@ -105,7 +111,7 @@ pub struct RealisticCamera {
     canvas: Intrinsics,
     /// Per sensor row, computed as it is first read: where each pixel reads
     /// the canvas, and its vignetting.
-    taps: Box<[OnceLock<Box<[Tap]>>]>,
+    taps: Box<[OnceLock<TapRow>]>,
     /// The table's two octaves of value noise, on their lattices.
     texture: [Lattice; 2],
     card_margin: f64,
@@ -494,7 +500,7 @@ impl RealisticCamera {
         let (mut cx0, mut cx1, mut cy0, mut cy1) = (u32::MAX, 0, u32::MAX, 0);
         let border = (ex0..=ex1).flat_map(|u| [(u, ey0), (u, ey1)]).chain((ey0..=ey1).flat_map(|v| [(ex0, v), (ex1, v)]));
         for (u, v) in border {
-            let t = self.tap_row(v)[u];
+            let t = self.tap_row(v).taps[u];
             (cx0, cx1, cy0, cy1) = (cx0.min(t.x), cx1.max(t.x + 1), cy0.min(t.y), cy1.max(t.y + 1));
         }
         let cwin = [cx0 as usize, cy0 as usize, cx1 as usize, cy1 as usize];
@@ -525,7 +531,7 @@ impl RealisticCamera {
         let cw = cwin[2] - cwin[0] + 1;
         let mut img = vec![0f32; ew * eh];
         for v in 0..eh {
-            let src = &self.tap_row(ey0 + v)[ex0..ex0 + ew];
+            let src = &self.tap_row(ey0 + v).taps[ex0..ex0 + ew];
             for (o, t) in img[v * ew..(v + 1) * ew].iter_mut().zip(src) {
                 let i = (t.y as usize - cwin[1]) * cw + (t.x as usize - cwin[0]);
                 let (a, b, c, d) = (canvas[i], canvas[i + 1], canvas[i + cw], canvas[i + cw + 1]);
@@ -537,7 +543,7 @@ impl RealisticCamera {
 
     /// The sensor over the window `win` of the blurred irradiance `img`
     /// (window `ext`): vignetting, electrons lambda = E exposure_fill
-    /// full_well, their noise ([`electron_noise`], drawn from the stream of
+    /// full_well, their noise ([`electron_draw`], drawn from the stream of
     /// (seed, frame, pixel)), clipping at the full well, gain, dark level
     /// and rounding to DN.
     #[inline(never)]
@@ -555,23 +561,31 @@ impl RealisticCamera {
         let frame_key = m.seed.wrapping_mul(0x9E37_79B9_7F4A_7C15) ^ frame.wrapping_mul(0xD1B5_4A32_D192_ED03);
         let w = wx1 - wx0 + 1;
         let mut px = vec![0u16; w * (wy1 - wy0 + 1)];
-        let mut lam = vec![0f32; w];
+        let (mut lam, mut noise) = (vec![0f64; w], vec![0f64; w]);
         for v in wy0..=wy1 {
             let irow = &img[(v - ey0) * ew + (wx0 - ex0)..(v - ey0) * ew + (wx1 - ex0) + 1];
-            let trow = &self.tap_row(v)[wx0..wx1 + 1];
-            for ((l, &i), t) in lam.iter_mut().zip(irow).zip(trow) {
-                *l = (i * t.vignetting * white).max(0.0);
+            let vrow = &self.tap_row(v).vignetting[wx0..wx1 + 1];
+            for ((l, &i), &vig) in lam.iter_mut().zip(irow).zip(vrow) {
+                *l = f64::from((i * vig * white).max(0.0));
             }
-            let row0 = (v * sw + wx0) as u64;
-            for (k, (o, &l)) in px[(v - wy0) * w..(v - wy0 + 1) * w].iter_mut().zip(&lam).enumerate() {
-                let l = f64::from(l);
-                let mut e = l;
-                if noisy {
+            let out = &mut px[(v - wy0) * w..(v - wy0 + 1) * w];
+            if noisy {
+                // The draws, pixel by pixel from each pixel's own stream
+                // (scalar: the Ziggurat branches); then the arithmetic over
+                // the row, which the compiler vectorizes.
+                let row0 = (v * sw + wx0) as u64;
+                for (k, (n, &l)) in noise.iter_mut().zip(&lam).enumerate() {
                     let mut rng = PixelRng(SplitMix64::new(frame_key ^ (row0 + k as u64).wrapping_mul(0x94D0_49BB_1331_11EB)));
-                    e += scale * electron_noise(l, read2, &mut rng);
+                    *n = electron_draw(l, read2, &mut rng);
                 }
-                // Rounded to the nearest DN (x + 1/2 truncated: x >= 0).
-                *o = ((dark + gain * e.clamp(0.0, full)).clamp(0.0, max_dn) + 0.5) as u16;
+                for ((o, &l), &n) in out.iter_mut().zip(&lam).zip(&noise) {
+                    let e = l + scale * if l >= SHOT_NORMAL_E { (l + read2).sqrt() * n } else { n };
+                    *o = to_dn(e, dark, gain, full, max_dn);
+                }
+            } else {
+                for (o, &l) in out.iter_mut().zip(&lam) {
+                    *o = to_dn(l, dark, gain, full, max_dn);
+                }
             }
         }
         px
@@ -682,14 +696,27 @@ fn blur(img: &mut [f32], w: usize, h: usize, sigma: f64, kr: usize) {
     }
 }
 
-/// The noise of a pixel's charge, e-: shot noise Poisson(lambda) - lambda
-/// and read noise N(0, sigma_read^2). Above 30 e- the shot noise is normal,
-/// N(0, lambda), and the sum one normal draw N(0, lambda + sigma_read^2)
-/// (Ziggurat); below, Poisson by Knuth's multiplication method.
-fn electron_noise(lam: f64, read2: f64, rng: &mut PixelRng) -> f64 {
+/// Above this many electrons the shot noise is drawn as a normal.
+const SHOT_NORMAL_E: f64 = 30.0;
+
+/// A pixel's charge in DN, rounded to the nearest: dark + gain e, e clipped
+/// to [0, full well] and the DN to [0, max] (x + 1/2 truncated: x >= 0).
+#[inline]
+fn to_dn(e: f64, dark: f64, gain: f64, full: f64, max_dn: f64) -> u16 {
+    ((dark + gain * e.clamp(0.0, full)).clamp(0.0, max_dn) + 0.5) as u16
+}
+
+/// The draw behind a pixel's charge noise, e-: shot noise Poisson(lambda) -
+/// lambda and read noise N(0, sigma_read^2). At lambda >= 30 e- the shot
+/// noise is normal, N(0, lambda), and the sum one normal draw
+/// N(0, lambda + sigma_read^2) (Ziggurat): the draw returned is then the
+/// standard normal z, and the noise sqrt(lambda + sigma_read^2) z. Below,
+/// the noise itself: Poisson by Knuth's multiplication method, plus
+/// sigma_read z.
+fn electron_draw(lam: f64, read2: f64, rng: &mut PixelRng) -> f64 {
     let z: f64 = rng.sample(StandardNormal);
-    if lam >= 30.0 {
-        return (lam + read2).sqrt() * z;
+    if lam >= SHOT_NORMAL_E {
+        return z;
     }
     let l = (-lam).exp();
     let (mut k, mut p) = (0.0, 1.0);
@@ -708,24 +735,20 @@ impl RealisticCamera {
     /// position (the canvas holds it with a margin of 3 pixels or more). A
     /// pixel off the checked grid where the distortion would not invert
     /// (none in a lens the grid passes) reads its distorted position.
-    fn tap_row(&self, v: usize) -> &[Tap] {
+    fn tap_row(&self, v: usize) -> &TapRow {
         self.taps[v].get_or_init(|| {
             let d = self.model.distortion;
-            (0..self.cam.width)
+            let (taps, vignetting) = (0..self.cam.width)
                 .map(|u| {
                     let px = PixelPoint { u: f64::from(u), v: v as f64 };
                     let p = d.unproject(&self.cam, px).unwrap_or_else(|| self.cam.normalize(px));
                     let q = self.canvas.to_pixel(p);
                     let (x, y) = (q.u.floor(), q.v.floor());
-                    Tap {
-                        x: x as u32,
-                        y: y as u32,
-                        fx: (q.u - x) as f32,
-                        fy: (q.v - y) as f32,
-                        vignetting: self.model.vignetting(p.x * p.x + p.y * p.y) as f32,
-                    }
+                    let tap = Tap { x: x as u32, y: y as u32, fx: (q.u - x) as f32, fy: (q.v - y) as f32 };
+                    (tap, self.model.vignetting(p.x * p.x + p.y * p.y) as f32)
                 })
-                .collect()
+                .unzip::<_, _, Vec<_>, Vec<_>>();
+            TapRow { taps: taps.into(), vignetting: vignetting.into() }
         })
     }
 
