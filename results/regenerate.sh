@@ -45,12 +45,14 @@ all_tasks=(task1 task2 task3 task4)
 variants=nn,nn-full-turn,nn-constant-depth,tahri2005,tahri2005-desired,tahri2005-mean,tahri2005-true-plane,tahri2005-sxsy,tahri2005-sxsy-desired,tahri2005-sxsy-mean,tahri2005-sxsy-true-plane
 portrait=nn,nn-constant-depth,tahri2005,tahri2005-desired,tahri2005-mean,tahri2005-true-plane,tahri2005-sxsy,tahri2005-sxsy-desired,tahri2005-sxsy-mean,tahri2005-sxsy-true-plane
 sweep_methods=nn,nn-full-turn,nn-constant-depth,tahri2005,tahri2005-desired,tahri2005-mean,tahri2005-sxsy,tahri2005-sxsy-desired,tahri2005-sxsy-mean,tahri2005-true-plane,tahri2005-sxsy-true-plane
-n_sweep=1000 n_inverse=500 n_rendered=1000 n_robust=30 n_parity_whale=500 n_parity_star=1000
+n_sweep=1000 n_sweep_jai=1000 n_inverse=500 n_rendered=1000 n_robust=30 n_cells=200 n_parity_whale=500 n_parity_star=1000
 tasks=("${all_tasks[@]}") jai=() ideal=(--ideal-camera --renderer cpu) grid_range=() nets=(star whale star_paper whale_paper)
 run_camera=() bench_args=()
+jai_star=nn,nn-constant-depth,tahri2005-sxsy-desired jai_whale=nn,nn-constant-depth,tahri2005
 if [[ $quick == 1 ]]; then
+  jai_star=nn jai_whale=nn
   variants=nn,tahri2005 portrait=nn sweep_methods=nn,tahri2005
-  n_sweep=10 n_inverse=10 n_rendered=2 n_robust=2 n_parity_whale=5 n_parity_star=5
+  n_sweep=10 n_sweep_jai=1 n_inverse=10 n_rendered=2 n_robust=2 n_cells=2 n_parity_whale=5 n_parity_star=5
   tasks=(task1) jai=(--methods nn --renderer exact) ideal=(--methods nn,tahri2005 --renderer exact) grid_range=(--range-deg 8) nets=(whale)
   run_camera=(--renderer exact) bench_args=(-- --test)
 fi
@@ -166,6 +168,11 @@ for t in star whale; do
   ms sweep --target "$t" --methods nn --n "$n_rendered" --seed 1 --out "$work/sweep_${t}_rendered"
   md "$work/sweep_${t}_rendered/summary.md"
 done
+section "Realistic camera, \`sweep --camera jai\`, 1000 starts"
+ms sweep --camera jai --target star --methods "$jai_star" --n "$n_sweep_jai" --seed 1 --out "$work/sweep_jai_star"
+md "$work/sweep_jai_star/summary.md"
+ms sweep --camera jai --target whale --methods "$jai_whale" --n "$n_sweep_jai" --seed 1 --out "$work/sweep_jai_whale"
+md "$work/sweep_jai_whale/summary.md"
 if [[ $cargo == 1 ]]; then
   section "Realistic camera, 30 starts"
   crg run --release --locked --example robustness -- --n "$n_robust" --conditions ideal,jai --methods nn,nn-full-turn,nn-constant-depth,tahri2005,tahri2005-sxsy-desired
@@ -225,6 +232,9 @@ if [[ $cargo == 1 ]]; then
   text
   section "The methods under each image condition"
   RAYON_NUM_THREADS=1 crg run --release --locked --example robustness -- --n "$n_robust" --conditions ideal,jai,noisy,no-clutter,distortion-uncorrected,defocus --methods nn,nn-full-turn,nn-constant-depth,tahri2005,tahri2005-sxsy-desired
+  text
+  section "The methods under each image condition, 200 starts"
+  crg run --release --locked --example robustness -- --n "$n_cells" --conditions no-clutter,distortion-uncorrected,defocus,noisy --methods nn,nn-constant-depth,tahri2005-sxsy-desired
   text
   RAYON_NUM_THREADS=1 crg run --release --locked --example robustness -- --n "$n_robust" --target whale --conditions ideal,jai --methods nn,nn-full-turn,nn-constant-depth,tahri2005
   text
