@@ -233,10 +233,10 @@ if [[ $cargo == 1 ]]; then
   section "The methods under each image condition"
   RAYON_NUM_THREADS=1 crg run --release --locked --example robustness -- --n "$n_robust" --conditions ideal,jai,noisy,no-clutter,distortion-uncorrected,defocus --methods nn,nn-full-turn,nn-constant-depth,tahri2005,tahri2005-sxsy-desired
   text
+  RAYON_NUM_THREADS=1 crg run --release --locked --example robustness -- --n "$n_robust" --target whale --conditions ideal,jai --methods nn,nn-full-turn,nn-constant-depth,tahri2005
+  text
   section "The methods under each image condition, 200 starts"
   crg run --release --locked --example robustness -- --n "$n_cells" --conditions no-clutter,distortion-uncorrected,defocus --methods nn,nn-constant-depth,tahri2005-sxsy-desired
-  text
-  RAYON_NUM_THREADS=1 crg run --release --locked --example robustness -- --n "$n_robust" --target whale --conditions ideal,jai --methods nn,nn-full-turn,nn-constant-depth,tahri2005
   text
   keep "Networks trained through the camera"
   finish
