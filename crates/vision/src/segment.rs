@@ -441,24 +441,32 @@ fn chessboard(inside: &[bool], w: usize, h: usize, edge_false: bool) -> Vec<u32>
             d[(y + 1) * pw + x + 1] = if inside[y * w + x] { big } else { 0 };
         }
     }
+    // Each pass: per row, the least of the three neighbours in the row
+    // before (a pass the compiler vectorizes), then the neighbour before in
+    // this row, in order.
+    let mut near = vec![0u32; pw];
     for y in 1..=h {
+        let (before, rest) = d.split_at_mut(y * pw);
+        let (above, row) = (&before[(y - 1) * pw..], &mut rest[..pw]);
+        for (n, a) in near[1..=w].iter_mut().zip(above.windows(3)) {
+            *n = a[0].min(a[1]).min(a[2]);
+        }
         for x in 1..=w {
-            let i = y * pw + x;
-            if d[i] == 0 {
-                continue;
+            if row[x] != 0 {
+                row[x] = row[x].min(row[x - 1].min(near[x]).saturating_add(1));
             }
-            let m = d[i - 1].min(d[i - pw - 1]).min(d[i - pw]).min(d[i - pw + 1]);
-            d[i] = d[i].min(m.saturating_add(1));
         }
     }
     for y in (1..=h).rev() {
+        let (head, after) = d.split_at_mut((y + 1) * pw);
+        let (row, below) = (&mut head[y * pw..], &after[..pw]);
+        for (n, b) in near[1..=w].iter_mut().zip(below.windows(3)) {
+            *n = b[0].min(b[1]).min(b[2]);
+        }
         for x in (1..=w).rev() {
-            let i = y * pw + x;
-            if d[i] == 0 {
-                continue;
+            if row[x] != 0 {
+                row[x] = row[x].min(row[x + 1].min(near[x]).saturating_add(1));
             }
-            let m = d[i + 1].min(d[i + pw + 1]).min(d[i + pw]).min(d[i + pw - 1]);
-            d[i] = d[i].min(m.saturating_add(1));
         }
     }
     (1..=h).flat_map(|y| d[y * pw + 1..y * pw + 1 + w].iter().copied()).collect()
@@ -875,13 +883,22 @@ const BATCH: usize = 256;
 /// left rows l = (A x^i | A c_xx x^k | A c_yy x^k | A c_xy x^k)
 /// (i <= order, k <= order - 2) and the right rows r = (y^j) (j <= order),
 /// the stacked sums are L^T R, accumulated over batches of [`BATCH`]
-/// pixels by `matrixmultiply`'s blocked product.
+/// pixels by `matrixmultiply`'s blocked product. Only the sums with
+/// i + j <= order (Sxx etc.: k + j <= order - 2) are needed, so the rows
+/// are in two groups: the low powers (i < h0, k < h1) times every column,
+/// and the high powers times the first p - h0 columns (all that their
+/// triangle reaches), which saves a quarter of the products at order 11.
 struct MomentSums {
     order: usize,
     /// Powers per factor row, order + 1, and those of the second-order
     /// families, order - 1 (0 below order 2).
     p: usize,
     q: usize,
+    /// The row groups: powers below h0 (S) and h1 (Sxx, Syy, Sxy) in the
+    /// first, of g1 rows; the second has p - h0 columns.
+    h0: usize,
+    h1: usize,
+    g1: usize,
     /// The batch's pixels, one per lane: the centre (x, y), the weighted
     /// area A and A c_xx, A c_yy, A c_xy; `n` of them are filled.
     x: Vec<f64>,
@@ -890,11 +907,12 @@ struct MomentSums {
     second: [Vec<f64>; 3],
     n: usize,
     /// The batch's factors by column: L^T (p + 3q rows of BATCH, the
-    /// powers of each family) and R^T (p rows of BATCH).
+    /// powers of each family, in the order of [`MomentSums::row`]) and R^T
+    /// (p rows of BATCH).
     left: Vec<f64>,
     right: Vec<f64>,
-    /// L^T R so far, (p + 3q) x p row-major: S_ij at row i, Sxx_ij at row
-    /// p + i, Syy_ij at p + q + i, Sxy_ij at p + 2q + i; column j.
+    /// L^T R so far: the first group's rows times p columns, then the
+    /// second's times p - h0, row-major ([`MomentSums::sum`]).
     acc: Vec<f64>,
 }
 
@@ -902,11 +920,17 @@ impl MomentSums {
     fn new(order: usize) -> Self {
         let (p, q) = (order + 1, order.saturating_sub(1));
         let cols = p + 3 * q;
+        let h0 = p.div_ceil(2);
+        let h1 = h0.saturating_sub(1).min(q);
+        let g1 = h0 + 3 * h1;
         let lane = || vec![0.0; BATCH];
         Self {
             order,
             p,
             q,
+            h0,
+            h1,
+            g1,
             x: lane(),
             y: lane(),
             area: lane(),
@@ -914,8 +938,26 @@ impl MomentSums {
             n: 0,
             left: vec![0.0; BATCH * cols],
             right: vec![0.0; BATCH * p],
-            acc: vec![0.0; cols * p],
+            acc: vec![0.0; g1 * p + (cols - g1) * (p - h0)],
         }
+    }
+
+    /// The factor row of family f (0: S, 1: Sxx, 2: Syy, 3: Sxy) and power i.
+    fn row(&self, f: usize, i: usize) -> usize {
+        let (p, q, h0, h1, g1) = (self.p, self.q, self.h0, self.h1, self.g1);
+        match (f, i < if f == 0 { h0 } else { h1 }) {
+            (0, true) => i,
+            (0, false) => g1 + i - h0,
+            (_, true) => h0 + (f - 1) * h1 + i,
+            (_, false) => g1 + p - h0 + (f - 1) * (q - h1) + i - h1,
+        }
+    }
+
+    /// The sum of family f at powers (i, j) so far (i + j within the
+    /// family's triangle).
+    fn sum(&self, f: usize, i: usize, j: usize) -> f64 {
+        let r = self.row(f, i);
+        if r < self.g1 { self.acc[r * self.p + j] } else { self.acc[self.g1 * self.p + (r - self.g1) * (self.p - self.h0) + j] }
     }
 
     /// Adds one pixel of weight `w` and geometry `g` (module doc, step 6).
@@ -948,12 +990,14 @@ impl MomentSums {
         let (mut xi, mut yj) = ([1.0f64; BATCH], [1.0f64; BATCH]);
         let (xi, yj) = (&mut xi[..n], &mut yj[..n]);
         for i in 0..p {
-            for ((l, a), x) in self.left[i * BATCH..][..n].iter_mut().zip(&self.area[..n]).zip(&*xi) {
+            let r = self.row(0, i);
+            for ((l, a), x) in self.left[r * BATCH..][..n].iter_mut().zip(&self.area[..n]).zip(&*xi) {
                 *l = a * x;
             }
             if i < q {
-                for (f, k) in self.second.iter().enumerate() {
-                    for ((l, k), x) in self.left[(p + f * q + i) * BATCH..][..n].iter_mut().zip(&k[..n]).zip(&*xi) {
+                for f in 0..3 {
+                    let r = self.row(f + 1, i);
+                    for ((l, k), x) in self.left[r * BATCH..][..n].iter_mut().zip(&self.second[f][..n]).zip(&*xi) {
                         *l = k * x;
                     }
                 }
@@ -964,28 +1008,37 @@ impl MomentSums {
                 *b *= y;
             }
         }
-        // SAFETY: L^T is cols x n with element (c, b) at left[c BATCH + b]
-        // (row stride BATCH, column stride 1), R is n x p with (b, j) at
-        // right[j BATCH + b] (row stride 1, column stride BATCH), and acc
-        // is cols x p with (c, j) at acc[c p + j]: every element addressed
-        // lies within its vector, and acc aliases neither factor.
-        unsafe {
-            matrixmultiply::dgemm(
-                cols,
-                n,
-                p,
-                1.0,
-                self.left.as_ptr(),
-                BATCH as isize,
-                1,
-                self.right.as_ptr(),
-                1,
-                BATCH as isize,
-                1.0,
-                self.acc.as_mut_ptr(),
-                p as isize,
-                1,
-            );
+        // The two groups: rows 0..g1 times p columns into acc[..g1 p], rows
+        // g1..cols times p - h0 columns after them.
+        let (g1, p2) = (self.g1, p - self.h0);
+        for (r0, rows, m, at) in [(0, g1, p, 0), (g1, cols - g1, p2, g1 * p)] {
+            if rows == 0 || m == 0 {
+                continue;
+            }
+            // SAFETY: the rows r0..r0 + rows of L^T, element (c, b) at
+            // left[(r0 + c) BATCH + b] (row stride BATCH, column stride 1),
+            // lie within left (r0 + rows <= cols); R is n x m with (b, j) at
+            // right[j BATCH + b] (row stride 1, column stride BATCH, m <= p);
+            // the block of acc is rows x m with (c, j) at acc[at + c m + j],
+            // at + rows m <= acc.len(); acc aliases neither factor.
+            unsafe {
+                matrixmultiply::dgemm(
+                    rows,
+                    n,
+                    m,
+                    1.0,
+                    self.left.as_ptr().add(r0 * BATCH),
+                    BATCH as isize,
+                    1,
+                    self.right.as_ptr(),
+                    1,
+                    BATCH as isize,
+                    1.0,
+                    self.acc.as_mut_ptr().add(at),
+                    m as isize,
+                    1,
+                );
+            }
         }
         self.n = 0;
     }
@@ -993,8 +1046,7 @@ impl MomentSums {
     /// The moments m_ij of the sums, in the triangular order of [`triangle_index`].
     fn moments(mut self) -> Vec<f64> {
         self.flush();
-        let (p, q) = (self.p, self.q);
-        let sum = |family: usize, i: usize, j: usize| self.acc[(if family == 0 { i } else { p + (family - 1) * q + i }) * p + j];
+        let sum = |family: usize, i: usize, j: usize| self.sum(family, i, j);
         let mut m = vec![0.0; triangle_len(self.order)];
         for n in 0..=self.order {
             for j in 0..=n {
@@ -1084,7 +1136,7 @@ mod tests {
                 (0.3 + 0.7 * (t * 0.37).sin().abs(), [0.1 * (t * 0.7).sin(), 0.08 * (t * 1.3).cos(), 0.011, 0.0007, -0.0005, 0.009])
             })
             .collect();
-        for order in [0, 1, 2, 3, 5, 6, 11] {
+        for order in 0..=12 {
             let mut sums = MomentSums::new(order);
             let mut want = vec![0.0; triangle_len(order)];
             for (w, g) in &px {
@@ -1106,6 +1158,42 @@ mod tests {
             }
             for (k, (a, b)) in sums.moments().iter().zip(&want).enumerate() {
                 assert!((a - b).abs() <= 1e-13 * b.abs().max(1e-12), "order {order}, moment {k}: {a} vs {b}");
+            }
+        }
+    }
+
+    /// The two-pass chessboard distance against its definition: the least
+    /// max(|dx|, |dy|) to a pixel outside (beyond the grid too when
+    /// `edge_false`; w + h where there is none), on random masks of all
+    /// shapes down to one row and one column.
+    #[test]
+    fn chessboard_is_the_distance_to_the_nearest_outside_pixel() {
+        let mut state = 11u64;
+        let mut next = || {
+            state = state.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            (state >> 33) as usize
+        };
+        for case in 0..60 {
+            let (w, h) = (1 + next() % 17, 1 + next() % 13);
+            let fill = [2, 5, 9, 10][case % 4];
+            let inside: Vec<bool> = (0..w * h).map(|_| next() % 10 < fill).collect();
+            for edge_false in [true, false] {
+                let d = chessboard(&inside, w, h, edge_false);
+                for y in 0..h {
+                    for x in 0..w {
+                        let mut want = if inside[y * w + x] { (w + h) as u32 } else { 0 };
+                        if inside[y * w + x] {
+                            if edge_false {
+                                want = want.min((x + 1).min(y + 1).min(w - x).min(h - y) as u32);
+                            }
+                            for (k, _) in inside.iter().enumerate().filter(|(_, v)| !**v) {
+                                let (dx, dy) = ((k % w).abs_diff(x), (k / w).abs_diff(y));
+                                want = want.min(dx.max(dy) as u32);
+                            }
+                        }
+                        assert_eq!(d[y * w + x], want, "case {case} ({w} x {h}), edge_false {edge_false}, pixel ({x}, {y})");
+                    }
+                }
             }
         }
     }

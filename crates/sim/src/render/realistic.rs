@@ -534,7 +534,8 @@ impl RealisticCamera {
             let src = &self.tap_row(ey0 + v).taps[ex0..ex0 + ew];
             for (o, t) in img[v * ew..(v + 1) * ew].iter_mut().zip(src) {
                 let i = (t.y as usize - cwin[1]) * cw + (t.x as usize - cwin[0]);
-                let (a, b, c, d) = (canvas[i], canvas[i + 1], canvas[i + cw], canvas[i + cw + 1]);
+                let q = &canvas[i..i + cw + 2];
+                let (a, b, c, d) = (q[0], q[1], q[cw], q[cw + 1]);
                 *o = (a * (1.0 - t.fx) + b * t.fx) * (1.0 - t.fy) + (c * (1.0 - t.fx) + d * t.fx) * t.fy;
             }
         }
@@ -574,9 +575,17 @@ impl RealisticCamera {
                 // (scalar: the Ziggurat branches); then the arithmetic over
                 // the row, which the compiler vectorizes.
                 let row0 = (v * sw + wx0) as u64;
+                let stream = |k: usize| PixelRng(SplitMix64::new(frame_key ^ (row0 + k as u64).wrapping_mul(0x94D0_49BB_1331_11EB)));
+                for (k, n) in noise.iter_mut().enumerate() {
+                    *n = stream(k).sample(StandardNormal);
+                }
+                // The pixels below SHOT_NORMAL_E (few: the darkest), drawn
+                // anew from their streams: the same normal first, then
+                // their Poisson shot noise.
                 for (k, (n, &l)) in noise.iter_mut().zip(&lam).enumerate() {
-                    let mut rng = PixelRng(SplitMix64::new(frame_key ^ (row0 + k as u64).wrapping_mul(0x94D0_49BB_1331_11EB)));
-                    *n = electron_draw(l, read2, &mut rng);
+                    if l < SHOT_NORMAL_E {
+                        *n = electron_draw(l, read2, &mut stream(k));
+                    }
                 }
                 for ((o, &l), &n) in out.iter_mut().zip(&lam).zip(&noise) {
                     let e = l + scale * if l >= SHOT_NORMAL_E { (l + read2).sqrt() * n } else { n };
@@ -673,9 +682,9 @@ fn blur(img: &mut [f32], w: usize, h: usize, sigma: f64, kr: usize) {
     let mut pad = vec![0f32; w + 2 * kr];
     for v in 0..h {
         let row = &img[v * w..(v + 1) * w];
-        for (j, p) in pad.iter_mut().enumerate() {
-            *p = row[clamp(j as isize - kr as isize, w)];
-        }
+        pad[..kr].fill(row[0]);
+        pad[kr..kr + w].copy_from_slice(row);
+        pad[kr + w..].fill(row[w - 1]);
         let out = &mut tmp[v * w..(v + 1) * w];
         for (j, &kj) in k.iter().enumerate() {
             for (t, &p) in out.iter_mut().zip(&pad[j..j + w]) {
@@ -703,7 +712,9 @@ const SHOT_NORMAL_E: f64 = 30.0;
 /// to [0, full well] and the DN to [0, max] (x + 1/2 truncated: x >= 0).
 #[inline]
 fn to_dn(e: f64, dark: f64, gain: f64, full: f64, max_dn: f64) -> u16 {
-    ((dark + gain * e.clamp(0.0, full)).clamp(0.0, max_dn) + 0.5) as u16
+    // Through i32, whose conversion the compiler vectorizes: the same for
+    // every value in [0, 65535.5] (NaN gives 0 both ways).
+    ((dark + gain * e.clamp(0.0, full)).clamp(0.0, max_dn) + 0.5) as i32 as u16
 }
 
 /// The draw behind a pixel's charge noise, e-: shot noise Poisson(lambda) -
