@@ -384,16 +384,21 @@ impl RealisticCamera {
         let g = ILLUMINATION_STEP;
         let (gw, gh) = ((w - 1) / g + 2, (h - 1) / g + 2);
         let grid: Vec<f32> = (0..gw * gh).map(|k| illum(on_plane(((k % gw) * g) as f64, ((k / gw) * g) as f64)) as f32).collect();
-        let mut row_e = vec![0f32; gw];
-        let illumination_row = |y: usize, row_e: &mut [f32]| {
+        // Row y's illumination at every pixel: the grid's rows interpolated
+        // at y, then between its nodes along the row.
+        let (mut nodes, mut row_e) = (vec![0f32; gw], vec![0f32; w]);
+        let mut illumination_row = |y: usize, row_e: &mut [f32]| {
             let (j, fy) = (y / g, (y % g) as f32 / g as f32);
-            for (i, e) in row_e.iter_mut().enumerate() {
+            for (i, e) in nodes.iter_mut().enumerate() {
                 *e = grid[j * gw + i] * (1.0 - fy) + grid[(j + 1) * gw + i] * fy;
             }
-        };
-        let e_at = |row_e: &[f32], x: usize| {
-            let fx = (x % g) as f32 / g as f32;
-            row_e[x / g] * (1.0 - fx) + row_e[x / g + 1] * fx
+            for (k, span) in row_e.chunks_mut(g).enumerate() {
+                let (a, b) = (nodes[k], nodes[k + 1]);
+                for (r, e) in span.iter_mut().enumerate() {
+                    let fx = r as f32 / g as f32;
+                    *e = a * (1.0 - fx) + b * fx;
+                }
+            }
         };
         let m = self.card_margin;
         let card_pts = [Point2::new(-m, -m), Point2::new(m, -m), Point2::new(m, m), Point2::new(-m, m)];
@@ -405,10 +410,10 @@ impl RealisticCamera {
             // E (rho_card (1 - c_target) + rho_target c_target).
             for y in 0..h {
                 illumination_row(y, &mut row_e);
-                for x in 0..w {
-                    let (i, t) = (y * w + x, ct[y * w + x]);
+                let (orow, crow) = (&mut out[y * w..(y + 1) * w], &ct[y * w..(y + 1) * w]);
+                for ((o, &t), &e) in orow.iter_mut().zip(crow).zip(&row_e) {
                     let rad = RHO_CARD as f32 * (1.0 - t).max(0.0) + RHO_TARGET as f32 * t;
-                    out[i] += weight * e_at(&row_e, x) * rad;
+                    *o += weight * e * rad;
                 }
             }
             return Ok(());
@@ -451,7 +456,7 @@ impl RealisticCamera {
                     0.0
                 };
                 let rad = tex * table + RHO_CARD as f32 * (c - t).max(0.0) + RHO_TARGET as f32 * t + rd * scale;
-                out[i] += weight * e_at(&row_e, x) * rad;
+                out[i] += weight * row_e[x] * rad;
             }
         }
         Ok(())
