@@ -236,7 +236,7 @@ if [[ $cargo == 1 ]]; then
   RAYON_NUM_THREADS=1 crg run --release --locked --example robustness -- --n "$n_robust" --target whale --conditions ideal,jai --methods nn,nn-full-turn,nn-constant-depth,tahri2005
   text
   section "The methods under each image condition, 200 starts"
-  crg run --release --locked --example robustness -- --n "$n_cells" --conditions no-clutter,distortion-uncorrected,defocus --methods nn,nn-constant-depth,tahri2005-sxsy-desired
+  crg run --release --locked --example robustness -- --n "$n_cells" --conditions noisy,no-clutter,distortion-uncorrected,defocus --methods nn,nn-constant-depth,tahri2005-sxsy-desired
   text
   keep "Networks trained through the camera"
   finish

@@ -83,21 +83,16 @@ struct Distractor {
     rho: f64,
 }
 
-/// A sensor pixel's read of the canvas: its undistorted position on the
-/// canvas is (x + fx, y + fy) (x, y integer, fx, fy in [0, 1)).
-#[derive(Debug, Clone, Copy)]
-struct Tap {
-    x: u32,
-    y: u32,
-    fx: f32,
-    fy: f32,
-}
-
-/// A sensor row's taps, and each pixel's vignetting cos^n(theta) (apart,
-/// so that the sensor stage reads them as one contiguous row).
+/// A sensor row's reads of the canvas, pixel u's undistorted position on
+/// the canvas being (x[u] + fx[u], y[u] + fy[u]) (x, y integer, fx, fy in
+/// [0, 1)), and each pixel's vignetting cos^n(theta): each its own
+/// contiguous row, which the stages read lane by lane.
 #[derive(Debug)]
 struct TapRow {
-    taps: Box<[Tap]>,
+    x: Box<[u32]>,
+    y: Box<[u32]>,
+    fx: Box<[f32]>,
+    fy: Box<[f32]>,
     vignetting: Box<[f32]>,
 }
 
@@ -505,8 +500,9 @@ impl RealisticCamera {
         let (mut cx0, mut cx1, mut cy0, mut cy1) = (u32::MAX, 0, u32::MAX, 0);
         let border = (ex0..=ex1).flat_map(|u| [(u, ey0), (u, ey1)]).chain((ey0..=ey1).flat_map(|v| [(ex0, v), (ex1, v)]));
         for (u, v) in border {
-            let t = self.tap_row(v).taps[u];
-            (cx0, cx1, cy0, cy1) = (cx0.min(t.x), cx1.max(t.x + 1), cy0.min(t.y), cy1.max(t.y + 1));
+            let t = self.tap_row(v);
+            let (x, y) = (t.x[u], t.y[u]);
+            (cx0, cx1, cy0, cy1) = (cx0.min(x), cx1.max(x + 1), cy0.min(y), cy1.max(y + 1));
         }
         let cwin = [cx0 as usize, cy0 as usize, cx1 as usize, cy1 as usize];
         let (cw, ch) = (cwin[2] - cwin[0] + 1, cwin[3] - cwin[1] + 1);
@@ -535,13 +531,25 @@ impl RealisticCamera {
         let (ew, eh) = (ex1 - ex0 + 1, ey1 - ey0 + 1);
         let cw = cwin[2] - cwin[0] + 1;
         let mut img = vec![0f32; ew * eh];
+        // Per row, the four canvas pixels around each tap gathered into
+        // lanes, then interpolated lane by lane (which vectorizes).
+        let mut quad = vec![0f32; 4 * ew];
         for v in 0..eh {
-            let src = &self.tap_row(ey0 + v).taps[ex0..ex0 + ew];
-            for (o, t) in img[v * ew..(v + 1) * ew].iter_mut().zip(src) {
-                let i = (t.y as usize - cwin[1]) * cw + (t.x as usize - cwin[0]);
+            let t = self.tap_row(ey0 + v);
+            let (xs, ys) = (&t.x[ex0..ex0 + ew], &t.y[ex0..ex0 + ew]);
+            let (fx, fy) = (&t.fx[ex0..ex0 + ew], &t.fy[ex0..ex0 + ew]);
+            let (qa, rest) = quad.split_at_mut(ew);
+            let (qb, rest) = rest.split_at_mut(ew);
+            let (qc, qd) = rest.split_at_mut(ew);
+            for k in 0..ew {
+                let i = (ys[k] as usize - cwin[1]) * cw + (xs[k] as usize - cwin[0]);
                 let q = &canvas[i..i + cw + 2];
-                let (a, b, c, d) = (q[0], q[1], q[cw], q[cw + 1]);
-                *o = (a * (1.0 - t.fx) + b * t.fx) * (1.0 - t.fy) + (c * (1.0 - t.fx) + d * t.fx) * t.fy;
+                (qa[k], qb[k], qc[k], qd[k]) = (q[0], q[1], q[cw], q[cw + 1]);
+            }
+            let out = &mut img[v * ew..(v + 1) * ew];
+            for k in 0..ew {
+                let (a, b, c, d, fx, fy) = (qa[k], qb[k], qc[k], qd[k], fx[k], fy[k]);
+                out[k] = (a * (1.0 - fx) + b * fx) * (1.0 - fy) + (c * (1.0 - fx) + d * fx) * fy;
             }
         }
         img
@@ -754,17 +762,21 @@ impl RealisticCamera {
     fn tap_row(&self, v: usize) -> &TapRow {
         self.taps[v].get_or_init(|| {
             let d = self.model.distortion;
-            let (taps, vignetting) = (0..self.cam.width)
-                .map(|u| {
-                    let px = PixelPoint { u: f64::from(u), v: v as f64 };
-                    let p = d.unproject(&self.cam, px).unwrap_or_else(|| self.cam.normalize(px));
-                    let q = self.canvas.to_pixel(p);
-                    let (x, y) = (q.u.floor(), q.v.floor());
-                    let tap = Tap { x: x as u32, y: y as u32, fx: (q.u - x) as f32, fy: (q.v - y) as f32 };
-                    (tap, self.model.vignetting(p.x * p.x + p.y * p.y) as f32)
-                })
-                .unzip::<_, _, Vec<_>, Vec<_>>();
-            TapRow { taps: taps.into(), vignetting: vignetting.into() }
+            let n = self.cam.width as usize;
+            let (mut x, mut y, mut fx, mut fy, mut vignetting) =
+                (Vec::with_capacity(n), Vec::with_capacity(n), Vec::with_capacity(n), Vec::with_capacity(n), Vec::with_capacity(n));
+            for u in 0..self.cam.width {
+                let px = PixelPoint { u: f64::from(u), v: v as f64 };
+                let p = d.unproject(&self.cam, px).unwrap_or_else(|| self.cam.normalize(px));
+                let q = self.canvas.to_pixel(p);
+                let (qx, qy) = (q.u.floor(), q.v.floor());
+                x.push(qx as u32);
+                y.push(qy as u32);
+                fx.push((q.u - qx) as f32);
+                fy.push((q.v - qy) as f32);
+                vignetting.push(self.model.vignetting(p.x * p.x + p.y * p.y) as f32);
+            }
+            TapRow { x: x.into(), y: y.into(), fx: fx.into(), fy: fy.into(), vignetting: vignetting.into() }
         })
     }
 
