@@ -1168,11 +1168,8 @@ mod tests {
     /// shapes down to one row and one column.
     #[test]
     fn chessboard_is_the_distance_to_the_nearest_outside_pixel() {
-        let mut state = 11u64;
-        let mut next = || {
-            state = state.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
-            (state >> 33) as usize
-        };
+        let mut rng = moment_servo_core::rng::SplitMix64::new(11);
+        let mut next = || (rng.next_u64() >> 33) as usize;
         for case in 0..60 {
             let (w, h) = (1 + next() % 17, 1 + next() % 13);
             let fill = [2, 5, 9, 10][case % 4];
