@@ -953,11 +953,16 @@ impl MomentSums {
         }
     }
 
+    /// Where factor row r's sums start in `acc`: the first group's rows p
+    /// long, the second's p - h0.
+    fn acc_row(&self, r: usize) -> usize {
+        if r < self.g1 { r * self.p } else { self.g1 * self.p + (r - self.g1) * (self.p - self.h0) }
+    }
+
     /// The sum of family f at powers (i, j) so far (i + j within the
     /// family's triangle).
     fn sum(&self, f: usize, i: usize, j: usize) -> f64 {
-        let r = self.row(f, i);
-        if r < self.g1 { self.acc[r * self.p + j] } else { self.acc[self.g1 * self.p + (r - self.g1) * (self.p - self.h0) + j] }
+        self.acc[self.acc_row(self.row(f, i)) + j]
     }
 
     /// Adds one pixel of weight `w` and geometry `g` (module doc, step 6).
@@ -1011,7 +1016,7 @@ impl MomentSums {
         // The two groups: rows 0..g1 times p columns into acc[..g1 p], rows
         // g1..cols times p - h0 columns after them.
         let (g1, p2) = (self.g1, p - self.h0);
-        for (r0, rows, m, at) in [(0, g1, p, 0), (g1, cols - g1, p2, g1 * p)] {
+        for (r0, rows, m, at) in [(0, g1, p, 0), (g1, cols - g1, p2, self.acc_row(g1))] {
             if rows == 0 || m == 0 {
                 continue;
             }
@@ -1046,20 +1051,19 @@ impl MomentSums {
     /// The moments m_ij of the sums, in the triangular order of [`triangle_index`].
     fn moments(mut self) -> Vec<f64> {
         self.flush();
-        let sum = |family: usize, i: usize, j: usize| self.sum(family, i, j);
         let mut m = vec![0.0; triangle_len(self.order)];
         for n in 0..=self.order {
             for j in 0..=n {
                 let i = n - j;
-                let mut v = sum(0, i, j);
+                let mut v = self.sum(0, i, j);
                 if i >= 2 {
-                    v += (i * (i - 1)) as f64 * sum(1, i - 2, j);
+                    v += (i * (i - 1)) as f64 * self.sum(1, i - 2, j);
                 }
                 if j >= 2 {
-                    v += (j * (j - 1)) as f64 * sum(2, i, j - 2);
+                    v += (j * (j - 1)) as f64 * self.sum(2, i, j - 2);
                 }
                 if i >= 1 && j >= 1 {
-                    v += (i * j) as f64 * sum(3, i - 1, j - 1);
+                    v += (i * j) as f64 * self.sum(3, i - 1, j - 1);
                 }
                 m[triangle_index(i, j)] = v;
             }

@@ -725,9 +725,7 @@ const SHOT_NORMAL_E: f64 = 30.0;
 /// to [0, full well] and the DN to [0, max] (x + 1/2 truncated: x >= 0).
 #[inline]
 fn to_dn(e: f64, dark: f64, gain: f64, full: f64, max_dn: f64) -> u16 {
-    // Through i32, whose conversion the compiler vectorizes: the same for
-    // every value in [0, 65535.5] (NaN gives 0 both ways).
-    ((dark + gain * e.clamp(0.0, full)).clamp(0.0, max_dn) + 0.5) as i32 as u16
+    ((dark + gain * e.clamp(0.0, full)).clamp(0.0, max_dn) + 0.5) as u16
 }
 
 /// The draw behind a pixel's charge noise, e-: shot noise Poisson(lambda) -
