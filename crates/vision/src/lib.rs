@@ -5,11 +5,13 @@
 //! [`image_moments`] integrates the moments of an 8-bit image exactly;
 //! [`lens`] is the lens distortion and its inverse; [`sensor`] the model of
 //! a real camera's sensor and optics; [`calib`] reads calibration files (ROS
-//! camera_info, OpenCV FileStorage).
+//! camera_info, OpenCV FileStorage); [`lanes`] builds the hot loops for
+//! AVX2 as well, where the CPU has it.
 
 pub mod calib;
 pub mod frame;
 pub mod image_moments;
+pub mod lanes;
 pub mod lens;
 pub mod segment;
 pub mod sensor;

@@ -426,50 +426,53 @@ fn fill_holes(region: &mut [bool], w: usize, h: usize) -> Vec<bool> {
     outside
 }
 
-/// Chessboard distance to the nearest pixel where `inside` is false (0 on
-/// such pixels), two passes over a w x h grid; beyond the grid counts as false
-/// when `edge_false`, else as true.
-fn chessboard(inside: &[bool], w: usize, h: usize, edge_false: bool) -> Vec<u32> {
-    // On a grid padded by one pixel of the outside's value, so that the
-    // neighbours need no bounds.
-    let big = (w + h) as u32;
-    let edge = if edge_false { 0 } else { big };
-    let pw = w + 2;
-    let mut d = vec![edge; pw * (h + 2)];
-    for y in 0..h {
-        for x in 0..w {
-            d[(y + 1) * pw + x + 1] = if inside[y * w + x] { big } else { 0 };
-        }
-    }
-    // Each pass: per row, the least of the three neighbours in the row
-    // before (a pass the compiler vectorizes), then the neighbour before in
-    // this row, in order.
-    let mut near = vec![0u32; pw];
-    for y in 1..=h {
-        let (before, rest) = d.split_at_mut(y * pw);
-        let (above, row) = (&before[(y - 1) * pw..], &mut rest[..pw]);
-        for (n, a) in near[1..=w].iter_mut().zip(above.windows(3)) {
-            *n = a[0].min(a[1]).min(a[2]);
-        }
-        for x in 1..=w {
-            if row[x] != 0 {
-                row[x] = row[x].min(row[x - 1].min(near[x]).saturating_add(1));
+crate::avx2_where_present! {
+    /// Chessboard distance to the nearest pixel where `inside` is false (0 on
+    /// such pixels), capped at `cap`, over a w x h grid; beyond the grid counts
+    /// as false when `edge_false`, else as true. A pixel lies at distance k or
+    /// more when the square of side 2k - 1 about it lies inside: the square
+    /// erosions E_k = min over the 3 x 3 neighbours of E_(k-1) (E_1 the mask),
+    /// each a minimum along the rows and then along the columns, give
+    /// min(d, cap) = sum of E_k for k = 1..=cap (byte lanes, which vectorize).
+    fn chessboard(inside: &[bool], w: usize, h: usize, edge_false: bool, cap: u8) -> Vec<u8> {
+        let pad = u8::from(!edge_false);
+        let mut e: Vec<u8> = inside.iter().map(|&b| u8::from(b)).collect();
+        let mut d = e.clone();
+        let mut rows = vec![0u8; w * h];
+        let mut line = vec![0u8; w + 2];
+        for _ in 1..cap {
+            // Along the rows: each row padded by the outside's value.
+            for (er, rr) in e.chunks_exact(w).zip(rows.chunks_exact_mut(w)) {
+                line[0] = pad;
+                line[1..=w].copy_from_slice(er);
+                line[w + 1] = pad;
+                for ((r, a), (b, c)) in rr.iter_mut().zip(&line[..w]).zip(line[1..=w].iter().zip(&line[2..])) {
+                    *r = (*a).min(*b).min(*c);
+                }
+            }
+            // Along the columns, the rows beyond the grid the outside's value.
+            let mut any = 0u8;
+            for y in 0..h {
+                let row = &rows[y * w..(y + 1) * w];
+                let out = &mut e[y * w..(y + 1) * w];
+                out.copy_from_slice(row);
+                for r in [y.checked_sub(1), (y + 1 < h).then_some(y + 1)] {
+                    match r {
+                        Some(r) => out.iter_mut().zip(&rows[r * w..(r + 1) * w]).for_each(|(o, &n)| *o = (*o).min(n)),
+                        None => out.iter_mut().for_each(|o| *o = (*o).min(pad)),
+                    }
+                }
+                for (dd, &o) in d[y * w..(y + 1) * w].iter_mut().zip(&*out) {
+                    *dd += o;
+                    any |= o;
+                }
+            }
+            if any == 0 {
+                break;
             }
         }
+        d
     }
-    for y in (1..=h).rev() {
-        let (head, after) = d.split_at_mut((y + 1) * pw);
-        let (row, below) = (&mut head[y * pw..], &after[..pw]);
-        for (n, b) in near[1..=w].iter_mut().zip(below.windows(3)) {
-            *n = b[0].min(b[1]).min(b[2]);
-        }
-        for x in (1..=w).rev() {
-            if row[x] != 0 {
-                row[x] = row[x].min(row[x + 1].min(near[x]).saturating_add(1));
-            }
-        }
-    }
-    (1..=h).flat_map(|y| d[y * pw + 1..y * pw + 1 + w].iter().copied()).collect()
 }
 
 impl Pipeline {
@@ -740,8 +743,10 @@ impl Pipeline {
         }
         // Fill holes: background reachable from the box's edge (4-connected) stays.
         let outside = fill_holes(&mut region, bw, bh);
-        let d_in = chessboard(&region, bw, bh, true);
-        let d_out = chessboard(&outside, bw, bh, false);
+        // The distances are read up to band + 2 (the ring's outer edge).
+        let cap = u8::try_from(band + 3).unwrap_or(u8::MAX);
+        let d_in = chessboard(&region, bw, bh, true, cap);
+        let d_out = chessboard(&outside, bw, bh, false, cap);
         let mut vals: Vec<f64> = Vec::with_capacity(bw * bh);
         for y in by0..=by1 {
             f.extend_row(y - f.y0, bx0 - f.x0..=bx1 - f.x0, &mut vals, level);
@@ -1166,10 +1171,10 @@ mod tests {
         }
     }
 
-    /// The two-pass chessboard distance against its definition: the least
+    /// The capped chessboard distance against its definition: the least
     /// max(|dx|, |dy|) to a pixel outside (beyond the grid too when
-    /// `edge_false`; w + h where there is none), on random masks of all
-    /// shapes down to one row and one column.
+    /// `edge_false`; none: infinite), capped, on random masks of
+    /// all shapes down to one row and one column, for caps 1 to 6.
     #[test]
     fn chessboard_is_the_distance_to_the_nearest_outside_pixel() {
         let mut rng = moment_servo_core::rng::SplitMix64::new(11);
@@ -1178,11 +1183,11 @@ mod tests {
             let (w, h) = (1 + next() % 17, 1 + next() % 13);
             let fill = [2, 5, 9, 10][case % 4];
             let inside: Vec<bool> = (0..w * h).map(|_| next() % 10 < fill).collect();
-            for edge_false in [true, false] {
-                let d = chessboard(&inside, w, h, edge_false);
+            for (edge_false, cap) in [(true, 1 + case as u8 % 6), (false, 1 + (case as u8 + 3) % 6)] {
+                let d = chessboard(&inside, w, h, edge_false, cap);
                 for y in 0..h {
                     for x in 0..w {
-                        let mut want = if inside[y * w + x] { (w + h) as u32 } else { 0 };
+                        let mut want = if inside[y * w + x] { u32::MAX } else { 0 };
                         if inside[y * w + x] {
                             if edge_false {
                                 want = want.min((x + 1).min(y + 1).min(w - x).min(h - y) as u32);
@@ -1192,7 +1197,11 @@ mod tests {
                                 want = want.min(dx.max(dy) as u32);
                             }
                         }
-                        assert_eq!(d[y * w + x], want, "case {case} ({w} x {h}), edge_false {edge_false}, pixel ({x}, {y})");
+                        assert_eq!(
+                            u32::from(d[y * w + x]),
+                            want.min(u32::from(cap)),
+                            "case {case} ({w} x {h}), edge_false {edge_false}, pixel ({x}, {y})"
+                        );
                     }
                 }
             }

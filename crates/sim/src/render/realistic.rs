@@ -510,107 +510,16 @@ impl RealisticCamera {
         for p in poses {
             self.add_radiance(target, p, cwin, 1.0 / poses.len() as f32, &mut canvas)?;
         }
-        let mut img = self.distort(&canvas, cwin, [ex0, ey0, ex1, ey1]);
+        let mut img = distort(self, &canvas, cwin, [ex0, ey0, ex1, ey1]);
         if sigma > 0.05 {
             blur(&mut img, ew, eh, sigma, kr);
         }
-        let px = self.expose(&img, [ex0, ey0, ex1, ey1], [wx0, wy0, wx1, wy1], frame);
+        let px = expose(self, &img, [ex0, ey0, ex1, ey1], [wx0, wy0, wx1, wy1], frame);
         let (w, h) = (wx1 - wx0 + 1, wy1 - wy0 + 1);
         let m = &self.model;
         let bits = u8::try_from(m.bit_depth).unwrap_or(u8::MAX);
         Frame::window(sw as u32, sh as u32, [wx0, wy0, w, h].map(|x| x as u32), Pixels::Mono16(px), bits, Instant::now(), frame)
             .map_err(|e| RenderError::Source(SourceError::Renderer(format!("camera model: {e}"))))
-    }
-
-    /// Lens distortion: each sensor pixel of the window `ext` (x0, y0, x1,
-    /// y1 inclusive) reads the canvas (window `cwin`) at its undistorted
-    /// position, bilinearly.
-    #[inline(never)]
-    fn distort(&self, canvas: &[f32], cwin: [usize; 4], ext: [usize; 4]) -> Vec<f32> {
-        let [ex0, ey0, ex1, ey1] = ext;
-        let (ew, eh) = (ex1 - ex0 + 1, ey1 - ey0 + 1);
-        let cw = cwin[2] - cwin[0] + 1;
-        let mut img = vec![0f32; ew * eh];
-        // Per row, the four canvas pixels around each tap gathered into
-        // lanes, then interpolated lane by lane (which vectorizes).
-        let mut quad = vec![0f32; 4 * ew];
-        for v in 0..eh {
-            let t = self.tap_row(ey0 + v);
-            let (xs, ys) = (&t.x[ex0..ex0 + ew], &t.y[ex0..ex0 + ew]);
-            let (fx, fy) = (&t.fx[ex0..ex0 + ew], &t.fy[ex0..ex0 + ew]);
-            let (qa, rest) = quad.split_at_mut(ew);
-            let (qb, rest) = rest.split_at_mut(ew);
-            let (qc, qd) = rest.split_at_mut(ew);
-            for k in 0..ew {
-                let i = (ys[k] as usize - cwin[1]) * cw + (xs[k] as usize - cwin[0]);
-                let q = &canvas[i..i + cw + 2];
-                (qa[k], qb[k], qc[k], qd[k]) = (q[0], q[1], q[cw], q[cw + 1]);
-            }
-            let out = &mut img[v * ew..(v + 1) * ew];
-            for k in 0..ew {
-                let (a, b, c, d, fx, fy) = (qa[k], qb[k], qc[k], qd[k], fx[k], fy[k]);
-                out[k] = (a * (1.0 - fx) + b * fx) * (1.0 - fy) + (c * (1.0 - fx) + d * fx) * fy;
-            }
-        }
-        img
-    }
-
-    /// The sensor over the window `win` of the blurred irradiance `img`
-    /// (window `ext`): vignetting, electrons lambda = E exposure_fill
-    /// full_well, their noise ([`electron_draw`], drawn from the stream of
-    /// (seed, frame, pixel)), clipping at the full well, gain, dark level
-    /// and rounding to DN.
-    #[inline(never)]
-    fn expose(&self, img: &[f32], ext: [usize; 4], win: [usize; 4], frame: u64) -> Vec<u16> {
-        let sw = self.cam.width as usize;
-        let [ex0, ey0, ex1, _] = ext;
-        let ew = ex1 - ex0 + 1;
-        let [wx0, wy0, wx1, wy1] = win;
-        let m = &self.model;
-        let white = (m.exposure_fill * m.full_well_e) as f32;
-        let gain = m.gain_dn_per_e();
-        let noisy = m.noise_scale > 0.0;
-        let read2 = m.read_noise_e * m.read_noise_e;
-        let (dark, full, max_dn, scale) = (m.dark_level_dn, m.full_well_e, m.max_dn(), m.noise_scale);
-        let frame_key = m.seed.wrapping_mul(0x9E37_79B9_7F4A_7C15) ^ frame.wrapping_mul(0xD1B5_4A32_D192_ED03);
-        let w = wx1 - wx0 + 1;
-        let mut px = vec![0u16; w * (wy1 - wy0 + 1)];
-        let (mut lam, mut noise) = (vec![0f64; w], vec![0f64; w]);
-        for v in wy0..=wy1 {
-            let irow = &img[(v - ey0) * ew + (wx0 - ex0)..(v - ey0) * ew + (wx1 - ex0) + 1];
-            let vrow = &self.tap_row(v).vignetting[wx0..wx1 + 1];
-            for ((l, &i), &vig) in lam.iter_mut().zip(irow).zip(vrow) {
-                *l = f64::from((i * vig * white).max(0.0));
-            }
-            let out = &mut px[(v - wy0) * w..(v - wy0 + 1) * w];
-            if noisy {
-                // The draws, pixel by pixel from each pixel's own stream
-                // (scalar: the Ziggurat branches); then the arithmetic over
-                // the row, which the compiler vectorizes.
-                let row0 = (v * sw + wx0) as u64;
-                let stream = |k: usize| PixelRng(SplitMix64::new(frame_key ^ (row0 + k as u64).wrapping_mul(0x94D0_49BB_1331_11EB)));
-                for (k, n) in noise.iter_mut().enumerate() {
-                    *n = stream(k).sample(StandardNormal);
-                }
-                // The pixels below SHOT_NORMAL_E (few: the darkest), drawn
-                // anew from their streams: the same normal first, then
-                // their Poisson shot noise.
-                for (k, (n, &l)) in noise.iter_mut().zip(&lam).enumerate() {
-                    if l < SHOT_NORMAL_E {
-                        *n = electron_draw(l, read2, &mut stream(k));
-                    }
-                }
-                for ((o, &l), &n) in out.iter_mut().zip(&lam).zip(&noise) {
-                    let e = l + scale * if l >= SHOT_NORMAL_E { (l + read2).sqrt() * n } else { n };
-                    *o = to_dn(e, dark, gain, full, max_dn);
-                }
-            } else {
-                for (o, &l) in out.iter_mut().zip(&lam) {
-                    *o = to_dn(l, dark, gain, full, max_dn);
-                }
-            }
-        }
-        px
     }
 
     /// Renders the whole frame at c_T_o (no motion) and segments it with a
@@ -659,6 +568,108 @@ impl RealisticCamera {
     }
 }
 
+moment_servo_vision::avx2_where_present! {
+    /// Lens distortion: each sensor pixel of the window `ext` (x0, y0, x1,
+    /// y1 inclusive) reads the canvas (window `cwin`) at its undistorted
+    /// position, bilinearly.
+    fn distort(cam: &RealisticCamera, canvas: &[f32], cwin: [usize; 4], ext: [usize; 4]) -> Vec<f32> {
+        let [ex0, ey0, ex1, ey1] = ext;
+        let (ew, eh) = (ex1 - ex0 + 1, ey1 - ey0 + 1);
+        let cw = cwin[2] - cwin[0] + 1;
+        let mut img = vec![0f32; ew * eh];
+        // Per row, the four canvas pixels around each tap gathered into
+        // lanes, then interpolated lane by lane (which vectorizes).
+        let mut quad = vec![0f32; 4 * ew];
+        for v in 0..eh {
+            let t = cam.tap_row(ey0 + v);
+            let (xs, ys) = (&t.x[ex0..ex0 + ew], &t.y[ex0..ex0 + ew]);
+            let (fx, fy) = (&t.fx[ex0..ex0 + ew], &t.fy[ex0..ex0 + ew]);
+            let (qa, rest) = quad.split_at_mut(ew);
+            let (qb, rest) = rest.split_at_mut(ew);
+            let (qc, qd) = rest.split_at_mut(ew);
+            for k in 0..ew {
+                let i = (ys[k] as usize - cwin[1]) * cw + (xs[k] as usize - cwin[0]);
+                let q = &canvas[i..i + cw + 2];
+                (qa[k], qb[k], qc[k], qd[k]) = (q[0], q[1], q[cw], q[cw + 1]);
+            }
+            let out = &mut img[v * ew..(v + 1) * ew];
+            for k in 0..ew {
+                let (a, b, c, d, fx, fy) = (qa[k], qb[k], qc[k], qd[k], fx[k], fy[k]);
+                out[k] = (a * (1.0 - fx) + b * fx) * (1.0 - fy) + (c * (1.0 - fx) + d * fx) * fy;
+            }
+        }
+        img
+    }
+}
+
+moment_servo_vision::avx2_where_present! {
+    /// The sensor over the window `win` of the blurred irradiance `img`
+    /// (window `ext`): vignetting, electrons lambda = E exposure_fill
+    /// full_well, their noise ([`electron_draw`], drawn from the stream of
+    /// (seed, frame, pixel)), clipping at the full well, gain, dark level
+    /// and rounding to DN.
+    fn expose(cam: &RealisticCamera, img: &[f32], ext: [usize; 4], win: [usize; 4], frame: u64) -> Vec<u16> {
+        let sw = cam.cam.width as usize;
+        let [ex0, ey0, ex1, _] = ext;
+        let ew = ex1 - ex0 + 1;
+        let [wx0, wy0, wx1, wy1] = win;
+        let m = &cam.model;
+        let white = (m.exposure_fill * m.full_well_e) as f32;
+        let gain = m.gain_dn_per_e();
+        let noisy = m.noise_scale > 0.0;
+        let read2 = m.read_noise_e * m.read_noise_e;
+        let (dark, full, max_dn, scale) = (m.dark_level_dn, m.full_well_e, m.max_dn(), m.noise_scale);
+        let frame_key = m.seed.wrapping_mul(0x9E37_79B9_7F4A_7C15) ^ frame.wrapping_mul(0xD1B5_4A32_D192_ED03);
+        let w = wx1 - wx0 + 1;
+        let mut px = vec![0u16; w * (wy1 - wy0 + 1)];
+        let (mut lam, mut noise, mut bits) = (vec![0f64; w], vec![0f64; w], vec![0u64; w]);
+        let x_tab = ziggurat_layers();
+        for v in wy0..=wy1 {
+            let irow = &img[(v - ey0) * ew + (wx0 - ex0)..(v - ey0) * ew + (wx1 - ex0) + 1];
+            let vrow = &cam.tap_row(v).vignetting[wx0..wx1 + 1];
+            for ((l, &i), &vig) in lam.iter_mut().zip(irow).zip(vrow) {
+                *l = f64::from((i * vig * white).max(0.0));
+            }
+            let out = &mut px[(v - wy0) * w..(v - wy0 + 1) * w];
+            if noisy {
+                // The draws, pixel by pixel from each pixel's own stream,
+                // then the arithmetic over the row.
+                let row0 = (v * sw + wx0) as u64;
+                let key = |k: usize| frame_key ^ (row0 + k as u64).wrapping_mul(0x94D0_49BB_1331_11EB);
+                let stream = |k: usize| PixelRng(SplitMix64::new(key(k)));
+                // Every pixel's first 64 bits, then its normal by the
+                // Ziggurat's first try ([`ziggurat_first_try`], without a
+                // branch; both loops vectorize). The few draws it rejects
+                // (1.5 %), and the pixels below SHOT_NORMAL_E (the
+                // darkest), are drawn anew from their streams by
+                // `rand_distr`: the same normal, then the Poisson shot noise
+                // below.
+                for (k, b) in bits.iter_mut().enumerate() {
+                    *b = SplitMix64::new(key(k)).next_u64();
+                }
+                for ((n, &b), &l) in noise.iter_mut().zip(&bits).zip(&lam) {
+                    let x = ziggurat_first_try(x_tab, b);
+                    *n = if l >= SHOT_NORMAL_E { x } else { f64::NAN };
+                }
+                for (k, (n, &l)) in noise.iter_mut().zip(&lam).enumerate() {
+                    if n.is_nan() {
+                        *n = if l < SHOT_NORMAL_E { electron_draw(l, read2, &mut stream(k)) } else { stream(k).sample(StandardNormal) };
+                    }
+                }
+                for ((o, &l), &n) in out.iter_mut().zip(&lam).zip(&noise) {
+                    let e = l + scale * if l >= SHOT_NORMAL_E { (l + read2).sqrt() * n } else { n };
+                    *o = to_dn(e, dark, gain, full, max_dn);
+                }
+            } else {
+                for (o, &l) in out.iter_mut().zip(&lam) {
+                    *o = to_dn(l, dark, gain, full, max_dn);
+                }
+            }
+        }
+        px
+    }
+}
+
 /// Whether the canvas pixels x0..=x1, y0..=y1 of `win` (the framebuffer
 /// rectangle [x0, x1 + 1] x [y0, y1 + 1]) lie inside the convex polygon
 /// `quad`: every corner c on the inner side of every edge (a, b),
@@ -681,51 +692,92 @@ fn window_inside(quad: &[Point2<f64>; 4], win: [usize; 4]) -> bool {
     true
 }
 
-/// Blurs the w x h image in place by the normalized Gaussian of `sigma`
-/// truncated at `kr` pixels, g(i) = exp(-i^2 / (2 sigma^2)) / sum, along rows
-/// and then columns, edges clamped.
-#[inline(never)]
-fn blur(img: &mut [f32], w: usize, h: usize, sigma: f64, kr: usize) {
-    let k: Vec<f64> = (-(kr as isize)..=kr as isize).map(|i| (-(i * i) as f64 / (2.0 * sigma * sigma)).exp()).collect();
-    let ks: f64 = k.iter().sum();
-    let k: Vec<f32> = k.iter().map(|x| (x / ks) as f32).collect();
-    let clamp = |i: isize, n: usize| i.clamp(0, n as isize - 1) as usize;
-    let mut tmp = vec![0f32; w * h];
-    // Rows: a padded copy of each row, so the taps need no bounds.
-    let mut pad = vec![0f32; w + 2 * kr];
-    for v in 0..h {
-        let row = &img[v * w..(v + 1) * w];
-        pad[..kr].fill(row[0]);
-        pad[kr..kr + w].copy_from_slice(row);
-        pad[kr + w..].fill(row[w - 1]);
-        let out = &mut tmp[v * w..(v + 1) * w];
-        for (j, &kj) in k.iter().enumerate() {
-            for (t, &p) in out.iter_mut().zip(&pad[j..j + w]) {
-                *t += kj * p;
+moment_servo_vision::avx2_where_present! {
+    /// Blurs the w x h image in place by the normalized Gaussian of `sigma`
+    /// truncated at `kr` pixels, g(i) = exp(-i^2 / (2 sigma^2)) / sum, along rows
+    /// and then columns, edges clamped.
+    fn blur(img: &mut [f32], w: usize, h: usize, sigma: f64, kr: usize) {
+        let k: Vec<f64> = (-(kr as isize)..=kr as isize).map(|i| (-(i * i) as f64 / (2.0 * sigma * sigma)).exp()).collect();
+        let ks: f64 = k.iter().sum();
+        let k: Vec<f32> = k.iter().map(|x| (x / ks) as f32).collect();
+        let clamp = |i: isize, n: usize| i.clamp(0, n as isize - 1) as usize;
+        let mut tmp = vec![0f32; w * h];
+        // Rows: a padded copy of each row, so the taps need no bounds.
+        let mut pad = vec![0f32; w + 2 * kr];
+        for v in 0..h {
+            let row = &img[v * w..(v + 1) * w];
+            pad[..kr].fill(row[0]);
+            pad[kr..kr + w].copy_from_slice(row);
+            pad[kr + w..].fill(row[w - 1]);
+            let out = &mut tmp[v * w..(v + 1) * w];
+            for (j, &kj) in k.iter().enumerate() {
+                for (t, &p) in out.iter_mut().zip(&pad[j..j + w]) {
+                    *t += kj * p;
+                }
+            }
+        }
+        // Columns: whole rows at a time.
+        for v in 0..h {
+            let out = &mut img[v * w..(v + 1) * w];
+            out.fill(0.0);
+            for (j, &kj) in k.iter().enumerate() {
+                let src = &tmp[clamp(v as isize + j as isize - kr as isize, h) * w..][..w];
+                for (o, &x) in out.iter_mut().zip(src) {
+                    *o += kj * x;
+                }
             }
         }
     }
-    // Columns: whole rows at a time.
-    for v in 0..h {
-        let out = &mut img[v * w..(v + 1) * w];
-        out.fill(0.0);
-        for (j, &kj) in k.iter().enumerate() {
-            let src = &tmp[clamp(v as isize + j as isize - kr as isize, h) * w..][..w];
-            for (o, &x) in out.iter_mut().zip(src) {
-                *o += kj * x;
-            }
+}
+
+/// The layers of the standard normal's Ziggurat of 256 boxes (Marsaglia
+/// and Tsang 2000), x_0 = v / f(r), x_1 = r, x_(i+1) = f^-1(v / x_i + f(x_i))
+/// with f(x) = exp(-x^2 / 2), f^-1(y) = sqrt(-2 ln y), r = 3.654152885361009
+/// and the box area v = 0.00492867323399, and x_256 = 0: the table
+/// `rand_distr`'s `StandardNormal` samples from, value for value (a test
+/// holds the two samplers equal).
+fn ziggurat_layers() -> &'static [f64; 257] {
+    static X: OnceLock<[f64; 257]> = OnceLock::new();
+    X.get_or_init(|| {
+        let (r, v) = (3.654_152_885_361_009_f64, 0.004_928_673_233_99_f64);
+        let f = |x: f64| (-x * x / 2.0).exp();
+        let mut x = [0.0; 257];
+        (x[0], x[1]) = (v / f(r), r);
+        for i in 2..256 {
+            x[i] = (-2.0 * (v / x[i - 1] + f(x[i - 1])).ln()).sqrt();
         }
-    }
+        x
+    })
+}
+
+/// The Ziggurat's first try at a standard normal from the stream's first
+/// 64 bits b: layer i = b mod 256, u = 2^1 (1 + (b >> 12) 2^-52) - 3 in
+/// [-1, 1), x = u x_i, accepted where |x| < x_(i+1) (the box's part that
+/// lies under the density); NaN where it is not (about one draw in 70),
+/// which `rand_distr`'s sampler then completes from the same stream. An
+/// accepted x is the value `rand_distr` returns for that stream.
+#[inline]
+fn ziggurat_first_try(x_tab: &[f64; 257], b: u64) -> f64 {
+    let i = (b & 0xff) as usize;
+    let u = f64::from_bits((b >> 12) | (1024 << 52)) - 3.0;
+    let x = u * x_tab[i];
+    if x.abs() < x_tab[i + 1] { x } else { f64::NAN }
 }
 
 /// Above this many electrons the shot noise is drawn as a normal.
 const SHOT_NORMAL_E: f64 = 30.0;
 
 /// A pixel's charge in DN, rounded to the nearest: dark + gain e, e clipped
-/// to [0, full well] and the DN to [0, max] (x + 1/2 truncated: x >= 0).
+/// to [0, full well] and the DN to [0, max] (x + 1/2 truncated: x >= 0; a
+/// NaN charge reads as none). `max_dn` is at most 65535 (a validated
+/// model's bit depth is 8 to 16), so the truncation needs no saturation,
+/// and vectorizes.
 #[inline]
 fn to_dn(e: f64, dark: f64, gain: f64, full: f64, max_dn: f64) -> u16 {
-    ((dark + gain * e.clamp(0.0, full)).clamp(0.0, max_dn) + 0.5) as u16
+    let x = (dark + gain * e.max(0.0).min(full)).max(0.0).min(max_dn.min(65535.0)) + 0.5;
+    // SAFETY: x is in [0.5, 65535.5] (max and min return their non-NaN
+    // operand), which i32 holds.
+    unsafe { x.to_int_unchecked::<i32>() as u16 }
 }
 
 /// The draw behind a pixel's charge noise, e-: shot noise Poisson(lambda) -
@@ -896,5 +948,32 @@ impl MomentSource for StillFrames {
 
     fn intrinsics(&self) -> &Intrinsics {
         &self.0.cam
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The first try of the Ziggurat returns, wherever it accepts, the very
+    /// value `rand_distr`'s `StandardNormal` draws from the same stream, and
+    /// it accepts as often as 256 boxes do (98.5 %: the boxes' parts
+    /// under the density).
+    #[test]
+    fn ziggurat_first_try_is_rand_distrs_draw() {
+        let x_tab = ziggurat_layers();
+        let mut seeds = SplitMix64::new(7);
+        let (mut accepted, n) = (0, 1_000_000);
+        for _ in 0..n {
+            let s = seeds.next_u64();
+            let first = ziggurat_first_try(x_tab, SplitMix64::new(s).next_u64());
+            let full: f64 = PixelRng(SplitMix64::new(s)).sample(StandardNormal);
+            if !first.is_nan() {
+                assert_eq!(first.to_bits(), full.to_bits(), "stream {s}: {first} against {full}");
+                accepted += 1;
+            }
+        }
+        let rate = accepted as f64 / n as f64;
+        assert!((0.980..0.990).contains(&rate), "first-try acceptance {rate}");
     }
 }
