@@ -32,14 +32,19 @@
 //!    clipping at the full well, **gain** and **dark level**, and
 //!    **quantization** to the bit depth. Above 30 e- the two noises are one
 //!    normal draw N(0, lambda + sigma_read^2) (their sum's law), by
-//!    `rand_distr`'s Ziggurat. The noise of pixel (u, v) in frame k is drawn
-//!    from a generator seeded with (seed, k, u, v): deterministic, and the
-//!    same whether the frame is rendered whole or as a window.
+//!    `rand_distr`'s Ziggurat (its first try taken for a row of pixels at
+//!    once, the rare rejections completed by `rand_distr`: the same draws).
+//!    The noise of pixel (u, v) in frame k is drawn from a generator seeded
+//!    with (seed, k, u, v): deterministic, and the same whether the frame is
+//!    rendered whole or as a window.
 //!
 //! What is static is computed once per camera: the table texture's noise
 //! lattices, and, row by row as rows are first read, where each sensor
 //! pixel reads the canvas and its vignetting. The image stages run in f32
 //! (the moments come from the quantized frame; f32 holds a radiance to 1e-7).
+//! The distortion's, the blur's and the sensor's loops are built for AVX2 as
+//! well and run so where the CPU has it ([`moment_servo_vision::lanes`]: the
+//! same values in wider lanes).
 //!
 //! While the pipeline tracks the target, only the window it searches is
 //! rendered (its moments are the same as a whole frame's: the pipeline reads
@@ -639,7 +644,7 @@ moment_servo_vision::avx2_where_present! {
                 let stream = |k: usize| PixelRng(SplitMix64::new(key(k)));
                 // Every pixel's first 64 bits, then its normal by the
                 // Ziggurat's first try ([`ziggurat_first_try`], without a
-                // branch; both loops vectorize). The few draws it rejects
+                // branch; the first loop vectorizes). The few draws it rejects
                 // (1.5 %), and the pixels below SHOT_NORMAL_E (the
                 // darkest), are drawn anew from their streams by
                 // `rand_distr`: the same normal, then the Poisson shot noise
