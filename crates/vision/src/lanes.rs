@@ -7,7 +7,10 @@
 
 /// Defines `fn name(args) -> ret { body }` so that its body runs compiled
 /// with AVX2 where [`std::arch::is_x86_feature_detected`] finds it, and as
-/// built elsewhere (the arguments are plain identifiers).
+/// built elsewhere. The function may have one lifetime parameter and no
+/// type parameters; its arguments are plain identifiers (no `mut`, no
+/// patterns); the body is wrapped in inner functions named `body` and
+/// `wide`, which it must not name itself.
 #[macro_export]
 macro_rules! avx2_where_present {
     ($(#[$meta:meta])* $vis:vis fn $name:ident $(<$lt:lifetime>)? ($($arg:ident: $ty:ty),* $(,)?) $(-> $ret:ty)? $body:block) => {

@@ -428,18 +428,19 @@ fn fill_holes(region: &mut [bool], w: usize, h: usize) -> Vec<bool> {
 
 crate::avx2_where_present! {
     /// Chessboard distance to the nearest pixel where `inside` is false (0 on
-    /// such pixels), capped at `cap`, over a w x h grid; beyond the grid counts
-    /// as false when `edge_false`, else as true. A pixel lies at distance k or
-    /// more when the square of side 2k - 1 about it lies inside: the square
-    /// erosions E_k = min over the 3 x 3 neighbours of E_(k-1) (E_1 the mask),
-    /// each a minimum along the rows and then along the columns, give
-    /// min(d, cap) = sum of E_k for k = 1..=cap (byte lanes, which vectorize).
-    fn chessboard(inside: &[bool], w: usize, h: usize, edge_false: bool, cap: u8) -> Vec<u8> {
-        let pad = u8::from(!edge_false);
-        let mut e: Vec<u8> = inside.iter().map(|&b| u8::from(b)).collect();
+    /// such pixels), capped at `cap` >= 1, over a w x h grid; beyond the grid
+    /// counts as false when `edge_false`, else as true. A pixel lies at
+    /// distance k or more when the square of side 2k - 1 about it lies
+    /// inside: the square erosions E_k = min over the 3 x 3 neighbours of
+    /// E_(k-1) (E_1 the mask), each a minimum along the rows and then along
+    /// the columns, give min(d, cap) = sum of E_k for k = 1..=cap (in u16
+    /// lanes, which vectorize).
+    fn chessboard(inside: &[bool], w: usize, h: usize, edge_false: bool, cap: u16) -> Vec<u16> {
+        let pad = u16::from(!edge_false);
+        let mut e: Vec<u16> = inside.iter().map(|&b| u16::from(b)).collect();
         let mut d = e.clone();
-        let mut rows = vec![0u8; w * h];
-        let mut line = vec![0u8; w + 2];
+        let mut rows = vec![0u16; w * h];
+        let mut line = vec![0u16; w + 2];
         for _ in 1..cap {
             // Along the rows: each row padded by the outside's value.
             for (er, rr) in e.chunks_exact(w).zip(rows.chunks_exact_mut(w)) {
@@ -451,7 +452,7 @@ crate::avx2_where_present! {
                 }
             }
             // Along the columns, the rows beyond the grid the outside's value.
-            let mut any = 0u8;
+            let mut any = 0u16;
             for y in 0..h {
                 let row = &rows[y * w..(y + 1) * w];
                 let out = &mut e[y * w..(y + 1) * w];
@@ -743,8 +744,9 @@ impl Pipeline {
         }
         // Fill holes: background reachable from the box's edge (4-connected) stays.
         let outside = fill_holes(&mut region, bw, bh);
-        // The distances are read up to band + 2 (the ring's outer edge).
-        let cap = u8::try_from(band + 3).unwrap_or(u8::MAX);
+        // The distances are read up to band + 2 (the ring's outer edge; a
+        // cap of 65535 is no cap on a box narrower than that).
+        let cap = u16::try_from(band + 3).unwrap_or(u16::MAX);
         let d_in = chessboard(&region, bw, bh, true, cap);
         let d_out = chessboard(&outside, bw, bh, false, cap);
         let mut vals: Vec<f64> = Vec::with_capacity(bw * bh);
@@ -1183,7 +1185,7 @@ mod tests {
             let (w, h) = (1 + next() % 17, 1 + next() % 13);
             let fill = [2, 5, 9, 10][case % 4];
             let inside: Vec<bool> = (0..w * h).map(|_| next() % 10 < fill).collect();
-            for (edge_false, cap) in [(true, 1 + case as u8 % 6), (false, 1 + (case as u8 + 3) % 6)] {
+            for (edge_false, cap) in [(true, 1 + case as u16 % 6), (false, 1 + (case as u16 + 3) % 6)] {
                 let d = chessboard(&inside, w, h, edge_false, cap);
                 for y in 0..h {
                     for x in 0..w {

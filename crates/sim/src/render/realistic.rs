@@ -652,9 +652,14 @@ moment_servo_vision::avx2_where_present! {
                 for (k, b) in bits.iter_mut().enumerate() {
                     *b = SplitMix64::new(key(k)).next_u64();
                 }
-                for ((n, &b), &l) in noise.iter_mut().zip(&bits).zip(&lam) {
-                    let x = ziggurat_first_try(x_tab, b);
-                    *n = if l >= SHOT_NORMAL_E { x } else { f64::NAN };
+                match x_tab {
+                    Some(t) => {
+                        for ((n, &b), &l) in noise.iter_mut().zip(&bits).zip(&lam) {
+                            let x = ziggurat_first_try(t, b);
+                            *n = if l >= SHOT_NORMAL_E { x } else { f64::NAN };
+                        }
+                    }
+                    None => noise.fill(f64::NAN),
                 }
                 for (k, (n, &l)) in noise.iter_mut().zip(&lam).enumerate() {
                     if n.is_nan() {
@@ -735,14 +740,19 @@ moment_servo_vision::avx2_where_present! {
     }
 }
 
-/// The layers of the standard normal's Ziggurat of 256 boxes (Marsaglia
-/// and Tsang 2000), x_0 = v / f(r), x_1 = r, x_(i+1) = f^-1(v / x_i + f(x_i))
-/// with f(x) = exp(-x^2 / 2), f^-1(y) = sqrt(-2 ln y), r = 3.654152885361009
-/// and the box area v = 0.00492867323399, and x_256 = 0: the table
-/// `rand_distr`'s `StandardNormal` samples from, value for value (a test
-/// holds the two samplers equal).
-fn ziggurat_layers() -> &'static [f64; 257] {
-    static X: OnceLock<[f64; 257]> = OnceLock::new();
+/// The layers of the standard normal's Ziggurat of 256 boxes, in the
+/// ZIGNOR form `rand_distr`'s `StandardNormal` samples by (Doornik 2005, "An
+/// Improved Ziggurat Method to Generate Normal Random Samples"): x_0 = v /
+/// f(r), x_1 = r, x_(i+1) = f^-1(v / x_i + f(x_i)) with f(x) = exp(-x^2 / 2),
+/// f^-1(y) = sqrt(-2 ln y), r = 3.654152885361009 and the box area v =
+/// 0.00492867323399, and x_256 = 0. The table is computed once and then
+/// checked: the first try ([`ziggurat_first_try`]) must give, on 2^15
+/// streams (about 128 draws per layer), `rand_distr`'s own value wherever it
+/// accepts, so that a math library whose exp or ln rounds a layer
+/// differently, or another `rand_distr`, is caught; `None` then, and every
+/// draw is `rand_distr`'s.
+fn ziggurat_layers() -> Option<&'static [f64; 257]> {
+    static X: OnceLock<Option<[f64; 257]>> = OnceLock::new();
     X.get_or_init(|| {
         let (r, v) = (3.654_152_885_361_009_f64, 0.004_928_673_233_99_f64);
         let f = |x: f64| (-x * x / 2.0).exp();
@@ -751,14 +761,22 @@ fn ziggurat_layers() -> &'static [f64; 257] {
         for i in 2..256 {
             x[i] = (-2.0 * (v / x[i - 1] + f(x[i - 1])).ln()).sqrt();
         }
-        x
+        let mut seeds = SplitMix64::new(0x5EED_2165);
+        let same = (0..1 << 15).all(|_| {
+            let s = seeds.next_u64();
+            let first = ziggurat_first_try(&x, SplitMix64::new(s).next_u64());
+            let full: f64 = PixelRng(SplitMix64::new(s)).sample(StandardNormal);
+            first.is_nan() || first.to_bits() == full.to_bits()
+        });
+        same.then_some(x)
     })
+    .as_ref()
 }
 
 /// The Ziggurat's first try at a standard normal from the stream's first
 /// 64 bits b: layer i = b mod 256, u = 2^1 (1 + (b >> 12) 2^-52) - 3 in
 /// [-1, 1), x = u x_i, accepted where |x| < x_(i+1) (the box's part that
-/// lies under the density); NaN where it is not (about one draw in 70),
+/// lies under the density); NaN where it is not (one draw in 67),
 /// which `rand_distr`'s sampler then completes from the same stream. An
 /// accepted x is the value `rand_distr` returns for that stream.
 #[inline]
@@ -779,9 +797,10 @@ const SHOT_NORMAL_E: f64 = 30.0;
 /// and vectorizes.
 #[inline]
 fn to_dn(e: f64, dark: f64, gain: f64, full: f64, max_dn: f64) -> u16 {
-    let x = (dark + gain * e.max(0.0).min(full)).max(0.0).min(max_dn.min(65535.0)) + 0.5;
-    // SAFETY: x is in [0.5, 65535.5] (max and min return their non-NaN
-    // operand), which i32 holds.
+    let x = (dark + gain * e.max(0.0).min(full)).min(max_dn.min(65535.0)).max(0.0) + 0.5;
+    // SAFETY: x is in [0.5, 65535.5] whatever the inputs (max and min
+    // return their non-NaN operand; the bound 0 is applied last), which i32
+    // holds.
     unsafe { x.to_int_unchecked::<i32>() as u16 }
 }
 
@@ -966,7 +985,7 @@ mod tests {
     /// under the density).
     #[test]
     fn ziggurat_first_try_is_rand_distrs_draw() {
-        let x_tab = ziggurat_layers();
+        let x_tab = ziggurat_layers().expect("the table is rand_distr's on this platform");
         let mut seeds = SplitMix64::new(7);
         let (mut accepted, n) = (0, 1_000_000);
         for _ in 0..n {
