@@ -6,7 +6,8 @@
 //! [`lens`] is the lens distortion and its inverse; [`sensor`] the model of
 //! a real camera's sensor and optics; [`calib`] reads calibration files (ROS
 //! camera_info, OpenCV FileStorage); [`lanes`] builds the hot loops for
-//! AVX2 as well, where the CPU has it.
+//! AVX2 as well, where the CPU has it; [`statics`] shares what is static per
+//! camera between the cameras of a process.
 
 pub mod calib;
 pub mod frame;
@@ -15,6 +16,7 @@ pub mod lanes;
 pub mod lens;
 pub mod segment;
 pub mod sensor;
+pub mod statics;
 
 pub use frame::{Frame, FrameError, FrameView, Pixels, PixelsRef};
 pub use image_moments::{Density, ImageMoments};

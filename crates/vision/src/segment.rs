@@ -45,6 +45,7 @@
 
 use crate::frame::{Frame, FrameView};
 use crate::lens::Distortion;
+use crate::statics::Shared;
 use image::GrayImage;
 use moment_servo_core::camera::{Intrinsics, NormalizedPoint, PixelPoint};
 use moment_servo_core::moments::{Moments, triangle_index, triangle_len};
@@ -180,7 +181,8 @@ pub struct Pipeline {
 }
 
 /// The per-pixel geometry of a camera and distortion, computed row by row
-/// as rows are first read, and shared by the clones of a pipeline.
+/// as rows are first read, and shared by every pipeline of the same camera
+/// and distortion in the process ([`crate::statics`]).
 #[derive(Debug)]
 struct GeometryCache {
     cam: Intrinsics,
@@ -190,7 +192,8 @@ struct GeometryCache {
 
 impl GeometryCache {
     fn new(cam: Intrinsics, distortion: Distortion) -> Arc<Self> {
-        Arc::new(Self { cam, distortion, rows: (0..cam.height).map(|_| OnceLock::new()).collect() })
+        static SHARED: Shared<(Intrinsics, Distortion), GeometryCache> = Shared::new();
+        SHARED.get_or_make((cam, distortion), || Self { cam, distortion, rows: (0..cam.height).map(|_| OnceLock::new()).collect() })
     }
 
     /// Row v's geometry.

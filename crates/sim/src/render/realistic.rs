@@ -40,8 +40,10 @@
 //!
 //! What is static is computed once per camera: the table texture's noise
 //! lattices, and, row by row as rows are first read, where each sensor
-//! pixel reads the canvas and its vignetting. The image stages run in f32
-//! (the moments come from the quantized frame; f32 holds a radiance to 1e-7).
+//! pixel reads the canvas and its vignetting (once for every camera of the
+//! same lens in the process: the runs of a sweep share them). The image
+//! stages run in f32 (the moments come from the quantized frame; f32 holds a
+//! radiance to 1e-7).
 //! The distortion's, the blur's and the sensor's loops are built for AVX2 as
 //! well and run so where the CPU has it ([`moment_servo_vision::lanes`]: the
 //! same values in wider lanes).
@@ -60,12 +62,14 @@ use moment_servo_core::rng::SplitMix64;
 use moment_servo_core::source::{ImageSource, MomentSource, SegmentedImage, SourceError};
 use moment_servo_core::target::{MIN_DEPTH_M, Target, TargetError};
 use moment_servo_vision::frame::{Frame, Pixels};
+use moment_servo_vision::lens::Distortion;
 use moment_servo_vision::segment::{Pipeline, PipelineConfig, Region, SegmentError};
 use moment_servo_vision::sensor::SensorModel;
+use moment_servo_vision::statics::Shared;
 use nalgebra::{Isometry3, Point2, Point3, Vector3};
 use rand::Rng;
 use rand_distr::StandardNormal;
-use std::sync::{Mutex, OnceLock};
+use std::sync::{Arc, Mutex, OnceLock};
 use std::time::Instant;
 
 /// Reflectances of the scene.
@@ -110,8 +114,9 @@ pub struct RealisticCamera {
     pub period_s: f64,
     canvas: Intrinsics,
     /// Per sensor row, computed as it is first read: where each pixel reads
-    /// the canvas, and its vignetting.
-    taps: Box<[OnceLock<TapRow>]>,
+    /// the canvas, and its vignetting (shared by the cameras of the same
+    /// intrinsics, distortion and vignetting in the process).
+    taps: Arc<Vec<OnceLock<TapRow>>>,
     /// The table's two octaves of value noise, on their lattices.
     texture: [Lattice; 2],
     card_margin: f64,
@@ -245,7 +250,8 @@ impl RealisticCamera {
             u0: mu0,
             v0: mv0,
         };
-        let taps = (0..h).map(|_| OnceLock::new()).collect();
+        static TAPS: Shared<(Intrinsics, Distortion, f64), Vec<OnceLock<TapRow>>> = Shared::new();
+        let taps = TAPS.get_or_make((cam, d, model.vignetting_power), || (0..h).map(|_| OnceLock::new()).collect());
         // The card: the outline's bounding box grown by the border.
         let outline = target.polygon().ok_or_else(|| RenderError::Source(SourceError::Renderer("a mask target has no outline".into())))?;
         let half = outline.iter().fold(0.0f64, |m, p| m.max(p.x.abs()).max(p.y.abs()));
