@@ -2,7 +2,9 @@
 //! frames of Task 1 as the loop takes them. Task 1 (`nn`, realistic JAI
 //! camera, simulated PUMA 260) is run once, recording the camera poses the
 //! loop imaged; the benchmarks replay them in order, cyclically, through a
-//! fresh camera:
+//! fresh camera (which shares the lens's per-pixel statics with the
+//! cameras before it in the process, as the runs of a sweep do: the first
+//! cycle builds them):
 //!
 //! - `realistic render`: [`RealisticCamera::capture`], the frame rendered
 //!   over the window the tracker searches (the whole sensor when it acquires),
