@@ -25,19 +25,10 @@ from rosbags.typesys import Stores, get_typestore
 
 RUN = Path(os.environ.get("MS_RUN", "target/ci/task1"))
 
-TYPES = {
-    "/camera/image_raw": "sensor_msgs/msg/Image",
-    "/camera/camera_info": "sensor_msgs/msg/CameraInfo",
-    "/servo/image_annotated": "sensor_msgs/msg/Image",
-    "/tf": "tf2_msgs/msg/TFMessage",
-    "/joint_states": "sensor_msgs/msg/JointState",
-    "/servo/joint_velocity": "std_msgs/msg/Float64MultiArray",
-    "/servo/twist": "geometry_msgs/msg/TwistStamped",
-    "/servo/features": "std_msgs/msg/Float64MultiArray",
-    "/servo/error": "std_msgs/msg/Float64MultiArray",
-    "/servo/estimate": "std_msgs/msg/Float64MultiArray",
-    "/servo/truth": "std_msgs/msg/Float64MultiArray",
-}
+# The ROS 2 topics and their types: the table the MCAP check holds the
+# MCAP's channels to (tools/mcap_check.py), here held to the rosbag2 folder.
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+from mcap_check import EXPECTED_ROS2 as TYPES  # noqa: E402
 
 
 def log_rows():
