@@ -25,19 +25,27 @@ impl<K: PartialEq, V> Shared<K, V> {
     /// oldest key is dropped beyond [`SHARED_KEYS`]. A poisoned store makes
     /// the value anew without keeping it.
     pub fn get_or_make(&self, key: K, make: impl FnOnce() -> V) -> Arc<V> {
-        let Ok(mut entries) = self.entries.lock() else { return Arc::new(make()) };
+        match self.get_or_try_make(key, || Ok::<V, std::convert::Infallible>(make())) {
+            Ok(v) => v,
+        }
+    }
+
+    /// [`Shared::get_or_make`] with a `make` that can fail: its error is
+    /// returned, and nothing is kept for the key.
+    pub fn get_or_try_make<E>(&self, key: K, make: impl FnOnce() -> Result<V, E>) -> Result<Arc<V>, E> {
+        let Ok(mut entries) = self.entries.lock() else { return make().map(Arc::new) };
         if let Some(k) = entries.iter().position(|(k, _)| *k == key) {
             let e = entries.remove(k);
             let v = e.1.clone();
             entries.push(e);
-            return v;
+            return Ok(v);
         }
-        let v = Arc::new(make());
+        let v = Arc::new(make()?);
         if entries.len() == SHARED_KEYS {
             entries.remove(0);
         }
         entries.push((key, v.clone()));
-        v
+        Ok(v)
     }
 }
 
@@ -66,5 +74,8 @@ mod tests {
         assert_eq!(made, 6);
         assert_eq!(*s.get_or_make(1, || 0), 10);
         assert!(Arc::ptr_eq(&s.get_or_make(4, || 0), &s.get_or_make(4, || 1)));
+        // A failed make keeps nothing: the next call makes the value.
+        assert_eq!(s.get_or_try_make(9, || Err("no")), Err("no"));
+        assert_eq!(*s.get_or_make(9, || 90), 90);
     }
 }

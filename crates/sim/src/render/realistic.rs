@@ -112,11 +112,8 @@ pub struct RealisticCamera {
     model: SensorModel,
     /// The control period, s (the camera's velocity is the last step's motion over it).
     pub period_s: f64,
-    canvas: Intrinsics,
-    /// Per sensor row, computed as it is first read: where each pixel reads
-    /// the canvas, and its vignetting (shared by the cameras of the same
-    /// intrinsics, distortion and vignetting in the process).
-    taps: Arc<Vec<OnceLock<TapRow>>>,
+    /// The canvas and the taps of its lens.
+    lens: Arc<Lens>,
     /// The table's two octaves of value noise, on their lattices.
     texture: [Lattice; 2],
     card_margin: f64,
@@ -216,16 +213,23 @@ impl rand::RngCore for PixelRng {
     }
 }
 
-impl RealisticCamera {
-    /// The camera `cam` with the model `model`, for a loop of period `period_s`,
-    /// imaging `target` (its size sets the card and the distractors' layout).
-    pub fn new(cam: Intrinsics, model: SensorModel, period_s: f64, target: &Target) -> Result<Self, RenderError> {
-        cam.validate().map_err(RenderError::Camera)?;
-        model.validate().map_err(|e| RenderError::Source(SourceError::Renderer(format!("camera model: {e}"))))?;
-        if !(period_s.is_finite() && period_s > 0.0) {
-            return Err(RenderError::Source(SourceError::Renderer(format!("control period must be > 0, got {period_s}"))));
-        }
-        let d = model.distortion;
+/// What a camera computes once for its lens (its intrinsics, distortion
+/// and vignetting), shared by every camera of the same lens in the process
+/// ([`moment_servo_vision::statics`]).
+#[derive(Debug)]
+struct Lens {
+    /// The undistorted pinhole canvas the scene is drawn on: the sensor's
+    /// undistorted footprint with a margin of 3 pixels or more.
+    canvas: Intrinsics,
+    /// Per sensor row, computed as it is first read: where each pixel reads
+    /// the canvas, and its vignetting.
+    taps: Vec<OnceLock<TapRow>>,
+}
+
+impl Lens {
+    /// The canvas of `cam` through `d`, the distortion checked to invert
+    /// over the sensor; no taps yet.
+    fn new(cam: Intrinsics, d: Distortion) -> Result<Self, RenderError> {
         let (w, h) = (cam.width as usize, cam.height as usize);
         // The undistorted footprint of the sensor, from its border pixels
         // (the distortion maps the sensor's border onto its footprint's), and
@@ -250,8 +254,22 @@ impl RealisticCamera {
             u0: mu0,
             v0: mv0,
         };
-        static TAPS: Shared<(Intrinsics, Distortion, f64), Vec<OnceLock<TapRow>>> = Shared::new();
-        let taps = TAPS.get_or_make((cam, d, model.vignetting_power), || (0..h).map(|_| OnceLock::new()).collect());
+        Ok(Self { canvas, taps: (0..h).map(|_| OnceLock::new()).collect() })
+    }
+}
+
+impl RealisticCamera {
+    /// The camera `cam` with the model `model`, for a loop of period `period_s`,
+    /// imaging `target` (its size sets the card and the distractors' layout).
+    pub fn new(cam: Intrinsics, model: SensorModel, period_s: f64, target: &Target) -> Result<Self, RenderError> {
+        cam.validate().map_err(RenderError::Camera)?;
+        model.validate().map_err(|e| RenderError::Source(SourceError::Renderer(format!("camera model: {e}"))))?;
+        if !(period_s.is_finite() && period_s > 0.0) {
+            return Err(RenderError::Source(SourceError::Renderer(format!("control period must be > 0, got {period_s}"))));
+        }
+        let d = model.distortion;
+        static LENSES: Shared<(Intrinsics, Distortion, f64), Lens> = Shared::new();
+        let lens = LENSES.get_or_try_make((cam, d, model.vignetting_power), || Lens::new(cam, d))?;
         // The card: the outline's bounding box grown by the border.
         let outline = target.polygon().ok_or_else(|| RenderError::Source(SourceError::Renderer("a mask target has no outline".into())))?;
         let half = outline.iter().fold(0.0f64, |m, p| m.max(p.x.abs()).max(p.y.abs()));
@@ -289,8 +307,7 @@ impl RealisticCamera {
             cam,
             model,
             period_s,
-            canvas,
-            taps,
+            lens,
             texture: [Lattice::new(model.seed, 0.004, model.clutter), Lattice::new(model.seed ^ 0xABCD, 0.001, model.clutter)],
             card_margin,
             distractors,
@@ -323,7 +340,7 @@ impl RealisticCamera {
     ) -> Result<(), RenderError> {
         let [x0, y0, x1, y1] = win;
         let (w, h) = (x1 - x0 + 1, y1 - y0 + 1);
-        let hm = homography(&self.canvas, c_t_o);
+        let hm = homography(&self.lens.canvas, c_t_o);
         let inv = hm.try_inverse().ok_or(RenderError::Source(SourceError::Degenerate))?;
         let in_front = |pts: &[Point2<f64>]| pts.iter().all(|p| (c_t_o * Point3::new(p.x, p.y, 0.0)).z >= MIN_DEPTH_M);
         // The sub-sample counts of a polygon over the window's pixels
@@ -769,14 +786,18 @@ fn ziggurat_layers() -> Option<&'static [f64; 257]> {
         }
         let mut seeds = SplitMix64::new(0x5EED_2165);
         let same = (0..1 << 15).all(|_| {
-            let s = seeds.next_u64();
-            let first = ziggurat_first_try(&x, SplitMix64::new(s).next_u64());
-            let full: f64 = PixelRng(SplitMix64::new(s)).sample(StandardNormal);
+            let (first, full) = first_try_and_draw(&x, seeds.next_u64());
             first.is_nan() || first.to_bits() == full.to_bits()
         });
         same.then_some(x)
     })
     .as_ref()
+}
+
+/// The first try on the stream of seed `s` ([`ziggurat_first_try`]) and
+/// `rand_distr`'s whole draw from the same stream.
+fn first_try_and_draw(x_tab: &[f64; 257], s: u64) -> (f64, f64) {
+    (ziggurat_first_try(x_tab, SplitMix64::new(s).next_u64()), PixelRng(SplitMix64::new(s)).sample(StandardNormal))
 }
 
 /// The Ziggurat's first try at a standard normal from the stream's first
@@ -840,7 +861,7 @@ impl RealisticCamera {
     /// pixel off the checked grid where the distortion would not invert
     /// (none in a lens the grid passes) reads its distorted position.
     fn tap_row(&self, v: usize) -> &TapRow {
-        self.taps[v].get_or_init(|| {
+        self.lens.taps[v].get_or_init(|| {
             let d = self.model.distortion;
             let n = self.cam.width as usize;
             let (mut x, mut y, mut fx, mut fy, mut vignetting) =
@@ -848,7 +869,7 @@ impl RealisticCamera {
             for u in 0..self.cam.width {
                 let px = PixelPoint { u: f64::from(u), v: v as f64 };
                 let p = d.unproject(&self.cam, px).unwrap_or_else(|| self.cam.normalize(px));
-                let q = self.canvas.to_pixel(p);
+                let q = self.lens.canvas.to_pixel(p);
                 let (qx, qy) = (q.u.floor(), q.v.floor());
                 x.push(qx as u32);
                 y.push(qy as u32);
@@ -996,8 +1017,7 @@ mod tests {
         let (mut accepted, n) = (0, 1_000_000);
         for _ in 0..n {
             let s = seeds.next_u64();
-            let first = ziggurat_first_try(x_tab, SplitMix64::new(s).next_u64());
-            let full: f64 = PixelRng(SplitMix64::new(s)).sample(StandardNormal);
+            let (first, full) = first_try_and_draw(x_tab, s);
             if !first.is_nan() {
                 assert_eq!(first.to_bits(), full.to_bits(), "stream {s}: {first} against {full}");
                 accepted += 1;
@@ -1005,5 +1025,20 @@ mod tests {
         }
         let rate = accepted as f64 / n as f64;
         assert!((0.980..0.990).contains(&rate), "first-try acceptance {rate}");
+    }
+
+    /// A lens whose distortion folds over within the sensor is refused by
+    /// every camera made with it, not only the first (a failed lens is not
+    /// kept for the next camera), and the sensor's own lens is not.
+    #[test]
+    fn a_lens_that_does_not_invert_is_refused_every_time() {
+        let cam = Intrinsics { width: 656, height: 494, px: 800.0, py: 800.0, u0: 328.0, v0: 247.0 };
+        let target = Target::star().unwrap();
+        let folded = SensorModel { distortion: Distortion { k1: -8.0, ..Distortion::NONE }, ..SensorModel::default() };
+        for _ in 0..2 {
+            let e = RealisticCamera::new(cam, folded, 0.05, &target).unwrap_err();
+            assert!(e.to_string().contains("does not invert"), "{e}");
+        }
+        assert!(RealisticCamera::new(cam, SensorModel::default(), 0.05, &target).is_ok());
     }
 }
