@@ -830,7 +830,7 @@ fn serve_rtde(stream: TcpStream, conn: u64, state: &Arc<Mutex<State>>, stop: &At
                             }
                             true
                         }
-                        Err(e) => text(&e, rtde::level::ERROR),
+                        Err(e) => text(&e.to_string(), rtde::level::ERROR),
                     },
                     None => {
                         text(&format!("a data package of recipe {recipe_id}, which is no input recipe of this client"), rtde::level::ERROR)

@@ -12,15 +12,13 @@ use anyhow::{Context, Result, bail};
 use moment_servo_core::robot::Robot;
 use moment_servo_link::arm_server::{ArmClock, ArmServer, ArmServerConfig};
 use moment_servo_link::driver::JointDriver;
-use moment_servo_link::franka::driver::{FrankaConfig, FrankaDriver, LoopStats};
 use moment_servo_link::key::ArmKey;
 use moment_servo_link::safety::SafetyConfig;
-use moment_servo_link::ur::driver::{UrConfig, UrDriver};
+use moment_servo_link::uri::{self, Connected};
 use moment_servo_workbench::robots::RobotFile;
 use std::io::Write;
 use std::net::{IpAddr, SocketAddr};
 use std::path::PathBuf;
-use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
 #[derive(clap::Args)]
@@ -78,40 +76,14 @@ pub fn run(args: Args) -> Result<()> {
         Some(path) => ArmKey::load(path)?,
         None => ArmKey::UNKEYED,
     };
-    let scheme = moment_servo_link::uri::scheme(&args.driver).with_context(|| {
-        format!("--driver `{}`: expected one of {}", args.driver, moment_servo_link::uri::SCHEMES.map(|s| format!("{s}://")).join(", "))
-    })?;
-    let mut log_thread = None;
-    let mut stats: Option<Arc<Mutex<LoopStats>>> = None;
-    let (driver, fault): (Box<dyn JointDriver>, Arc<Mutex<Option<String>>>) = match scheme {
-        "ur" => {
-            let cfg = UrConfig::from_uri(&args.driver)?;
-            eprintln!("connecting to the UR at {} (dashboard, RTDE, the speedj program)", cfg.host);
-            let mut d = UrDriver::connect(cfg).with_context(|| format!("--driver {}", args.driver))?;
-            if let Some(path) = &args.log {
-                let f = std::fs::File::create(path).with_context(|| format!("cannot create {}", path.display()))?;
-                log_thread = Some(d.log_to(Box::new(f))?);
-            }
-            let (a, b, c, v) = d.controller_version;
-            eprintln!("UR controller {a}.{b}.{c}.{v}: the program runs; RTDE at 500 Hz");
-            let fault = d.fault();
-            (Box::new(d), fault)
+    let log = match &args.log {
+        Some(path) => {
+            Some(Box::new(std::fs::File::create(path).with_context(|| format!("--log {}: cannot create the file", path.display()))?)
+                as Box<dyn Write + Send>)
         }
-        "franka" => {
-            let cfg = FrankaConfig::from_uri(&args.driver)?;
-            eprintln!("connecting to the FR3 at {} (FCI version 10, joint velocity control at {:.0} % speed)", cfg.host, cfg.speed * 100.0);
-            let mut d = FrankaDriver::connect(cfg).with_context(|| format!("--driver {}", args.driver))?;
-            if let Some(path) = &args.log {
-                let f = std::fs::File::create(path).with_context(|| format!("cannot create {}", path.display()))?;
-                log_thread = Some(d.log_to(Box::new(f))?);
-            }
-            eprintln!("FR3: motion started; the 1 kHz loop answers every robot state");
-            stats = Some(d.stats());
-            let fault = d.fault();
-            (Box::new(d), fault)
-        }
-        other => bail!("--driver {}: no driver for {other}://", args.driver),
+        None => None,
     };
+    let Connected { driver, fault, log: log_thread, loop_stats: stats } = uri::connect(&args.driver, log, &|line| eprintln!("{line}"))?;
     #[cfg(feature = "sim")]
     let (driver, camera): (Box<dyn JointDriver>, _) = match &args.sim_camera {
         Some(scene) => {

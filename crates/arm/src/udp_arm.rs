@@ -112,6 +112,51 @@ pub struct LinkStats {
     pub turnaround: LatencySummary,
 }
 
+impl std::fmt::Display for LatencySummary {
+    /// "p50 0.21 ms, p99 0.48 ms, max 1.30 ms over 4096 cycles", or "not
+    /// measured" for an empty window.
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        if self.samples == 0 {
+            return write!(f, "not measured");
+        }
+        let ms = |us: f64| us / 1e3;
+        write!(
+            f,
+            "p50 {:.2} ms, p99 {:.2} ms, max {:.2} ms over {} cycles",
+            ms(self.p50_us),
+            ms(self.p99_us),
+            ms(self.max_us),
+            self.samples
+        )
+    }
+}
+
+impl std::fmt::Display for LinkStats {
+    /// The link report as a user reads it, e.g. "7974 states received (0
+    /// lost, 0 late), 7974 commands sent (2 zero, the setpoint expired); arm
+    /// round trip p50 0.21 ms, ...; turnaround p50 0.02 ms, ...; no datagram
+    /// refused". Refused datagrams are listed only where there are some.
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(
+            f,
+            "{} states received ({} lost, {} late), {} commands sent",
+            self.states_received, self.states_lost, self.states_late, self.commands_sent
+        )?;
+        if self.commands_expired_setpoint > 0 {
+            write!(f, " ({} zero, the setpoint expired)", self.commands_expired_setpoint)?;
+        }
+        write!(f, "; arm round trip {}; turnaround {}", self.arm_round_trip, self.turnaround)?;
+        let refused = [
+            (self.decode_errors, "undecodable"),
+            (self.foreign, "from a foreign address"),
+            (self.unauthenticated, "unauthenticated"),
+            (self.replayed, "replayed"),
+        ];
+        let listed: Vec<String> = refused.iter().filter(|(n, _)| *n > 0).map(|(n, what)| format!("{n} {what}")).collect();
+        if listed.is_empty() { write!(f, "; no datagram refused") } else { write!(f, "; datagrams refused: {}", listed.join(", ")) }
+    }
+}
+
 struct Setpoint {
     qd_rad_s: Vec<f64>,
     until: Instant,
@@ -370,7 +415,7 @@ impl Arm for UdpArm {
     }
 
     fn link_report(&self) -> Option<String> {
-        Some(format!("{:?}", self.link_stats()))
+        Some(self.link_stats().to_string())
     }
 }
 

@@ -166,8 +166,19 @@ pub struct ArmServer<D: JointDriver> {
     last_good: JointReading,
     /// Arm time of the last cycle (its `now`).
     cycle_time: Duration,
+    /// Wall time (since `start`) at which the last states went out, by
+    /// sequence: the round trip a state's command reports is wall time under
+    /// either clock (under [`ArmClock::Cycles`] the arm's own time does not
+    /// advance between a state and its command).
+    sent_wall: VecDeque<(u64, Duration)>,
+    /// Wall time from the last accepted command's state to its receipt.
+    round_trip: Option<Duration>,
     out: Vec<u8>,
 }
+
+/// States whose send time is kept for the round trip (a command answers one
+/// of the last few).
+const SENT_WALL: usize = 64;
 
 /// A session of the link: who, and its [`SessionLink`] (id, key, the
 /// counters both ways).
@@ -234,6 +245,8 @@ impl<D: JointDriver + 'static> ArmServer<D> {
             ack: (0, RequestResult::None),
             last_good: JointReading { q_rad: vec![0.0; n], qd_rad_s: vec![0.0; n], homed: false, estop: false },
             cycle_time: Duration::ZERO,
+            sent_wall: VecDeque::with_capacity(SENT_WALL),
+            round_trip: None,
             out: Vec::with_capacity(protocol::MAX_MESSAGE_LEN),
             cfg,
         })
@@ -322,6 +335,10 @@ impl<D: JointDriver + 'static> ArmServer<D> {
         }
         self.sequence += 1;
         self.sup.record_sent(self.sequence, now);
+        if self.sent_wall.len() == SENT_WALL {
+            self.sent_wall.pop_front();
+        }
+        self.sent_wall.push_back((self.sequence, self.start.elapsed()));
         let msg = StateMsg {
             sequence: self.sequence,
             arm_time_ns: u64::try_from(now.as_nanos()).unwrap_or(u64::MAX),
@@ -330,7 +347,7 @@ impl<D: JointDriver + 'static> ArmServer<D> {
             link: self.link,
             request_id: self.ack.0,
             request_result: self.ack.1,
-            last_command_latency_us: self.sup.last_latency().map(|d| u32::try_from(d.as_micros()).unwrap_or(u32::MAX - 1)),
+            last_command_latency_us: self.round_trip.map(|d| u32::try_from(d.as_micros()).unwrap_or(u32::MAX - 1)),
             last_command_sequence: self.sup.last_accepted(),
             q_rad: self.last_good.q_rad.clone(),
             qd_rad_s: self.last_good.qd_rad_s.clone(),
@@ -439,7 +456,11 @@ impl<D: JointDriver + 'static> ArmServer<D> {
                 };
                 match (open, pending, message) {
                     (true, _, Message::Command(c)) => {
-                        let _ = self.sup.on_command(&c, at);
+                        if self.sup.on_command(&c, at).is_ok()
+                            && let Some(&(_, sent)) = self.sent_wall.iter().rev().find(|(q, _)| *q == c.state_sequence)
+                        {
+                            self.round_trip = Some(d.at.saturating_sub(sent));
+                        }
                     }
                     (true, _, Message::Request(r)) => self.remote(r),
                     (false, Some(k), Message::Request(r)) if r.action == RequestAction::Connect => {

@@ -97,6 +97,17 @@ pub enum FrankaError {
     Refused { host: IpAddr, command: &'static str, status: String },
 }
 
+/// Why the FCI command connection gave no messages.
+#[derive(Debug, Error)]
+enum PollError {
+    #[error("the robot closed the FCI connection")]
+    Closed,
+    #[error("the FCI connection failed: {0}")]
+    Failed(std::io::Error),
+    #[error("{0}")]
+    Header(fci::FciError),
+}
+
 impl FrankaConfig {
     /// FCI's port at `host`, 2 ms setpoints, 2 s timeouts, 50 ms staleness,
     /// 20 lost states, full speed, no recovery.
@@ -327,19 +338,19 @@ impl Tcp {
     }
 
     /// Without blocking: whole messages received so far; Err on a closed or failed connection.
-    fn poll(&mut self) -> Result<Vec<(Header, Vec<u8>)>, String> {
+    fn poll(&mut self) -> Result<Vec<(Header, Vec<u8>)>, PollError> {
         let mut buf = [0u8; 512];
         loop {
             match self.stream.read(&mut buf) {
-                Ok(0) => return Err("the robot closed the FCI connection".into()),
+                Ok(0) => return Err(PollError::Closed),
                 Ok(n) => self.pending.extend_from_slice(&buf[..n]),
                 Err(e) if matches!(e.kind(), ErrorKind::WouldBlock | ErrorKind::TimedOut) => break,
-                Err(e) => return Err(format!("the FCI connection failed: {e}")),
+                Err(e) => return Err(PollError::Failed(e)),
             }
         }
         let mut out = Vec::new();
         while self.pending.len() >= fci::HEADER_LEN {
-            let h = Header::decode(self.pending[..fci::HEADER_LEN].try_into().expect("12 bytes")).map_err(|e| e.to_string())?;
+            let h = Header::decode(self.pending[..fci::HEADER_LEN].try_into().expect("12 bytes")).map_err(PollError::Header)?;
             if self.pending.len() < h.size as usize {
                 break;
             }
@@ -568,7 +579,7 @@ impl Loop {
                         }
                     }
                 }
-                Err(why) => return Some(why),
+                Err(why) => return Some(why.to_string()),
             }
             if finished_sent.is_some_and(|t| t.elapsed() > Duration::from_secs(1)) {
                 return Some("the robot did not confirm the end of the motion within 1 s".into());
@@ -582,7 +593,7 @@ impl Loop {
                     }
                     // A closed connection explains the silence better than lost states.
                     if let Err(why) = self.tcp.poll() {
-                        return Some(why);
+                        return Some(why.to_string());
                     }
                     self.stop_move();
                     return Some(format!("{} consecutive robot states missed: no state for {} ms", self.lost, self.lost));

@@ -504,9 +504,10 @@ impl Recipe {
     }
 
     /// The data package of `values`, which must match the recipe's types.
-    pub fn pack(&self, values: &[Value]) -> Result<Packet, String> {
+    pub fn pack(&self, values: &[Value]) -> Result<Packet, PackError> {
         if values.len() != self.types.len() || values.iter().zip(&self.types).any(|(v, t)| v.rtde_type() != *t) {
-            return Err(format!("{} values do not fit recipe {} ({:?})", values.len(), self.id, self.types));
+            let types = self.types.iter().map(|t| t.name()).collect::<Vec<_>>().join(", ");
+            return Err(PackError::Values { got: values.len(), recipe: self.id, types });
         }
         let mut payload = Vec::with_capacity(self.payload_len());
         values.iter().for_each(|v| v.encode_into(&mut payload));
@@ -514,9 +515,9 @@ impl Recipe {
     }
 
     /// The values of a data package's payload.
-    pub fn unpack(&self, payload: &[u8]) -> Result<Vec<Value>, String> {
+    pub fn unpack(&self, payload: &[u8]) -> Result<Vec<Value>, PackError> {
         if payload.len() != self.payload_len() {
-            return Err(format!("a data package of {} bytes for recipe {}, which takes {}", payload.len(), self.id, self.payload_len()));
+            return Err(PackError::Length { got: payload.len(), recipe: self.id, takes: self.payload_len() });
         }
         let mut at = 0;
         Ok(self
@@ -534,6 +535,15 @@ impl Recipe {
     pub fn index(&self, name: &str) -> Option<usize> {
         self.names.iter().position(|n| n == name)
     }
+}
+
+/// A data package that does not fit its recipe.
+#[derive(Debug, Clone, PartialEq, Eq, Error)]
+pub enum PackError {
+    #[error("{got} values do not fit recipe {recipe} ({types})")]
+    Values { got: usize, recipe: u8, types: String },
+    #[error("a data package of {got} bytes for recipe {recipe}, which takes {takes}")]
+    Length { got: usize, recipe: u8, takes: usize },
 }
 
 /// Errors of the RTDE client.
@@ -555,6 +565,8 @@ pub enum RtdeError {
     Refused { addr: SocketAddr, what: &'static str },
     #[error("RTDE at {addr}: {detail}")]
     Protocol { addr: SocketAddr, detail: String },
+    #[error("RTDE at {addr}: {source}")]
+    Pack { addr: SocketAddr, source: PackError },
     #[error("RTDE at {addr}: the controller says ({origin}, level {level}): {message}")]
     Message { addr: SocketAddr, message: String, origin: String, level: u8 },
 }
@@ -719,7 +731,7 @@ impl RtdeClient {
 
     /// Sends one data package of the input `recipe`.
     pub fn send(&mut self, recipe: &Recipe, values: &[Value]) -> Result<(), RtdeError> {
-        let p = recipe.pack(values).map_err(|detail| RtdeError::Protocol { addr: self.addr, detail })?;
+        let p = recipe.pack(values).map_err(|source| RtdeError::Pack { addr: self.addr, source })?;
         self.send_packet(&p)
     }
 
@@ -739,7 +751,7 @@ impl RtdeClient {
                         detail: format!("a data package of recipe {recipe_id}, not the output recipe {}", r.id),
                     });
                 }
-                r.unpack(&payload).map(|v| Some(Incoming::Data(v))).map_err(|detail| RtdeError::Protocol { addr: self.addr, detail })
+                r.unpack(&payload).map(|v| Some(Incoming::Data(v))).map_err(|source| RtdeError::Pack { addr: self.addr, source })
             }
             Some(other) => Err(RtdeError::Protocol { addr: self.addr, detail: format!("an unexpected `{}` packet", other.kind() as char) }),
         }
