@@ -38,13 +38,6 @@ pub fn puma260_urdf_path() -> PathBuf {
     crate::data_dir().join("robots/puma260.urdf")
 }
 
-#[cfg(test)]
-mod dh_check;
-#[cfg(test)]
-mod fr3_dh;
-#[cfg(test)]
-mod ur5e_dh;
-
 /// The shipped UR5e model, robots/ur5e.urdf (UR's DH table; the flange is
 /// the controller's default TCP).
 pub fn ur5e_urdf_path() -> PathBuf {

@@ -1,6 +1,7 @@
 //! The core crate's integration tests, one binary (it links no renderer,
 //! physics engine or file format beyond the network's): finite differences
-//! of the interaction rows and the law, and invariance of the invariants.
+//! of the interaction rows and the law, invariance of the invariants, and
+//! the robot models against their makers' DH tables and the IK.
 
 #[path = "../common/mod.rs"]
 mod common;
@@ -8,4 +9,5 @@ mod common;
 mod control_fd;
 mod interaction_fd;
 mod invariance;
+mod robot;
 mod servo_clock;

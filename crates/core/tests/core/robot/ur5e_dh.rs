@@ -3,8 +3,8 @@
 //! Tx(a_i) Rx(alpha_i) and UR's UR5e parameters, at configurations spread
 //! over the joint ranges (and the camera sits 105 mm out along the tool axis).
 
-use crate::robot::dh_check::flange_against_dh;
-use crate::robot::{Robot, ur5e_urdf_path};
+use super::dh_check::flange_against_dh;
+use moment_servo_core::robot::{Robot, ur5e_urdf_path};
 use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
 use std::f64::consts::{FRAC_PI_2, PI};
 
@@ -34,7 +34,7 @@ fn dh_fk(q: &[f64]) -> Isometry3<f64> {
 /// pseudo-random ones over each joint's range.
 fn configurations() -> Vec<[f64; 6]> {
     let mut qs = vec![[0.0; 6], [0.0, -FRAC_PI_2, 0.0, -FRAC_PI_2, 0.0, 0.0], [0.3, -1.9, 1.7, -1.4, -FRAC_PI_2, 0.6]];
-    let mut rng = crate::rng::SplitMix64::new(23);
+    let mut rng = moment_servo_core::rng::SplitMix64::new(23);
     for _ in 0..40 {
         let mut q = [0.0; 6];
         for (i, v) in q.iter_mut().enumerate() {

@@ -2,7 +2,7 @@
 //! chain gives against a DH product, and the camera 105 mm out along the
 //! flange's z, not turned.
 
-use crate::robot::Robot;
+use moment_servo_core::robot::Robot;
 use nalgebra::{DVector, Isometry3, Vector3};
 use std::path::Path;
 

@@ -4,8 +4,8 @@
 //! parameters, at configurations spread over the joint ranges (and the
 //! camera sits 105 mm out along the flange axis).
 
-use crate::robot::dh_check::flange_against_dh;
-use crate::robot::{Robot, fr3_urdf_path};
+use super::dh_check::flange_against_dh;
+use moment_servo_core::robot::{Robot, fr3_urdf_path};
 use nalgebra::{DVector, Isometry3, Translation3, UnitQuaternion, Vector3};
 use std::f64::consts::FRAC_PI_2;
 
@@ -45,7 +45,7 @@ fn configurations() -> Vec<[f64; 7]> {
         [0.0; 7],
         [0.0, -std::f64::consts::FRAC_PI_4, 0.0, -3.0 * std::f64::consts::FRAC_PI_4, 0.0, FRAC_PI_2, std::f64::consts::FRAC_PI_4],
     ];
-    let mut rng = crate::rng::SplitMix64::new(29);
+    let mut rng = moment_servo_core::rng::SplitMix64::new(29);
     for _ in 0..40 {
         let mut q = [0.0; 7];
         for (i, v) in q.iter_mut().enumerate() {
