@@ -2,6 +2,8 @@
 //! stderr or in summary.json, exit status 2 for bad input, the log intact, the
 //! arm stopped.
 
+mod support;
+
 use std::path::Path;
 use std::process::Command;
 
@@ -68,6 +70,8 @@ fn a_run_writes_its_camera_as_camera_info() {
         let dir = tmp(name);
         let out = bin().args(["run", "scenes/task1.toml", "--method", "tahri2005"]).args(extra).arg("--out").arg(&dir).output().unwrap();
         assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+        let said = format!("{}{}", String::from_utf8_lossy(&out.stdout), String::from_utf8_lossy(&out.stderr));
+        support::assert_user_text("run", &said);
         let c = Calibration::from_file(&dir.join("camera_info.yaml")).unwrap();
         assert_eq!(c.intrinsics, scene.camera, "{name}");
         assert_eq!(c.distortion, distortion, "{name}");

@@ -11,6 +11,8 @@
 //! `realistic_frames_*`).
 #![cfg(feature = "hardware")]
 
+mod support;
+
 use moment_servo::cell::camera::CameraTiming;
 use moment_servo::cell::{SimServeConfig, serve_sim};
 use moment_servo_link::key::ArmKey;
@@ -74,6 +76,22 @@ fn controller(root: &Path, served: &moment_servo::cell::SimServe, key: &Path, ex
     (out.status.success(), String::from_utf8_lossy(&out.stderr).into_owned())
 }
 
+/// `serve-sim` as a user starts it: its addresses on stdout, then what it
+/// serves and, at exit, the arm's status and counters, all as sentences.
+#[test]
+fn serve_sim_speaks_to_its_user_in_sentences() {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let out = Command::new(env!("CARGO_BIN_EXE_moment-servo"))
+        .current_dir(root)
+        .args(["serve-sim", "task1", "--ideal-camera", "--camera-latency-ms", "20", "--duration-s", "0.5"])
+        .output()
+        .unwrap();
+    let said = format!("{}{}", String::from_utf8_lossy(&out.stdout), String::from_utf8_lossy(&out.stderr));
+    assert!(out.status.success(), "{said}");
+    assert!(said.contains("arm udp://") && said.contains("counters: "), "{said}");
+    support::assert_user_text("serve-sim", &said);
+}
+
 /// The in-process run of Task 1, `extra` its camera's arguments, into `out`.
 fn in_process(root: &Path, extra: &[&str], out: &Path) {
     let run = Command::new(env!("CARGO_BIN_EXE_moment-servo"))
@@ -85,6 +103,8 @@ fn in_process(root: &Path, extra: &[&str], out: &Path) {
         .output()
         .unwrap();
     assert!(run.status.success(), "{}", String::from_utf8_lossy(&run.stderr));
+    let said = format!("{}{}", String::from_utf8_lossy(&run.stdout), String::from_utf8_lossy(&run.stderr));
+    support::assert_user_text("run --backend sim", &said);
 }
 
 fn f(v: &serde_json::Value, k: &str) -> f64 {
@@ -142,6 +162,8 @@ fn task1_converges_through_the_hardware_backend_at_each_camera_latency() {
         let dir = tmp.join(format!("hardware_{latency_ms}ms_{slow_every}"));
         let (ok, err) = controller(root, &served, &key_path, &["--ideal-camera", "--max-latency-ms", "1000"], &dir);
         assert!(ok, "{err}");
+        support::assert_user_text("run --backend hardware", &err);
+        assert!(err.contains("arm round trip p50 "), "the link report has no measured round trip:\n{err}");
         let snap = served.arm.snapshot().unwrap();
         drop(served);
         let hw = summary(&dir);

@@ -7,6 +7,8 @@
 //! rest, and the run's log and the driver's log kept.
 #![cfg(feature = "hardware")]
 
+mod support;
+
 use moment_servo::cell::ur::{UrEmulatorConfig, UrServe, serve_ur};
 use moment_servo_link::key::ArmKey;
 use moment_servo_workbench::scene::Scene;
@@ -100,6 +102,8 @@ fn task1_on_the_ur5e_converges_through_the_emulated_ur() {
     let (_, arm_err) = stderr(arm_child);
     eprintln!("run:\n{err}\nserve-arm:\n{arm_err}");
     assert_eq!(code, Some(0), "{err}");
+    support::assert_user_text("run --backend hardware", &err);
+    support::assert_user_text("serve-arm --driver ur://", &arm_err);
     let s = summary(&c.dir.join("run"));
     assert_eq!(s["reason"], "converged", "{err}");
     assert!(s["final_pose_error_mm"].as_f64().unwrap() < 1.0 && s["final_pose_error_deg"].as_f64().unwrap() < 0.1, "{s}");

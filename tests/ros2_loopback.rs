@@ -8,6 +8,8 @@
 //!
 //! Needs `unshare` (util-linux) and `ip` (iproute2), and user namespaces.
 
+mod support;
+
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
@@ -76,6 +78,9 @@ fn task1_through_the_node_and_serve_sim_on_loopback_sends_no_multicast() {
     let node: String = out.lines().filter(|l| l.starts_with("ros2:")).collect::<Vec<_>>().join("\n");
     let err = std::fs::read_to_string(dir.join("node.err")).unwrap_or_default();
     assert!(node.contains("ros2: converged"), "the node did not converge:\n{node}\n{err}");
+    let sim_err = std::fs::read_to_string(dir.join("sim.err")).unwrap_or_default();
+    support::assert_user_text("ros2", &format!("{node}\n{err}"));
+    support::assert_user_text("serve-sim --ros2", &sim_err);
     let mm = number_after(&node, "final pose error");
     assert!(mm < 5.0, "final pose error {mm} mm");
     let frames = number_after(&node, "frames received");

@@ -1,12 +1,13 @@
 //! `moment-servo compare`: Tasks 1-4 x every method, in parallel, to one table.
 
-use super::source::{Imaging, SERVO_SUPERSAMPLE};
+use super::args::{self, ImagingArgs, RobotArg};
 use crate::report::figures::{MethodRun, write_task_figures};
 use crate::report::{McapOut, RecordFormat, mcap_scene, open_records, run_to_dir_with};
 use anyhow::{Context, Result};
 use moment_servo_core::servo::log::Summary;
 use moment_servo_core::servo::{Method, Step};
 use moment_servo_sim::assemble::{RunSpec, SimRun};
+use moment_servo_workbench::resolve::{self, Net};
 use moment_servo_workbench::scene::Scene;
 use rayon::prelude::*;
 use std::fmt::Write;
@@ -17,29 +18,22 @@ pub struct Args {
     /// Scenes to run: files, or shipped tasks by name (default: the paper's four tasks, shipped).
     #[arg(default_values = ["task1", "task2", "task3", "task4"])]
     scenes: Vec<PathBuf>,
-    /// The arm: a shipped robot (puma260, ur5e, fr3) or a robot file (robots/NAME.toml:
-    /// its URDF and, per task, its base and IK branches); default: the scene's own
-    /// (the PUMA 260 in the shipped tasks).
-    #[arg(long, value_name = "NAME|FILE.toml")]
-    robot: Option<PathBuf>,
+    #[command(flatten)]
+    robot: RobotArg,
     /// Methods to run (default: all).
     #[arg(long, value_parser = super::choice::<Method>(), value_delimiter = ',')]
     methods: Vec<Method>,
+    /// The tilt network of every run: a file, or a shipped network by name
+    /// (default: each scene's, nets/<target>.json beside a scene file, else
+    /// the shipped <target>).
+    #[arg(long, value_name = "NET.json")]
+    net: Option<PathBuf>,
     /// Output directory: compare.md, compare.json, one run directory
     /// SCENE_METHOD/ per cell (the files of `run`), and with --figures figures/.
     #[arg(long, default_value = "out/compare")]
     out: PathBuf,
-    /// How the camera images the target (`exact`: the outline's moments, no pixels).
-    #[arg(long, value_parser = super::choice::<Imaging>(), default_value = "auto")]
-    renderer: Imaging,
-    /// Image through the ideal camera (the rasterizer's coverage, or the
-    /// exact outline with `--renderer exact`) even where the scene sets the
-    /// realistic one: the ablation of the camera model.
-    #[arg(long)]
-    ideal_camera: bool,
-    /// Samples per pixel side of the rasterizers.
-    #[arg(long, default_value_t = SERVO_SUPERSAMPLE)]
-    supersample: u32,
+    #[command(flatten)]
+    imaging: ImagingArgs,
     /// Also write the paper's figures of each scene, PNG and SVG, to
     /// figures/SCENE/: views, depth, feature_errors_METHOD, camera_paths.
     #[arg(long)]
@@ -59,13 +53,14 @@ struct Cell {
     error: Option<String>,
 }
 
-fn one(scene_path: &Path, method: Method, args: &Args) -> (Cell, Vec<Step>) {
-    let (renderer, supersample, out) = (args.renderer, args.supersample, &args.out);
+fn one(scene_path: &Path, method: Method, net: Option<&Net>, args: &Args) -> (Cell, Vec<Step>) {
+    let (renderer, supersample, out) = (args.imaging.renderer, args.imaging.camera.supersample, &args.out);
     let name = scene_path.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default();
     let dir = out.join(format!("{name}_{}", method.name()));
     let result = (|| -> Result<(Summary, Vec<Step>)> {
-        let spec = RunSpec { supersample, ideal_camera: args.ideal_camera, ..RunSpec::new(method, renderer) };
-        let run = SimRun::new(Scene::open_on(scene_path, args.robot.as_deref())?, spec)?;
+        let net = if method.needs_estimator() { net.cloned() } else { None };
+        let spec = RunSpec { supersample, ideal_camera: args.imaging.camera.ideal_camera, net, ..RunSpec::new(method, renderer) };
+        let run = SimRun::new(Scene::open_on(scene_path, args.robot.robot.as_deref())?, spec)?;
         let scene = &run.scene;
         let servo = run.servo()?;
         let mut plant = run.plant()?;
@@ -90,9 +85,10 @@ fn one(scene_path: &Path, method: Method, args: &Args) -> (Cell, Vec<Step>) {
 
 pub fn run(args: Args) -> Result<()> {
     let methods = if args.methods.is_empty() { Method::ALL.to_vec() } else { args.methods.clone() };
-    std::fs::create_dir_all(&args.out).with_context(|| format!("cannot create {}", args.out.display()))?;
+    args::out_dir(&args.out, "--out")?;
+    let net = args.net.as_deref().map(resolve::open_net).transpose()?;
     let jobs: Vec<(PathBuf, Method)> = args.scenes.iter().flat_map(|s| methods.iter().map(move |m| (s.clone(), *m))).collect();
-    let (cells, steps): (Vec<Cell>, Vec<Vec<Step>>) = jobs.par_iter().map(|(s, m)| one(s, *m, &args)).unzip();
+    let (cells, steps): (Vec<Cell>, Vec<Vec<Step>>) = jobs.par_iter().map(|(s, m)| one(s, *m, net.as_ref(), &args)).unzip();
     let mut md = String::new();
     let _ = writeln!(
         md,
@@ -132,7 +128,7 @@ pub fn run(args: Args) -> Result<()> {
     println!("\n{}\n{}", args.out.join("compare.md").display(), args.out.join("compare.json").display());
     if args.figures {
         for path in &args.scenes {
-            let scene = Scene::open_on(path, args.robot.as_deref())?;
+            let scene = Scene::open_on(path, args.robot.robot.as_deref())?;
             let runs: Vec<MethodRun> = jobs
                 .iter()
                 .zip(&steps)

@@ -41,7 +41,7 @@ pub fn run(args: Args) -> Result<()> {
     eprintln!("images: {images}");
     let nn = NnTilt::new(net).with_context(|| format!("{shown}: the estimator needs its grid target"))?;
     let est: &dyn TiltEstimator = &nn;
-    std::fs::create_dir_all(&args.out).with_context(|| format!("cannot create {}", args.out.display()))?;
+    super::args::out_dir(&args.out, "--out")?;
     let axis = half_step_axis(prov.grid.range_deg, prov.grid.step_deg);
     let n = axis.len();
     let bar =

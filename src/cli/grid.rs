@@ -61,6 +61,7 @@ pub struct Args {
 }
 
 pub fn run(args: Args) -> Result<()> {
+    super::args::out_file(&args.out, "--out")?;
     let target = Target::by_name(&args.target)?;
     let cam = match &args.camera {
         Some(p) => Intrinsics::from_toml_file(p)?,

@@ -1,6 +1,7 @@
 //! Subcommands of `moment-servo`. Each is thin: parse arguments, call the
 //! library, write files. Bad input is one line on stderr and exit status 2.
 
+mod args;
 #[cfg(feature = "sim")]
 mod compare;
 mod eval;

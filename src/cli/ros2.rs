@@ -5,9 +5,8 @@
 //! features, errors, estimate, tf and annotated image out (docs/guides/ros2.md).
 //! The log, summary and plots of the run go to `--out` as `run` writes them.
 
-use super::source::Imaging;
+use super::args::{ImagingArgs, MethodArgs, SceneArgs};
 use anyhow::Result;
-use moment_servo_core::servo::Method;
 use std::net::IpAddr;
 use std::path::PathBuf;
 
@@ -54,30 +53,19 @@ pub enum ImageQos {
 }
 
 #[derive(clap::Args)]
+#[command(mut_arg("scene", |a| a.help("The scene: a TOML file, or a shipped task by name (task1..task4): the target, the desired view, the robot model and its limits")))]
+#[command(mut_arg("renderer", |a| a.help("How the desired view is imaged (the scene's model)")))]
+#[command(mut_arg("ideal_camera", |a| a.help("Segment with Otsu's defaults and the CameraInfo's distortion, not the scene's camera model (a camera the scene does not describe)")))]
 pub struct Args {
-    /// The scene: a TOML file, or a shipped task by name (task1..task4): the
-    /// target, the desired view, the robot model and its limits.
-    #[arg(default_value = "task1")]
-    pub scene: PathBuf,
-    /// The servo method.
-    #[arg(long, value_parser = super::choice::<Method>(), default_value = "nn")]
-    pub method: Method,
-    /// The arm: a shipped robot (puma260, ur5e, fr3) or a robot file (robots/NAME.toml).
-    #[arg(long, value_name = "NAME|FILE.toml")]
-    pub robot: Option<PathBuf>,
-    /// The tilt network: a file, or a shipped network by name.
-    #[arg(long, value_name = "NET.json")]
-    pub net: Option<PathBuf>,
+    #[command(flatten)]
+    pub scene: SceneArgs,
+    #[command(flatten)]
+    pub method: MethodArgs,
     /// Output directory: log.csv, summary.json and the plots, as `run` writes them.
     #[arg(long, default_value = "out/ros2")]
     pub out: PathBuf,
-    /// How the desired view is imaged (the scene's model).
-    #[arg(long, value_parser = super::choice::<Imaging>(), default_value = "auto")]
-    pub renderer: Imaging,
-    /// Segment with Otsu's defaults and the CameraInfo's distortion, not the
-    /// scene's camera model (a camera the scene does not describe).
-    #[arg(long)]
-    pub ideal_camera: bool,
+    #[command(flatten)]
+    pub imaging: ImagingArgs,
     #[command(flatten)]
     pub dds: DdsArgs,
     #[command(flatten)]
@@ -209,12 +197,20 @@ mod node {
     }
 
     pub fn run(args: Args) -> Result<()> {
-        let scene = Scene::open_on(&args.scene, args.robot.as_deref())?;
-        let (src, images_desc) =
-            super::super::source::scene_source(args.renderer, &scene, super::super::source::SERVO_SUPERSAMPLE, args.ideal_camera)?;
-        let est = super::super::run::estimator(args.method, &scene, args.net.as_deref())?;
+        super::super::args::out_dir(&args.out, "--out")?;
+        if let Some(p) = &args.rosbag {
+            super::super::args::out_new_dir(p, "--rosbag")?;
+        }
+        let scene = args.scene.open()?;
+        let (src, images_desc) = super::super::source::scene_source(
+            args.imaging.renderer,
+            &scene,
+            args.imaging.camera.supersample,
+            args.imaging.camera.ideal_camera,
+        )?;
+        let est = super::super::run::estimator(args.method.method, &scene, args.method.net.as_deref())?;
         let mut servo = Servo::new(
-            scene.servo_config(args.method),
+            scene.servo_config(args.method.method),
             &scene.target,
             src.as_ref(),
             est.as_ref().map(|e| e as &dyn TiltEstimator),
@@ -261,8 +257,12 @@ mod node {
             CommandKind::JointVelocity => None,
         };
         eprintln!(
-            "ros2: domain {}, interfaces {:?}; waiting for {} and {} ({:?} at most)",
-            net.domain_id, net.only, t.camera_info_topic, t.joint_states_topic, startup
+            "ros2: domain {}, interfaces {}; waiting for {} and {} ({:.1} s at most)",
+            net.domain_id,
+            net.only.iter().map(|ip| ip.to_string()).collect::<Vec<_>>().join(", "),
+            t.camera_info_topic,
+            t.joint_states_topic,
+            startup.as_secs_f64()
         );
         let info = first(&info_sub, startup, &t.camera_info_topic, &stop)?;
         let (cam, distortion) = intrinsics_of(&info)?;
@@ -271,8 +271,17 @@ mod node {
             .clone()
             .unwrap_or_else(|| if info.header.frame_id.is_empty() { "camera".into() } else { info.header.frame_id.clone() });
         eprintln!(
-            "camera: {} x {}, px {:.1} py {:.1} u0 {:.1} v0 {:.1}, frame `{camera_frame}`; command: {:?}",
-            cam.width, cam.height, cam.px, cam.py, cam.u0, cam.v0, kind
+            "camera: {} x {}, px {:.1} py {:.1} u0 {:.1} v0 {:.1}, frame `{camera_frame}`; command: {}",
+            cam.width,
+            cam.height,
+            cam.px,
+            cam.py,
+            cam.u0,
+            cam.v0,
+            match kind {
+                CommandKind::JointVelocity => format!("joint velocities on {}", t.joint_command_topic),
+                CommandKind::Twist => format!("the camera's twist on {}", args.twist_command_topic),
+            }
         );
 
         let counters = Arc::new(Counters::default());
@@ -290,7 +299,7 @@ mod node {
         let camera = RosCamera::new(image_sub, Duration::from_millis(args.image_timeout_ms.max(1)), stop.clone(), counters.clone());
         let mut frames = FrameSource::new(Box::new(camera), cam);
         frames.distortion = distortion;
-        let model = match resolve::camera_model(&scene, args.renderer, args.ideal_camera) {
+        let model = match resolve::camera_model(&scene, args.imaging.renderer, args.imaging.camera.ideal_camera) {
             CameraModel::Realistic(m) => Some(m),
             CameraModel::Ideal => None,
         };
@@ -306,7 +315,7 @@ mod node {
         }
         servo.source = &frames;
 
-        let (names, _, _) = crate::report::feature_axes(args.method, cam.px, cam.py);
+        let (names, _, _) = crate::report::feature_axes(args.method.method, cam.px, cam.py);
         let outputs = Outputs {
             features: dds::publisher(&mut node, &p("features"), dds::reliable())?,
             error: dds::publisher(&mut node, &p("error"), dds::reliable())?,
@@ -328,7 +337,7 @@ mod node {
         };
         let mut sinks: Vec<Box<dyn StepSink + '_>> = vec![Box::new(outputs)];
         if let Some(dir) = &args.rosbag {
-            let mut ms = mcap_scene(&scene, args.method);
+            let mut ms = mcap_scene(&scene, args.method.method);
             ms.cam = cam;
             sinks.extend(open_records(vec![McapOut { path: dir.clone(), format: RecordFormat::Rosbag2, scene: ms }])?);
         }
@@ -352,14 +361,14 @@ mod node {
         let lat: Vec<f64> = steps.iter().filter(|s| s.latency_s > 0.0).map(|s| s.latency_s * 1e3).collect();
         let c = &counters;
         println!(
-            "ros2: {} ({}) after {:.2} s ({} steps): final pose error {:.3} mm {:.3} deg, feature error {:?}; frames received {}, joint states {}, commands sent {}, zero commands {}",
+            "ros2: {} ({}) after {:.2} s ({} steps): final pose error {:.3} mm {:.3} deg, feature error norm {:.3e}; frames received {}, joint states {}, commands sent {}, zero commands {}",
             summary.outcome,
             summary.detail,
             t0.elapsed().as_secs_f64(),
             steps.len(),
             summary.final_pose_error_mm,
             summary.final_pose_error_deg,
-            summary.final_feature_error,
+            summary.final_feature_error.iter().map(|e| e * e).sum::<f64>().sqrt(),
             c.frames_received.load(Ordering::Relaxed),
             c.joint_states_received.load(Ordering::Relaxed),
             c.commands_sent.load(Ordering::Relaxed),

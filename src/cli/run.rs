@@ -3,7 +3,8 @@
 //! behind the hardware interfaces (`--backend hardware --arm udp://HOST:PORT
 //! --camera URI`: a real cell, or `moment-servo serve-sim`).
 
-use super::source::{Imaging, scene_source};
+use super::args::{self, ImagingArgs, MethodArgs, SceneArgs};
+use super::source::scene_source;
 use anyhow::{Context, Result, bail};
 use moment_servo_core::estimator::NnTilt;
 use moment_servo_core::servo::{Method, Servo, TiltEstimator};
@@ -14,36 +15,16 @@ use std::path::{Path, PathBuf};
 
 #[derive(clap::Args)]
 pub struct Args {
-    /// The scene: a TOML file, or a shipped task by name (task1..task4).
-    #[arg(default_value = "task1")]
-    pub scene: PathBuf,
-    /// The servo method.
-    #[arg(long, value_parser = super::choice::<Method>(), default_value = "nn")]
-    pub method: Method,
-    /// The arm: a shipped robot (puma260, ur5e, fr3) or a robot file (robots/NAME.toml:
-    /// its URDF and, per task, its base and IK branches); default: the scene's own
-    /// (the PUMA 260 in the shipped tasks).
-    #[arg(long, value_name = "NAME|FILE.toml")]
-    pub robot: Option<PathBuf>,
+    #[command(flatten)]
+    pub scene: SceneArgs,
+    #[command(flatten)]
+    pub method: MethodArgs,
     /// Output directory: log.csv, summary.json, feature_errors.png,
     /// estimates.png, camera_path.png, images.png.
     #[arg(long, default_value = "out/run")]
     pub out: PathBuf,
-    /// How the camera images the target.
-    #[arg(long, value_parser = super::choice::<Imaging>(), default_value = "auto")]
-    pub renderer: Imaging,
-    /// Image through the ideal camera (the rasterizer's coverage, or the
-    /// exact outline with `--renderer exact`) even where the scene sets the
-    /// realistic one: the ablation of the camera model.
-    #[arg(long)]
-    pub ideal_camera: bool,
-    /// Samples per pixel side of the rasterizers (1: binary image; at most 15 on wgpu).
-    #[arg(long, default_value_t = super::source::SERVO_SUPERSAMPLE)]
-    pub supersample: u32,
-    /// The tilt network: a file, or a shipped network by name (default:
-    /// nets/<target>.json beside a scene file, else the shipped <target>).
-    #[arg(long, value_name = "NET.json")]
-    pub net: Option<PathBuf>,
+    #[command(flatten)]
+    pub imaging: ImagingArgs,
     /// `sim`: the rapier arm in this process; `hardware`: the arm server at
     /// `--arm` and the camera at `--camera` (cargo feature `hardware`).
     #[arg(long, value_enum, default_value = "sim")]
@@ -107,11 +88,19 @@ pub fn estimator(method: Method, scene: &Scene, net: Option<&Path>) -> Result<Op
 }
 
 pub fn run(args: Args) -> Result<()> {
-    let scene = Scene::open_on(&args.scene, args.robot.as_deref())?;
-    let (src, images_desc) = scene_source(args.renderer, &scene, args.supersample, args.ideal_camera)?;
-    let est = estimator(args.method, &scene, args.net.as_deref())?;
+    args::out_dir(&args.out, "--out")?;
+    if let Some(p) = &args.mcap {
+        args::out_file(p, "--mcap")?;
+    }
+    if let Some(p) = &args.rosbag {
+        args::out_new_dir(p, "--rosbag")?;
+    }
+    let scene = args.scene.open()?;
+    let (src, images_desc) =
+        scene_source(args.imaging.renderer, &scene, args.imaging.camera.supersample, args.imaging.camera.ideal_camera)?;
+    let est = estimator(args.method.method, &scene, args.method.net.as_deref())?;
     let servo = Servo::new(
-        scene.servo_config(args.method),
+        scene.servo_config(args.method.method),
         &scene.target,
         src.as_ref(),
         est.as_ref().map(|e| e as &dyn TiltEstimator),
@@ -134,8 +123,8 @@ pub fn run(args: Args) -> Result<()> {
                 .map(|p| (p.clone(), profile))
                 .chain(args.rosbag.iter().map(|p| (p.clone(), crate::report::RecordFormat::Rosbag2)))
                 .collect();
-            let done = sim::run(&servo, &scene, args.method, images.as_deref(), &args.out, &records)?;
-            let distortion = match resolve::camera_model(&scene, args.renderer, args.ideal_camera) {
+            let done = sim::run(&servo, &scene, args.method.method, images.as_deref(), &args.out, &records)?;
+            let distortion = match resolve::camera_model(&scene, args.imaging.renderer, args.imaging.camera.ideal_camera) {
                 moment_servo_vision::sensor::CameraModel::Realistic(m) => Some(m.distortion),
                 moment_servo_vision::sensor::CameraModel::Ideal => None,
             };
@@ -167,7 +156,7 @@ pub fn run(args: Args) -> Result<()> {
     eprintln!(
         "{} {} {}: {} after {:.2} s ({}); final pose error {:.3} mm, {:.3} deg; path ratio {:.3}",
         scene.name,
-        args.method.name(),
+        args.method.method.name(),
         verdict,
         summary.reason,
         summary.time_s,
@@ -359,7 +348,7 @@ pub(crate) mod hardware {
             .and_then(|a| a.to_socket_addrs().ok()?.next())
             .with_context(|| format!("--arm `{arm}`: expected udp://HOST:PORT"))?;
         let mut frames = FrameSource::new(open_camera(camera).with_context(|| format!("opening the camera {camera}"))?, scene.camera);
-        let model = match resolve::camera_model(scene, args.renderer, args.ideal_camera) {
+        let model = match resolve::camera_model(scene, args.imaging.renderer, args.imaging.camera.ideal_camera) {
             CameraModel::Realistic(m) => Some(m),
             CameraModel::Ideal => None,
         };

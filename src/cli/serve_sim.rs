@@ -4,6 +4,7 @@
 //! camera; with a latency, jitter and slow frames of its own). Prints the
 //! two addresses, then serves until killed or for `--duration-s`.
 
+use super::args::{CameraArgs, SceneArgs};
 use crate::cell::camera::CameraTiming;
 use crate::cell::{SimServeConfig, serve_sim};
 use anyhow::{Context, Result};
@@ -15,15 +16,10 @@ use std::path::PathBuf;
 use std::time::{Duration, Instant};
 
 #[derive(clap::Args)]
+#[command(mut_arg("scene", |a| a.help("The scene: a TOML file or a shipped task (task1..task4); the arm starts at its initial configuration")))]
 pub struct Args {
-    /// The scene: a TOML file or a shipped task (task1..task4); the arm starts at its initial configuration.
-    #[arg(default_value = "task1")]
-    scene: PathBuf,
-    /// The arm: a shipped robot (puma260, ur5e, fr3) or a robot file (robots/NAME.toml:
-    /// its URDF and, per task, its base and IK branches); default: the scene's own
-    /// (the PUMA 260 in the shipped tasks).
-    #[arg(long, value_name = "NAME|FILE.toml")]
-    robot: Option<PathBuf>,
+    #[command(flatten)]
+    scene: SceneArgs,
     /// Address to listen on. Beyond loopback the arm needs `--key` (or `--insecure`).
     #[arg(long, default_value = "127.0.0.1")]
     bind: IpAddr,
@@ -41,13 +37,8 @@ pub struct Args {
     /// TCP port of the camera (0: any free port).
     #[arg(long, default_value_t = 0)]
     camera_port: u16,
-    /// Samples per pixel side of the ideal camera's images.
-    #[arg(long, default_value_t = super::source::SERVO_SUPERSAMPLE)]
-    supersample: u32,
-    /// Stream the ideal camera's frames (the rasterizer's coverage) even where
-    /// the scene sets its realistic camera model.
-    #[arg(long)]
-    ideal_camera: bool,
+    #[command(flatten)]
+    camera: CameraArgs,
     /// Each frame is this old when its request comes, ms (a camera's
     /// exposure-to-delivery latency).
     #[arg(long, default_value_t = 0.0, value_name = "MS")]
@@ -92,7 +83,7 @@ pub struct Args {
 }
 
 pub fn run(args: Args) -> Result<()> {
-    let scene = Scene::open_on(&args.scene, args.robot.as_deref())?;
+    let scene = args.scene.open()?;
     if args.ros2 {
         return ros2(&scene, &args);
     }
@@ -102,7 +93,15 @@ pub fn run(args: Args) -> Result<()> {
                 "--key, --insecure and --arm-port are the arm server's; with --emulate ur the arm speaks UR's own interfaces (give the key to serve-arm)"
             );
         }
-        return super::serve_ur::run(controller, &scene, args.bind, args.camera_port, args.supersample, args.ideal_camera, args.duration_s);
+        return super::serve_ur::run(
+            controller,
+            &scene,
+            args.bind,
+            args.camera_port,
+            args.camera.supersample,
+            args.camera.ideal_camera,
+            args.duration_s,
+        );
     }
     let key = match &args.key {
         Some(path) => ArmKey::load(path)?,
@@ -122,34 +121,36 @@ pub fn run(args: Args) -> Result<()> {
         ..CameraTiming::default()
     };
     let cfg = SimServeConfig {
-        ideal_camera: args.ideal_camera,
+        ideal_camera: args.camera.ideal_camera,
         camera_timing,
         key,
         insecure: args.insecure,
         arm_bind: SocketAddr::new(args.bind, args.arm_port),
         camera_bind: SocketAddr::new(args.bind, args.camera_port),
-        supersample: args.supersample,
+        supersample: args.camera.supersample,
         watchdog: Duration::from_millis(args.watchdog_ms),
         ..SimServeConfig::default()
     };
-    let served = serve_sim(&scene, &cfg).with_context(|| format!("serving {}", args.scene.display()))?;
+    let served = serve_sim(&scene, &cfg).with_context(|| format!("serving {}", args.scene.scene.display()))?;
     let mut out = std::io::stdout();
     writeln!(out, "arm udp://{}", served.arm.addr())?;
     writeln!(out, "camera sim://{}", served.camera.addr())?;
     out.flush()?;
-    eprintln!("serving {} ({} at {:?} per servo cycle); Ctrl-C stops", scene.name, scene.robot.tip_name(), cfg.period);
-    let model = moment_servo_workbench::resolve::camera_model(&scene, moment_servo_workbench::resolve::Imaging::Cpu, args.ideal_camera);
+    let ms = |d: Duration| d.as_secs_f64() * 1e3;
+    eprintln!("serving {} ({} at {:.1} ms per servo cycle); Ctrl-C stops", scene.name, scene.robot.tip_name(), ms(cfg.period));
+    let model =
+        moment_servo_workbench::resolve::camera_model(&scene, moment_servo_workbench::resolve::Imaging::Cpu, args.camera.ideal_camera);
     let t = &cfg.camera_timing;
     eprintln!(
-        "camera: {}; latency {:?} +- {:?}{}",
+        "camera: {}; latency {:.1} ms +- {:.1} ms{}",
         match model {
             moment_servo_vision::sensor::CameraModel::Realistic(m) =>
                 format!("the scene's camera model (seed {}, {} bits)", m.seed, m.bit_depth),
-            moment_servo_vision::sensor::CameraModel::Ideal => format!("the ideal camera ({0} x {0} samples)", args.supersample),
+            moment_servo_vision::sensor::CameraModel::Ideal => format!("the ideal camera ({0} x {0} samples)", args.camera.supersample),
         },
-        t.latency,
-        t.jitter,
-        if t.slow_every > 0 { format!(", every {}th frame {:?} late", t.slow_every, t.slow) } else { String::new() }
+        ms(t.latency),
+        ms(t.jitter),
+        if t.slow_every > 0 { format!(", every {}th frame {:.1} ms late", t.slow_every, ms(t.slow)) } else { String::new() }
     );
     if args.key.is_none() {
         eprintln!("warning: the arm has no key: every process that reaches its port can command it");
@@ -192,14 +193,19 @@ fn ros2(scene: &Scene, args: &Args) -> Result<()> {
             super::ros2::ImageQos::SensorData => crate::ros2::dds::ImageQos::SensorData,
             super::ros2::ImageQos::Reliable => crate::ros2::dds::ImageQos::Reliable,
         },
-        ideal_camera: args.ideal_camera,
-        supersample: args.supersample,
+        ideal_camera: args.camera.ideal_camera,
+        supersample: args.camera.supersample,
         duration: secs("duration-s", args.duration_s.unwrap_or(86_400.0))?,
         camera_stops_after: args.camera_stops_after_s.map(|v| secs("camera-stops-after-s", v)).transpose()?,
     };
     eprintln!(
-        "serving {} on ROS 2 (domain {}, interfaces {:?}): {} and {} published, joint velocities from {}; Ctrl-C stops",
-        scene.name, cfg.net.domain_id, cfg.net.only, t.image_topic, t.joint_states_topic, t.joint_command_topic
+        "serving {} on ROS 2 (domain {}, interfaces {}): {} and {} published, joint velocities from {}; Ctrl-C stops",
+        scene.name,
+        cfg.net.domain_id,
+        cfg.net.only.iter().map(|ip| ip.to_string()).collect::<Vec<_>>().join(", "),
+        t.image_topic,
+        t.joint_states_topic,
+        t.joint_command_topic
     );
     let r = serve_until_stopped(scene, &cfg)?;
     println!(

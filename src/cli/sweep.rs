@@ -126,6 +126,11 @@ fn write_results(dir: &Path, spec: &SweepSpec, rows: &[RunRow], shard: Option<(u
 }
 
 pub fn run(args: Args) -> Result<()> {
+    if args.n == 0 {
+        bail!("--n 0: nothing to sweep (give the number of random starts, 1 or more)");
+    }
+    ensure!(!args.methods.is_empty(), "--methods: nothing to sweep (name one method or more)");
+    super::args::out_dir(&args.out, "--out")?;
     let target = Target::by_name(&args.target)?;
     let cam = moment_servo_core::camera::Intrinsics::default();
     let sensor =

@@ -67,6 +67,9 @@ pub fn parse_inputs(s: &str) -> Result<Vec<Feature>> {
 }
 
 pub fn run(args: Args) -> Result<()> {
+    if let Some(out) = &args.out {
+        super::args::out_file(out, "--out")?;
+    }
     let inputs = parse_inputs(&args.inputs)?;
     let shown = args.grid.display().to_string();
     let (grid, sha) = Grid::read(&args.grid)?;

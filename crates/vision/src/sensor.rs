@@ -151,6 +151,33 @@ pub enum SensorError {
     Focus { focus_m: f64, focal_m: f64 },
 }
 
+impl SensorError {
+    /// The figure at fault, by its key in a scene's `[camera]` table.
+    pub fn key(&self) -> &'static str {
+        match self {
+            SensorError::NotPositive { key, .. } | SensorError::Negative { key, .. } | SensorError::NonFinite { key, .. } => key,
+            SensorError::BitDepth(_) => "bit_depth",
+            SensorError::DarkLevel(_) => "dark_level_dn",
+            SensorError::ExposureFill(_) => "exposure_fill",
+            SensorError::Focus { .. } => "focus_m",
+        }
+    }
+
+    /// The rule the figure breaks, without its key, to follow "must be":
+    /// "finite and >= 0, got -5".
+    pub fn rule(&self) -> String {
+        match self {
+            SensorError::NotPositive { value, .. } => format!("finite and > 0, got {value}"),
+            SensorError::Negative { value, .. } => format!("finite and >= 0, got {value}"),
+            SensorError::NonFinite { value, .. } => format!("finite, got {value}"),
+            SensorError::BitDepth(b) => format!("8 to 16, got {b}"),
+            SensorError::DarkLevel(d) => format!("below half the output range, got {d} DN"),
+            SensorError::ExposureFill(f) => format!("<= 1, got {f}"),
+            SensorError::Focus { focus_m, focal_m } => format!("beyond the focal length {focal_m} m, got {focus_m} m"),
+        }
+    }
+}
+
 impl SensorModel {
     /// Checks every figure, naming the first bad one.
     pub fn validate(&self) -> Result<(), SensorError> {

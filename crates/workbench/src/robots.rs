@@ -39,6 +39,15 @@ pub enum RobotFileError {
     Unknown { path: String, field: String },
     #[error("robot file {path} places the {robot} on no scene `{scene}` (it places it on: {known}); add a [{scene}] table")]
     NoPlacement { path: String, robot: String, scene: String, known: String },
+    #[error(
+        "{path} is a URDF alone, which says nothing of where the {robot} stands for scene `{scene}`: give --robot a robot file, \
+         a TOML beside the URDF with `name = \"{robot}\"`, `urdf = \"{file}\"`, `camera_link = \"camera\"` and a [{scene}] table \
+         of `base_xyz_m`, `base_rpy_deg` (the base in the table's frame) and `desired_q_seed_deg`, `initial_q_seed_deg` \
+         (the IK branches); robots/ur5e.toml is one"
+    )]
+    UrdfOnly { path: String, robot: String, scene: String, file: String },
+    #[error("{path}: {message}")]
+    Urdf { path: String, message: String },
 }
 
 /// Where an arm stands for one scene, and its IK branches there.
@@ -85,6 +94,9 @@ impl RobotFile {
         }
         let shown = spec.display().to_string();
         let text = std::fs::read_to_string(spec).map_err(|source| RobotFileError::Io { path: shown.clone(), source })?;
+        if spec.extension().is_some_and(|e| e.eq_ignore_ascii_case("urdf")) {
+            return Self::urdf_only(spec, &shown, text);
+        }
         let dir = spec.parent().unwrap_or(Path::new(".")).to_path_buf();
         Self::parse(&text, &shown, |rel| {
             let f = dir.join(rel);
@@ -152,7 +164,36 @@ impl RobotFile {
     }
 
     /// The placement for the scene called `scene`.
+    /// A URDF given where a robot file goes: the arm's model with its camera
+    /// at link `camera` and no placement, enough for what needs no base pose
+    /// (`serve-arm`'s limits); a scene run on it says what a robot file is.
+    fn urdf_only(spec: &Path, shown: &str, text: String) -> Result<Self, RobotFileError> {
+        let model = moment_servo_core::robot::RobotModel::from_urdf_str(&text, shown)
+            .map_err(|e| RobotFileError::Urdf { path: shown.into(), message: e.to_string() })?;
+        moment_servo_core::robot::Robot::new(model.clone(), "camera").map_err(|e| RobotFileError::Urdf {
+            path: shown.into(),
+            message: format!("{e}; the camera frame must be a link called `camera` (or give a robot file naming its camera_link)"),
+        })?;
+        Ok(RobotFile {
+            name: model.name.clone(),
+            shown: shown.into(),
+            urdf: spec.to_path_buf(),
+            urdf_text: text,
+            camera_link: "camera".into(),
+            placements: BTreeMap::new(),
+        })
+    }
+
+    /// Whether this is a URDF given alone, with no placement.
+    pub fn is_urdf_only(&self) -> bool {
+        self.urdf.as_os_str() == std::ffi::OsStr::new(&self.shown) && self.urdf.extension().is_some_and(|e| e.eq_ignore_ascii_case("urdf"))
+    }
+
     pub fn placement(&self, scene: &str) -> Result<&Placement, RobotFileError> {
+        if self.is_urdf_only() {
+            let file = self.urdf.file_name().map(|f| f.to_string_lossy().into_owned()).unwrap_or_default();
+            return Err(RobotFileError::UrdfOnly { path: self.shown.clone(), robot: self.name.clone(), scene: scene.into(), file });
+        }
         self.placements.get(scene).ok_or_else(|| RobotFileError::NoPlacement {
             path: self.shown.clone(),
             robot: self.name.clone(),
@@ -165,6 +206,20 @@ impl RobotFile {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// A URDF alone is the arm's model with no placement: its name and
+    /// camera link for what needs no base pose, and an error naming what a
+    /// robot file holds for what does.
+    #[test]
+    fn a_urdf_alone_is_a_model_without_placement() {
+        let path = moment_servo_core::robot::ur5e_urdf_path();
+        let f = RobotFile::open(&path).unwrap();
+        assert!(f.is_urdf_only() && f.placements.is_empty(), "{f:?}");
+        assert_eq!(f.camera_link, "camera");
+        let e = f.placement("task1").unwrap_err().to_string();
+        assert!(e.contains("is a URDF alone") && e.contains("[task1]") && e.contains("urdf = \"ur5e.urdf\""), "{e}");
+        assert!(!RobotFile::open(Path::new("ur5e")).unwrap().is_urdf_only());
+    }
 
     #[test]
     fn the_shipped_ur5e_places_every_task() {

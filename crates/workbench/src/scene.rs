@@ -688,7 +688,7 @@ impl Scene {
                             }
                             m.focal_m = cam.px * m.pixel_m;
                         }
-                        m.validate().map_err(|e| c.invalid("model", e.to_string()))?;
+                        m.validate().map_err(|e| c.invalid(e.key(), e.rule()))?;
                         CameraModel::Realistic(m)
                     }
                     other => return Err(c.invalid("model", format!("`ideal` or `jai`, got `{other}`"))),
@@ -955,6 +955,16 @@ mod tests {
     fn an_unknown_sensor_key_is_refused_by_name() {
         let e = task1_with("full_wel_e = 1000.0").unwrap_err().to_string();
         assert!(e.contains("full_wel_e"), "{e}");
+    }
+
+    /// A sensor figure out of range: the field by its full name, the rule once.
+    #[test]
+    fn a_bad_sensor_figure_names_its_field_and_rule_once() {
+        let e = task1_with("read_noise_e = -5.0").unwrap_err().to_string();
+        assert!(e.ends_with("field `camera.read_noise_e` must be finite and >= 0, got -5"), "{e}");
+        assert_eq!(e.matches("must be").count(), 1, "{e}");
+        let e = task1_with("bit_depth = 20").unwrap_err().to_string();
+        assert!(e.ends_with("field `camera.bit_depth` must be 8 to 16, got 20"), "{e}");
     }
 
     #[test]

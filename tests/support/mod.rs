@@ -1,0 +1,85 @@
+#![allow(dead_code)]
+//! What the integration tests share: the check that a command's output, as
+//! its user reads it, shows no Rust `Debug` rendering.
+
+/// The first Debug rendering in `text`, if any: a struct (`Name { field: `),
+/// an `Option` or `Result` (`Some(`, `Ok(`, `Err(`), a `Duration` (`100ms`,
+/// `1.5s`, `20µs`: digits and unit with no space), a vector of strings
+/// (`["`) or of numbers (`[0.1, 0.2`).
+pub fn debug_rendering(text: &str) -> Option<String> {
+    let words: Vec<&str> = text.split_whitespace().collect();
+    for w in words.windows(3) {
+        let capitalized = w[0].chars().next().is_some_and(|c| c.is_ascii_uppercase()) && w[0].chars().all(|c| c.is_ascii_alphanumeric());
+        let field = w[2].strip_suffix(':').is_some_and(|f| !f.is_empty() && f.chars().all(|c| c.is_ascii_lowercase() || c == '_'));
+        if capitalized && w[1] == "{" && field {
+            return Some(w.join(" "));
+        }
+    }
+    for pat in ["Some(", "Ok(", "Err(", "[\""] {
+        if let Some(i) = text.find(pat) {
+            return Some(snippet(text, i));
+        }
+    }
+    let b = text.as_bytes();
+    for (i, c) in text.char_indices() {
+        if !c.is_ascii_digit() {
+            continue;
+        }
+        let rest = &text[i + 1..];
+        for unit in ["ms", "µs", "ns", "s"] {
+            if let Some(after) = rest.strip_prefix(unit) {
+                let ends = after.chars().next().is_none_or(|n| !n.is_alphanumeric());
+                // A digit run right before the unit, not a word like "2nd" or "3s-rule".
+                let starts = text[..=i]
+                    .trim_end_matches(|ch: char| ch.is_ascii_digit() || ch == '.')
+                    .chars()
+                    .last()
+                    .is_none_or(|p| !p.is_alphanumeric());
+                if ends && starts {
+                    return Some(snippet(text, i));
+                }
+            }
+        }
+        if i > 0 && b[i - 1] == b'[' {
+            let tail = text[i..].trim_start_matches(|ch: char| ch.is_ascii_digit() || ch == '.' || ch == '-' || ch == 'e');
+            if tail.starts_with(", ") && tail[2..].starts_with(|ch: char| ch.is_ascii_digit() || ch == '-') {
+                return Some(snippet(text, i - 1));
+            }
+        }
+    }
+    None
+}
+
+fn snippet(text: &str, at: usize) -> String {
+    let start = text[..at].char_indices().rev().nth(20).map_or(0, |(i, _)| i);
+    text[start..].chars().take(60).collect()
+}
+
+/// Fails when what `command` printed shows a Debug rendering.
+pub fn assert_user_text(command: &str, text: &str) {
+    if let Some(found) = debug_rendering(text) {
+        panic!("`{command}` shows its user a Debug rendering: `{found}`\nin:\n{text}");
+    }
+}
+
+#[test]
+fn the_check_finds_debug_and_passes_sentences() {
+    for bad in [
+        "link: LinkStats { states_received: 7974, states_lost: 0 }",
+        "latency 100ms +- 10ms",
+        "interfaces [127.0.0.1]; feature error [0.1, 0.2, 0.3]",
+        "net Some(\"x\")",
+        "tags [\"a\", \"b\"]",
+        "period 1.5s",
+    ] {
+        assert!(debug_rendering(bad).is_some(), "missed: {bad}");
+    }
+    for good in [
+        "7974 states received (0 lost, 0 late), 7974 commands sent; arm round trip p50 0.21 ms, p99 0.48 ms over 4096 cycles",
+        "serving task1 (camera at 20.0 ms per servo cycle); Ctrl-C stops",
+        "arm at 127.0.0.1:4000: 6 joints, status ready; camera sim://127.0.0.1:5000",
+        "the 2nd frame, within [2 T, 4 T], a 3-sigma band",
+    ] {
+        assert_eq!(debug_rendering(good), None, "{good}");
+    }
+}
