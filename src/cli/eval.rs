@@ -13,7 +13,8 @@ pub struct Args {
     /// The network: a file written by `moment-servo train`, or a shipped
     /// network by name (star, whale, star_paper, whale_paper).
     net: PathBuf,
-    /// Target to view; default the one the network was trained on.
+    /// Target to view; default the one the network was trained on (the
+    /// outline its file carries, or its grid's target by name).
     #[arg(long)]
     target: Option<String>,
     /// Where the moments come from.
@@ -32,14 +33,16 @@ pub struct Args {
 pub fn run(args: Args) -> Result<()> {
     let moment_servo_workbench::resolve::Net { shown, file: net } = moment_servo_workbench::resolve::open_net(&args.net)?;
     let prov = net.provenance.clone();
-    let target_name = args.target.clone().unwrap_or_else(|| prov.grid.target.clone());
-    let target = Target::by_name(&target_name)?;
+    let nn = NnTilt::new(net).with_context(|| format!("{shown}: the estimator needs its grid target"))?;
+    let target = match &args.target {
+        Some(name) => Target::by_name(name)?,
+        None => nn.target().clone(),
+    };
     if target.name != prov.grid.target {
         eprintln!("warning: {shown} was trained on `{}`, evaluating on `{}`", prov.grid.target, target.name);
     }
     let (source, images) = make_source(args.renderer, prov.grid.camera, SUPERSAMPLE)?;
     eprintln!("images: {images}");
-    let nn = NnTilt::new(net).with_context(|| format!("{shown}: the estimator needs its grid target"))?;
     let est: &dyn TiltEstimator = &nn;
     super::args::out_dir(&args.out, "--out")?;
     let axis = half_step_axis(prov.grid.range_deg, prov.grid.step_deg);

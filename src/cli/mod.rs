@@ -8,6 +8,7 @@ mod eval;
 mod grid;
 mod inspect;
 mod keygen;
+mod learn;
 #[cfg(feature = "sim")]
 mod render;
 mod ros2;
@@ -72,6 +73,8 @@ enum Command {
     Grid(grid::Args),
     /// Train a tilt network (MLP, Levenberg-Marquardt) on a grid CSV, to the JSON of --out.
     Train(train::Args),
+    /// An outline or a mask to a tilt network: the recipe chosen from the outline, a verdict before training; the JSON of --out.
+    Learn(learn::Args),
     /// (Re)compute the reference table of a network file (its weights untouched), to --out.
     Tabulate(train::TabulateArgs),
     /// Test a tilt network on the half-step grid (and off the training manifold); CSV and heat maps to --out (default out/eval).
@@ -105,6 +108,7 @@ pub fn main() -> ExitCode {
         Command::Render(args) => render::run(args),
         Command::Grid(args) => grid::run(args),
         Command::Train(args) => train::run(args),
+        Command::Learn(args) => learn::run(args),
         Command::Tabulate(args) => train::tabulate(args),
         Command::Eval(args) => eval::run(args),
         Command::Run(args) => run::run(args),

@@ -80,7 +80,7 @@ pub fn run(args: Args) -> Result<()> {
         let at_zd: Vec<usize> = (0..pose.len()).filter(|&k| pose[k][2] == grid.spec.depth_m).collect();
         let angles: Vec<(f64, f64)> = at_zd.iter().map(|&k| (pose[k][0], pose[k][1])).collect();
         let x: Vec<Vec<f64>> = at_zd.iter().map(|&k| x[k].clone()).collect();
-        let s = moment_servo_core::estimator::separability::measure(&angles, &x, 5.0);
+        let s = moment_servo_workbench::separability::measure(&angles, &x, 5.0);
         println!("inputs {} on {shown} ({} views), distances in min-max normalized input units:", names.join(","), x.len());
         println!(
             "  sign gap |x(b, g) - x(-b, -g)|: median {:.3e}, min {:.3e} at ({}, {}) deg",

@@ -8,7 +8,7 @@
 //! depth of eq. 23 are scaled by.
 
 use crate::grid::{Grid, GridError};
-use crate::train::{TrainConfig, TrainError, min_samples, train};
+use crate::train::{TrainConfig, TrainError, min_samples, train_with};
 use moment_servo_core::estimator::Feature;
 use moment_servo_core::estimator::netfile::{NetFile, Provenance, Training};
 use moment_servo_core::estimator::nn::NnTilt;
@@ -52,6 +52,21 @@ pub fn fit_grid(
     cfg: &TrainConfig,
     trained_by: &str,
 ) -> Result<NetFile, FitError> {
+    fit_grid_with(grid, path, grid_file, grid_sha256, inputs, cfg, trained_by, &|_, _| {})
+}
+
+/// As [`fit_grid`], with `on_epoch` called after each epoch ([`crate::train::train_with`]).
+#[allow(clippy::too_many_arguments)]
+pub fn fit_grid_with(
+    grid: &Grid,
+    path: &str,
+    grid_file: &str,
+    grid_sha256: &str,
+    inputs: Vec<Feature>,
+    cfg: &TrainConfig,
+    trained_by: &str,
+    on_epoch: &dyn Fn(usize, f64),
+) -> Result<NetFile, FitError> {
     let names: Vec<String> = inputs.iter().map(|f| f.to_string()).collect();
     let x = grid.select(&names, path)?;
     let t = grid.select(&["beta_v_deg".into(), "gamma_v_deg".into()], path)?;
@@ -63,7 +78,7 @@ pub fn fit_grid(
     let area = grid.select(&["area_px".into()], path)?;
     let centre = pose.iter().position(|r| r[0] == 0.0 && r[1] == 0.0 && r[2] == grid.spec.depth_m);
     let desired_area_px = area[centre.ok_or_else(|| FitError::NoDesiredView { path: path.into() })?][0];
-    let (net, report) = train(&x, &t, cfg).map_err(|source| FitError::Train { path: path.into(), source })?;
+    let (net, report) = train_with(&x, &t, cfg, on_epoch).map_err(|source| FitError::Train { path: path.into(), source })?;
     Ok(NetFile::new(
         inputs,
         net,

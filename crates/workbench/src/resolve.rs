@@ -80,7 +80,10 @@ pub fn scene_net(scene: &Scene) -> Result<Net, ResolveError> {
 }
 
 /// The tilt estimator of `net` for `target`, after checking that the
-/// network was trained for it; `run` names the run in the message.
+/// network was trained for it; `run` names the run in the message. A
+/// network file that carries its outline (`learn`'s) takes its reference
+/// views from that outline, which may be the target turned about its
+/// normal: the readings of beta and gamma are the same.
 pub fn estimator(net: Net, target: &Target, run: &str) -> Result<NnTilt, ResolveError> {
     if net.file.provenance.grid.target != target.name {
         return Err(ResolveError::WrongTarget {
@@ -91,7 +94,8 @@ pub fn estimator(net: Net, target: &Target, run: &str) -> Result<NnTilt, Resolve
         });
     }
     let shown = net.shown;
-    NnTilt::with_target(net.file, target.clone()).map_err(|source| ResolveError::Estimator { shown, source })
+    let nn = if net.file.outline.is_some() { NnTilt::new(net.file) } else { NnTilt::with_target(net.file, target.clone()) };
+    nn.map_err(|source| ResolveError::Estimator { shown, source })
 }
 
 /// The estimator a method needs on a scene: none where the method reads no

@@ -135,6 +135,17 @@ pub fn min_samples(n_in: usize, hidden: usize, n_out: usize, validation_fraction
 /// Deterministic for a given config (seed, split, initial weights; the
 /// parallel sums are over fixed chunks in a fixed order).
 pub fn train(inputs: &[Vec<f64>], targets: &[Vec<f64>], cfg: &TrainConfig) -> Result<(Mlp, TrainReport), TrainError> {
+    train_with(inputs, targets, cfg, &|_, _| {})
+}
+
+/// As [`train`], calling `on_epoch(epoch, validation RMS in normalized units)`
+/// after each accepted epoch (a progress bar); the result is the same.
+pub fn train_with(
+    inputs: &[Vec<f64>],
+    targets: &[Vec<f64>],
+    cfg: &TrainConfig,
+    on_epoch: &dyn Fn(usize, f64),
+) -> Result<(Mlp, TrainReport), TrainError> {
     let t0 = Instant::now();
     if cfg.hidden == 0 || !(cfg.validation_fraction > 0.0 && cfg.validation_fraction < 0.9) {
         return Err(TrainError::Config(format!(
@@ -235,6 +246,7 @@ pub fn train(inputs: &[Vec<f64>], targets: &[Vec<f64>], cfg: &TrainConfig) -> Re
         }
         epoch += 1;
         let v = sse(&m, &val_d);
+        on_epoch(epoch, (v / (val_d.u.len() * n_out).max(1) as f64).sqrt());
         if v < best.0 {
             best = (v, m.params(), epoch);
             fails = 0;

@@ -21,7 +21,6 @@ pub mod nn;
 pub mod pose;
 pub mod recentre;
 pub mod reference;
-pub mod separability;
 pub mod spec;
 
 pub use features::{Feature, FeatureError};

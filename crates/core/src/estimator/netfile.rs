@@ -84,6 +84,10 @@ pub struct NetFile {
     /// estimator computes them exactly, 14-58 times slower (results/benchmarks.md).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub reference: Option<ReferenceTable>,
+    /// The grid target's outline in the object plane, metres, as `[x, y]`
+    /// pairs: the file then needs no target file (`learn` writes it).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub outline: Option<Vec<[f64; 2]>>,
 }
 
 impl NetFile {
@@ -97,6 +101,7 @@ impl NetFile {
             provenance,
             training,
             reference: None,
+            outline: None,
         }
     }
 

@@ -89,11 +89,15 @@ struct Reading {
 }
 
 impl NnTilt {
-    /// For the target named in the network's grid (`star`, `whale`, or a
-    /// polygon file's path).
+    /// For the outline the network file carries, else the target named in
+    /// the network's grid (`star`, `whale`, or a polygon file's path).
     pub fn new(net: NetFile) -> Result<Self, NnTiltError> {
         let name = net.provenance.grid.target.clone();
-        let target = Target::by_name(&name).map_err(|source| NnTiltError::Target { name, source })?;
+        let target = match &net.outline {
+            Some(v) => Target::from_polygon(&name, v.iter().map(|&[x, y]| nalgebra::Point2::new(x, y)).collect()),
+            None => Target::by_name(&name),
+        }
+        .map_err(|source| NnTiltError::Target { name, source })?;
         Self::checked(net, target)
     }
 

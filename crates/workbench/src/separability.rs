@@ -11,7 +11,7 @@
 //!   in (beta, gamma) whose inputs are closest. A network can only be as
 //!   accurate as this distance is large compared with the inputs' errors.
 
-use super::mlp::MinMax;
+use moment_servo_core::estimator::mlp::MinMax;
 use rayon::prelude::*;
 use serde::Serialize;
 
