@@ -414,3 +414,34 @@ fn dp(p: &[[f64; 2]], tol: f64) -> Vec<[f64; 2]> {
     left.extend(right);
     left
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The traced boundary of a pixel region encloses exactly its pixels, an
+    /// outer boundary turns the way `from_mask` expects, a hole the other
+    /// way, and simplification keeps the corners of a staircase-free shape.
+    #[test]
+    fn traced_boundaries_enclose_the_pixels() {
+        // An L of 5 x 3 + 2 x 4 pixels.
+        let white = |u: i64, v: i64| (1..6).contains(&u) && (1..4).contains(&v) || (1..3).contains(&u) && (4..8).contains(&v);
+        let loops = trace_loops(8, 10, &white);
+        assert_eq!(loops.len(), 1);
+        let l = &loops[0];
+        let shoelace = |l: &[[i64; 2]]| {
+            let n = l.len();
+            (0..n).map(|k| (l[k][0] * l[(k + 1) % n][1] - l[(k + 1) % n][0] * l[k][1]) as f64).sum::<f64>() / 2.0
+        };
+        assert_eq!(-shoelace(l), 23.0);
+        assert_eq!(l.len(), 6, "{l:?}");
+        let pts: Vec<[f64; 2]> = l.iter().map(|c| [c[0] as f64, c[1] as f64]).collect();
+        assert_eq!(simplify_closed(&pts, 0.35).len(), 6);
+        // A ring: one outer boundary and one hole.
+        let ring = |u: i64, v: i64| (1..6).contains(&u) && (1..6).contains(&v) && !(u == 3 && v == 3);
+        let loops = trace_loops(7, 7, &ring);
+        let mut areas: Vec<f64> = loops.iter().map(|l| -shoelace(l)).collect();
+        areas.sort_by(f64::total_cmp);
+        assert_eq!(areas, vec![-1.0, 25.0]);
+    }
+}
