@@ -55,6 +55,18 @@ pub struct SimServeConfig {
     /// stalled simulation freezes its watchdog with it); [`ArmClock::Wall`] to
     /// measure round trips in wall time.
     pub clock: ArmClock,
+    /// Where the arm starts: the scene's initial configuration, or its desired one.
+    pub start: Start,
+}
+
+/// Where a served arm starts.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, clap::ValueEnum)]
+pub enum Start {
+    /// The scene's initial configuration (its `[initial]` view).
+    #[default]
+    Initial,
+    /// The scene's desired configuration (the view a servo ends at).
+    Desired,
 }
 
 impl Default for SimServeConfig {
@@ -71,6 +83,7 @@ impl Default for SimServeConfig {
             key: ArmKey::UNKEYED,
             insecure: false,
             clock: ArmClock::Cycles,
+            start: Start::Initial,
         }
     }
 }
@@ -83,6 +96,41 @@ impl SimServeConfig {
             watchdog: self.watchdog,
             max_validity: self.watchdog.max(Duration::from_millis(100)),
             ..SafetyConfig::from_joint_ranges(&joint_ranges(robot), self.period)
+        }
+    }
+}
+
+/// What `serve-sim --report` writes at exit: where the simulated camera
+/// truly is against the scene's desired view, as the pose error of a run's
+/// summary gives it (`final_pose_error_mm`: |t| of cd_T_c, `_deg`: the angle
+/// of its rotation), read from the simulation, which no controller sees.
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct ServeReport {
+    pub scene: String,
+    /// `initial` or `desired`.
+    pub start: &'static str,
+    /// Seconds served.
+    pub served_s: f64,
+    pub final_pose_error_mm: f64,
+    pub final_pose_error_deg: f64,
+    /// The arm's joints at exit, rad.
+    pub final_q_rad: Vec<f64>,
+}
+
+impl ServeReport {
+    /// The report of `world`, served `served_s` from `start`, against `scene`'s desired view.
+    pub fn of(scene: &Scene, world: &SimWorld, start: Start, served_s: f64) -> Self {
+        let (mm, deg) = moment_servo_core::servo::log::pose_error(&world.c_t_o(), &scene.desired.c_t_o);
+        ServeReport {
+            scene: scene.name.clone(),
+            start: match start {
+                Start::Initial => "initial",
+                Start::Desired => "desired",
+            },
+            served_s,
+            final_pose_error_mm: mm,
+            final_pose_error_deg: deg,
+            final_q_rad: world.joint_state().q.iter().copied().collect(),
         }
     }
 }
@@ -121,7 +169,10 @@ pub struct SimServe {
 /// with `cfg.ideal_camera` or where the scene sets none), timed by
 /// `cfg.camera_timing`.
 pub fn serve_sim(scene: &Scene, cfg: &SimServeConfig) -> Result<SimServe, ServeSimError> {
-    let world = SimWorld::for_scene(scene, SimConfig::default())?;
+    let mut world = SimWorld::for_scene(scene, SimConfig::default())?;
+    if cfg.start == Start::Desired {
+        world.set_configuration(&scene.desired.q)?;
+    }
     let safety = cfg.safety(&world.robot);
     let world = Arc::new(Mutex::new(world));
     // Poses back over the longest latency asked, and a second more.

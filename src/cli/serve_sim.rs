@@ -6,7 +6,7 @@
 
 use super::args::{CameraArgs, SceneArgs};
 use crate::cell::camera::CameraTiming;
-use crate::cell::{SimServeConfig, serve_sim};
+use crate::cell::{ServeReport, SimServeConfig, Start, serve_sim};
 use anyhow::{Context, Result};
 use moment_servo_link::key::ArmKey;
 use moment_servo_workbench::scene::Scene;
@@ -56,9 +56,18 @@ pub struct Args {
     /// The arm's watchdog, ms (a real arm's is about 20).
     #[arg(long, default_value_t = 100)]
     watchdog_ms: u64,
-    /// Stop after this many seconds (default: serve until killed).
+    /// Stop after this many seconds (default: serve until Ctrl-C).
     #[arg(long)]
     duration_s: Option<f64>,
+    /// Where the arm starts: the scene's initial view, or its desired one.
+    #[arg(long, value_enum, default_value = "initial")]
+    start: Start,
+    /// At exit (Ctrl-C or --duration-s), write where the camera truly is
+    /// against the scene's desired view (final_pose_error_mm,
+    /// final_pose_error_deg, the joints) as JSON: a cell whose truth the
+    /// controller never reads.
+    #[arg(long, value_name = "FILE.json")]
+    report: Option<PathBuf>,
     /// Serve the arm behind a real controller's own interfaces instead of the
     /// arm server: `ur`, a UR e-Series (RTDE 30004, dashboard 29999, script
     /// 30002 and 30003, on --bind, a loopback address).
@@ -83,11 +92,20 @@ pub struct Args {
 }
 
 pub fn run(args: Args) -> Result<()> {
+    if let Some(p) = &args.report {
+        super::args::out_file(p, "--report")?;
+    }
     let scene = args.scene.open()?;
     if args.ros2 {
+        if args.report.is_some() || args.start != Start::Initial {
+            anyhow::bail!("--report and --start are the arm server's and the emulated UR's; --ros2 serves the scene's initial view");
+        }
         return ros2(&scene, &args);
     }
     if let Some(controller) = args.emulate {
+        if args.start != Start::Initial {
+            anyhow::bail!("--start desired is the arm server's; the emulated UR powers on at the scene's initial view");
+        }
         if args.key.is_some() || args.insecure || args.arm_port != 0 {
             anyhow::bail!(
                 "--key, --insecure and --arm-port are the arm server's; with --emulate ur the arm speaks UR's own interfaces (give the key to serve-arm)"
@@ -98,9 +116,9 @@ pub fn run(args: Args) -> Result<()> {
             &scene,
             args.bind,
             args.camera_port,
-            args.camera.supersample,
-            args.camera.ideal_camera,
+            &args.camera,
             args.duration_s,
+            args.report.as_deref().map(|p| (p, &scene)),
         );
     }
     let key = match &args.key {
@@ -129,6 +147,7 @@ pub fn run(args: Args) -> Result<()> {
         camera_bind: SocketAddr::new(args.bind, args.camera_port),
         supersample: args.camera.supersample,
         watchdog: Duration::from_millis(args.watchdog_ms),
+        start: args.start,
         ..SimServeConfig::default()
     };
     let served = serve_sim(&scene, &cfg).with_context(|| format!("serving {}", args.scene.scene.display()))?;
@@ -155,16 +174,48 @@ pub fn run(args: Args) -> Result<()> {
     if args.key.is_none() {
         eprintln!("warning: the arm has no key: every process that reaches its port can command it");
     }
-    let start = Instant::now();
-    loop {
-        std::thread::sleep(Duration::from_millis(100));
-        if args.duration_s.is_some_and(|d| start.elapsed().as_secs_f64() >= d) {
-            break;
-        }
-    }
+    let served_s = serve_until(args.duration_s)?;
     if let Some(s) = served.arm.snapshot() {
         eprintln!("arm: {}\ncounters: {}", s.state.status, s.state.counters);
     }
+    if let Some(path) = &args.report {
+        write_report(path, &scene, &served.world, args.start, served_s)?;
+    }
+    Ok(())
+}
+
+/// Serves until Ctrl-C or `duration_s`; the seconds served.
+pub(crate) fn serve_until(duration_s: Option<f64>) -> Result<f64> {
+    let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+    let s = stop.clone();
+    ctrlc::set_handler(move || s.store(true, std::sync::atomic::Ordering::SeqCst)).context("installing the Ctrl-C handler")?;
+    let start = Instant::now();
+    while !stop.load(std::sync::atomic::Ordering::SeqCst) && !duration_s.is_some_and(|d| start.elapsed().as_secs_f64() >= d) {
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    Ok(start.elapsed().as_secs_f64())
+}
+
+/// Writes `serve-sim --report`: the camera's true pose in `world` against
+/// `scene`'s desired view ([`ServeReport`]).
+pub(crate) fn write_report(
+    path: &std::path::Path,
+    scene: &Scene,
+    world: &std::sync::Mutex<moment_servo_sim::world::SimWorld>,
+    start: Start,
+    served_s: f64,
+) -> Result<()> {
+    let w = world.lock().map_err(|_| anyhow::anyhow!("the simulation's lock is poisoned: no report"))?;
+    let r = ServeReport::of(scene, &w, start, served_s);
+    drop(w);
+    std::fs::write(path, serde_json::to_string_pretty(&r)? + "\n").with_context(|| format!("writing {}", path.display()))?;
+    eprintln!(
+        "report: {}: the camera {:.3} mm and {:.3} deg from the desired view, after {:.1} s",
+        path.display(),
+        r.final_pose_error_mm,
+        r.final_pose_error_deg,
+        r.served_s
+    );
     Ok(())
 }
 

@@ -8,7 +8,6 @@ use anyhow::{Context, Result, bail};
 use moment_servo_workbench::scene::Scene;
 use std::io::Write;
 use std::net::{IpAddr, SocketAddr};
-use std::time::{Duration, Instant};
 
 /// The controllers `serve-sim` can emulate.
 #[derive(Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
@@ -22,9 +21,9 @@ pub fn run(
     scene: &Scene,
     bind: IpAddr,
     camera_port: u16,
-    supersample: u32,
-    ideal_camera: bool,
+    camera: &super::args::CameraArgs,
     duration_s: Option<f64>,
+    report: Option<(&std::path::Path, &Scene)>,
 ) -> Result<()> {
     match controller {
         Emulate::Ur => {}
@@ -38,7 +37,7 @@ pub fn run(
         );
     }
     let cfg = UrEmulatorConfig::new(bind);
-    let served = serve_ur(scene, &cfg, SocketAddr::new(bind, camera_port), supersample, ideal_camera)
+    let served = serve_ur(scene, &cfg, SocketAddr::new(bind, camera_port), camera.supersample, camera.ideal_camera)
         .with_context(|| format!("serving {} behind an emulated UR", scene.shown()))?;
     let mut out = std::io::stdout();
     writeln!(
@@ -51,13 +50,7 @@ pub fn run(
     writeln!(out, "joints {}", q.iter().map(|v| format!("{v:.9}")).collect::<Vec<_>>().join(" "))?;
     out.flush()?;
     eprintln!("serving {} ({}) behind an emulated UR e-Series, powered off; Ctrl-C stops", scene.name, scene.robot.model.name);
-    let start = Instant::now();
-    loop {
-        std::thread::sleep(Duration::from_millis(100));
-        if duration_s.is_some_and(|d| start.elapsed().as_secs_f64() >= d) {
-            break;
-        }
-    }
+    let served_s = super::serve_sim::serve_until(duration_s)?;
     if let Some((robot, safety, status)) = served.ur.modes() {
         eprintln!(
             "ur: robot mode {}, safety mode {}, program status {status}; {} late cycles",
@@ -65,6 +58,9 @@ pub fn run(
             safety.name(),
             served.ur.overruns()
         );
+    }
+    if let Some((path, scene)) = report {
+        super::serve_sim::write_report(path, scene, &served.world, crate::cell::Start::Initial, served_s)?;
     }
     Ok(())
 }
