@@ -27,6 +27,26 @@ def test_estimates_read_the_true_tilt(name, tol_deg):
         assert np.degrees([beta, gamma]) == pytest.approx([b, g], abs=tol_deg)
 
 
+def test_a_network_that_carries_its_outline_needs_no_target_file(tmp_path):
+    """A network file with its outline (as `moment-servo learn` writes it)
+    loads under a target name nobody knows, and reads as the shipped one."""
+    import json
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[2]
+    net = json.loads((root / "scenes/nets/whale.json").read_text())
+    rows = [line.split() for line in (root / "scenes/targets/whale.poly").read_text().splitlines()]
+    net["outline"] = [[float(x), float(y)] for x, y in (r for r in rows if r and not r[0].startswith("#"))]
+    net["provenance"]["target"] = "my_object"
+    (tmp_path / "my_object.json").write_text(json.dumps(net))
+    est = ms.TiltEstimator.load(tmp_path / "my_object.json")
+    shipped = ms.TiltEstimator.load("whale")
+    assert est.target == "my_object"
+    for b, g, a in [(10.0, -20.0, 0.0), (-25.0, 15.0, 35.0)]:
+        m = ms.moments_exact("whale", view(b, g, a), order=est.moment_order)
+        assert est.estimate(ms.Region.from_moments(m)) == pytest.approx(shipped.estimate(ms.Region.from_moments(m)), abs=1e-9)
+
+
 def test_estimate_from_a_rendered_image():
     est = ms.TiltEstimator.load("whale")
     img = ms.render("whale", view(-20.0, 25.0, 40.0), supersample=15)
