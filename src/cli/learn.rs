@@ -4,7 +4,7 @@
 use anyhow::{Context, Result};
 use indicatif::{ProgressBar, ProgressStyle};
 use moment_servo_core::camera::Intrinsics;
-use moment_servo_workbench::learn::{Level, Options, Outline, Plan, verdict};
+use moment_servo_workbench::learn::{Level, Options, Outline, Plan, generate, verdict};
 use std::path::PathBuf;
 use std::time::Instant;
 
@@ -13,9 +13,14 @@ pub struct Args {
     /// The object: a polygon file in metres (.poly, .txt; one `x y` per
     /// line), a mask image (.png, white is the object; give --mask-size-m),
     /// or `star`, `whale`.
-    #[arg(long, value_name = "OUTLINE.poly|MASK.png")]
-    target: String,
-    /// The network file to write (JSON); it carries the outline.
+    #[arg(long, value_name = "OUTLINE.poly|MASK.png", required_unless_present = "generate")]
+    target: Option<String>,
+    /// Learn nothing: write the seed's generated outline (a polygon file in
+    /// metres, 8 to 60 vertices, elongation 1 to 10) to --out.
+    #[arg(long, value_name = "SEED", conflicts_with = "target")]
+    generate: Option<u64>,
+    /// The network file to write (JSON; it carries the outline), or with
+    /// --generate the polygon file.
     #[arg(long, value_name = "NET.json")]
     out: PathBuf,
     /// With a mask: the physical width and height the whole image covers, metres (needed).
@@ -63,6 +68,14 @@ fn bar(len: u64, what: &str) -> ProgressBar {
 }
 
 pub fn run(args: Args) -> Result<()> {
+    if let Some(seed) = args.generate {
+        let spec = generate::Spec::of_seed(seed);
+        let text = generate::to_poly(seed, &spec, &generate::outline(seed, &spec));
+        std::fs::write(&args.out, text).with_context(|| format!("cannot write {}", args.out.display()))?;
+        println!("seed {seed} -> {}", args.out.display());
+        return Ok(());
+    }
+    let target = args.target.as_deref().expect("clap requires --target without --generate");
     let t_all = Instant::now();
     let camera = match &args.camera {
         Some(p) => Intrinsics::from_toml_file(p)?,
@@ -87,7 +100,7 @@ pub fn run(args: Args) -> Result<()> {
     };
     let t = Instant::now();
     let mask = args.mask_size_m.as_ref().map(|v| (v[0], v[1]));
-    let outline = Outline::read(&args.target, mask)?;
+    let outline = Outline::read(target, mask)?;
     let plan = Plan::new(outline, &opts)?;
     let f = &plan.facts;
     eprintln!(

@@ -26,6 +26,7 @@
 //! view stays inside alpha in (-90, 90] and the odd inputs never change sign
 //! across the grid; the network file stores the turned outline.
 
+pub mod generate;
 pub mod outline;
 pub mod verdict;
 
