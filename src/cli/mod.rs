@@ -20,6 +20,7 @@ mod serve_sim;
 mod serve_ur;
 mod source;
 mod sweep;
+mod teach;
 mod train;
 mod usage;
 
@@ -91,6 +92,8 @@ enum Command {
     Ros2(ros2::Args),
     /// The arm server over a real arm's joint driver (--driver ur://HOST: a UR e-Series over RTDE); prints its address.
     ServeArm(serve_arm::Args),
+    /// Teach a cell its object from the camera at the desired view (feature `hardware`): outline, s*, network and manifest to --out.
+    Teach(teach::Args),
     /// Servo runs from random initial poses (free camera): success rates, times, maps to --out (default out/sweep); shardable.
     Sweep(sweep::Args),
     /// Joins the outputs of `sweep --shard K/N` into the result of one sweep, in --out (default out/sweep).
@@ -118,6 +121,7 @@ pub fn main() -> ExitCode {
         Command::ServeSim(args) => serve_sim::run(args),
         Command::ServeArm(args) => serve_arm::run(args),
         Command::Ros2(args) => ros2::run(args),
+        Command::Teach(args) => teach::run(args),
         Command::Sweep(args) => sweep::run(args),
         Command::Merge(args) => sweep::merge(args),
         Command::Keygen(args) => keygen::run(args),

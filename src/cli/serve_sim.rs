@@ -68,6 +68,11 @@ pub struct Args {
     /// controller never reads.
     #[arg(long, value_name = "FILE.json")]
     report: Option<PathBuf>,
+    /// Write the served camera's calibration as a ROS camera_info YAML (its
+    /// intrinsics; the distortion of its model, none with --ideal-camera):
+    /// the file a cell's `teach --calib` and `run` read.
+    #[arg(long, value_name = "FILE.yaml")]
+    camera_info: Option<PathBuf>,
     /// Serve the arm behind a real controller's own interfaces instead of the
     /// arm server: `ur`, a UR e-Series (RTDE 30004, dashboard 29999, script
     /// 30002 and 30003, on --bind, a loopback address).
@@ -95,7 +100,13 @@ pub fn run(args: Args) -> Result<()> {
     if let Some(p) = &args.report {
         super::args::out_file(p, "--report")?;
     }
+    if let Some(p) = &args.camera_info {
+        super::args::out_file(p, "--camera-info")?;
+    }
     let scene = args.scene.open()?;
+    if let Some(p) = &args.camera_info {
+        write_camera_info(&scene, args.camera.ideal_camera, p)?;
+    }
     if args.ros2 {
         if args.report.is_some() || args.start != Start::Initial {
             anyhow::bail!("--report and --start are the arm server's and the emulated UR's; --ros2 serves the scene's initial view");
@@ -182,6 +193,21 @@ pub fn run(args: Args) -> Result<()> {
         write_report(path, &scene, &served.world, args.start, served_s)?;
     }
     Ok(())
+}
+
+/// Writes the served camera of `scene` as a ROS camera_info YAML: K from
+/// the scene's intrinsics, the plumb_bob distortion of its realistic model
+/// (none for the ideal camera).
+fn write_camera_info(scene: &Scene, ideal_camera: bool, path: &std::path::Path) -> Result<()> {
+    use moment_servo_vision::calib::Calibration;
+    use moment_servo_vision::sensor::CameraModel;
+    let model = moment_servo_workbench::resolve::camera_model(scene, moment_servo_workbench::resolve::Imaging::Cpu, ideal_camera);
+    let distortion = match model {
+        CameraModel::Realistic(m) => m.distortion,
+        CameraModel::Ideal => moment_servo_vision::lens::Distortion::NONE,
+    };
+    let text = Calibration { intrinsics: scene.camera, distortion }.to_camera_info_yaml(&scene.name);
+    std::fs::write(path, text).with_context(|| format!("cannot write {}", path.display()))
 }
 
 /// Serves until Ctrl-C or `duration_s`; the seconds served.

@@ -3,6 +3,7 @@
 //! owned [`Frame`] and the borrowed [`FrameView`]; [`segment`] finds the target in a grey frame (threshold,
 //! components, tracking, sub-pixel edges) and gives its moments;
 //! [`image_moments`] integrates the moments of an 8-bit image exactly;
+//! [`contour`] traces a region's sub-pixel outline as a polygon;
 //! [`lens`] is the lens distortion and its inverse; [`sensor`] the model of
 //! a real camera's sensor and optics; [`calib`] reads calibration files (ROS
 //! camera_info, OpenCV FileStorage); [`lanes`] builds the hot loops for
@@ -10,6 +11,7 @@
 //! camera between the cameras of a process.
 
 pub mod calib;
+pub mod contour;
 pub mod frame;
 pub mod image_moments;
 pub mod lanes;

@@ -1,0 +1,186 @@
+//! `teach` against the simulated cell: `serve-sim task1 --start desired
+//! --ideal-camera --camera-info FILE` holds the arm at Task 1's desired
+//! view; `teach` takes its frames and the arm's joints, and writes the
+//! taught cell. The taught outline's area is within 1 % of the star's, the
+//! measured s* near the scene's desired features, every file of the
+//! manifest present with its digest; a depth of 0 and a calibration of
+//! another size are refused with exit status 2 and nothing written.
+#![cfg(feature = "hardware")]
+
+mod support;
+
+use moment_servo_workbench::scene::Scene;
+use std::io::{BufRead, BufReader};
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+
+/// The served cell, killed when dropped.
+struct Served {
+    child: Child,
+    arm: String,
+    camera: String,
+}
+
+impl Drop for Served {
+    fn drop(&mut self) {
+        let _ = self.child.kill();
+        let _ = self.child.wait();
+    }
+}
+
+fn serve(root: &Path, camera_info: &Path) -> Served {
+    let mut child = Command::new(env!("CARGO_BIN_EXE_moment-servo"))
+        .current_dir(root)
+        .args(["serve-sim", "task1", "--start", "desired", "--ideal-camera", "--duration-s", "600", "--camera-info"])
+        .arg(camera_info)
+        .stdout(Stdio::piped())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    let mut lines = BufReader::new(child.stdout.take().unwrap()).lines();
+    let (mut arm, mut camera) = (String::new(), String::new());
+    while arm.is_empty() || camera.is_empty() {
+        let line = lines.next().expect("serve-sim printed its addresses").unwrap();
+        if let Some(a) = line.strip_prefix("arm ") {
+            arm = a.to_string();
+        } else if let Some(c) = line.strip_prefix("camera ") {
+            camera = c.to_string();
+        }
+    }
+    Served { child, arm, camera }
+}
+
+fn teach(root: &Path, args: &[&str]) -> (i32, String) {
+    let out = Command::new(env!("CARGO_BIN_EXE_moment-servo")).current_dir(root).arg("teach").args(args).output().unwrap();
+    let said = format!("{}{}", String::from_utf8_lossy(&out.stdout), String::from_utf8_lossy(&out.stderr));
+    support::assert_user_text("teach", &said);
+    (out.status.code().unwrap_or(-1), said)
+}
+
+fn shoelace(p: &[[f64; 2]]) -> f64 {
+    let n = p.len();
+    ((0..n).map(|i| p[i][0] * p[(i + 1) % n][1] - p[(i + 1) % n][0] * p[i][1]).sum::<f64>() / 2.0).abs()
+}
+
+fn sha256_hex(bytes: &[u8]) -> String {
+    use sha2::Digest;
+    sha2::Sha256::digest(bytes).iter().map(|b| format!("{b:02x}")).collect()
+}
+
+#[test]
+fn teach_learns_task1_s_star_from_the_served_desired_view_and_refuses_bad_input() {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let tmp = std::env::temp_dir().join(format!("moment-servo-teach-sim-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&tmp);
+    std::fs::create_dir_all(&tmp).unwrap();
+    let info = tmp.join("camera_info.yaml");
+    let served = serve(root, &info);
+    let scene = Scene::load(&root.join("scenes/task1.toml")).unwrap();
+    let out: PathBuf = tmp.join("cell");
+    let s = |p: &Path| p.display().to_string();
+    let (info_s, out_s) = (s(&info), s(&out));
+    let common = ["--camera", served.camera.as_str(), "--calib", info_s.as_str()];
+    let (code, said) = teach(
+        root,
+        &[
+            &common[..],
+            &["--depth-m", "0.1", "--arm", &served.arm, "--robot", "puma260", "--out", &out_s],
+            &["--range-deg", "20", "--step-deg", "5", "--max-epochs", "30", "--time-limit-s", "60"],
+        ]
+        .concat(),
+    );
+    assert_eq!(code, 0, "{said}");
+
+    // The outline against the star.
+    let poly = std::fs::read_to_string(out.join("outline.poly")).unwrap();
+    assert!(poly.starts_with("# "), "{poly}");
+    let pts: Vec<[f64; 2]> = poly
+        .lines()
+        .filter(|l| !l.starts_with('#') && !l.trim().is_empty())
+        .map(|l| {
+            let v: Vec<f64> = l.split_whitespace().map(|x| x.parse().unwrap()).collect();
+            [v[0], v[1]]
+        })
+        .collect();
+    let (taught, truth) = (shoelace(&pts), scene.target.area_m2());
+    println!(
+        "taught area {:.4} cm^2, the star's {:.4} cm^2 ({:+.3} %), {} vertices",
+        taught * 1e4,
+        truth * 1e4,
+        (taught / truth - 1.0) * 100.0,
+        pts.len()
+    );
+    assert!((taught / truth - 1.0).abs() < 0.01, "taught {taught} vs {truth}");
+
+    // s* against the scene's desired features.
+    let d: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(out.join("desired.json")).unwrap()).unwrap();
+    let f = |k: &str| d[k].as_f64().unwrap_or(f64::NAN);
+    let want = scene.desired.features;
+    let (px, py) = (scene.camera.px, scene.camera.py);
+    println!(
+        "desired: x_g {:.3} px (scene {:.3}), y_g {:.3} px (scene {:.3}), a {:.1} px^2 (scene {:.1}), alpha {:.3} deg (scene {:.3}); network reads ({:.3}, {:.3}) deg",
+        f("x_g") * px,
+        want.x_g * px,
+        f("y_g") * py,
+        want.y_g * py,
+        f("a") * px * py,
+        want.a * px * py,
+        f("alpha").to_degrees(),
+        want.alpha.to_degrees(),
+        f("beta_deg"),
+        f("gamma_deg")
+    );
+    // The served arm holds the desired view as its joint servo does (a
+    // fraction of a pixel off it), not exactly.
+    assert!((f("x_g") - want.x_g).abs() * px < 0.5, "x_g {}", f("x_g"));
+    assert!((f("y_g") - want.y_g).abs() * py < 0.5, "y_g {}", f("y_g"));
+    assert!((f("a") / want.a - 1.0).abs() < 0.005, "a {}", f("a"));
+    assert!((f("alpha") - want.alpha).abs().to_degrees() < 0.2, "alpha {}", f("alpha"));
+    assert!(f("beta_deg").abs() < 5.0 && f("gamma_deg").abs() < 5.0, "{d}");
+    assert!(d["spread"]["x_g_px"].as_f64().unwrap() < 0.1, "{d}");
+
+    // The manifest: every file present, with its digest.
+    let m: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(out.join("manifest.json")).unwrap()).unwrap();
+    assert_eq!(m["moment_servo_version"], env!("CARGO_PKG_VERSION"));
+    let files: Vec<&str> = m["files"].as_array().unwrap().iter().map(|e| e["file"].as_str().unwrap()).collect();
+    for want in [
+        "outline.poly",
+        "desired.json",
+        "net.json",
+        "camera_info.yaml",
+        "joints.json",
+        "frames/frame_0.png",
+        "frames/frame_4.png",
+        "overlay.png",
+    ] {
+        assert!(files.contains(&want), "{want} not in the manifest: {files:?}");
+    }
+    for e in m["files"].as_array().unwrap() {
+        let bytes = std::fs::read(out.join(e["file"].as_str().unwrap())).unwrap();
+        assert_eq!(e["sha256"].as_str().unwrap(), sha256_hex(&bytes), "{e}");
+    }
+    let j: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(out.join("joints.json")).unwrap()).unwrap();
+    assert_eq!(j["before_rad"].as_array().unwrap().len(), 6, "{j}");
+    // The taught network reads its own outline.
+    let net = moment_servo_core::estimator::NetFile::read(&out.join("net.json")).unwrap();
+    drop(net);
+
+    // Refusals: nothing written, exit status 2, one line saying why.
+    let bad_out = tmp.join("refused");
+    let bad_s = s(&bad_out);
+    let (code, said) = teach(root, &[&common[..], &["--depth-m", "0", "--no-learn", "--out", &bad_s]].concat());
+    assert_eq!(code, 2, "{said}");
+    assert!(said.contains("--depth-m") && said.lines().count() == 1, "{said}");
+    let other = tmp.join("other.yaml");
+    let text = std::fs::read_to_string(&info)
+        .unwrap()
+        .replace("image_width: 656", "image_width: 640")
+        .replace("image_height: 494", "image_height: 480");
+    std::fs::write(&other, text).unwrap();
+    let (code, said) = teach(root, &["--camera", &served.camera, "--calib", &s(&other), "--depth-m", "0.1", "--no-learn", "--out", &bad_s]);
+    assert_eq!(code, 2, "{said}");
+    assert!(said.contains("656 x 494") && said.contains("640 x 480"), "{said}");
+    assert!(!bad_out.join("outline.poly").exists() && !bad_out.join("manifest.json").exists());
+    drop(served);
+    let _ = std::fs::remove_dir_all(&tmp);
+}
