@@ -76,21 +76,34 @@ impl Spec {
     }
 
     /// Why the spec cannot be made, if it cannot.
-    pub fn check(&self) -> Result<(), String> {
+    pub fn check(&self) -> Result<(), SpecError> {
         if !(VERTICES.0..=VERTICES.1).contains(&self.vertices) {
-            return Err(format!("{} vertices; the generator makes {} to {}", self.vertices, VERTICES.0, VERTICES.1));
+            return Err(SpecError::Vertices(self.vertices));
         }
         if self.symmetric && self.vertices % 2 == 1 {
-            return Err(format!("{} vertices: a centrally symmetric outline has an even number", self.vertices));
+            return Err(SpecError::OddSymmetric(self.vertices));
         }
         if !(self.elongation >= ELONGATION.0 && self.elongation <= ELONGATION.1) {
-            return Err(format!("elongation {}; the generator makes {} to {}", self.elongation, ELONGATION.0, ELONGATION.1));
+            return Err(SpecError::Elongation(self.elongation));
         }
         if !(self.radius_m > 0.0 && self.radius_m.is_finite()) {
-            return Err(format!("radius {} m; it must be positive", self.radius_m));
+            return Err(SpecError::Radius(self.radius_m));
         }
         Ok(())
     }
+}
+
+/// A [`Spec`] the generator cannot make.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum SpecError {
+    #[error("{0} vertices; the generator makes {lo} to {hi}", lo = VERTICES.0, hi = VERTICES.1)]
+    Vertices(usize),
+    #[error("{0} vertices: a centrally symmetric outline has an even number")]
+    OddSymmetric(usize),
+    #[error("elongation {0}; the generator makes {lo} to {hi}", lo = ELONGATION.0, hi = ELONGATION.1)]
+    Elongation(f64),
+    #[error("radius {0} m; it must be positive")]
+    Radius(f64),
 }
 
 /// Central moments (area, mu20, mu11, mu02) and the centroid of a simple
