@@ -9,6 +9,8 @@
 #   --visp BIN     also parity.md, with ViSP's servo (tools/visp-golden/README.md)
 #   --out DIR      where the .md files go (default results/, or target/results-quick)
 #
+# shapes.md learns and sweeps 20 generated outlines (2, tiny, with --quick).
+#
 # MS_BIN is the binary (default target/release/moment-servo; `cargo build
 # --release` first). Every file written starts with a stamp: the commit, the
 # date and the machine. A section that this run does not rerun (it needs
@@ -25,7 +27,7 @@ while [[ $# -gt 0 ]]; do
     --cargo) cargo=1 ;;
     --visp) visp=$2; shift ;;
     --out) out=$2; shift ;;
-    -h|--help) sed -n '2,16p' "$0"; exit 0 ;;
+    -h|--help) sed -n '2,18p' "$0"; exit 0 ;;
     *) echo "regenerate.sh: unknown argument $1" >&2; exit 2 ;;
   esac
   shift
@@ -48,6 +50,7 @@ sweep_methods=nn,nn-full-turn,nn-constant-depth,tahri2005,tahri2005-desired,tahr
 n_sweep=1000 n_sweep_jai=1000 n_inverse=500 n_rendered=1000 n_robust=30 n_cells=200 n_parity_whale=500 n_parity_star=1000
 tasks=("${all_tasks[@]}") jai=() ideal=(--ideal-camera --renderer cpu) grid_range=() nets=(star whale star_paper whale_paper)
 run_camera=() bench_args=()
+shape_seeds=({1..20}) n_shape=200 shape_learn=(--time-limit-s 20) shape_methods=nn,nn-constant-depth,tahri2005-true-plane
 jai_star=nn,nn-constant-depth,tahri2005-sxsy-desired jai_whale=nn,nn-constant-depth,tahri2005
 if [[ $quick == 1 ]]; then
   jai_star=nn jai_whale=nn
@@ -55,6 +58,7 @@ if [[ $quick == 1 ]]; then
   n_sweep=10 n_sweep_jai=1 n_inverse=10 n_rendered=2 n_robust=2 n_cells=2 n_parity_whale=5 n_parity_star=5
   tasks=(task1) jai=(--methods nn --renderer exact) ideal=(--methods nn,tahri2005 --renderer exact) grid_range=(--range-deg 8) nets=(whale)
   run_camera=(--renderer exact) bench_args=(-- --test)
+  shape_seeds=(1 3) n_shape=4 shape_learn=(--range-deg 8 --step-deg 2 --hidden 8 --max-epochs 5)
 fi
 
 # ---- writing ---------------------------------------------------------------
@@ -219,6 +223,114 @@ if [[ $cargo == 1 ]]; then
 else
   keep "Rolled, off-centre views"; keep "The reference table's error"; keep "Rendered images"; keep "Rolled task starts"
 fi
+finish
+
+# ---- shapes.md: generated outlines -------------------------------------------
+begin shapes "Which outlines can be learned: generated outlines"
+t_shapes=$(date +%s)
+para "Outlines made by \`moment-servo learn --generate SEED\` (crates/workbench/src/learn/generate.rs: star-shaped about the centre, centrally symmetric when the seed is a multiple of 3, concave when it is even, the vertex count and the elongation drawn from the seed, the farthest vertex 12 mm from the centre). Each is learned with the default grid and recipe (\`--force\`, so that an outline the verdict refuses is trained and swept all the same, its verdict recorded), and swept from $n_shape starts with the analytic camera. A run succeeds when it ends within 1 mm and 1° of the desired pose; the intervals are Wilson 95 % intervals. Elongation is lambda1 / lambda2 of the principal second moments; asymmetry is learn's third-order asymmetry (0 for a centrally symmetric outline); sign gap and confusion are the separability of the recipe's inputs at Z_d (learn's minimum sign gap, and the distance of the closest views at least 5° apart), in normalized input units."
+para "The commands, for each seed S (${shape_seeds[*]}):"
+printf '```sh norun\n%s\n%s\n%s\n```\n\n' \
+  "moment-servo learn --generate S --out out/shape_S.poly" \
+  "$(shown "$bin" learn --target out/shape_S.poly --out out/shape_S.json --force "${shape_learn[@]}")" \
+  "moment-servo sweep --target out/shape_S.poly --net out/shape_S.json --methods $shape_methods --n $n_shape --seed 1 --renderer exact --out out/sweep_shape_S" >>"$file"
+shape_dir=$work/shapes
+mkdir -p "$shape_dir"
+for s in "${shape_seeds[@]}"; do
+  echo "+ shape $s" | tee -a "$log" >&2
+  t0=$(date +%s)
+  "$bin" learn --generate "$s" --out "$shape_dir/shape_$s.poly" >>"$log" 2>&1
+  if "$bin" learn --target "$shape_dir/shape_$s.poly" --out "$shape_dir/shape_$s.json" --force "${shape_learn[@]}" \
+    >"$shape_dir/learn_$s.out" 2>"$shape_dir/learn_$s.err"; then
+    "$bin" sweep --target "$shape_dir/shape_$s.poly" --net "$shape_dir/shape_$s.json" --methods "$shape_methods" \
+      --n "$n_shape" --seed 1 --renderer exact --out "$shape_dir/sweep_$s" >>"$log" 2>&1 ||
+      { echo "regenerate.sh: failed: the sweep of shape $s" >&2; tail -20 "$log" >&2; exit 1; }
+  fi
+  echo $(($(date +%s) - t0)) >"$shape_dir/time_$s"
+done
+python3 - "$shape_dir" "$shape_methods" "${shape_seeds[@]}" >>"$file" <<'PY'
+import json, math, os, re, sys
+d, methods, seeds = sys.argv[1], sys.argv[2].split(","), sys.argv[3:]
+rows = []
+for s in seeds:
+    head = open(f"{d}/shape_{s}.poly").readline()
+    err = open(f"{d}/learn_{s}.err").read()
+    out = open(f"{d}/learn_{s}.out").read()
+    r = {"seed": s, "concave": ", concave," in head}
+    m = re.search(r"(\d+) vertices, .*?elongation ([\d.]+), .*?asymmetry ([\d.e+-]+)(, centrally symmetric)?", err)
+    r["vertices"], r["elongation"], r["asymmetry"], r["symmetric"] = int(m[1]), float(m[2]), float(m[3]), bool(m[4])
+    m = re.search(r"sign gap median \S+, min ([\d.e+-]+) .*?apart ([\d.e+-]+),", err)
+    r["gap"], r["confusion"] = (float(m[1]), float(m[2])) if m else (math.nan, math.nan)
+    m = re.search(r"max ([\d.]+) / ([\d.]+) deg, RMS ([\d.]+) / ([\d.]+) deg", out)
+    r["err"] = [float(x) for x in m.groups()] if m else None
+    m = re.search(r"verdict: (\w+)", out) or re.search(r"verdict (\w+)", err)
+    r["verdict"] = m[1] if m else "learn failed: " + err.strip().splitlines()[-1][:120]
+    p = f"{d}/sweep_{s}/summary.json"
+    r["sweep"] = {x["method"]: x for x in json.load(open(p))} if os.path.exists(p) else {}
+    r["time"] = int(open(f"{d}/time_{s}").read())
+    rows.append(r)
+print("| seed | vertices | elongation | concave | central symmetry | asymmetry | verdict | net RMS beta / gamma, deg | net max beta / gamma, deg | sign gap | confusion | " + " | ".join(methods) + " | s |")
+print("|" + "---|" * (12 + len(methods)))
+for r in rows:
+    e = r["err"]
+    cells = [r["seed"], r["vertices"], "%.2f" % r["elongation"], "yes" if r["concave"] else "no", "yes" if r["symmetric"] else "no",
+             "%.3f" % r["asymmetry"], r["verdict"], "%.3f / %.3f" % (e[2], e[3]) if e else "-", "%.2f / %.2f" % (e[0], e[1]) if e else "-",
+             "%.1e" % r["gap"], "%.1e" % r["confusion"]]
+    for mth in methods:
+        x = r["sweep"].get(mth)
+        cells.append("%.1f %% (%.1f-%.1f)" % (100 * x["success_rate"], 100 * x["success_ci95"][0], 100 * x["success_ci95"][1]) if x else "-")
+    cells.append(r["time"])
+    print("| " + " | ".join(str(c) for c in cells) + " |")
+print()
+def ranks(v):
+    o = sorted(range(len(v)), key=lambda i: v[i])
+    rk = [0.0] * len(v)
+    i = 0
+    while i < len(o):
+        j = i
+        while j + 1 < len(o) and v[o[j + 1]] == v[o[i]]:
+            j += 1
+        for k in range(i, j + 1):
+            rk[o[k]] = (i + j) / 2
+        i = j + 1
+    return rk
+def spearman(a, b):
+    ra, rb = ranks(a), ranks(b)
+    ma, mb = sum(ra) / len(ra), sum(rb) / len(rb)
+    sa = math.sqrt(sum((x - ma) ** 2 for x in ra)); sb = math.sqrt(sum((y - mb) ** 2 for y in rb))
+    return sum((x - ma) * (y - mb) for x, y in zip(ra, rb)) / (sa * sb) if sa > 0 and sb > 0 else math.nan
+swept = [r for r in rows if r["sweep"] and r["err"]]
+props = [("vertices", lambda r: r["vertices"]), ("elongation", lambda r: r["elongation"]), ("concave", lambda r: float(r["concave"])),
+         ("central symmetry", lambda r: float(r["symmetric"])), ("asymmetry", lambda r: r["asymmetry"]),
+         ("verdict not accepted", lambda r: float(r["verdict"] != "accepted")), ("net RMS (beta + gamma)", lambda r: r["err"][2] + r["err"][3]),
+         ("sign gap", lambda r: r["gap"]), ("confusion", lambda r: r["confusion"])]
+print("**What predicts failure.** Spearman rank correlation, over the %d outlines swept, of each property with each method's failure rate (1 - success rate); positive: the more of it, the more failures." % len(swept))
+print()
+print("| property | " + " | ".join(methods) + " |")
+print("|" + "---|" * (1 + len(methods)))
+corr = {}
+for name, f in props:
+    c = []
+    for mth in methods:
+        fail = [1 - r["sweep"][mth]["success_rate"] for r in swept if mth in r["sweep"]]
+        c.append(spearman([f(r) for r in swept if mth in r["sweep"]], fail) if len(fail) > 2 else math.nan)
+    corr[name] = c
+    print("| %s | %s |" % (name, " | ".join("-" if math.isnan(x) else "%+.2f" % x for x in c)))
+print()
+for k, mth in enumerate(methods):
+    valid = [(abs(c[k]), n, c[k]) for n, c in corr.items() if not math.isnan(c[k])]
+    if not valid:
+        continue
+    best = sorted(valid, reverse=True)[:2]
+    rates = [r["sweep"][mth]["success_rate"] for r in swept if mth in r["sweep"]]
+    print("- %s: success from %.1f %% to %.1f %% (median %.1f %%); the failure rate follows %s." % (
+        mth, 100 * min(rates), 100 * max(rates), 100 * sorted(rates)[len(rates) // 2],
+        " and ".join("%s (%+.2f)" % (n, c) for _, n, c in best)))
+print()
+PY
+para "tahri2005-true-plane is the Tahri-Chaumette form with the invariants c9, c10, built from the odd moments: on a centrally symmetric outline (seeds 3, 6, ...) these vanish and it cannot servo; the form for such outlines is tahri2005-sxsy-* (the star's), not swept here."
+para "The training stops at a wall-clock limit (\`--time-limit-s 20\`), so the epochs reached, and with them a network and its sweep, vary with the load of the machine; most of all on the outlines the verdict refuses."
+para "Not run: the 50 realistic starts (\`sweep --camera jai\`) per outline; the sweeps here are of the analytic camera only. The study's wall time, generation, learning and sweeps of all ${#shape_seeds[@]} outlines, was $(($(date +%s) - t_shapes)) s on this machine, one thread (RAYON_NUM_THREADS=${RAYON_NUM_THREADS:-unset})."
 finish
 
 # ---- the files that need cargo ----------------------------------------------
