@@ -4,7 +4,12 @@
 //! taught cell. The taught outline's area is within 1 % of the star's, the
 //! measured s* near the scene's desired features, every file of the
 //! manifest present with its digest; a depth of 0 and a calibration of
-//! another size are refused with exit status 2 and nothing written.
+//! another size are refused with exit status 2 and nothing written. Then
+//! the taught folder alone servos a fresh cell from Task 1's initial view
+//! (`run --backend hardware --taught DIR`): it converges, and the cell's
+//! own report puts the camera within 2 mm and 0.5 deg of the desired view;
+//! a folder without desired.json is refused with exit status 2 before the
+//! arm is reached.
 #![cfg(feature = "hardware")]
 
 mod support;
@@ -28,11 +33,11 @@ impl Drop for Served {
     }
 }
 
-fn serve(root: &Path, camera_info: &Path) -> Served {
+fn serve(root: &Path, args: &[&str]) -> Served {
     let mut child = Command::new(env!("CARGO_BIN_EXE_moment-servo"))
         .current_dir(root)
-        .args(["serve-sim", "task1", "--start", "desired", "--ideal-camera", "--duration-s", "600", "--camera-info"])
-        .arg(camera_info)
+        .arg("serve-sim")
+        .args(args)
         .stdout(Stdio::piped())
         .stderr(Stdio::null())
         .spawn()
@@ -74,10 +79,10 @@ fn teach_learns_task1_s_star_from_the_served_desired_view_and_refuses_bad_input(
     let _ = std::fs::remove_dir_all(&tmp);
     std::fs::create_dir_all(&tmp).unwrap();
     let info = tmp.join("camera_info.yaml");
-    let served = serve(root, &info);
+    let s = |p: &Path| p.display().to_string();
+    let served = serve(root, &["task1", "--start", "desired", "--ideal-camera", "--duration-s", "600", "--camera-info", &s(&info)]);
     let scene = Scene::load(&root.join("scenes/task1.toml")).unwrap();
     let out: PathBuf = tmp.join("cell");
-    let s = |p: &Path| p.display().to_string();
     let (info_s, out_s) = (s(&info), s(&out));
     let common = ["--camera", served.camera.as_str(), "--calib", info_s.as_str()];
     let (code, said) = teach(
@@ -181,6 +186,94 @@ fn teach_learns_task1_s_star_from_the_served_desired_view_and_refuses_bad_input(
     assert_eq!(code, 2, "{said}");
     assert!(said.contains("656 x 494") && said.contains("640 x 480"), "{said}");
     assert!(!bad_out.join("outline.poly").exists() && !bad_out.join("manifest.json").exists());
+    // The cell taught again with the shipped star network (--net): the
+    // coarse network above reads a tilt of a few degrees as the desired
+    // view's within the tilt tolerance, so the servo would end a few
+    // degrees off; a network trained on the full grid does not.
+    let cell = tmp.join("cell-net");
+    let (code, said) = teach(
+        root,
+        &[
+            &common[..],
+            &["--depth-m", "0.1", "--arm", &served.arm, "--robot", "puma260", "--net", "scenes/nets/star.json", "--out", &s(&cell)],
+        ]
+        .concat(),
+    );
+    assert_eq!(code, 0, "{said}");
+    drop(served);
+
+    // The taught folder alone, on a fresh cell at Task 1's initial view.
+    let report = tmp.join("R.json");
+    let served = serve(root, &["task1", "--ideal-camera", "--duration-s", "600", "--report", &s(&report)]);
+    let run = |dir: &Path, out: &Path| -> (i32, String) {
+        let o = Command::new(env!("CARGO_BIN_EXE_moment-servo"))
+            .current_dir(root)
+            .args(["run", "--backend", "hardware", "--taught", &s(dir), "--robot", "puma260", "--link-timeout-ms", "500"])
+            .args(["--arm", &served.arm, "--camera", &served.camera, "--out", &s(out)])
+            .output()
+            .unwrap();
+        let said = format!("{}{}", String::from_utf8_lossy(&o.stdout), String::from_utf8_lossy(&o.stderr));
+        support::assert_user_text("run --taught", &said);
+        (o.status.code().unwrap_or(-1), said)
+    };
+    // Refused before the arm is reached: one line naming the missing file.
+    let bad = tmp.join("no-desired");
+    std::fs::create_dir_all(&bad).unwrap();
+    for f in ["outline.poly", "net.json", "camera_info.yaml", "joints.json"] {
+        std::fs::copy(out.join(f), bad.join(f)).unwrap();
+    }
+    let refused = |what: &str, needle: &[&str]| {
+        let (code, said) = run(&bad, &tmp.join("run-refused"));
+        println!("{what}: {said}");
+        assert_eq!(code, 2, "{what}: {said}");
+        assert!(needle.iter().all(|n| said.contains(n)) && said.lines().count() == 1, "{what}: {said}");
+        assert!(!tmp.join("run-refused").exists(), "{what}: {said}");
+    };
+    refused("no desired.json", &["desired.json", "missing"]);
+    let desired = std::fs::read_to_string(out.join("desired.json")).unwrap();
+    std::fs::write(bad.join("desired.json"), desired.replace("\"depth_m\": 0.1", "\"depth_m\": 0.0")).unwrap();
+    refused("depth 0", &["desired.json", "depth_m"]);
+    std::fs::write(bad.join("desired.json"), &desired).unwrap();
+    let scaled: String = poly
+        .lines()
+        .map(|l| match l.split_whitespace().map(|x| x.parse::<f64>()).collect::<Result<Vec<_>, _>>() {
+            Ok(v) if v.len() == 2 => format!("{} {}\n", v[0] * 1.01, v[1]),
+            _ => format!("{l}\n"),
+        })
+        .collect();
+    std::fs::write(bad.join("outline.poly"), scaled).unwrap();
+    refused("another outline", &["net.json", "outline.poly"]);
+    std::fs::copy(out.join("outline.poly"), bad.join("outline.poly")).unwrap();
+    std::fs::copy(&other, bad.join("camera_info.yaml")).unwrap();
+    refused("another camera", &["camera_info.yaml", "656 x 494", "640 x 480"]);
+    let run_out = tmp.join("run");
+    let (code, said) = run(&cell, &run_out);
+    println!("{said}");
+    assert_eq!(code, 0, "{said}");
+    assert!(said.contains(" converged: converged"), "{said}");
+    assert!(said.contains("no truth: the object's pose is not known"), "{said}");
+    assert!(said.contains("from the taught view, by the arm's joints"), "{said}");
+    let summary: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(run_out.join("summary.json")).unwrap()).unwrap();
+    assert!(summary["final_pose_error_mm"].is_null() && summary["max_beta_error_deg"].is_null(), "{summary}");
+    let to_taught_mm = summary["taught"]["camera_from_taught_view_mm"].as_f64().unwrap();
+    let log = std::fs::read_to_string(run_out.join("log.csv")).unwrap();
+    let header: Vec<&str> = log.lines().next().unwrap().split(',').collect();
+    let col = header.iter().position(|h| *h == "beta_true_deg").unwrap();
+    let last: Vec<&str> = log.lines().last().unwrap().split(',').collect();
+    assert_eq!(last.len(), header.len());
+    assert!(last[col].is_empty() && !last[header.iter().position(|h| *h == "beta_est_deg").unwrap()].is_empty(), "{log}");
+    // The cell's truth, written as it stops.
+    let pid = served.child.id().to_string();
+    assert!(Command::new("kill").args(["-INT", &pid]).status().unwrap().success());
+    let mut served = served;
+    assert!(served.child.wait().unwrap().success());
+    let r: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&report).unwrap()).unwrap();
+    let (mm, deg) = (r["final_pose_error_mm"].as_f64().unwrap(), r["final_pose_error_deg"].as_f64().unwrap());
+    println!(
+        "run --taught: the camera {mm:.3} mm and {deg:.3} deg from Task 1's desired view (the cell's truth); {to_taught_mm:.3} mm from the taught view by the joints"
+    );
+    assert!(mm < 2.0 && deg < 0.5, "{r}");
+    assert!(to_taught_mm < 2.0, "{summary}");
     drop(served);
     let _ = std::fs::remove_dir_all(&tmp);
 }

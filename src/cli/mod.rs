@@ -20,6 +20,8 @@ mod serve_sim;
 mod serve_ur;
 mod source;
 mod sweep;
+#[cfg(feature = "hardware")]
+mod taught;
 mod teach;
 mod train;
 mod usage;

@@ -65,6 +65,11 @@ pub struct Args {
     /// the same (anyone on the network can then command it).
     #[arg(long)]
     pub insecure: bool,
+    /// Servo from a taught folder (what `moment-servo teach` wrote) and no
+    /// scene: its outline, calibration, s* and network, on the arm `--robot`
+    /// (with `--backend hardware`, `--arm` and `--camera`).
+    #[arg(long, value_name = "DIR", conflicts_with_all = ["scene", "net"], requires = "robot")]
+    pub taught: Option<PathBuf>,
 }
 
 #[derive(Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
@@ -88,6 +93,9 @@ pub fn estimator(method: Method, scene: &Scene, net: Option<&Path>) -> Result<Op
 }
 
 pub fn run(args: Args) -> Result<()> {
+    if let Some(dir) = &args.taught {
+        return taught_run(&args, dir);
+    }
     args::out_dir(&args.out, "--out")?;
     if let Some(p) = &args.mcap {
         args::out_file(p, "--mcap")?;
@@ -174,6 +182,31 @@ pub fn run(args: Args) -> Result<()> {
         eprintln!("the run ended without convergence: see {}", args.out.join("summary.json").display());
     }
     Ok(())
+}
+
+/// `run --taught DIR`: the folder checked, then the run on the hardware
+/// backend; the object's pose is unknown, so the camera's end is reported
+/// against the taught view by the arm's joints.
+#[cfg(feature = "hardware")]
+fn taught_run(args: &Args, dir: &Path) -> Result<()> {
+    if args.backend != Backend::Hardware {
+        bail!("--taught runs on a real cell: it needs --backend hardware, --arm and --camera");
+    }
+    let method = args.method.method;
+    if method.is_oracle() || method.tahri().is_some() {
+        bail!("--taught runs the paper's features on the taught network: method {} is not one of them", method.name());
+    }
+    let robot = args.scene.robot.robot.as_deref().context("--taught needs --robot")?;
+    let taught = super::taught::Taught::load(dir, robot, method.needs_estimator())?;
+    if args.mcap.is_some() || args.rosbag.is_some() {
+        bail!("--mcap and --rosbag are written by --backend sim runs only");
+    }
+    hardware::run_taught(&taught, args)
+}
+
+#[cfg(not(feature = "hardware"))]
+fn taught_run(_: &Args, _: &Path) -> Result<()> {
+    bail!("this build has no hardware backend: build with `cargo build --release --features hardware`")
 }
 
 /// Writes `camera_info.yaml` in `out`: the simulated camera as a ROS
@@ -337,6 +370,152 @@ pub(crate) mod hardware {
     /// refuse: its pendant decides), then servoed; it is left enabled at rest.
     pub fn run(servo: Servo, scene: &Scene, args: &Args, images: Option<&dyn ImageSource>) -> Result<(Summary, Vec<String>)> {
         let out = args.out.as_path();
+        let (addr, key, camera) = endpoints(args)?;
+        let mut frames = FrameSource::new(open_camera(camera).with_context(|| format!("opening the camera {camera}"))?, scene.camera);
+        let model = match resolve::camera_model(scene, args.imaging.renderer, args.imaging.camera.ideal_camera) {
+            CameraModel::Realistic(m) => Some(m),
+            CameraModel::Ideal => None,
+        };
+        if let Some(m) = &model {
+            frames.config = Some(frame_pipeline(m, scene));
+        }
+        let udp = connect(args, addr, key, scene.robot.dof(), camera)?;
+        let arm_box: Box<dyn Arm> = Box::new(udp);
+        let mut plant = ArmPlant::new(arm_box, scene.robot.clone(), scene.w_t_b, scene.w_t_o).context("the arm's first state")?;
+        // The target where the arm's kinematics put it in the first frame:
+        // the acquisition's seed, as an operator's selection of the target.
+        let c = moment_servo_core::servo::Plant::c_t_o(&plant).translation.vector;
+        if c.z > 0.0 {
+            let d = model.map_or(moment_servo_vision::lens::Distortion::NONE, |m| m.distortion);
+            let q = d.project(&scene.camera, moment_servo_core::camera::NormalizedPoint::new(c.x / c.z, c.y / c.z));
+            frames.seed_px = Some((q.u, q.v));
+        }
+        let mut servo = servo;
+        servo.config.stop.max_latency_s = Some(max_latency_s(args)?);
+        servo.source = &frames;
+        let mut plant = TimedPlant { plant: &mut plant, starts: Vec::new() };
+        let r = run_to_dir(&servo, &mut plant, &scene.name, &scene.desired.c_t_o, images, out)
+            .with_context(|| format!("writing the results to {}", out.display()))?;
+        report_link(plant, scene.period_s);
+        Ok(r)
+    }
+
+    /// `run --taught`: s* is the taught folder's, measured on its frames
+    /// ([`Servo::set_desired`]); L* and the full-turn reference come from
+    /// the taught outline at the taught pose cd_T_o = (I, (x_o, y_o, Z_d)).
+    /// The object's pose is unknown: the plant's c_T_o is NaN, so the log's
+    /// truth columns are empty and the summary's truth figures null; the
+    /// camera's end is measured against the taught camera b_T_cd =
+    /// FK(q_taught) by the arm's joints, cd_T_c = b_T_cd^-1 b_T_c.
+    pub fn run_taught(taught: &crate::cli::taught::Taught, args: &Args) -> Result<()> {
+        use moment_servo_core::estimator::NnTilt;
+        use moment_servo_core::servo::ServoConfig;
+        use nalgebra::{Isometry3, Quaternion, Translation3, UnitQuaternion};
+        let out = args.out.as_path();
+        let (addr, key, camera) = endpoints(args)?;
+        let cam = taught.calib.intrinsics;
+        // The camera's frames against the taught calibration, before the arm is reached.
+        let mut source = open_camera(camera).with_context(|| format!("opening the camera {camera}"))?;
+        let f = source.frame().with_context(|| format!("the first frame of {camera}"))?;
+        if (f.width, f.height) != (cam.width, cam.height) {
+            bail!(
+                "{}: calibrated for {} x {} frames, and the camera {camera} gives {} x {}: the calibration of another camera or mode",
+                taught.dir.join("camera_info.yaml").display(),
+                cam.width,
+                cam.height,
+                f.width,
+                f.height
+            );
+        }
+        args::out_dir(out, "--out")?;
+        let method = args.method.method;
+        let est = match (&taught.net, method.needs_estimator()) {
+            (Some(n), true) => Some(NnTilt::new(n.clone()).with_context(|| taught.dir.join("net.json").display().to_string())?),
+            _ => None,
+        };
+        let exact = moment_servo_core::source::ExactCamera { cam };
+        let cfg = ServoConfig::new(method, crate::cli::taught::GAIN, crate::cli::taught::PERIOD_S, taught.z_d, &taught.target);
+        let mut servo = Servo::new(cfg, &taught.target, &exact, est.as_ref().map(|e| e as &dyn TiltEstimator), &taught.cd_t_o)
+            .with_context(|| format!("{}: the taught view", taught.dir.display()))?;
+        let mut s_star = taught.s_star;
+        s_star[3] *= servo.config.cx;
+        s_star[4] *= servo.config.cy;
+        servo.set_desired(s_star, s_star[2]);
+        servo.config.stop.max_latency_s = Some(max_latency_s(args)?);
+        let mut frames = FrameSource::new(source, cam);
+        frames.distortion = taught.calib.distortion;
+        let udp = connect(args, addr, key, taught.robot.dof(), camera)?;
+        let nan = f64::NAN;
+        let unknown =
+            Isometry3::from_parts(Translation3::new(nan, nan, nan), UnitQuaternion::new_unchecked(Quaternion::new(nan, nan, nan, nan)));
+        let mut plant =
+            ArmPlant::new(Box::new(udp), taught.robot.clone(), Isometry3::identity(), unknown).context("the arm's first state")?;
+        eprintln!("no truth: the object's pose is not known, so the log's truth columns are empty and the summary's pose errors null");
+        servo.source = &frames;
+        let name = taught.dir.file_name().map_or_else(|| taught.dir.display().to_string(), |n| n.to_string_lossy().into_owned());
+        let mut timed = TimedPlant { plant: &mut plant, starts: Vec::new() };
+        let (summary, warnings, steps) = crate::report::run_to_dir_with(&servo, &mut timed, &name, &taught.cd_t_o, None, out, Vec::new())
+            .with_context(|| format!("writing the results to {}", out.display()))?;
+        let b_t_c = moment_servo_core::servo::Plant::b_t_c(&*timed.plant);
+        report_link(timed, crate::cli::taught::PERIOD_S);
+        for w in &warnings {
+            eprintln!("warning: {w}");
+        }
+        // The summary's figures that need the object's pose, null; the path against the taught camera.
+        let b_t_cd = taught.b_t_cd();
+        let mut v = serde_json::to_value(&summary)?;
+        for k in ["max_beta_error_deg", "max_gamma_error_deg", "max_depth_error_m", "straight_distance_m", "path_ratio"] {
+            v[k] = serde_json::Value::Null;
+        }
+        let ended = b_t_cd.map(|cd| {
+            let cd_t_c = cd.inverse() * b_t_c;
+            (cd_t_c.translation.vector.norm() * 1e3, cd_t_c.rotation.angle().to_degrees())
+        });
+        if let (Some(cd), Some(first)) = (b_t_cd, steps.first()) {
+            let straight = (cd.translation.vector - first.b_t_c.translation.vector).norm();
+            v["straight_distance_m"] = serde_json::json!(straight);
+            v["path_ratio"] = serde_json::json!(if straight > 0.0 { summary.path_length_m / straight } else { f64::NAN });
+            let title = format!("{name}, {}: camera path in the arm's base frame", method.name());
+            if let Err(e) = crate::report::plots::camera_path(&out.join("camera_path.png"), &title, &steps, &cd) {
+                eprintln!("warning: camera_path.png: {e}");
+            }
+        }
+        v["taught"] = serde_json::json!({
+            "dir": taught.dir.display().to_string(),
+            "robot": taught.robot_name,
+            "camera_from_taught_view_mm": ended.map(|e| e.0),
+            "camera_from_taught_view_deg": ended.map(|e| e.1),
+        });
+        let path = out.join("summary.json");
+        std::fs::write(&path, serde_json::to_string_pretty(&v)?).with_context(|| format!("cannot write {}", path.display()))?;
+        eprintln!(
+            "clock: longest step {:.1} ms, latency (capture to command) median {:.1} ms, max {:.1} ms; {} of {} deadlines missed",
+            summary.max_step_s * 1e3,
+            summary.latency_median_s * 1e3,
+            summary.latency_max_s * 1e3,
+            summary.deadline_misses,
+            summary.steps
+        );
+        let verdict = if summary.reason.is_success() { "converged" } else { "FAILED" };
+        eprintln!("{name} {} {verdict}: {} after {:.2} s ({})", method.name(), summary.reason, summary.time_s, summary.detail);
+        match ended {
+            Some((mm, deg)) => eprintln!("the camera ended {mm:.3} mm and {deg:.3} deg from the taught view, by the arm's joints"),
+            None => eprintln!("no taught joints (joints.json): the camera's end is not compared with the taught view"),
+        }
+        println!("results: {}", out.display());
+        for f in crate::report::FILES {
+            if out.join(f).is_file() {
+                println!("  {}", out.join(f).display());
+            }
+        }
+        if !summary.reason.is_success() {
+            eprintln!("the run ended without convergence: see {}", path.display());
+        }
+        Ok(())
+    }
+
+    /// The arm's address and key, and the camera's URI, from the arguments.
+    fn endpoints(args: &Args) -> Result<(SocketAddr, ArmKey, &str)> {
         let arm = args.arm.as_deref().context("--backend hardware needs --arm udp://HOST:PORT")?;
         let camera = args.camera.as_deref().context("--backend hardware needs --camera URI")?;
         let key = match &args.key {
@@ -347,16 +526,41 @@ pub(crate) mod hardware {
             .strip_prefix("udp://")
             .and_then(|a| a.to_socket_addrs().ok()?.next())
             .with_context(|| format!("--arm `{arm}`: expected udp://HOST:PORT"))?;
-        let mut frames = FrameSource::new(open_camera(camera).with_context(|| format!("opening the camera {camera}"))?, scene.camera);
-        let model = match resolve::camera_model(scene, args.imaging.renderer, args.imaging.camera.ideal_camera) {
-            CameraModel::Realistic(m) => Some(m),
-            CameraModel::Ideal => None,
-        };
-        if let Some(m) = &model {
-            frames.config = Some(frame_pipeline(m, scene));
+        Ok((addr, key, camera))
+    }
+
+    /// `--max-latency-ms` in seconds (250 ms by default).
+    fn max_latency_s(args: &Args) -> Result<f64> {
+        let max_latency_s = args.max_latency_ms.unwrap_or(250.0);
+        if !(max_latency_s.is_finite() && max_latency_s > 0.0) {
+            bail!("--max-latency-ms must be a positive number of milliseconds, got {max_latency_s}");
         }
+        Ok(max_latency_s / 1e3)
+    }
+
+    /// The loop's period, the arm's counters and the link, one line each.
+    fn report_link(plant: TimedPlant<'_>, period_s: f64) {
+        if let Some(line) = plant.period_report(period_s) {
+            eprintln!("{line}");
+        }
+        let plant = plant.plant;
+        let s = plant.state();
+        eprintln!(
+            "arm: {} commands accepted, {} rejected, {} watchdog trips",
+            s.counters.commands_accepted,
+            s.counters.rejected(),
+            s.counters.watchdog_trips
+        );
+        if let Some(link) = plant.link_report() {
+            eprintln!("link: {link}");
+        }
+    }
+
+    /// Connects to the arm server at `addr` (`dof` joints), enables it and
+    /// homes it by request where it is not homed.
+    fn connect(args: &Args, addr: SocketAddr, key: ArmKey, dof: usize, camera: &str) -> Result<UdpArm> {
         let link_timeout = std::time::Duration::from_millis(args.link_timeout_ms);
-        let cfg = UdpArmConfig { link_timeout, key, insecure: args.insecure, ..UdpArmConfig::new(addr, scene.robot.dof()) };
+        let cfg = UdpArmConfig { link_timeout, key, insecure: args.insecure, ..UdpArmConfig::new(addr, dof) };
         let mut udp = UdpArm::connect(cfg).with_context(|| format!("connecting to the arm at {addr}"))?;
         udp.enable().context("enabling the arm")?;
         let mut first = udp.wait_state(0, std::time::Duration::from_secs(2)).context("waiting for the arm's state")?;
@@ -374,41 +578,7 @@ pub(crate) mod hardware {
         if args.key.is_none() {
             eprintln!("warning: the arm link has no key: anyone who can reach the arm's port can command it");
         }
-        let arm_box: Box<dyn Arm> = Box::new(udp);
-        let mut plant = ArmPlant::new(arm_box, scene.robot.clone(), scene.w_t_b, scene.w_t_o).context("the arm's first state")?;
-        // The target where the arm's kinematics put it in the first frame:
-        // the acquisition's seed, as an operator's selection of the target.
-        let c = moment_servo_core::servo::Plant::c_t_o(&plant).translation.vector;
-        if c.z > 0.0 {
-            let d = model.map_or(moment_servo_vision::lens::Distortion::NONE, |m| m.distortion);
-            let q = d.project(&scene.camera, moment_servo_core::camera::NormalizedPoint::new(c.x / c.z, c.y / c.z));
-            frames.seed_px = Some((q.u, q.v));
-        }
-        let max_latency_s = args.max_latency_ms.unwrap_or(250.0);
-        if !(max_latency_s.is_finite() && max_latency_s > 0.0) {
-            bail!("--max-latency-ms must be a positive number of milliseconds, got {max_latency_s}");
-        }
-        let mut servo = servo;
-        servo.config.stop.max_latency_s = Some(max_latency_s / 1e3);
-        servo.source = &frames;
-        let mut plant = TimedPlant { plant: &mut plant, starts: Vec::new() };
-        let r = run_to_dir(&servo, &mut plant, &scene.name, &scene.desired.c_t_o, images, out)
-            .with_context(|| format!("writing the results to {}", out.display()))?;
-        if let Some(line) = plant.period_report(scene.period_s) {
-            eprintln!("{line}");
-        }
-        let plant = plant.plant;
-        let s = plant.state();
-        eprintln!(
-            "arm: {} commands accepted, {} rejected, {} watchdog trips",
-            s.counters.commands_accepted,
-            s.counters.rejected(),
-            s.counters.watchdog_trips
-        );
-        if let Some(link) = plant.link_report() {
-            eprintln!("link: {link}");
-        }
-        Ok(r)
+        Ok(udp)
     }
 
     /// The segmentation of a camera with the scene's model: its dark level

@@ -378,6 +378,16 @@ impl<'a> Servo<'a> {
         Ok(me)
     }
 
+    /// Replaces s* and a* with the features a camera measured at the desired
+    /// view (a taught cell): m_x* = c_x beta*, m_y* = c_y gamma* as the
+    /// estimator reads that view, so that the error of the law u = -K J^-1 (s - s*) (eq. 29) vanishes where
+    /// the camera saw the taught frames, and Z = Z_d sqrt(a* / a) (eq. 23
+    /// corrected) is measured against the taught area.
+    pub fn set_desired(&mut self, s_star: Vector6<f64>, a_star: f64) {
+        self.s_star = s_star;
+        self.a_star = a_star;
+    }
+
     /// The desired features s*.
     pub fn s_star(&self) -> Vector6<f64> {
         self.s_star

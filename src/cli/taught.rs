@@ -1,0 +1,202 @@
+//! A taught folder (what `moment-servo teach` writes) as what a run needs:
+//! the target, the camera, the desired depth Z_d and features s*, the tilt
+//! network, the arm's model and the taught joints. Every file is read and
+//! checked against the others before anything moves; a missing or
+//! disagreeing file is one line naming it.
+
+use anyhow::{Context, Result, bail};
+use moment_servo_core::estimator::NetFile;
+use moment_servo_core::robot::Robot;
+use moment_servo_core::target::Target;
+use moment_servo_vision::calib::Calibration;
+use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector6};
+use std::path::{Path, PathBuf};
+
+/// The shipped tasks' gain K of u = -K J^-1 (s - s*) (scenes/task1.toml).
+pub const GAIN: f64 = 0.6;
+/// The shipped tasks' control period, seconds (scenes/task1.toml).
+pub const PERIOD_S: f64 = 0.05;
+/// How far a vertex of net.json's outline may lie from outline.poly's, metres.
+const OUTLINE_TOLERANCE_M: f64 = 1e-6;
+/// How far the taught area a* may be from the outline's A_o / Z_d^2, relative.
+const AREA_TOLERANCE: f64 = 0.05;
+
+/// A taught cell, checked.
+pub struct Taught {
+    pub dir: PathBuf,
+    pub target: Target,
+    pub calib: Calibration,
+    /// Z_d, metres.
+    pub z_d: f64,
+    /// s* = (x_g*, y_g*, a*, m_x*, m_y*, alpha*) as measured on the taught frames.
+    pub s_star: Vector6<f64>,
+    /// The taught object pose in the desired camera: fronto-parallel at Z_d,
+    /// its centroid where the outline's lies (the outline is in camera axes).
+    pub cd_t_o: Isometry3<f64>,
+    pub net: Option<NetFile>,
+    pub robot_name: String,
+    pub robot: Robot,
+    /// The arm's joints at the taught view (joints.json's `after_rad`), rad.
+    pub q_taught: Option<Vec<f64>>,
+}
+
+/// The arm `spec`: a robot file, or a shipped robot the tasks carry as a
+/// URDF alone (the PUMA 260), its camera at the link `camera`.
+pub fn open_robot(spec: &Path) -> Result<(String, Robot)> {
+    use moment_servo_workbench::{robots, shipped};
+    let (name, urdf, urdf_text, camera_link) = match robots::RobotFile::open(spec) {
+        Ok(f) => (f.name, f.urdf.display().to_string(), f.urdf_text, f.camera_link),
+        Err(e @ robots::RobotFileError::NotFound { .. }) => {
+            let name = shipped::builtin_name(spec).unwrap_or_default().to_string();
+            let path = format!("robots/{name}.urdf");
+            let text = shipped::file(&path).ok_or(e)?;
+            (name, path, text.to_string(), "camera".to_string())
+        }
+        Err(e) => return Err(e.into()),
+    };
+    let model = moment_servo_core::robot::RobotModel::from_urdf_str(&urdf_text, &urdf)?;
+    Ok((name, Robot::new(model, &camera_link)?))
+}
+
+/// The centroid of a polygon (Green's theorem: g = (1 / 6A) sum (p_i + p_(i+1)) (p_i x p_(i+1))).
+fn centroid(p: &[[f64; 2]]) -> [f64; 2] {
+    let n = p.len();
+    let (mut a, mut gx, mut gy) = (0.0, 0.0, 0.0);
+    for i in 0..n {
+        let (u, v) = (p[i], p[(i + 1) % n]);
+        let c = u[0] * v[1] - v[0] * u[1];
+        a += c / 2.0;
+        gx += (u[0] + v[0]) * c;
+        gy += (u[1] + v[1]) * c;
+    }
+    [gx / (6.0 * a), gy / (6.0 * a)]
+}
+
+impl Taught {
+    /// Reads and checks `dir` for the arm `robot` (`needs_net`: the method
+    /// reads the tilt network).
+    pub fn load(dir: &Path, robot: &Path, needs_net: bool) -> Result<Self> {
+        if !dir.is_dir() {
+            bail!("--taught {}: not a directory (a folder `moment-servo teach` wrote)", dir.display());
+        }
+        let file = |name: &str| -> Result<PathBuf> {
+            let p = dir.join(name);
+            if !p.is_file() {
+                bail!("{}: missing from the taught folder (`moment-servo teach` writes it)", p.display());
+            }
+            Ok(p)
+        };
+        let shown = |name: &str| dir.join(name).display().to_string();
+        check_manifest(dir)?;
+        // The outline, and the network's copy of it.
+        let poly_path = file("outline.poly")?;
+        let pts = moment_servo_core::polyfile::read_xy(&poly_path)?;
+        let target = Target::from_polygon("taught", pts.iter().map(|p| nalgebra::Point2::new(p[0], p[1])).collect())
+            .with_context(|| shown("outline.poly"))?;
+        let net = match dir.join("net.json").is_file() {
+            true => Some(NetFile::read(&file("net.json")?)?),
+            false if needs_net => bail!("{}: missing from the taught folder, and the method reads the tilt network", shown("net.json")),
+            false => None,
+        };
+        if let Some(o) = net.as_ref().and_then(|n| n.outline.as_ref()) {
+            let mine = target.polygon().unwrap_or(&[]);
+            let far =
+                o.iter().map(|q| mine.iter().map(|p| (p.x - q[0]).hypot(p.y - q[1])).fold(f64::INFINITY, f64::min)).fold(0.0, f64::max);
+            if o.len() != mine.len() || far > OUTLINE_TOLERANCE_M {
+                bail!(
+                    "{}: its outline is not outline.poly's ({} and {} vertices, a vertex {:.3} mm from the nearest): the network of another object",
+                    shown("net.json"),
+                    o.len(),
+                    mine.len(),
+                    far * 1e3
+                );
+            }
+        }
+        let calib = Calibration::from_file(&file("camera_info.yaml")?)?;
+        // s* and Z_d.
+        let d: serde_json::Value = serde_json::from_str(
+            &std::fs::read_to_string(file("desired.json")?).with_context(|| format!("cannot read {}", shown("desired.json")))?,
+        )
+        .with_context(|| format!("{}: not JSON", shown("desired.json")))?;
+        let num = |k: &str| -> Result<f64> {
+            d[k].as_f64().filter(|v| v.is_finite()).with_context(|| format!("{}: `{k}` must be a finite number", shown("desired.json")))
+        };
+        let z_d = num("depth_m")?;
+        if z_d <= 0.0 {
+            bail!("{}: depth_m must be the positive depth Z_d of the desired view in metres, got {z_d}", shown("desired.json"));
+        }
+        let (xg, yg, a, alpha) = (num("x_g")?, num("y_g")?, num("a")?, num("alpha")?);
+        if a <= 0.0 {
+            bail!("{}: the area a must be positive, got {a}", shown("desired.json"));
+        }
+        let a_model = target.area_m2() / (z_d * z_d);
+        if (a / a_model - 1.0).abs() > AREA_TOLERANCE {
+            bail!(
+                "{}: a = {a:.6e} disagrees with outline.poly at depth_m = {z_d} m (A_o / Z_d^2 = {a_model:.6e}): files of two teachings",
+                shown("desired.json")
+            );
+        }
+        let (beta, gamma) = match (d["beta_deg"].as_f64(), d["gamma_deg"].as_f64()) {
+            (Some(b), Some(g)) if b.is_finite() && g.is_finite() => (b.to_radians(), g.to_radians()),
+            _ if needs_net => bail!(
+                "{}: no beta_deg, gamma_deg (the network's reading at the desired view; taught with --no-learn?)",
+                shown("desired.json")
+            ),
+            _ => (0.0, 0.0),
+        };
+        let s_star = Vector6::new(xg, yg, a, beta, gamma, alpha);
+        let g = centroid(&pts);
+        let cd_t_o = Isometry3::from_parts(Translation3::new(g[0], g[1], z_d), UnitQuaternion::identity());
+        // The arm, and its joints at the taught view.
+        let (robot_name, robot) = open_robot(robot).with_context(|| format!("--robot {}", robot.display()))?;
+        let q_taught = match dir.join("joints.json").is_file() {
+            false => None,
+            true => {
+                let j: serde_json::Value = serde_json::from_str(
+                    &std::fs::read_to_string(file("joints.json")?).with_context(|| format!("cannot read {}", shown("joints.json")))?,
+                )
+                .with_context(|| format!("{}: not JSON", shown("joints.json")))?;
+                let q: Option<Vec<f64>> =
+                    j["after_rad"].as_array().and_then(|v| v.iter().map(|x| x.as_f64().filter(|x| x.is_finite())).collect());
+                let q = q.with_context(|| format!("{}: `after_rad` must be a list of joint angles, rad", shown("joints.json")))?;
+                if q.len() != robot.dof() {
+                    bail!("{}: {} joints, and the arm {robot_name} has {}", shown("joints.json"), q.len(), robot.dof());
+                }
+                if let Some(taught) = j["robot"].as_str().filter(|r| !r.is_empty() && *r != robot_name) {
+                    bail!("{}: taught on the arm {taught}, and --robot names {robot_name}", shown("joints.json"));
+                }
+                Some(q)
+            }
+        };
+        Ok(Self { dir: dir.to_path_buf(), target, calib, z_d, s_star, cd_t_o, net, robot_name, robot, q_taught })
+    }
+
+    /// The camera at the taught joints in the arm's base frame, b_T_cd = FK(q_taught).
+    pub fn b_t_cd(&self) -> Option<Isometry3<f64>> {
+        self.q_taught.as_ref().map(|q| self.robot.fk(&nalgebra::DVector::from_column_slice(q)))
+    }
+}
+
+/// Each file manifest.json lists is present with its digest (where there is
+/// a manifest): a file changed or removed since `teach` is refused.
+fn check_manifest(dir: &Path) -> Result<()> {
+    use sha2::Digest;
+    let p = dir.join("manifest.json");
+    if !p.is_file() {
+        return Ok(());
+    }
+    let shown = p.display().to_string();
+    let m: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&p).with_context(|| format!("cannot read {shown}"))?)
+        .with_context(|| format!("{shown}: not JSON"))?;
+    for e in m["files"].as_array().map_or(&[][..], |v| v.as_slice()) {
+        let (Some(rel), Some(want)) = (e["file"].as_str(), e["sha256"].as_str()) else { continue };
+        let f = dir.join(rel);
+        let bytes =
+            std::fs::read(&f).map_err(|_| anyhow::anyhow!("{}: missing from the taught folder (manifest.json lists it)", f.display()))?;
+        let hex: String = sha2::Sha256::digest(&bytes).iter().map(|b| format!("{b:02x}")).collect();
+        if hex != want {
+            bail!("{}: changed since it was taught (its SHA-256 is not manifest.json's)", f.display());
+        }
+    }
+    Ok(())
+}
