@@ -26,7 +26,7 @@ use moment_servo_workbench::resolve::{self, Imaging};
 use moment_servo_workbench::scene::Scene;
 use std::net::SocketAddr;
 use std::sync::{Arc, Mutex};
-use std::time::Duration;
+use std::time::{Duration, Instant};
 
 /// Where and how to serve.
 #[derive(Debug, Clone)]
@@ -133,6 +133,42 @@ impl ServeReport {
             final_q_rad: world.joint_state().q.iter().copied().collect(),
         }
     }
+}
+
+/// Serves until Ctrl-C or `duration_s`; the seconds served.
+pub fn serve_until(duration_s: Option<f64>) -> anyhow::Result<f64> {
+    let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+    let s = stop.clone();
+    ctrlc::set_handler(move || s.store(true, std::sync::atomic::Ordering::SeqCst))
+        .map_err(|e| anyhow::anyhow!("installing the Ctrl-C handler: {e}"))?;
+    let start = Instant::now();
+    while !stop.load(std::sync::atomic::Ordering::SeqCst) && !duration_s.is_some_and(|d| start.elapsed().as_secs_f64() >= d) {
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    Ok(start.elapsed().as_secs_f64())
+}
+
+/// Writes `serve-sim --report`: the camera's true pose in `world` against
+/// `scene`'s desired view ([`ServeReport`]).
+pub fn write_report(
+    path: &std::path::Path,
+    scene: &Scene,
+    world: &std::sync::Mutex<moment_servo_sim::world::SimWorld>,
+    start: Start,
+    served_s: f64,
+) -> anyhow::Result<()> {
+    let w = world.lock().map_err(|_| anyhow::anyhow!("the simulation's lock is poisoned: no report"))?;
+    let r = ServeReport::of(scene, &w, start, served_s);
+    drop(w);
+    std::fs::write(path, serde_json::to_string_pretty(&r)? + "\n").map_err(|e| anyhow::anyhow!("writing {}: {e}", path.display()))?;
+    eprintln!(
+        "report: {}: the camera {:.3} mm and {:.3} deg from the desired view, after {:.1} s",
+        path.display(),
+        r.final_pose_error_mm,
+        r.final_pose_error_deg,
+        r.served_s
+    );
+    Ok(())
 }
 
 /// A robot's joint ranges as the link takes them: `[lower, upper,

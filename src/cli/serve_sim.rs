@@ -6,14 +6,14 @@
 
 use super::args::{CameraArgs, SceneArgs};
 use crate::cell::camera::CameraTiming;
-use crate::cell::{ServeReport, SimServeConfig, Start, serve_sim};
+use crate::cell::{SimServeConfig, Start, serve_sim};
 use anyhow::{Context, Result};
 use moment_servo_link::key::ArmKey;
 use moment_servo_workbench::scene::Scene;
 use std::io::Write;
 use std::net::{IpAddr, SocketAddr};
 use std::path::PathBuf;
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
 #[derive(clap::Args)]
 #[command(mut_arg("scene", |a| a.help("The scene: a TOML file or a shipped task (task1..task4); the arm starts at its initial configuration")))]
@@ -185,12 +185,12 @@ pub fn run(args: Args) -> Result<()> {
     if args.key.is_none() {
         eprintln!("warning: the arm has no key: every process that reaches its port can command it");
     }
-    let served_s = serve_until(args.duration_s)?;
+    let served_s = crate::cell::serve_until(args.duration_s)?;
     if let Some(s) = served.arm.snapshot() {
         eprintln!("arm: {}\ncounters: {}", s.state.status, s.state.counters);
     }
     if let Some(path) = &args.report {
-        write_report(path, &scene, &served.world, args.start, served_s)?;
+        crate::cell::write_report(path, &scene, &served.world, args.start, served_s)?;
     }
     Ok(())
 }
@@ -208,41 +208,6 @@ fn write_camera_info(scene: &Scene, ideal_camera: bool, path: &std::path::Path) 
     };
     let text = Calibration { intrinsics: scene.camera, distortion }.to_camera_info_yaml(&scene.name);
     std::fs::write(path, text).with_context(|| format!("cannot write {}", path.display()))
-}
-
-/// Serves until Ctrl-C or `duration_s`; the seconds served.
-pub(crate) fn serve_until(duration_s: Option<f64>) -> Result<f64> {
-    let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
-    let s = stop.clone();
-    ctrlc::set_handler(move || s.store(true, std::sync::atomic::Ordering::SeqCst)).context("installing the Ctrl-C handler")?;
-    let start = Instant::now();
-    while !stop.load(std::sync::atomic::Ordering::SeqCst) && !duration_s.is_some_and(|d| start.elapsed().as_secs_f64() >= d) {
-        std::thread::sleep(Duration::from_millis(50));
-    }
-    Ok(start.elapsed().as_secs_f64())
-}
-
-/// Writes `serve-sim --report`: the camera's true pose in `world` against
-/// `scene`'s desired view ([`ServeReport`]).
-pub(crate) fn write_report(
-    path: &std::path::Path,
-    scene: &Scene,
-    world: &std::sync::Mutex<moment_servo_sim::world::SimWorld>,
-    start: Start,
-    served_s: f64,
-) -> Result<()> {
-    let w = world.lock().map_err(|_| anyhow::anyhow!("the simulation's lock is poisoned: no report"))?;
-    let r = ServeReport::of(scene, &w, start, served_s);
-    drop(w);
-    std::fs::write(path, serde_json::to_string_pretty(&r)? + "\n").with_context(|| format!("writing {}", path.display()))?;
-    eprintln!(
-        "report: {}: the camera {:.3} mm and {:.3} deg from the desired view, after {:.1} s",
-        path.display(),
-        r.final_pose_error_mm,
-        r.final_pose_error_deg,
-        r.served_s
-    );
-    Ok(())
 }
 
 /// `serve-sim --ros2`: the cell on ROS 2 until Ctrl-C or `--duration-s`.

@@ -50,7 +50,7 @@ pub fn run(
     writeln!(out, "joints {}", q.iter().map(|v| format!("{v:.9}")).collect::<Vec<_>>().join(" "))?;
     out.flush()?;
     eprintln!("serving {} ({}) behind an emulated UR e-Series, powered off; Ctrl-C stops", scene.name, scene.robot.model.name);
-    let served_s = super::serve_sim::serve_until(duration_s)?;
+    let served_s = crate::cell::serve_until(duration_s)?;
     if let Some((robot, safety, status)) = served.ur.modes() {
         eprintln!(
             "ur: robot mode {}, safety mode {}, program status {status}; {} late cycles",
@@ -60,7 +60,7 @@ pub fn run(
         );
     }
     if let Some((path, scene)) = report {
-        super::serve_sim::write_report(path, scene, &served.world, crate::cell::Start::Initial, served_s)?;
+        crate::cell::write_report(path, scene, &served.world, crate::cell::Start::Initial, served_s)?;
     }
     Ok(())
 }
