@@ -135,7 +135,6 @@ mod node {
     use moment_servo_vision::lens::Distortion;
     use moment_servo_vision::sensor::CameraModel;
     use moment_servo_workbench::resolve;
-    use moment_servo_workbench::scene::Scene;
     use std::sync::Arc;
     use std::sync::atomic::{AtomicBool, Ordering};
     use std::time::{Duration, Instant};
