@@ -66,6 +66,10 @@ fn learn_then_eval_without_the_outline_file() {
     let text = String::from_utf8_lossy(&out.stdout);
     assert!(text.contains("on boot_copy: 100 views"), "{text}");
     assert!(eval_dir.join("boot_copy_boot_eval.csv").exists());
+    // A sweep with the network alone servos on the outline it carries.
+    let out = run(&["sweep", "--net", s(&net), "--methods", "nn", "--n", "1", "--renderer", "exact", "--out", s(&d.join("sweep"))]);
+    let e = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success() && e.contains("sweep: boot_copy on 1 poses"), "{e}");
 }
 
 /// Expects exit 2 and one stderr line containing every needle.

@@ -15,9 +15,10 @@ use std::path::{Path, PathBuf};
 
 #[derive(clap::Args)]
 pub struct Args {
-    /// star, whale, or a polygon file.
-    #[arg(long, default_value = "star")]
-    target: String,
+    /// star, whale, or a polygon file (default: the outline the network of
+    /// --net carries, else star).
+    #[arg(long)]
+    target: Option<String>,
     /// Methods, comma-separated; every method runs from the same poses.
     #[arg(long = "methods", alias = "method", value_parser = super::choice::<Method>(), value_delimiter = ',', default_value = "nn")]
     methods: Vec<Method>,
@@ -131,7 +132,14 @@ pub fn run(args: Args) -> Result<()> {
     }
     ensure!(!args.methods.is_empty(), "--methods: nothing to sweep (name one method or more)");
     super::args::out_dir(&args.out, "--out")?;
-    let target = Target::by_name(&args.target)?;
+    let net = args.net.as_deref().map(resolve::open_net).transpose()?;
+    let target = match (&args.target, &net) {
+        (Some(name), _) => Target::by_name(name)?,
+        (None, Some(n)) if n.file.outline.is_some() => {
+            NnTilt::new(n.file.clone()).with_context(|| format!("{}: the outline it carries", n.shown))?.target().clone()
+        }
+        (None, _) => Target::by_name("star")?,
+    };
     let cam = moment_servo_core::camera::Intrinsics::default();
     let sensor =
         (args.camera == "jai").then_some(moment_servo_vision::sensor::SensorModel { seed: args.camera_seed, ..Default::default() });
@@ -155,8 +163,8 @@ pub fn run(args: Args) -> Result<()> {
         }
     };
     let nn: Option<NnTilt> = if args.methods.iter().any(|m| m.needs_estimator()) {
-        let net = match &args.net {
-            Some(p) => resolve::open_net(p)?,
+        let net = match net {
+            Some(n) => n,
             None => resolve::default_net(&target.name, None)?,
         };
         Some(resolve::estimator(net, &target, "the sweep")?)
