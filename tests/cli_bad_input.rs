@@ -54,6 +54,7 @@ fn an_unwritable_output_fails_before_any_work() {
         (vec!["grid", "--target", "star", "--out", "/proc/nowhere/g.csv"], "--out /proc/nowhere/g.csv"),
         (vec!["train", grid, "--out", "/proc/nowhere/n.json"], "--out /proc/nowhere/n.json"),
         (vec!["eval", "star", "--out", "/proc/nowhere"], "--out /proc/nowhere"),
+        (vec!["learn", "--target", "tests/outlines/key.poly", "--out", "/proc/nowhere/n.json"], "--out /proc/nowhere/n.json"),
     ];
     for (args, want) in cases {
         let (err, took) = refused(&args);

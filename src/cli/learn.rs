@@ -68,6 +68,10 @@ fn bar(len: u64, what: &str) -> ProgressBar {
 }
 
 pub fn run(args: Args) -> Result<()> {
+    super::args::out_file(&args.out, "--out")?;
+    if let Some(p) = &args.grid_out {
+        super::args::out_file(p, "--grid-out")?;
+    }
     if let Some(seed) = args.generate {
         let spec = generate::Spec::of_seed(seed);
         let text = generate::to_poly(seed, &spec, &generate::outline(seed, &spec));
