@@ -9,7 +9,9 @@
 #   --visp BIN     also parity.md, with ViSP's servo (tools/visp-golden/README.md)
 #   --out DIR      where the .md files go (default results/, or target/results-quick)
 #
-# shapes.md learns and sweeps 20 generated outlines (2, tiny, with --quick).
+# shapes.md learns and sweeps 20 generated outlines (2, tiny, with --quick);
+# with MS_SHAPES_DIR=DIR its networks and sweeps are kept in DIR, and a
+# rerun resumes there (what is done is not done again).
 #
 # MS_BIN is the binary (default target/release/moment-servo; `cargo build
 # --release` first). Every file written starts with a stamp: the commit, the
@@ -50,7 +52,7 @@ sweep_methods=nn,nn-full-turn,nn-constant-depth,tahri2005,tahri2005-desired,tahr
 n_sweep=1000 n_sweep_jai=1000 n_inverse=500 n_rendered=1000 n_robust=30 n_cells=200 n_parity_whale=500 n_parity_star=1000
 tasks=("${all_tasks[@]}") jai=() ideal=(--ideal-camera --renderer cpu) grid_range=() nets=(star whale star_paper whale_paper)
 run_camera=() bench_args=()
-shape_seeds=({1..20}) n_shape=200 shape_learn=(--time-limit-s 20) shape_methods=nn,nn-constant-depth,tahri2005-true-plane
+shape_seeds=({1..20}) n_shape=200 n_shape_jai=50 shape_learn=() shape_methods=nn,nn-constant-depth,tahri2005-true-plane,tahri2005-sxsy-true-plane
 jai_star=nn,nn-constant-depth,tahri2005-sxsy-desired jai_whale=nn,nn-constant-depth,tahri2005
 if [[ $quick == 1 ]]; then
   jai_star=nn jai_whale=nn
@@ -58,7 +60,7 @@ if [[ $quick == 1 ]]; then
   n_sweep=10 n_sweep_jai=1 n_inverse=10 n_rendered=2 n_robust=2 n_cells=2 n_parity_whale=5 n_parity_star=5
   tasks=(task1) jai=(--methods nn --renderer exact) ideal=(--methods nn,tahri2005 --renderer exact) grid_range=(--range-deg 8) nets=(whale)
   run_camera=(--renderer exact) bench_args=(-- --test)
-  shape_seeds=(1 3) n_shape=4 shape_learn=(--range-deg 8 --step-deg 2 --hidden 8 --max-epochs 5)
+  shape_seeds=(1 3) n_shape=4 n_shape_jai=1 shape_learn=(--range-deg 8 --step-deg 2 --hidden 8 --max-epochs 5)
 fi
 
 # ---- writing ---------------------------------------------------------------
@@ -233,24 +235,38 @@ para "The commands, for each seed S (${shape_seeds[*]}):"
 printf '```sh norun\n%s\n%s\n%s\n```\n\n' \
   "moment-servo learn --generate S --out out/shape_S.poly" \
   "$(shown "$bin" learn --target out/shape_S.poly --out out/shape_S.json --force "${shape_learn[@]}")" \
-  "moment-servo sweep --target out/shape_S.poly --net out/shape_S.json --methods $shape_methods --n $n_shape --seed 1 --renderer exact --out out/sweep_shape_S" >>"$file"
-shape_dir=$work/shapes
+  "moment-servo sweep --target out/shape_S.poly --net out/shape_S.json --methods $shape_methods --n $n_shape --seed 1 --renderer exact --out out/sweep_shape_S" \
+  "moment-servo sweep --target out/shape_S.poly --net out/shape_S.json --methods nn,nn-constant-depth,TC --camera jai --n $n_shape_jai --seed 1 --out out/sweep_jai_shape_S" >>"$file"
+para "where TC is the better Tahri-Chaumette form of the analytic sweep."
+shape_dir=${MS_SHAPES_DIR:-$work/shapes}
 mkdir -p "$shape_dir"
 for s in "${shape_seeds[@]}"; do
   echo "+ shape $s" | tee -a "$log" >&2
   t0=$(date +%s)
-  "$bin" learn --generate "$s" --out "$shape_dir/shape_$s.poly" >>"$log" 2>&1
-  if "$bin" learn --target "$shape_dir/shape_$s.poly" --out "$shape_dir/shape_$s.json" --force "${shape_learn[@]}" \
-    >"$shape_dir/learn_$s.out" 2>"$shape_dir/learn_$s.err"; then
-    "$bin" sweep --target "$shape_dir/shape_$s.poly" --net "$shape_dir/shape_$s.json" --methods "$shape_methods" \
-      --n "$n_shape" --seed 1 --renderer exact --out "$shape_dir/sweep_$s" >>"$log" 2>&1 ||
-      { echo "regenerate.sh: failed: the sweep of shape $s" >&2; tail -20 "$log" >&2; exit 1; }
+  if [[ ! -f $shape_dir/time_$s ]]; then
+    "$bin" learn --generate "$s" --out "$shape_dir/shape_$s.poly" >>"$log" 2>&1
+    if "$bin" learn --target "$shape_dir/shape_$s.poly" --out "$shape_dir/shape_$s.json" --force "${shape_learn[@]}" \
+      >"$shape_dir/learn_$s.out" 2>"$shape_dir/learn_$s.err"; then
+      "$bin" sweep --target "$shape_dir/shape_$s.poly" --net "$shape_dir/shape_$s.json" --methods "$shape_methods" \
+        --n "$n_shape" --seed 1 --renderer exact --out "$shape_dir/sweep_$s" >>"$log" 2>&1 ||
+        { echo "regenerate.sh: failed: the sweep of shape $s" >&2; tail -20 "$log" >&2; exit 1; }
+    fi
+    echo $(($(date +%s) - t0)) >"$shape_dir/time_$s"
   fi
-  echo $(($(date +%s) - t0)) >"$shape_dir/time_$s"
+  # The realistic camera's starts: nn, nn-constant-depth and the better
+  # Tahri-Chaumette form of the analytic sweep.
+  if [[ -f $shape_dir/sweep_$s/summary.json && ! -f $shape_dir/sweep_jai_$s/summary.json ]]; then
+    t0=$(date +%s)
+    tc=$(python3 -c 'import json, sys; s = {x["method"]: x["success_rate"] for x in json.load(open(sys.argv[1]))}; print(max((m for m in s if m.startswith("tahri")), key=lambda m: s[m]))' "$shape_dir/sweep_$s/summary.json")
+    "$bin" sweep --target "$shape_dir/shape_$s.poly" --net "$shape_dir/shape_$s.json" --methods "nn,nn-constant-depth,$tc" \
+      --camera jai --n "$n_shape_jai" --seed 1 --out "$shape_dir/sweep_jai_$s" >>"$log" 2>&1 ||
+      { echo "regenerate.sh: failed: the realistic sweep of shape $s" >&2; tail -20 "$log" >&2; exit 1; }
+    echo $(($(date +%s) - t0)) >"$shape_dir/time_jai_$s"
+  fi
 done
-python3 - "$shape_dir" "$shape_methods" "${shape_seeds[@]}" >>"$file" <<'PY'
+python3 - "$shape_dir" "$shape_methods" "$n_shape_jai" "${shape_seeds[@]}" >>"$file" <<'PY'
 import json, math, os, re, sys
-d, methods, seeds = sys.argv[1], sys.argv[2].split(","), sys.argv[3:]
+d, methods, n_jai, seeds = sys.argv[1], sys.argv[2].split(","), sys.argv[3], sys.argv[4:]
 rows = []
 for s in seeds:
     head = open(f"{d}/shape_{s}.poly").readline()
@@ -267,7 +283,11 @@ for s in seeds:
     r["verdict"] = m[1] if m else "learn failed: " + err.strip().splitlines()[-1][:120]
     p = f"{d}/sweep_{s}/summary.json"
     r["sweep"] = {x["method"]: x for x in json.load(open(p))} if os.path.exists(p) else {}
+    p = f"{d}/sweep_jai_{s}/summary.json"
+    r["jai"] = json.load(open(p)) if os.path.exists(p) else []
     r["time"] = int(open(f"{d}/time_{s}").read())
+    t = f"{d}/time_jai_{s}"
+    r["time_jai"] = int(open(t).read()) if os.path.exists(t) else 0
     rows.append(r)
 print("| seed | vertices | elongation | concave | central symmetry | asymmetry | verdict | net RMS beta / gamma, deg | net max beta / gamma, deg | sign gap | confusion | " + " | ".join(methods) + " | s |")
 print("|" + "---|" * (12 + len(methods)))
@@ -282,6 +302,25 @@ for r in rows:
     cells.append(r["time"])
     print("| " + " | ".join(str(c) for c in cells) + " |")
 print()
+def rate(x):
+    return "%.1f %% (%.1f-%.1f)" % (100 * x["success_rate"], 100 * x["success_ci95"][0], 100 * x["success_ci95"][1])
+print("The same networks through the realistic camera (the JAI CM-030 GE model, its frames segmented), %s starts each (seed 1, the first of the analytic starts' sequence): nn, nn-constant-depth and the better Tahri-Chaumette form of the analytic sweep." % n_jai)
+print()
+print("| seed | verdict | nn | nn-constant-depth | Tahri-Chaumette form | its success | s |")
+print("|---|---|---|---|---|---|---|")
+for r in rows:
+    if not r["jai"]:
+        print("| %s | %s | - | - | - | - | - |" % (r["seed"], r["verdict"]))
+        continue
+    j = {x["method"]: x for x in r["jai"]}
+    tc = [m for m in j if m.startswith("tahri")]
+    print("| %s | %s | %s | %s | %s | %s | %d |" % (r["seed"], r["verdict"], rate(j["nn"]), rate(j["nn-constant-depth"]),
+          tc[0] if tc else "-", rate(j[tc[0]]) if tc else "-", r["time_jai"]))
+print()
+missing = [r["seed"] for r in rows if not r["jai"] and r["sweep"]]
+if missing:
+    print("Not run through the realistic camera in this pass: seeds %s (a rerun with the same MS_SHAPES_DIR adds them)." % ", ".join(missing))
+    print()
 def ranks(v):
     o = sorted(range(len(v)), key=lambda i: v[i])
     rk = [0.0] * len(v)
@@ -328,9 +367,9 @@ for k, mth in enumerate(methods):
         " and ".join("%s (%+.2f)" % (n, c) for _, n, c in best)))
 print()
 PY
-para "tahri2005-true-plane is the Tahri-Chaumette form with the invariants c9, c10, built from the odd moments: on a centrally symmetric outline (seeds 3, 6, ...) these vanish and it cannot servo; the form for such outlines is tahri2005-sxsy-* (the star's), not swept here."
-para "The training stops at a wall-clock limit (\`--time-limit-s 20\`), so the epochs reached, and with them a network and its sweep, vary with the load of the machine; most of all on the outlines the verdict refuses."
-para "Not run: the 50 realistic starts (\`sweep --camera jai\`) per outline; the sweeps here are of the analytic camera only. The study's wall time, generation, learning and sweeps of all ${#shape_seeds[@]} outlines, was $(($(date +%s) - t_shapes)) s on this machine, one thread (RAYON_NUM_THREADS=${RAYON_NUM_THREADS:-unset})."
+para "Two Tahri-Chaumette forms are swept, the best per outline: tahri2005-true-plane, with the invariants c9, c10 built from the odd moments, which vanish on a centrally symmetric outline (seeds 3, 6, ...), and tahri2005-sxsy-true-plane, the form for such outlines (the star's)."
+para "The training runs the recipe's epochs under learn's default wall-clock guard (600 s, never reached here), so a network, and its sweep, is the same on any machine and under any load."
+para "The study's wall time, generation, learning and both sweeps of all ${#shape_seeds[@]} outlines, is the sum of the s columns: $(cat "$shape_dir"/time_* 2>/dev/null | awk '{ t += $1 } END { print t + 0 }') s on this machine (RAYON_NUM_THREADS=${RAYON_NUM_THREADS:-unset} for this pass; this pass took $(($(date +%s) - t_shapes)) s)."
 finish
 
 # ---- the files that need cargo ----------------------------------------------
