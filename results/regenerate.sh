@@ -285,7 +285,8 @@ for s in seeds:
     r["sweep"] = {x["method"]: x for x in json.load(open(p))} if os.path.exists(p) else {}
     p = f"{d}/sweep_jai_{s}/summary.json"
     r["jai"] = json.load(open(p)) if os.path.exists(p) else []
-    r["time"] = int(open(f"{d}/time_{s}").read())
+    t = f"{d}/time_{s}"
+    r["time"] = int(open(t).read()) if os.path.exists(t) else 0
     t = f"{d}/time_jai_{s}"
     r["time_jai"] = int(open(t).read()) if os.path.exists(t) else 0
     rows.append(r)
