@@ -151,14 +151,7 @@ pub fn run(args: Args) -> Result<()> {
         eprintln!("warning: {w}");
     }
     if args.backend == Backend::Hardware {
-        eprintln!(
-            "clock: longest step {:.1} ms, latency (capture to command) median {:.1} ms, max {:.1} ms; {} of {} deadlines missed",
-            summary.max_step_s * 1e3,
-            summary.latency_median_s * 1e3,
-            summary.latency_max_s * 1e3,
-            summary.deadline_misses,
-            summary.steps
-        );
+        eprintln!("{}", clock_line(&summary));
     }
     let verdict = if summary.reason.is_success() { "converged" } else { "FAILED" };
     eprintln!(
@@ -207,6 +200,19 @@ fn taught_run(args: &Args, dir: &Path) -> Result<()> {
 #[cfg(not(feature = "hardware"))]
 fn taught_run(_: &Args, _: &Path) -> Result<()> {
     bail!("this build has no hardware backend: build with `cargo build --release --features hardware`")
+}
+
+/// The hardware loop's clock as a run reports it: the longest step, the
+/// capture-to-command latency and the deadlines missed.
+fn clock_line(summary: &moment_servo_core::servo::log::Summary) -> String {
+    format!(
+        "clock: longest step {:.1} ms, latency (capture to command) median {:.1} ms, max {:.1} ms; {} of {} deadlines missed",
+        summary.max_step_s * 1e3,
+        summary.latency_median_s * 1e3,
+        summary.latency_max_s * 1e3,
+        summary.deadline_misses,
+        summary.steps
+    )
 }
 
 /// Writes `camera_info.yaml` in `out`: the simulated camera as a ROS
@@ -488,14 +494,7 @@ pub(crate) mod hardware {
         });
         let path = out.join("summary.json");
         std::fs::write(&path, serde_json::to_string_pretty(&v)?).with_context(|| format!("cannot write {}", path.display()))?;
-        eprintln!(
-            "clock: longest step {:.1} ms, latency (capture to command) median {:.1} ms, max {:.1} ms; {} of {} deadlines missed",
-            summary.max_step_s * 1e3,
-            summary.latency_median_s * 1e3,
-            summary.latency_max_s * 1e3,
-            summary.deadline_misses,
-            summary.steps
-        );
+        eprintln!("{}", clock_line(&summary));
         let verdict = if summary.reason.is_success() { "converged" } else { "FAILED" };
         eprintln!("{name} {} {verdict}: {} after {:.2} s ({})", method.name(), summary.reason, summary.time_s, summary.detail);
         match ended {
