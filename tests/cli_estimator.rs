@@ -3,6 +3,8 @@
 //! truncated, another version, other inputs) answered by one clear line on
 //! stderr and exit status 2, never a panic.
 
+mod support;
+
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
@@ -28,15 +30,7 @@ fn ok(args: &[&str]) -> Output {
 
 /// Expects exit 2 and one stderr line containing every needle.
 fn fails(args: &[&str], needles: &[&str]) {
-    let out = run(args);
-    let err = String::from_utf8_lossy(&out.stderr);
-    assert_eq!(out.status.code(), Some(2), "{args:?}: {err}");
-    assert!(!err.contains("panicked"), "panic: {err}");
-    let lines: Vec<&str> = err.lines().filter(|l| !l.trim().is_empty() && !l.starts_with("For more information")).collect();
-    assert_eq!(lines.len(), 1, "one line expected: {err}");
-    for n in needles {
-        assert!(err.contains(n), "stderr for {args:?} lacks `{n}`: {err}");
-    }
+    support::assert_refused(args, &run(args), needles);
 }
 
 fn s(p: &Path) -> &str {

@@ -74,15 +74,7 @@ fn learn_then_eval_without_the_outline_file() {
 
 /// Expects exit 2 and one stderr line containing every needle.
 fn fails(args: &[&str], needles: &[&str]) {
-    let out = run(args);
-    let err = String::from_utf8_lossy(&out.stderr);
-    assert_eq!(out.status.code(), Some(2), "{args:?}: {err}");
-    assert!(!err.contains("panicked"), "panic: {err}");
-    let lines: Vec<&str> = err.lines().filter(|l| !l.trim().is_empty() && !l.starts_with("For more information")).collect();
-    assert_eq!(lines.len(), 1, "one line expected: {err}");
-    for n in needles {
-        assert!(err.contains(n), "stderr for {args:?} lacks `{n}`: {err}");
-    }
+    support::assert_refused(args, &run(args), needles);
 }
 
 #[test]

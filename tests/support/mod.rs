@@ -62,6 +62,20 @@ pub fn assert_user_text(command: &str, text: &str) {
     }
 }
 
+/// Expects `out`, what `moment-servo ARGS` gave, to be a refusal: exit
+/// status 2, no panic, one line on stderr (clap's "For more information"
+/// hint aside), and every needle in it.
+pub fn assert_refused(args: &[&str], out: &std::process::Output, needles: &[&str]) {
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "{args:?}: {err}");
+    assert!(!err.contains("panicked"), "panic: {err}");
+    let lines: Vec<&str> = err.lines().filter(|l| !l.trim().is_empty() && !l.starts_with("For more information")).collect();
+    assert_eq!(lines.len(), 1, "one line expected: {err}");
+    for n in needles {
+        assert!(err.contains(n), "stderr for {args:?} lacks `{n}`: {err}");
+    }
+}
+
 #[test]
 fn the_check_finds_debug_and_passes_sentences() {
     for bad in [
