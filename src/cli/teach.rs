@@ -245,21 +245,7 @@ mod imp {
     /// Connects to the arm at `uri` (the joint count of `--robot`).
     fn connect_arm(uri: &str, args: &Args) -> Result<(UdpArm, String)> {
         let robot_spec = args.robot.as_deref().context("--arm needs --robot")?;
-        use moment_servo_workbench::{robots, shipped};
-        // A robot file; else a shipped robot the tasks carry as a URDF alone
-        // (the PUMA 260), its camera at the link `camera`.
-        let (name, urdf, urdf_text, camera_link) = match robots::RobotFile::open(robot_spec) {
-            Ok(f) => (f.name, f.urdf.display().to_string(), f.urdf_text, f.camera_link),
-            Err(e @ robots::RobotFileError::NotFound { .. }) => {
-                let name = shipped::builtin_name(robot_spec).unwrap_or_default().to_string();
-                let path = format!("robots/{name}.urdf");
-                let text = shipped::file(&path).ok_or(e)?;
-                (name, path, text.to_string(), "camera".to_string())
-            }
-            Err(e) => return Err(e.into()),
-        };
-        let model = moment_servo_core::robot::RobotModel::from_urdf_str(&urdf_text, &urdf)?;
-        let robot = moment_servo_core::robot::Robot::new(model, &camera_link)?;
+        let (name, robot) = super::super::taught::open_robot(robot_spec)?;
         let addr: SocketAddr = uri
             .strip_prefix("udp://")
             .and_then(|a| a.to_socket_addrs().ok()?.next())
