@@ -15,45 +15,9 @@
 mod support;
 
 use moment_servo_workbench::scene::Scene;
-use std::io::{BufRead, BufReader};
 use std::path::{Path, PathBuf};
-use std::process::{Child, Command, Stdio};
-
-/// The served cell, killed when dropped.
-struct Served {
-    child: Child,
-    arm: String,
-    camera: String,
-}
-
-impl Drop for Served {
-    fn drop(&mut self) {
-        let _ = self.child.kill();
-        let _ = self.child.wait();
-    }
-}
-
-fn serve(root: &Path, args: &[&str]) -> Served {
-    let mut child = Command::new(env!("CARGO_BIN_EXE_moment-servo"))
-        .current_dir(root)
-        .arg("serve-sim")
-        .args(args)
-        .stdout(Stdio::piped())
-        .stderr(Stdio::null())
-        .spawn()
-        .unwrap();
-    let mut lines = BufReader::new(child.stdout.take().unwrap()).lines();
-    let (mut arm, mut camera) = (String::new(), String::new());
-    while arm.is_empty() || camera.is_empty() {
-        let line = lines.next().expect("serve-sim printed its addresses").unwrap();
-        if let Some(a) = line.strip_prefix("arm ") {
-            arm = a.to_string();
-        } else if let Some(c) = line.strip_prefix("camera ") {
-            camera = c.to_string();
-        }
-    }
-    Served { child, arm, camera }
-}
+use std::process::Command;
+use support::serve;
 
 fn teach(root: &Path, args: &[&str]) -> (i32, String) {
     let out = Command::new(env!("CARGO_BIN_EXE_moment-servo")).current_dir(root).arg("teach").args(args).output().unwrap();

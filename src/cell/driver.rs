@@ -19,6 +19,9 @@ pub struct SimDriver {
     steps: usize,
     joints: usize,
     history: Option<Arc<Mutex<PoseHistory>>>,
+    /// The simulated e-stop opens this long after the arm first moves.
+    estop_after: Option<Duration>,
+    moving_since: Option<Instant>,
 }
 
 impl SimDriver {
@@ -34,7 +37,7 @@ impl SimDriver {
         if steps == 0 || (ratio - steps as f64).abs() > 1e-9 {
             return Err(DriverError::Other(format!("the servo period {period:?} is not a whole number of {dt} s physics steps")));
         }
-        Ok(Self { world, period, steps, joints, history: None })
+        Ok(Self { world, period, steps, joints, history: None, estop_after: None, moving_since: None })
     }
 
     /// Records the camera's pose c_T_o after every cycle into `history`,
@@ -44,6 +47,18 @@ impl SimDriver {
         history.lock().map_err(|_| DriverError::Other("the pose history lock is poisoned".into()))?.push(Instant::now(), pose);
         self.history = Some(history);
         Ok(self)
+    }
+
+    /// Opens the simulated e-stop chain `after` the first non-zero velocity
+    /// the drives are given (a hand on the e-stop button mid-move), for the
+    /// tests of what a fault does to a move, a grid or a run.
+    pub fn estop_after(mut self, after: Option<Duration>) -> Self {
+        self.estop_after = after;
+        self
+    }
+
+    fn estop(&self) -> bool {
+        self.estop_after.zip(self.moving_since).is_some_and(|(d, t)| t.elapsed() >= d)
     }
 
     fn lock(&self) -> Result<std::sync::MutexGuard<'_, SimWorld>, DriverError> {
@@ -60,13 +75,18 @@ impl JointDriver for SimDriver {
         self.period
     }
 
-    /// The simulated encoders: always homed (absolute), no e-stop.
+    /// The simulated encoders: always homed (absolute); the e-stop open
+    /// once [`SimDriver::estop_after`] has run out.
     fn read(&mut self) -> Result<JointReading, DriverError> {
         let s = self.lock()?.joint_state();
-        Ok(JointReading { q_rad: s.q.iter().copied().collect(), qd_rad_s: s.qd.iter().copied().collect(), homed: true, estop: false })
+        let estop = self.estop();
+        Ok(JointReading { q_rad: s.q.iter().copied().collect(), qd_rad_s: s.qd.iter().copied().collect(), homed: true, estop })
     }
 
     fn write_velocity(&mut self, qd_rad_s: &[f64]) -> Result<(), DriverError> {
+        if self.moving_since.is_none() && qd_rad_s.iter().any(|v| *v != 0.0) {
+            self.moving_since = Some(Instant::now());
+        }
         let steps = self.steps;
         let qd = DVector::from_column_slice(qd_rad_s);
         let mut world = self.lock()?;

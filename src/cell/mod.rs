@@ -57,6 +57,8 @@ pub struct SimServeConfig {
     pub clock: ArmClock,
     /// Where the arm starts: the scene's initial configuration, or its desired one.
     pub start: Start,
+    /// Open the simulated e-stop this long after the arm first moves (none by default).
+    pub estop_after: Option<Duration>,
 }
 
 /// Where a served arm starts.
@@ -84,6 +86,7 @@ impl Default for SimServeConfig {
             insecure: false,
             clock: ArmClock::Cycles,
             start: Start::Initial,
+            estop_after: None,
         }
     }
 }
@@ -215,7 +218,7 @@ pub fn serve_sim(scene: &Scene, cfg: &SimServeConfig) -> Result<SimServe, ServeS
     let timing = cfg.camera_timing;
     let span = timing.latency + timing.jitter + Duration::from_secs(1);
     let history = Arc::new(Mutex::new(PoseHistory::new(span)));
-    let driver = SimDriver::new(world.clone(), cfg.period)?.recording(history.clone())?;
+    let driver = SimDriver::new(world.clone(), cfg.period)?.recording(history.clone())?.estop_after(cfg.estop_after);
     let server = ArmServerConfig {
         bind: cfg.arm_bind,
         clock: cfg.clock,

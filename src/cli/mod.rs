@@ -2,6 +2,8 @@
 //! library, write files. Bad input is one line on stderr and exit status 2.
 
 mod args;
+#[cfg(feature = "hardware")]
+mod arm_link;
 #[cfg(feature = "sim")]
 mod compare;
 mod eval;
@@ -9,6 +11,7 @@ mod grid;
 mod inspect;
 mod keygen;
 mod learn;
+mod move_arm;
 #[cfg(feature = "sim")]
 mod render;
 mod ros2;
@@ -94,6 +97,8 @@ enum Command {
     Ros2(ros2::Args),
     /// The arm server over a real arm's joint driver (--driver ur://HOST: a UR e-Series over RTDE); prints its address.
     ServeArm(serve_arm::Args),
+    /// A supervised joint-space move of the arm over the keyed link (feature `hardware`): to a taught view or to joints, at a capped speed, stopped on any fault.
+    Move(move_arm::Args),
     /// Teach a cell its object from the camera at the desired view (feature `hardware`): outline, s*, network and manifest to --out.
     Teach(teach::Args),
     /// Servo runs from random initial poses (free camera): success rates, times, maps to --out (default out/sweep); shardable.
@@ -123,6 +128,7 @@ pub fn main() -> ExitCode {
         Command::ServeSim(args) => serve_sim::run(args),
         Command::ServeArm(args) => serve_arm::run(args),
         Command::Ros2(args) => ros2::run(args),
+        Command::Move(args) => move_arm::run(args),
         Command::Teach(args) => teach::run(args),
         Command::Sweep(args) => sweep::run(args),
         Command::Merge(args) => sweep::merge(args),

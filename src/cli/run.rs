@@ -311,7 +311,7 @@ pub(crate) mod hardware {
     use moment_servo_link::key::ArmKey;
     use moment_servo_vision::segment::PipelineConfig;
     use moment_servo_vision::sensor::CameraModel;
-    use std::net::{SocketAddr, ToSocketAddrs};
+    use std::net::SocketAddr;
 
     /// The plant, with the host time of each step (each `apply`): the loop's
     /// period on the wall clock, which on hardware is the camera's and the
@@ -517,15 +517,8 @@ pub(crate) mod hardware {
     fn endpoints(args: &Args) -> Result<(SocketAddr, ArmKey, &str)> {
         let arm = args.arm.as_deref().context("--backend hardware needs --arm udp://HOST:PORT")?;
         let camera = args.camera.as_deref().context("--backend hardware needs --camera URI")?;
-        let key = match &args.key {
-            Some(path) => ArmKey::load(path)?,
-            None => ArmKey::UNKEYED,
-        };
-        let addr: SocketAddr = arm
-            .strip_prefix("udp://")
-            .and_then(|a| a.to_socket_addrs().ok()?.next())
-            .with_context(|| format!("--arm `{arm}`: expected udp://HOST:PORT"))?;
-        Ok((addr, key, camera))
+        let key = super::super::arm_link::key(args.key.as_deref())?;
+        Ok((super::super::arm_link::parse_uri(arm, "--arm")?, key, camera))
     }
 
     /// `--max-latency-ms` in seconds (250 ms by default).
@@ -560,19 +553,7 @@ pub(crate) mod hardware {
     fn connect(args: &Args, addr: SocketAddr, key: ArmKey, dof: usize, camera: &str) -> Result<UdpArm> {
         let link_timeout = std::time::Duration::from_millis(args.link_timeout_ms);
         let cfg = UdpArmConfig { link_timeout, key, insecure: args.insecure, ..UdpArmConfig::new(addr, dof) };
-        let mut udp = UdpArm::connect(cfg).with_context(|| format!("connecting to the arm at {addr}"))?;
-        udp.enable().context("enabling the arm")?;
-        let mut first = udp.wait_state(0, std::time::Duration::from_secs(2)).context("waiting for the arm's state")?;
-        if !first.status.homed {
-            udp.home().context("homing the arm")?;
-            let deadline = std::time::Instant::now() + std::time::Duration::from_secs(120);
-            while !first.status.homed {
-                if std::time::Instant::now() > deadline {
-                    bail!("the arm did not report homed within 120 s");
-                }
-                first = udp.wait_state(first.sequence, std::time::Duration::from_secs(2)).context("waiting for the arm to home")?;
-            }
-        }
+        let (udp, first) = super::super::arm_link::connect_enabled(cfg)?;
         eprintln!("arm at {addr}: {} joints, status {}; camera {camera}", first.joint_count(), first.status);
         if args.key.is_none() {
             eprintln!("warning: the arm link has no key: anyone who can reach the arm's port can command it");

@@ -94,6 +94,11 @@ pub struct Args {
     /// stalled image stream); the cell reports when the command went to zero.
     #[arg(long, value_name = "S")]
     camera_stops_after_s: Option<f64>,
+    /// Open the simulated arm's e-stop chain this many seconds after it
+    /// first moves (a hand on the e-stop mid-move): the arm latches an
+    /// e-stop fault and brakes, and whatever commands it must stop.
+    #[arg(long, value_name = "S")]
+    estop_after_s: Option<f64>,
 }
 
 pub fn run(args: Args) -> Result<()> {
@@ -108,14 +113,16 @@ pub fn run(args: Args) -> Result<()> {
         write_camera_info(&scene, args.camera.ideal_camera, p)?;
     }
     if args.ros2 {
-        if args.report.is_some() || args.start != Start::Initial {
-            anyhow::bail!("--report and --start are the arm server's and the emulated UR's; --ros2 serves the scene's initial view");
+        if args.report.is_some() || args.start != Start::Initial || args.estop_after_s.is_some() {
+            anyhow::bail!("--report, --start and --estop-after-s are the arm server's; --ros2 serves the scene's initial view");
         }
         return ros2(&scene, &args);
     }
     if let Some(controller) = args.emulate {
-        if args.start != Start::Initial {
-            anyhow::bail!("--start desired is the arm server's; the emulated UR powers on at the scene's initial view");
+        if args.start != Start::Initial || args.estop_after_s.is_some() {
+            anyhow::bail!(
+                "--start desired and --estop-after-s are the arm server's; the emulated UR powers on at the scene's initial view"
+            );
         }
         if args.key.is_some() || args.insecure || args.arm_port != 0 {
             anyhow::bail!(
@@ -149,7 +156,12 @@ pub fn run(args: Args) -> Result<()> {
         slow: ms("slow-frame-ms", args.slow_frame_ms)?,
         ..CameraTiming::default()
     };
+    let estop_after = match args.estop_after_s {
+        Some(v) if !(v.is_finite() && v >= 0.0) => anyhow::bail!("--estop-after-s must be a number of seconds, 0 or more, got {v}"),
+        v => v.map(Duration::from_secs_f64),
+    };
     let cfg = SimServeConfig {
+        estop_after,
         ideal_camera: args.camera.ideal_camera,
         camera_timing,
         key,

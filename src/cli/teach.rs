@@ -79,13 +79,11 @@ mod imp {
     use moment_servo_arm::udp_arm::{UdpArm, UdpArmConfig};
     use moment_servo_core::estimator::{NetFile, NnTilt, TiltEstimator, View};
     use moment_servo_core::moments::CentralMoments;
-    use moment_servo_link::key::ArmKey;
     use moment_servo_vision::calib::Calibration;
     use moment_servo_vision::contour;
     use moment_servo_vision::segment::{Pipeline, PipelineConfig, Region, SegmentError};
     use serde_json::json;
     use sha2::Digest;
-    use std::net::{SocketAddr, ToSocketAddrs};
     use std::path::Path;
     use std::time::Duration;
 
@@ -246,16 +244,9 @@ mod imp {
     fn connect_arm(uri: &str, args: &Args) -> Result<(UdpArm, String)> {
         let robot_spec = args.robot.as_deref().context("--arm needs --robot")?;
         let (name, robot) = super::super::taught::open_robot(robot_spec)?;
-        let addr: SocketAddr = uri
-            .strip_prefix("udp://")
-            .and_then(|a| a.to_socket_addrs().ok()?.next())
-            .with_context(|| format!("--arm `{uri}`: expected udp://HOST:PORT"))?;
-        let key = match &args.key {
-            Some(path) => ArmKey::load(path)?,
-            None => ArmKey::UNKEYED,
-        };
-        let cfg = UdpArmConfig { key, ..UdpArmConfig::new(addr, robot.dof()) };
-        let udp = UdpArm::connect(cfg).with_context(|| format!("connecting to the arm at {addr}"))?;
+        let addr = super::super::arm_link::parse_uri(uri, "--arm")?;
+        let key = super::super::arm_link::key(args.key.as_deref())?;
+        let udp = super::super::arm_link::connect(UdpArmConfig { key, ..UdpArmConfig::new(addr, robot.dof()) })?;
         Ok((udp, name))
     }
 

@@ -97,3 +97,43 @@ fn the_check_finds_debug_and_passes_sentences() {
         assert_eq!(debug_rendering(good), None, "{good}");
     }
 }
+
+/// A `moment-servo serve-sim` cell, killed when dropped: the child and the
+/// addresses it printed.
+pub struct Served {
+    pub child: std::process::Child,
+    pub arm: String,
+    pub camera: String,
+}
+
+impl Drop for Served {
+    fn drop(&mut self) {
+        let _ = self.child.kill();
+        let _ = self.child.wait();
+    }
+}
+
+/// Starts `moment-servo serve-sim ARGS` in `root` and waits for its `arm`
+/// and `camera` lines.
+pub fn serve(root: &std::path::Path, args: &[&str]) -> Served {
+    use std::io::BufRead;
+    let mut child = std::process::Command::new(env!("CARGO_BIN_EXE_moment-servo"))
+        .current_dir(root)
+        .arg("serve-sim")
+        .args(args)
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
+    let mut lines = std::io::BufReader::new(child.stdout.take().unwrap()).lines();
+    let (mut arm, mut camera) = (String::new(), String::new());
+    while arm.is_empty() || camera.is_empty() {
+        let line = lines.next().expect("serve-sim printed its addresses").unwrap();
+        if let Some(a) = line.strip_prefix("arm ") {
+            arm = a.to_string();
+        } else if let Some(c) = line.strip_prefix("camera ") {
+            camera = c.to_string();
+        }
+    }
+    Served { child, arm, camera }
+}

@@ -6,6 +6,8 @@
 //!
 //! - [`arm_plant`], [`frame_source`]: any [`Arm`] and [`Camera`] as the loop's
 //!   plant and moment source (`moment-servo run --backend hardware`).
+//! - [`joint_move`]: a supervised joint-space move of any [`Arm`]
+//!   (`moment-servo move`, and the grid on the arm).
 //! - [`sim_camera`]: the simulator's camera stream (`sim://HOST:PORT`): its
 //!   format, and its client.
 //! - `udp_arm` (feature `client`): the controller-side [`Arm`] over UDP.
@@ -16,6 +18,7 @@
 
 pub mod arm_plant;
 pub mod frame_source;
+pub mod joint_move;
 pub mod sim_camera;
 
 #[cfg(feature = "client")]
@@ -52,7 +55,7 @@ pub enum ArmError {
     #[error("joint velocity {index} is not finite ({value})")]
     NonFinite { index: usize, value: f64 },
     /// A command's validity is zero, negative or not finite.
-    #[error("validity must be positive and finite, got {0:?}")]
+    #[error("validity must be positive and finite, got {} ms", .0.as_secs_f64() * 1e3)]
     BadValidity(Duration),
     /// A message could not be put on the wire.
     #[error(transparent)]
@@ -62,16 +65,19 @@ pub enum ArmError {
     NoState,
     /// The arm has been silent for longer than the link's timeout: its last
     /// state is stale.
-    #[error("no state from the arm for {silent_for:?} (link timeout {timeout:?})")]
+    #[error("no state from the arm for {:.1} ms (link timeout {:.0} ms)", silent_for.as_secs_f64() * 1e3, timeout.as_secs_f64() * 1e3)]
     LinkLost { silent_for: Duration, timeout: Duration },
     /// The arm answered a request with a refusal.
     #[error("the arm refused {action:?}: {result:?}")]
     Refused { action: protocol::RequestAction, result: protocol::RequestResult },
     /// No answer (an acknowledgement, a new state) within the wait.
-    #[error("timed out after {after:?} waiting for {what}")]
+    #[error("timed out after {:.0} ms waiting for {what}", after.as_secs_f64() * 1e3)]
     Timeout { what: &'static str, after: Duration },
     /// The arm did not answer the handshake: another key, or no arm there.
-    #[error("no answer to the handshake from {server} within {after:?}: the arm holds another key (or none), or no arm listens there")]
+    #[error(
+        "no answer to the handshake from {server} within {:.0} ms: the arm holds another key (or none), or no arm listens there",
+        after.as_secs_f64() * 1e3
+    )]
     Handshake { server: std::net::SocketAddr, after: Duration },
     /// An unkeyed link to an address beyond loopback, refused.
     #[error("refusing to talk to {0} without a key: beyond loopback give --key FILE (the arm's key), or --insecure on a network you trust")]
@@ -110,7 +116,7 @@ pub enum CameraError {
     #[error("camera: sim camera: {0}")]
     SimStream(SimStreamError),
     /// No complete frame within the source's timeout.
-    #[error("timed out after {after:?} waiting for {what}")]
+    #[error("timed out after {:.0} ms waiting for {what}", after.as_secs_f64() * 1e3)]
     Timeout { what: &'static str, after: Duration },
     /// A camera URI that does not parse, or names a camera this build lacks.
     #[error("camera URI `{uri}`: {reason}")]
