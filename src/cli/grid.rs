@@ -8,13 +8,19 @@ use moment_servo_core::camera::Intrinsics;
 use moment_servo_core::source::MomentSource;
 use moment_servo_core::target::Target;
 use moment_servo_workbench::grid::{GridSpec, generate};
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
 #[derive(clap::Args)]
 pub struct Args {
     /// `star`, `whale` or a polygon file in metres (.poly).
-    #[arg(long)]
-    target: String,
+    #[arg(long, required_unless_present = "taught")]
+    target: Option<String>,
+    /// Where the views come from: rendered (sim), or the arm and camera of a
+    /// taught cell (hardware, feature `hardware`: --taught, --robot, --arm, --camera).
+    #[arg(long, value_enum, default_value = "sim")]
+    backend: super::run::Backend,
+    #[command(flatten)]
+    arm: ArmGridArgs,
     /// beta and gamma run over [-R, R] degrees.
     #[arg(long, value_name = "R", default_value_t = 40.0)]
     range_deg: f64,
@@ -24,9 +30,11 @@ pub struct Args {
     /// Z_d: depth of the target's centre at the desired pose, metres.
     #[arg(long, value_name = "Z", default_value_t = 0.1)]
     depth: f64,
-    /// Camera intrinsics (TOML); default the JAI CM-030 GE with an 8 mm lens.
-    #[arg(long, value_name = "FILE")]
-    camera: Option<PathBuf>,
+    /// The camera: its intrinsics (TOML; default the JAI CM-030 GE with an
+    /// 8 mm lens), or with --backend hardware its URI (aravis://[DEVICE],
+    /// v4l2:///dev/videoN or sim://HOST:PORT).
+    #[arg(long, value_name = "FILE|URI")]
+    camera: Option<String>,
     /// Where the moments come from.
     #[arg(long, value_parser = super::choice::<Imaging>(), default_value = "exact")]
     renderer: Imaging,
@@ -60,11 +68,47 @@ pub struct Args {
     out: PathBuf,
 }
 
+/// `grid --backend hardware`: the taught cell, its arm and its camera.
+#[derive(clap::Args)]
+#[cfg_attr(not(feature = "hardware"), allow(dead_code))]
+pub struct ArmGridArgs {
+    /// With --backend hardware: the taught cell (`moment-servo teach` with --arm): outline, Z_d, calibration, joints.
+    #[arg(long, value_name = "DIR")]
+    pub taught: Option<PathBuf>,
+    /// With --backend hardware: the arm, a shipped robot (puma260, ur5e, fr3), a robot file or a URDF.
+    #[arg(long, value_name = "NAME|FILE")]
+    pub robot: Option<PathBuf>,
+    /// With --backend hardware: the arm server, udp://HOST:PORT.
+    #[arg(long, value_name = "udp://HOST:PORT")]
+    pub arm: Option<String>,
+    /// With --backend hardware: the arm's key file. Without it, only an arm on loopback.
+    #[arg(long, value_name = "FILE")]
+    pub key: Option<PathBuf>,
+    /// With --backend hardware and no key: talk to an arm beyond loopback all the same.
+    #[arg(long)]
+    pub insecure: bool,
+    /// With --backend hardware: the moves' speed cap, this fraction of each joint's speed limit.
+    #[arg(long, value_name = "F", default_value_t = 0.1)]
+    pub speed_fraction: f64,
+    /// With --backend hardware: how long the arm rests at a node before its frame, seconds.
+    #[arg(long, value_name = "S", default_value_t = 0.3)]
+    pub settle_s: f64,
+    /// With --backend hardware: frames dropped after the rest (a camera's queue), before the one kept.
+    #[arg(long, value_name = "N", default_value_t = 1)]
+    pub discard: usize,
+    /// With --backend hardware: the arm's state may be this old before the move stops, ms.
+    #[arg(long, value_name = "MS", default_value_t = 100)]
+    pub link_timeout_ms: u64,
+}
+
 pub fn run(args: Args) -> Result<()> {
     super::args::out_file(&args.out, "--out")?;
-    let target = Target::by_name(&args.target)?;
+    if args.backend == super::run::Backend::Hardware {
+        return hardware(&args);
+    }
+    let target = Target::by_name(args.target.as_deref().context("--target: which object to render")?)?;
     let cam = match &args.camera {
-        Some(p) => Intrinsics::from_toml_file(p)?,
+        Some(p) => Intrinsics::from_toml_file(Path::new(p))?,
         None => Intrinsics::default(),
     };
     let (source, images, renderer) = if args.realistic {
@@ -113,6 +157,31 @@ pub fn run(args: Args) -> Result<()> {
         args.out.display()
     );
     Ok(())
+}
+
+/// The grid on the arm ([`super::grid_arm`]).
+#[cfg(feature = "hardware")]
+fn hardware(args: &Args) -> Result<()> {
+    if args.target.is_some() || args.realistic {
+        anyhow::bail!("--target and --realistic are the rendered grid's: on the arm the object, its camera and Z_d are the taught cell's");
+    }
+    let camera = args.camera.as_deref().context("--backend hardware needs --camera URI")?;
+    let spec = GridSpec {
+        target: "taught".into(),
+        range_deg: args.range_deg,
+        step_deg: args.step_deg,
+        recentred: args.recentre,
+        extra_depths_m: args.extra_depths.clone(),
+        extra_step_deg: args.extra_step_deg,
+        extra_range_deg: args.extra_range_deg.unwrap_or(args.range_deg),
+        ..GridSpec::paper("taught", Intrinsics::default())
+    };
+    super::grid_arm::run(spec, &args.arm, camera, &args.out)
+}
+
+#[cfg(not(feature = "hardware"))]
+fn hardware(_: &Args) -> Result<()> {
+    anyhow::bail!("this build has no arm link: build with `cargo build --release --features hardware`")
 }
 
 /// The realistic camera's still frames ([`moment_servo_sim::render::StillFrames`]),

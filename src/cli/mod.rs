@@ -8,6 +8,8 @@ mod arm_link;
 mod compare;
 mod eval;
 mod grid;
+#[cfg(feature = "hardware")]
+mod grid_arm;
 mod inspect;
 mod keygen;
 mod learn;

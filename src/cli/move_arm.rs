@@ -45,6 +45,8 @@ pub fn run(_: Args) -> anyhow::Result<()> {
 
 #[cfg(feature = "hardware")]
 pub use imp::run;
+#[cfg(feature = "hardware")]
+pub(crate) use imp::{goal_within_limits, interrupt_flag, outcome_line, supervised_move};
 
 #[cfg(feature = "hardware")]
 mod imp {
@@ -131,7 +133,7 @@ mod imp {
     }
 
     /// Ctrl-C sets the flag (installed once per process).
-    pub(crate) fn interrupt_flag() -> Result<Arc<AtomicBool>> {
+    pub fn interrupt_flag() -> Result<Arc<AtomicBool>> {
         let stop = Arc::new(AtomicBool::new(false));
         let s = stop.clone();
         ctrlc::set_handler(move || s.store(true, Ordering::SeqCst)).map_err(|e| anyhow::anyhow!("installing the Ctrl-C handler: {e}"))?;
@@ -144,7 +146,7 @@ mod imp {
     }
 
     /// Where the move ended, one line.
-    pub(crate) fn outcome_line(out: &MoveOutcome, goal: &[f64], fraction: f64) -> String {
+    pub fn outcome_line(out: &MoveOutcome, goal: &[f64], fraction: f64) -> String {
         let deg = |q: &[f64]| q.iter().map(|x| format!("{:.3}", x.to_degrees())).collect::<Vec<_>>().join(", ");
         let at = out.last.as_ref().map_or("unknown (no state)".to_string(), |s| format!("[{}] deg", deg(&s.q_rad)));
         let head = match &out.stopped {

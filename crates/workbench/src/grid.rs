@@ -134,24 +134,40 @@ pub fn generate(spec: &GridSpec, target: &Target, source: &dyn MomentSource, tic
     let rows: Vec<Result<Vec<f64>, GridError>> = views
         .par_iter()
         .map(|&(b, g, z)| {
-            let mu = central(b, g, z)?;
-            let tilt = Tilt::from_deg(b, g);
-            let (mu_v, tilt_v) = if spec.recentred {
-                let (c_r_v, mu_v) =
-                    recentre::recentre(&mu, GRID_ORDER).map_err(|source| GridError::Moments { beta_deg: b, gamma_deg: g, source })?;
-                (mu_v, yx_part(&(tilt.cd_r_c() * c_r_v)))
-            } else {
-                (mu.clone(), tilt)
-            };
             let area_flat = flat.iter().find(|f| f.0 == z).map_or(area_d, |f| f.1);
-            let mut row = vec![b, g, z, tilt_v.beta.to_degrees(), tilt_v.gamma.to_degrees()];
-            row.extend(view_values(&mu, &mu_v, &cam, area_flat, area_d));
+            let row = view_row(spec, &cam, (b, g, z), &central(b, g, z)?, area_flat, area_d);
             tick();
-            Ok(row)
+            row
         })
         .collect();
     let rows = rows.into_iter().collect::<Result<Vec<_>, _>>()?;
     Ok(Grid { spec: spec.clone(), columns: columns(), rows, lines: Vec::new() })
+}
+
+/// One row of a grid (the module's columns) for the view (beta, gamma) in
+/// degrees at depth z, metres, of central moments `mu` (of order
+/// [`GRID_ORDER`], plus [`recentre::EXTRA_ORDERS`] for a re-centred grid):
+/// `area_flat` is the normalized area of the fronto-parallel view at z and
+/// `area_d` at Z_d. For [`generate`], and for grids a real camera took.
+pub fn view_row(
+    spec: &GridSpec,
+    cam: &Intrinsics,
+    (b, g, z): (f64, f64, f64),
+    mu: &CentralMoments,
+    area_flat: f64,
+    area_d: f64,
+) -> Result<Vec<f64>, GridError> {
+    let tilt = Tilt::from_deg(b, g);
+    let (mu_v, tilt_v) = if spec.recentred {
+        let (c_r_v, mu_v) =
+            recentre::recentre(mu, GRID_ORDER).map_err(|source| GridError::Moments { beta_deg: b, gamma_deg: g, source })?;
+        (mu_v, yx_part(&(tilt.cd_r_c() * c_r_v)))
+    } else {
+        (mu.clone(), tilt)
+    };
+    let mut row = vec![b, g, z, tilt_v.beta.to_degrees(), tilt_v.gamma.to_degrees()];
+    row.extend(view_values(mu, &mu_v, cam, area_flat, area_d));
+    Ok(row)
 }
 
 /// The grid's column names.
