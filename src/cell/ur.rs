@@ -73,6 +73,9 @@ pub struct UrEmulatorConfig {
     pub start_powered_off: bool,
     /// Whether the pendant is in remote control (the dashboard's answer).
     pub remote_control: bool,
+    /// Where the simulated arm stands at power-on: the scene's initial
+    /// configuration, or its desired one.
+    pub start: super::Start,
 }
 
 impl UrEmulatorConfig {
@@ -88,6 +91,7 @@ impl UrEmulatorConfig {
             version: (5, 11, 1, 108318),
             start_powered_off: true,
             remote_control: true,
+            start: super::Start::Initial,
         }
     }
 }
@@ -1046,7 +1050,11 @@ pub fn serve_ur(
 ) -> Result<UrServe, UrServeError> {
     use moment_servo_vision::sensor::CameraModel;
     use moment_servo_workbench::resolve::{self, Imaging};
-    let world = Arc::new(Mutex::new(SimWorld::for_scene(scene, moment_servo_sim::world::SimConfig::default())?));
+    let mut world = SimWorld::for_scene(scene, moment_servo_sim::world::SimConfig::default())?;
+    if cfg.start == super::Start::Desired {
+        world.set_configuration(&scene.desired.q)?;
+    }
+    let world = Arc::new(Mutex::new(world));
     let timing = super::camera::CameraTiming::default();
     let span = timing.latency + timing.jitter + Duration::from_secs(1);
     let history = Arc::new(Mutex::new(super::camera::PoseHistory::new(span)));

@@ -105,16 +105,31 @@ pub fn run(spec: GridSpec, hw: &ArmGridArgs, camera_uri: &str, out: &Path) -> Re
     let order = serpentine(&views, spec.points_per_axis()?);
     let b_t_o = b_t_cd * taught.cd_t_o;
     let mut goals: BTreeMap<(i64, i64), Vec<f64>> = BTreeMap::new();
-    let mut seed = DVector::from_column_slice(&q_taught);
+    let mut prev = q_taught.clone();
     for &(b, g) in std::iter::once(&(0.0, 0.0)).chain(order.iter()) {
         let b_t_c = b_t_o * grid_pose(Tilt::from_deg(b, g), taught.z_d).inverse();
-        let q = taught
-            .robot
-            .inverse_kinematics(&b_t_c, &seed, &PoseIkOptions::default())
-            .with_context(|| format!("node ({b}, {g}) deg: no joints put the camera there"))?;
+        // Seeds: the node before, the node a row back, the taught view.
+        let seeds = [Some(&prev), goals.get(&key(b - spec.step_deg, g)), Some(&q_taught)];
+        let mut last = None;
+        let q = seeds.into_iter().flatten().find_map(|seed| {
+            match taught.robot.inverse_kinematics(&b_t_c, &DVector::from_column_slice(seed), &PoseIkOptions::default()) {
+                Ok(q) => Some(q),
+                Err(e) => {
+                    last = Some(e);
+                    None
+                }
+            }
+        });
+        let q = match (q, last) {
+            (Some(q), _) => q,
+            (None, e) => bail!(
+                "node ({b}, {g}) deg: the arm cannot put the camera there from the taught view ({}): give a smaller --range-deg",
+                e.map_or(String::new(), |e| e.to_string())
+            ),
+        };
         goal_within_limits(&taught.robot, q.as_slice(), &taught.robot_name).with_context(|| format!("node ({b}, {g}) deg"))?;
-        goals.insert(key(b, g), q.as_slice().to_vec());
-        seed = q;
+        prev = q.as_slice().to_vec();
+        goals.insert(key(b, g), prev.clone());
     }
     std::fs::create_dir_all(&frames_dir).with_context(|| format!("cannot create {}", frames_dir.display()))?;
     let addr = super::arm_link::parse_uri(arm_uri, "--arm")?;

@@ -114,15 +114,15 @@ pub fn run(args: Args) -> Result<()> {
     }
     if args.ros2 {
         if args.report.is_some() || args.start != Start::Initial || args.estop_after_s.is_some() {
-            anyhow::bail!("--report, --start and --estop-after-s are the arm server's; --ros2 serves the scene's initial view");
+            anyhow::bail!(
+                "--report and --start are the arm server's and the emulated UR's, --estop-after-s the arm server's; --ros2 serves the scene's initial view"
+            );
         }
         return ros2(&scene, &args);
     }
     if let Some(controller) = args.emulate {
-        if args.start != Start::Initial || args.estop_after_s.is_some() {
-            anyhow::bail!(
-                "--start desired and --estop-after-s are the arm server's; the emulated UR powers on at the scene's initial view"
-            );
+        if args.estop_after_s.is_some() {
+            anyhow::bail!("--estop-after-s is the arm server's; the emulated UR's protective stop comes through its dashboard");
         }
         if args.key.is_some() || args.insecure || args.arm_port != 0 {
             anyhow::bail!(
@@ -136,6 +136,7 @@ pub fn run(args: Args) -> Result<()> {
             args.camera_port,
             &args.camera,
             args.duration_s,
+            args.start,
             args.report.as_deref().map(|p| (p, &scene)),
         );
     }

@@ -23,6 +23,7 @@ pub fn run(
     camera_port: u16,
     camera: &super::args::CameraArgs,
     duration_s: Option<f64>,
+    start: crate::cell::Start,
     report: Option<(&std::path::Path, &Scene)>,
 ) -> Result<()> {
     match controller {
@@ -36,7 +37,7 @@ pub fn run(
             scene.robot.dof()
         );
     }
-    let cfg = UrEmulatorConfig::new(bind);
+    let cfg = UrEmulatorConfig { start, ..UrEmulatorConfig::new(bind) };
     let served = serve_ur(scene, &cfg, SocketAddr::new(bind, camera_port), camera.supersample, camera.ideal_camera)
         .with_context(|| format!("serving {} behind an emulated UR", scene.shown()))?;
     let mut out = std::io::stdout();
@@ -60,7 +61,7 @@ pub fn run(
         );
     }
     if let Some((path, scene)) = report {
-        crate::cell::write_report(path, scene, &served.world, crate::cell::Start::Initial, served_s)?;
+        crate::cell::write_report(path, scene, &served.world, start, served_s)?;
     }
     Ok(())
 }

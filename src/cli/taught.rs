@@ -58,6 +58,22 @@ pub fn open_robot(spec: &Path) -> Result<(String, Robot)> {
     Ok((name, Robot::new(model, &camera_link)?))
 }
 
+/// How far the network's outline `o` lies from the taught one `mine` (both
+/// centred on their centroids, vertex for vertex): the largest distance of a
+/// vertex of `o` from the nearest of `mine` turned by the angle that best
+/// aligns them, theta = atan2(sum m_i x o_i, sum m_i . o_i) (`learn` may
+/// store the outline turned about its centroid, its major axis on x).
+fn outline_distance(mine: &[nalgebra::Point2<f64>], o: &[[f64; 2]]) -> f64 {
+    let (mut cross, mut dot) = (0.0, 0.0);
+    for (m, q) in mine.iter().zip(o) {
+        cross += m.x * q[1] - m.y * q[0];
+        dot += m.x * q[0] + m.y * q[1];
+    }
+    let (sn, cs) = cross.atan2(dot).sin_cos();
+    let turned: Vec<[f64; 2]> = mine.iter().map(|m| [cs * m.x - sn * m.y, sn * m.x + cs * m.y]).collect();
+    o.iter().map(|q| turned.iter().map(|p| (p[0] - q[0]).hypot(p[1] - q[1])).fold(f64::INFINITY, f64::min)).fold(0.0, f64::max)
+}
+
 /// The centroid of a polygon (Green's theorem: g = (1 / 6A) sum (p_i + p_(i+1)) (p_i x p_(i+1))).
 fn centroid(p: &[[f64; 2]]) -> [f64; 2] {
     let n = p.len();
@@ -100,8 +116,7 @@ impl Taught {
         };
         if let Some(o) = net.as_ref().and_then(|n| n.outline.as_ref()) {
             let mine = target.polygon().unwrap_or(&[]);
-            let far =
-                o.iter().map(|q| mine.iter().map(|p| (p.x - q[0]).hypot(p.y - q[1])).fold(f64::INFINITY, f64::min)).fold(0.0, f64::max);
+            let far = outline_distance(mine, o);
             if o.len() != mine.len() || far > OUTLINE_TOLERANCE_M {
                 bail!(
                     "{}: its outline is not outline.poly's ({} and {} vertices, a vertex {:.3} mm from the nearest): the network of another object",

@@ -327,6 +327,7 @@ mod imp {
         let outline = Outline::parse(poly, "outline.poly", "outline")?;
         let plan = Plan::new(outline, &opts)?;
         eprintln!("learn: recipe inputs {}, {} epochs", plan.recipe.inputs_text(), plan.recipe.max_epochs);
+        let t0 = std::time::Instant::now();
         let grid = plan.grid(&|| {})?;
         let (_, verdict) = plan.check_grid(&grid)?;
         if verdict.level == Level::Refuse {
@@ -338,8 +339,13 @@ mod imp {
             bail!("the taught outline: no network written: {why}");
         }
         eprintln!(
-            "learn: {} epochs; half-step grid RMS {:.3} / {:.3} deg (beta / gamma)",
-            file.training.report.epochs, e.stats.rms_beta_deg, e.stats.rms_gamma_deg
+            "learn: {} epochs in {:.1} s; half-step grid RMS {:.3} / {:.3} deg, largest {:.3} / {:.3} deg (beta / gamma)",
+            file.training.report.epochs,
+            t0.elapsed().as_secs_f64(),
+            e.stats.rms_beta_deg,
+            e.stats.rms_gamma_deg,
+            e.stats.max_beta_deg,
+            e.stats.max_gamma_deg
         );
         Ok(file.to_json())
     }
