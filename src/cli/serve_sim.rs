@@ -135,9 +135,7 @@ pub fn run(args: Args) -> Result<()> {
             args.bind,
             args.camera_port,
             &args.camera,
-            args.duration_s,
-            args.start,
-            args.report.as_deref().map(|p| (p, &scene)),
+            super::serve_ur::Serving { duration_s: args.duration_s, start: args.start, report: args.report.as_deref() },
         );
     }
     let key = match &args.key {

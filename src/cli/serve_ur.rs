@@ -16,16 +16,23 @@ pub enum Emulate {
     Ur,
 }
 
+/// How long the emulated cell serves, where its arm starts, and where its
+/// report goes (serve-sim's `--duration-s`, `--start`, `--report`).
+pub struct Serving<'a> {
+    pub duration_s: Option<f64>,
+    pub start: crate::cell::Start,
+    pub report: Option<&'a std::path::Path>,
+}
+
 pub fn run(
     controller: Emulate,
     scene: &Scene,
     bind: IpAddr,
     camera_port: u16,
     camera: &super::args::CameraArgs,
-    duration_s: Option<f64>,
-    start: crate::cell::Start,
-    report: Option<(&std::path::Path, &Scene)>,
+    serving: Serving<'_>,
 ) -> Result<()> {
+    let Serving { duration_s, start, report } = serving;
     match controller {
         Emulate::Ur => {}
     }
@@ -60,7 +67,7 @@ pub fn run(
             served.ur.overruns()
         );
     }
-    if let Some((path, scene)) = report {
+    if let Some(path) = report {
         crate::cell::write_report(path, scene, &served.world, start, served_s)?;
     }
     Ok(())
