@@ -159,3 +159,44 @@ fn ctrl_c_stops_the_node_with_zero_velocity() {
     assert!(number_after(&out, "commands sent") >= 1.0, "the node never moved before the stop:\n{out}");
     std::fs::remove_dir_all(&dir).unwrap();
 }
+
+/// A cell taught, then servoed over ROS 2 from the taught folder alone
+/// (`ros2 --taught`): tests/cells/unmodelled.toml (a generated outline off
+/// the origin, a camera mount the controller's URDF does not know) taught
+/// at its desired view over the UDP link, its network learnt on a coarse
+/// grid; then `serve-sim --ros2` from the initial view, whose report gives
+/// the camera's true end.
+#[test]
+fn a_taught_cell_servoed_over_ros2_ends_at_the_desired_view() {
+    let dir = sandbox("taught");
+    let b = bin();
+    let b = b.display();
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let scene = root.join("tests/cells/unmodelled.toml");
+    let scene = scene.display();
+    let script = format!(
+        "{b} serve-sim {scene} --start desired --camera-info ci.yaml --duration-s 300 > t.out 2> t.err & T=$!; \
+         for i in $(seq 1 300); do grep -q '^camera ' t.out && break; sleep 0.1; done; \
+         ARM=$(sed -n 's/^arm //p' t.out); CAM=$(sed -n 's/^camera //p' t.out); \
+         {b} teach --camera $CAM --calib ci.yaml --depth-m 0.1 --arm $ARM --robot puma260 --range-deg 40 --step-deg 5 --time-limit-s 120 --out cell > teach.out 2> teach.err; \
+         kill -INT $T; wait $T || true; \
+         {b} serve-sim {scene} --ros2 --image-qos reliable --report report.json --duration-s 200 > sim.out 2> sim.err & SIM=$!; \
+         {b} ros2 --taught cell --robot puma260 --image-qos reliable --image-timeout-ms 1000 --joint-timeout-ms 1000 --max-time-s 90 --out run > node.out 2> node.err || true; \
+         kill -INT $SIM; wait $SIM || true; cat teach.err node.out node.err sim.out"
+    );
+    let out = in_namespace(&dir, &script);
+    println!("{out}");
+    let node: String = out.lines().filter(|l| l.starts_with("ros2:")).collect::<Vec<_>>().join("\n");
+    assert!(node.contains("ros2: converged") && node.contains("no truth"), "the node did not converge:\n{out}");
+    assert!(out.contains("no truth: the object's pose is not known"), "{out}");
+    support::assert_user_text("ros2 --taught", &std::fs::read_to_string(dir.join("node.err")).unwrap_or_default());
+    let r: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(dir.join("report.json")).unwrap()).unwrap();
+    let (mm, deg) = (r["final_pose_error_mm"].as_f64().unwrap(), r["final_pose_error_deg"].as_f64().unwrap());
+    println!("ros2 --taught: serve-sim's report: the camera {mm:.3} mm and {deg:.3} deg from the desired view");
+    assert!(mm < 2.0 && deg < 1.0, "{r}");
+    let summary: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(dir.join("run/summary.json")).unwrap()).unwrap();
+    assert!(summary["final_pose_error_mm"].is_null() && summary["taught"]["robot"] == "puma260", "{summary}");
+    let mcast = counter(&out, "IpExt:", "OutMcastPkts");
+    assert_eq!(mcast, 0, "a multicast datagram left a participant");
+    std::fs::remove_dir_all(&dir).unwrap();
+}

@@ -163,15 +163,22 @@ pub fn write_report(
     let w = world.lock().map_err(|_| anyhow::anyhow!("the simulation's lock is poisoned: no report"))?;
     let r = ServeReport::of(scene, &w, start, served_s);
     drop(w);
-    std::fs::write(path, serde_json::to_string_pretty(&r)? + "\n").map_err(|e| anyhow::anyhow!("writing {}: {e}", path.display()))?;
-    eprintln!(
-        "report: {}: the camera {:.3} mm and {:.3} deg from the desired view, after {:.1} s",
-        path.display(),
-        r.final_pose_error_mm,
-        r.final_pose_error_deg,
-        r.served_s
-    );
-    Ok(())
+    r.write(path)
+}
+
+impl ServeReport {
+    /// Writes the report as JSON to `path`, and says where the camera ended.
+    pub fn write(&self, path: &std::path::Path) -> anyhow::Result<()> {
+        std::fs::write(path, serde_json::to_string_pretty(self)? + "\n").map_err(|e| anyhow::anyhow!("writing {}: {e}", path.display()))?;
+        eprintln!(
+            "report: {}: the camera {:.3} mm and {:.3} deg from the desired view, after {:.1} s",
+            path.display(),
+            self.final_pose_error_mm,
+            self.final_pose_error_deg,
+            self.served_s
+        );
+        Ok(())
+    }
 }
 
 /// A robot's joint ranges as the link takes them: `[lower, upper,

@@ -47,6 +47,8 @@ pub struct Ros2CellConfig {
     pub duration: Duration,
     /// The camera stops publishing after this long (the stall test).
     pub camera_stops_after: Option<Duration>,
+    /// Where the arm starts: the scene's initial configuration, or its desired one.
+    pub start: super::Start,
 }
 
 /// What the cell did.
@@ -65,6 +67,8 @@ pub struct Ros2CellReport {
     pub ends_at_rest: bool,
     /// The largest period overrun (the work of a period past T), seconds.
     pub max_overrun_s: f64,
+    /// Where the camera truly ended, against the scene's desired view.
+    pub truth: Option<super::ServeReport>,
 }
 
 /// Errors of the cell.
@@ -90,6 +94,9 @@ pub fn held_velocity(data: &[f64], limits: &[f64]) -> Option<Vec<f64>> {
 /// Serves `scene` on ROS 2 until `stop` or `cfg.duration`.
 pub fn serve(scene: &Scene, cfg: &Ros2CellConfig, stop: &AtomicBool) -> Result<Ros2CellReport, Ros2CellError> {
     let mut world = SimWorld::for_scene(scene, SimConfig::default())?;
+    if cfg.start == super::Start::Desired {
+        world.set_configuration(&scene.desired.q)?;
+    }
     let period = Duration::from_secs_f64(scene.period_s);
     let steps = (scene.period_s / world.config.physics_dt_s).round().max(1.0) as usize;
     let (imaging, distortion) = match resolve::camera_model(scene, Imaging::Cpu, cfg.ideal_camera) {
@@ -177,6 +184,7 @@ pub fn serve(scene: &Scene, cfg: &Ros2CellConfig, stop: &AtomicBool) -> Result<R
         std::thread::sleep(next.saturating_duration_since(now));
     }
     report.ends_at_rest = qd.iter().all(|v| *v == 0.0);
+    report.truth = Some(super::ServeReport::of(scene, &world, cfg.start, start.elapsed().as_secs_f64()));
     Ok(report)
 }
 

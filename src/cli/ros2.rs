@@ -104,6 +104,11 @@ pub struct Args {
     /// Also record the run as a rosbag2 folder (as `run --rosbag`).
     #[arg(long, value_name = "DIR")]
     pub rosbag: Option<PathBuf>,
+    /// Servo from a taught folder (what `moment-servo teach` wrote) instead
+    /// of a scene: its outline, s*, Z_d, network and calibration, on the arm
+    /// --robot names; the log's truth columns stay empty.
+    #[arg(long, value_name = "DIR", conflicts_with = "rosbag")]
+    pub taught: Option<PathBuf>,
 }
 
 #[derive(Clone, Copy, PartialEq, Eq, Debug, clap::ValueEnum)]
@@ -200,21 +205,55 @@ mod node {
         if let Some(p) = &args.rosbag {
             super::super::args::out_new_dir(p, "--rosbag")?;
         }
-        let scene = args.scene.open()?;
-        let (src, images_desc) = super::super::source::scene_source(
-            args.imaging.renderer,
-            &scene,
-            args.imaging.camera.supersample,
-            args.imaging.camera.ideal_camera,
-        )?;
-        let est = super::super::run::estimator(args.method.method, &scene, args.method.net.as_deref())?;
-        let mut servo = Servo::new(
-            scene.servo_config(args.method.method),
-            &scene.target,
-            src.as_ref(),
-            est.as_ref().map(|e| e as &dyn TiltEstimator),
-            &scene.desired.c_t_o,
-        )?;
+        let method = args.method.method;
+        let taught = match &args.taught {
+            Some(dir) => {
+                let robot = args.scene.robot.robot.as_deref().context("--taught needs --robot (the arm the cell was taught on)")?;
+                Some(super::super::taught::Taught::load(dir, robot, method.needs_estimator())?)
+            }
+            None => None,
+        };
+        let scene = match &taught {
+            None => Some(args.scene.open()?),
+            Some(_) => None,
+        };
+        // What the servo knows of the cell: a scene's model, or what was taught.
+        let (src, images_desc): (Box<dyn moment_servo_core::source::MomentSource>, String) = match (&scene, &taught) {
+            (Some(scene), _) => super::super::source::scene_source(
+                args.imaging.renderer,
+                scene,
+                args.imaging.camera.supersample,
+                args.imaging.camera.ideal_camera,
+            )?,
+            (None, Some(t)) => (
+                Box::new(moment_servo_core::source::ExactCamera { cam: t.calib.intrinsics }),
+                format!("s* as taught in {}", t.dir.display()),
+            ),
+            (None, None) => unreachable!("a scene or a taught folder"),
+        };
+        let est = match (&scene, &taught) {
+            (Some(scene), _) => super::super::run::estimator(method, scene, args.method.net.as_deref())?,
+            (None, Some(t)) => t.estimator(method)?,
+            (None, None) => None,
+        };
+        let (target, robot, w_t_b, w_t_o, name, cd_t_o) = match (&scene, &taught) {
+            (Some(sc), _) => (&sc.target, sc.robot.clone(), sc.w_t_b, sc.w_t_o, sc.name.clone(), sc.desired.c_t_o),
+            (None, Some(t)) => {
+                (&t.target, t.robot.clone(), nalgebra::Isometry3::identity(), super::super::taught::unknown_pose(), t.name(), t.cd_t_o)
+            }
+            (None, None) => unreachable!("a scene or a taught folder"),
+        };
+        let mut servo = match (&scene, &taught) {
+            (Some(scene), _) => Servo::new(
+                scene.servo_config(method),
+                &scene.target,
+                src.as_ref(),
+                est.as_ref().map(|e| e as &dyn TiltEstimator),
+                &scene.desired.c_t_o,
+            )?,
+            (None, Some(t)) => t.servo(method, est.as_ref(), src.as_ref())?,
+            (None, None) => unreachable!("a scene or a taught folder"),
+        };
         if !(args.max_latency_ms.is_finite() && args.max_latency_ms > 0.0) {
             bail!("--max-latency-ms must be a positive number of milliseconds, got {}", args.max_latency_ms);
         }
@@ -264,7 +303,32 @@ mod node {
             startup.as_secs_f64()
         );
         let info = first(&info_sub, startup, &t.camera_info_topic, &stop)?;
-        let (cam, distortion) = intrinsics_of(&info)?;
+        let (mut cam, mut distortion) = intrinsics_of(&info)?;
+        if let Some(tc) = &taught {
+            let want = tc.calib.intrinsics;
+            if (cam.width, cam.height) != (want.width, want.height) {
+                bail!(
+                    "{}: calibrated for {} x {} frames, and {} says {} x {}: the calibration of another camera or mode",
+                    tc.dir.join("camera_info.yaml").display(),
+                    want.width,
+                    want.height,
+                    t.camera_info_topic,
+                    cam.width,
+                    cam.height
+                );
+            }
+            let off = [(cam.px, want.px), (cam.py, want.py), (cam.u0, want.u0), (cam.v0, want.v0)]
+                .iter()
+                .map(|(a, b)| (a - b).abs())
+                .fold(0.0, f64::max);
+            if off > 0.5 {
+                eprintln!(
+                    "warning: {} differs from the taught calibration by up to {off:.2} px: the taught one is used",
+                    t.camera_info_topic
+                );
+            }
+            (cam, distortion) = (want, tc.calib.distortion);
+        }
         let camera_frame = args
             .camera_frame
             .clone()
@@ -284,29 +348,23 @@ mod node {
         );
 
         let counters = Arc::new(Counters::default());
-        let out = Arc::new(CommandOut::new(kind, joint_pub, twist_cmd, scene.robot.dof(), &camera_frame, counters.clone()));
+        let out = Arc::new(CommandOut::new(kind, joint_pub, twist_cmd, robot.dof(), &camera_frame, counters.clone()));
         let watchdog_stop = Arc::new(AtomicBool::new(false));
         let watchdog = spawn_watchdog(out.clone(), watchdog_stop.clone()).context("starting the command watchdog")?;
-        let arm = RosArm::new(
-            js_sub,
-            out.clone(),
-            scene.robot.clone(),
-            Duration::from_millis(args.joint_timeout_ms.max(1)),
-            startup,
-            counters.clone(),
-        );
+        let arm =
+            RosArm::new(js_sub, out.clone(), robot.clone(), Duration::from_millis(args.joint_timeout_ms.max(1)), startup, counters.clone());
         let camera = RosCamera::new(image_sub, Duration::from_millis(args.image_timeout_ms.max(1)), stop.clone(), counters.clone());
         let mut frames = FrameSource::new(Box::new(camera), cam);
         frames.distortion = distortion;
-        let model = match resolve::camera_model(&scene, args.imaging.renderer, args.imaging.camera.ideal_camera) {
-            CameraModel::Realistic(m) => Some(m),
-            CameraModel::Ideal => None,
-        };
-        if let Some(m) = &model {
-            frames.config = Some(super::super::run::hardware::frame_pipeline(m, &scene));
+        if let Some(scene) = &scene
+            && let CameraModel::Realistic(m) = resolve::camera_model(scene, args.imaging.renderer, args.imaging.camera.ideal_camera)
+        {
+            frames.config = Some(super::super::run::hardware::frame_pipeline(&m, scene));
         }
-        let mut plant =
-            ArmPlant::new(Box::new(arm), scene.robot.clone(), scene.w_t_b, scene.w_t_o).context("the arm's first joint state")?;
+        let mut plant = ArmPlant::new(Box::new(arm), robot.clone(), w_t_b, w_t_o).context("the arm's first joint state")?;
+        if taught.is_some() {
+            eprintln!("no truth: the object's pose is not known, so the log's truth columns are empty and the summary's pose errors null");
+        }
         let c = moment_servo_core::servo::Plant::c_t_o(&plant).translation.vector;
         if c.z > 0.0 {
             let q = distortion.project(&cam, moment_servo_core::camera::NormalizedPoint::new(c.x / c.z, c.y / c.z));
@@ -327,21 +385,21 @@ mod node {
             tf: dds::publisher::<TfMessage>(&mut node, "/tf", dds::reliable())?,
             annotated: dds::publisher(&mut node, &p("image_annotated"), dds::sensor_data())?,
             camera_frame: camera_frame.clone(),
-            target: &scene.target,
+            target,
             cam,
             feature_names: names,
-            w_t_o: scene.w_t_o,
+            w_t_o,
             start: Instant::now(),
             published: 0,
         };
         let mut sinks: Vec<Box<dyn StepSink + '_>> = vec![Box::new(outputs)];
-        if let Some(dir) = &args.rosbag {
-            let mut ms = mcap_scene(&scene, args.method.method);
+        if let (Some(dir), Some(scene)) = (&args.rosbag, &scene) {
+            let mut ms = mcap_scene(scene, args.method.method);
             ms.cam = cam;
             sinks.extend(open_records(vec![McapOut { path: dir.clone(), format: RecordFormat::Rosbag2, scene: ms }])?);
         }
         let t0 = Instant::now();
-        let result = run_to_dir_with(&servo, &mut plant, &scene.name, &scene.desired.c_t_o, None, &args.out, sinks);
+        let result = run_to_dir_with(&servo, &mut plant, &name, &cd_t_o, None, &args.out, sinks);
         // Whatever ended the run: zero velocity, again, republished over a
         // short linger (a reliable writer resends what its reader has not
         // acknowledged only while it exists: a sample published just before
@@ -357,16 +415,28 @@ mod node {
         for w in &warnings {
             eprintln!("warning: {w}");
         }
+        if let Some(t) = &taught {
+            let b_t_c = moment_servo_core::servo::Plant::b_t_c(&plant);
+            let (v, ended) = t.summary_json(&summary, &steps, &b_t_c)?;
+            let path = args.out.join("summary.json");
+            std::fs::write(&path, serde_json::to_string_pretty(&v)?).with_context(|| format!("cannot write {}", path.display()))?;
+            if let Some((mm, deg)) = ended {
+                eprintln!("the camera ended {mm:.3} mm and {deg:.3} deg from the taught view, by the arm's joints");
+            }
+        }
         let lat: Vec<f64> = steps.iter().filter(|s| s.latency_s > 0.0).map(|s| s.latency_s * 1e3).collect();
         let c = &counters;
         println!(
-            "ros2: {} ({}) after {:.2} s ({} steps): final pose error {:.3} mm {:.3} deg, feature error norm {:.3e}; frames received {}, joint states {}, commands sent {}, zero commands {}",
+            "ros2: {} ({}) after {:.2} s ({} steps): {}, feature error norm {:.3e}; frames received {}, joint states {}, commands sent {}, zero commands {}",
             summary.outcome,
             summary.detail,
             t0.elapsed().as_secs_f64(),
             steps.len(),
-            summary.final_pose_error_mm,
-            summary.final_pose_error_deg,
+            if taught.is_some() {
+                "no truth".to_string()
+            } else {
+                format!("final pose error {:.3} mm {:.3} deg", summary.final_pose_error_mm, summary.final_pose_error_deg)
+            },
             summary.final_feature_error.iter().map(|e| e * e).sum::<f64>().sqrt(),
             c.frames_received.load(Ordering::Relaxed),
             c.joint_states_received.load(Ordering::Relaxed),

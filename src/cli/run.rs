@@ -414,9 +414,7 @@ pub(crate) mod hardware {
     /// camera's end is measured against the taught camera b_T_cd =
     /// FK(q_taught) by the arm's joints, cd_T_c = b_T_cd^-1 b_T_c.
     pub fn run_taught(taught: &crate::cli::taught::Taught, args: &Args) -> Result<()> {
-        use moment_servo_core::estimator::NnTilt;
-        use moment_servo_core::servo::ServoConfig;
-        use nalgebra::{Isometry3, Quaternion, Translation3, UnitQuaternion};
+        use nalgebra::Isometry3;
         let out = args.out.as_path();
         let (addr, key, camera) = endpoints(args)?;
         let cam = taught.calib.intrinsics;
@@ -435,30 +433,19 @@ pub(crate) mod hardware {
         }
         args::out_dir(out, "--out")?;
         let method = args.method.method;
-        let est = match (&taught.net, method.needs_estimator()) {
-            (Some(n), true) => Some(NnTilt::new(n.clone()).with_context(|| taught.dir.join("net.json").display().to_string())?),
-            _ => None,
-        };
+        let est = taught.estimator(method)?;
         let exact = moment_servo_core::source::ExactCamera { cam };
-        let cfg = ServoConfig::new(method, crate::cli::taught::GAIN, crate::cli::taught::PERIOD_S, taught.z_d, &taught.target);
-        let mut servo = Servo::new(cfg, &taught.target, &exact, est.as_ref().map(|e| e as &dyn TiltEstimator), &taught.cd_t_o)
-            .with_context(|| format!("{}: the taught view", taught.dir.display()))?;
-        let mut s_star = taught.s_star;
-        s_star[3] *= servo.config.cx;
-        s_star[4] *= servo.config.cy;
-        servo.set_desired(s_star, s_star[2]);
+        let mut servo = taught.servo(method, est.as_ref(), &exact)?;
         servo.config.stop.max_latency_s = Some(max_latency_s(args)?);
         let mut frames = FrameSource::new(source, cam);
         frames.distortion = taught.calib.distortion;
         let udp = connect(args, addr, key, taught.robot.dof(), camera)?;
-        let nan = f64::NAN;
-        let unknown =
-            Isometry3::from_parts(Translation3::new(nan, nan, nan), UnitQuaternion::new_unchecked(Quaternion::new(nan, nan, nan, nan)));
+        let unknown = crate::cli::taught::unknown_pose();
         let mut plant =
             ArmPlant::new(Box::new(udp), taught.robot.clone(), Isometry3::identity(), unknown).context("the arm's first state")?;
         eprintln!("no truth: the object's pose is not known, so the log's truth columns are empty and the summary's pose errors null");
         servo.source = &frames;
-        let name = taught.dir.file_name().map_or_else(|| taught.dir.display().to_string(), |n| n.to_string_lossy().into_owned());
+        let name = taught.name();
         let mut timed = TimedPlant { plant: &mut plant, starts: Vec::new() };
         let (summary, warnings, steps) = crate::report::run_to_dir_with(&servo, &mut timed, &name, &taught.cd_t_o, None, out, Vec::new())
             .with_context(|| format!("writing the results to {}", out.display()))?;
@@ -467,31 +454,13 @@ pub(crate) mod hardware {
         for w in &warnings {
             eprintln!("warning: {w}");
         }
-        // The summary's figures that need the object's pose, null; the path against the taught camera.
-        let b_t_cd = taught.b_t_cd();
-        let mut v = serde_json::to_value(&summary)?;
-        for k in ["max_beta_error_deg", "max_gamma_error_deg", "max_depth_error_m", "straight_distance_m", "path_ratio"] {
-            v[k] = serde_json::Value::Null;
-        }
-        let ended = b_t_cd.map(|cd| {
-            let cd_t_c = cd.inverse() * b_t_c;
-            (cd_t_c.translation.vector.norm() * 1e3, cd_t_c.rotation.angle().to_degrees())
-        });
-        if let (Some(cd), Some(first)) = (b_t_cd, steps.first()) {
-            let straight = (cd.translation.vector - first.b_t_c.translation.vector).norm();
-            v["straight_distance_m"] = serde_json::json!(straight);
-            v["path_ratio"] = serde_json::json!(if straight > 0.0 { summary.path_length_m / straight } else { f64::NAN });
+        let (v, ended) = taught.summary_json(&summary, &steps, &b_t_c)?;
+        if let (Some(cd), false) = (taught.b_t_cd(), steps.is_empty()) {
             let title = format!("{name}, {}: camera path in the arm's base frame", method.name());
             if let Err(e) = crate::report::plots::camera_path(&out.join("camera_path.png"), &title, &steps, &cd) {
                 eprintln!("warning: camera_path.png: {e}");
             }
         }
-        v["taught"] = serde_json::json!({
-            "dir": taught.dir.display().to_string(),
-            "robot": taught.robot_name,
-            "camera_from_taught_view_mm": ended.map(|e| e.0),
-            "camera_from_taught_view_deg": ended.map(|e| e.1),
-        });
         let path = out.join("summary.json");
         std::fs::write(&path, serde_json::to_string_pretty(&v)?).with_context(|| format!("cannot write {}", path.display()))?;
         eprintln!("{}", clock_line(&summary));

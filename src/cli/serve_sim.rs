@@ -113,10 +113,8 @@ pub fn run(args: Args) -> Result<()> {
         write_camera_info(&scene, args.camera.ideal_camera, p)?;
     }
     if args.ros2 {
-        if args.report.is_some() || args.start != Start::Initial || args.estop_after_s.is_some() {
-            anyhow::bail!(
-                "--report and --start are the arm server's and the emulated UR's, --estop-after-s the arm server's; --ros2 serves the scene's initial view"
-            );
+        if args.estop_after_s.is_some() {
+            anyhow::bail!("--estop-after-s is the arm server's; on ROS 2 the arm stops when its commands do");
         }
         return ros2(&scene, &args);
     }
@@ -250,6 +248,7 @@ fn ros2(scene: &Scene, args: &Args) -> Result<()> {
         supersample: args.camera.supersample,
         duration: secs("duration-s", args.duration_s.unwrap_or(86_400.0))?,
         camera_stops_after: args.camera_stops_after_s.map(|v| secs("camera-stops-after-s", v)).transpose()?,
+        start: args.start,
     };
     eprintln!(
         "serving {} on ROS 2 (domain {}, interfaces {}): {} and {} published, joint velocities from {}; Ctrl-C stops",
@@ -275,6 +274,9 @@ fn ros2(scene: &Scene, args: &Args) -> Result<()> {
         println!("serve-sim ros2: camera stopped; zero velocity received {:.1} ms after the last image", s * 1e3);
     } else if cfg.camera_stops_after.is_some() {
         println!("serve-sim ros2: camera stopped; no zero velocity received after it");
+    }
+    if let (Some(path), Some(truth)) = (&args.report, &r.truth) {
+        truth.write(path)?;
     }
     Ok(())
 }

@@ -5,11 +5,16 @@
 //! disagreeing file is one line naming it.
 
 use anyhow::{Context, Result, bail};
-use moment_servo_core::estimator::NetFile;
+use moment_servo_core::estimator::{NetFile, NnTilt};
 use moment_servo_core::robot::Robot;
+use moment_servo_core::servo::Step;
+use moment_servo_core::servo::log::Summary;
+use moment_servo_core::servo::{Method, Servo, ServoConfig, TiltEstimator};
+use moment_servo_core::source::MomentSource;
 use moment_servo_core::target::Target;
 use moment_servo_vision::calib::Calibration;
 use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector6};
+use serde_json::Value;
 use std::path::{Path, PathBuf};
 
 /// The shipped tasks' gain K of u = -K J^-1 (s - s*) (scenes/task1.toml).
@@ -190,6 +195,68 @@ impl Taught {
     pub fn b_t_cd(&self) -> Option<Isometry3<f64>> {
         self.q_taught.as_ref().map(|q| self.robot.fk(&nalgebra::DVector::from_column_slice(q)))
     }
+
+    /// The cell's name: the folder's.
+    pub fn name(&self) -> String {
+        self.dir.file_name().map_or_else(|| self.dir.display().to_string(), |n| n.to_string_lossy().into_owned())
+    }
+
+    /// The tilt network `method` reads, if it reads one.
+    pub fn estimator(&self, method: Method) -> Result<Option<NnTilt>> {
+        match (&self.net, method.needs_estimator()) {
+            (Some(n), true) => Ok(Some(NnTilt::new(n.clone()).with_context(|| self.dir.join("net.json").display().to_string())?)),
+            _ => Ok(None),
+        }
+    }
+
+    /// The servo of the taught cell: `method` at the shipped gain and
+    /// period at Z_d, on the taught outline at cd_T_o, and s* the taught
+    /// features (its tilt pair scaled as the method's features are).
+    pub fn servo<'a>(&'a self, method: Method, est: Option<&'a NnTilt>, source: &'a dyn MomentSource) -> Result<Servo<'a>> {
+        let cfg = ServoConfig::new(method, GAIN, PERIOD_S, self.z_d, &self.target);
+        let mut servo = Servo::new(cfg, &self.target, source, est.map(|e| e as &dyn TiltEstimator), &self.cd_t_o)
+            .with_context(|| format!("{}: the taught view", self.dir.display()))?;
+        let mut s_star = self.s_star;
+        s_star[3] *= servo.config.cx;
+        s_star[4] *= servo.config.cy;
+        servo.set_desired(s_star, s_star[2]);
+        Ok(servo)
+    }
+
+    /// The run's summary as a taught cell writes it: the figures that need
+    /// the object's pose null, the path against the taught camera b_T_cd
+    /// (cd_T_c = b_T_cd^-1 b_T_c at the end), and the cell's folder and arm.
+    /// Also the camera's end from the taught view by the joints (mm, deg).
+    pub fn summary_json(&self, summary: &Summary, steps: &[Step], b_t_c: &Isometry3<f64>) -> Result<(Value, Option<(f64, f64)>)> {
+        let b_t_cd = self.b_t_cd();
+        let mut v = serde_json::to_value(summary)?;
+        for k in ["max_beta_error_deg", "max_gamma_error_deg", "max_depth_error_m", "straight_distance_m", "path_ratio"] {
+            v[k] = Value::Null;
+        }
+        let ended = b_t_cd.map(|cd| {
+            let cd_t_c = cd.inverse() * b_t_c;
+            (cd_t_c.translation.vector.norm() * 1e3, cd_t_c.rotation.angle().to_degrees())
+        });
+        if let (Some(cd), Some(first)) = (b_t_cd, steps.first()) {
+            let straight = (cd.translation.vector - first.b_t_c.translation.vector).norm();
+            v["straight_distance_m"] = serde_json::json!(straight);
+            v["path_ratio"] = serde_json::json!(if straight > 0.0 { summary.path_length_m / straight } else { f64::NAN });
+        }
+        v["taught"] = serde_json::json!({
+            "dir": self.dir.display().to_string(),
+            "robot": self.robot_name,
+            "camera_from_taught_view_mm": ended.map(|e| e.0),
+            "camera_from_taught_view_deg": ended.map(|e| e.1),
+        });
+        Ok((v, ended))
+    }
+}
+
+/// The object's pose where no truth is known: NaN throughout, so that the
+/// log's truth columns stay empty.
+pub fn unknown_pose() -> Isometry3<f64> {
+    let nan = f64::NAN;
+    Isometry3::from_parts(Translation3::new(nan, nan, nan), UnitQuaternion::new_unchecked(nalgebra::Quaternion::new(nan, nan, nan, nan)))
 }
 
 /// Each file manifest.json lists is present with its digest (where there is

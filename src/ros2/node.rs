@@ -344,7 +344,9 @@ impl StepSink for Outputs<'_> {
         self.features.publish(run_msgs::features(names, &s.s.into(), &s.s_star.into())).map_err(|x| e(&x))?;
         self.error.publish(Float64MultiArray::labelled(&names.join(" "), s.e.iter().copied().collect())).map_err(|x| e(&x))?;
         self.estimate.publish(run_msgs::estimate(s.beta_est, s.gamma_est, s.z_est, &s.plane_est)).map_err(|x| e(&x))?;
-        self.truth.publish(run_msgs::estimate(s.beta_true, s.gamma_true, s.z_true, &s.plane_true)).map_err(|x| e(&x))?;
+        if self.w_t_o.translation.vector.iter().all(|v| v.is_finite()) {
+            self.truth.publish(run_msgs::estimate(s.beta_true, s.gamma_true, s.z_true, &s.plane_true)).map_err(|x| e(&x))?;
+        }
         if let Some(p) = &self.twist {
             let u: [f64; 6] = s.u.into();
             p.publish(TwistStamped { header: header.clone(), twist: Twist::of(&u) }).map_err(|x| e(&x))?;
