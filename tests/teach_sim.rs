@@ -9,7 +9,8 @@
 //! (`run --backend hardware --taught DIR`): it converges, and the cell's
 //! own report puts the camera within 2 mm and 0.5 deg of the desired view;
 //! a folder without desired.json is refused with exit status 2 before the
-//! arm is reached.
+//! arm is reached. A camera that stops mid-teach is one line, and nothing
+//! is written.
 #![cfg(feature = "hardware")]
 
 mod support;
@@ -238,6 +239,32 @@ fn teach_learns_task1_s_star_from_the_served_desired_view_and_refuses_bad_input(
     );
     assert!(mm < 2.0 && deg < 0.5, "{r}");
     assert!(to_taught_mm < 2.0, "{summary}");
+    drop(served);
+
+    // A camera that stops mid-teach: one line naming the frame, nothing written.
+    // (every frame leaves 50 ms late, so that 1000 frames take 50 s)
+    let mut served = serve(
+        root,
+        &["task1", "--start", "desired", "--ideal-camera", "--duration-s", "600", "--slow-frame-every", "1", "--slow-frame-ms", "50"],
+    );
+    let stopped = tmp.join("camera-stopped");
+    let child = Command::new(env!("CARGO_BIN_EXE_moment-servo"))
+        .current_dir(root)
+        .args(["teach", "--camera", &served.camera, "--calib", &info_s, "--depth-m", "0.1", "--no-learn", "--frames", "1000"])
+        .args(["--out", &s(&stopped)])
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    std::thread::sleep(std::time::Duration::from_millis(1500));
+    served.child.kill().unwrap();
+    let out = child.wait_with_output().unwrap();
+    let said = String::from_utf8_lossy(&out.stderr).to_string();
+    println!("camera stopped mid-teach: {said}");
+    support::assert_user_text("teach", &said);
+    assert_eq!(out.status.code(), Some(2), "{said}");
+    assert!(said.contains("frame ") && said.contains(&served.camera) && said.lines().count() == 1, "{said}");
+    assert!(!stopped.join("manifest.json").exists() && !stopped.join("outline.poly").exists());
     drop(served);
     let _ = std::fs::remove_dir_all(&tmp);
 }

@@ -75,7 +75,10 @@ fn u64_at(b: &[u8], at: usize) -> u64 {
 /// less its age (t_capture = t_arrival - age), and its capture time in ns on
 /// the server's clock.
 pub fn read_frame(r: &mut impl Read) -> Result<(Frame, u64), CameraError> {
-    let io = |source| CameraError::Io { context: "reading a sim camera frame", source };
+    let io = |source: std::io::Error| match source.kind() {
+        std::io::ErrorKind::UnexpectedEof => CameraError::Io { context: "the camera closed the stream mid-frame (it stopped)", source },
+        _ => CameraError::Io { context: "reading a sim camera frame", source },
+    };
     let mut head = [0u8; HEADER];
     r.read_exact(&mut head).map_err(io)?;
     let arrived = Instant::now();
