@@ -165,7 +165,9 @@ fn ctrl_c_stops_the_node_with_zero_velocity() {
 /// the origin, a camera mount the controller's URDF does not know) taught
 /// at its desired view over the UDP link, its network learnt on a coarse
 /// grid; then `serve-sim --ros2` from the initial view, whose report gives
-/// the camera's true end.
+/// the camera's true end. With MS_CYCLONE_PYTHON (a Python with PyPI's
+/// `cyclonedds`), again with every input the node hears published by
+/// Cyclone DDS and its command read by it.
 #[test]
 fn a_taught_cell_servoed_over_ros2_ends_at_the_desired_view() {
     let dir = sandbox("taught");
@@ -198,5 +200,30 @@ fn a_taught_cell_servoed_over_ros2_ends_at_the_desired_view() {
     assert!(summary["final_pose_error_mm"].is_null() && summary["taught"]["robot"] == "puma260", "{summary}");
     let mcast = counter(&out, "IpExt:", "OutMcastPkts");
     assert_eq!(mcast, 0, "a multicast datagram left a participant");
+    // The same cell with the camera and the velocity controller on the far
+    // side of an Eclipse Cyclone DDS participant (PyPI `cyclonedds`, the
+    // DDS under rmw_cyclonedds_cpp): tools/cyclonedds/relay.py republishes
+    // serve-sim's topics on the node's, and the node's command back, in a
+    // namespace of its own (tools/cyclonedds/run_e2e.sh).
+    match std::env::var_os("MS_CYCLONE_PYTHON") {
+        Some(py) => {
+            let r = Command::new("sh")
+                .arg(root.join("tools/cyclonedds/run_e2e.sh"))
+                .env("MS_BIN", bin())
+                .env("MS_TAUGHT", dir.join("cell"))
+                .env("MS_SCENE", root.join("tests/cells/unmodelled.toml"))
+                .env("MS_CYCLONE_PYTHON", py)
+                .env("MS_OUT", dir.join("cyclone"))
+                .current_dir(root)
+                .output()
+                .unwrap();
+            let text = String::from_utf8_lossy(&r.stdout);
+            println!("through Cyclone DDS:\n{text}");
+            assert!(r.status.success(), "through Cyclone DDS:\n{text}{}", String::from_utf8_lossy(&r.stderr));
+            assert!(text.contains("run_e2e: PASS"), "{text}");
+        }
+        None if std::env::var_os("MS_REQUIRE_CYCLONE").is_some() => panic!("MS_REQUIRE_CYCLONE is set and MS_CYCLONE_PYTHON is not"),
+        None => println!("not through Cyclone DDS: MS_CYCLONE_PYTHON names no Python with `cyclonedds`"),
+    }
     std::fs::remove_dir_all(&dir).unwrap();
 }
