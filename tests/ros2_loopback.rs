@@ -163,8 +163,9 @@ fn ctrl_c_stops_the_node_with_zero_velocity() {
 /// A cell taught, then servoed over ROS 2 from the taught folder alone
 /// (`ros2 --taught`): tests/cells/unmodelled.toml (a generated outline off
 /// the origin, a camera mount the controller's URDF does not know) taught
-/// at its desired view over the UDP link, its network learnt on a coarse
-/// grid; then `serve-sim --ros2` from the initial view, whose report gives
+/// at its desired view on ROS 2 (`teach --camera ros2:///camera/image_raw
+/// --arm ros2:///joint_states`: the images, the CameraInfo for the
+/// calibration, the joint states), its network learnt on a coarse grid; then `serve-sim --ros2` from the initial view, whose report gives
 /// the camera's true end. With MS_CYCLONE_PYTHON (a Python with PyPI's
 /// `cyclonedds`), again with every input the node hears published by
 /// Cyclone DDS and its command read by it.
@@ -177,10 +178,9 @@ fn a_taught_cell_servoed_over_ros2_ends_at_the_desired_view() {
     let scene = root.join("tests/cells/unmodelled.toml");
     let scene = scene.display();
     let script = format!(
-        "{b} serve-sim {scene} --start desired --camera-info ci.yaml --duration-s 300 > t.out 2> t.err & T=$!; \
-         for i in $(seq 1 300); do grep -q '^camera ' t.out && break; sleep 0.1; done; \
-         ARM=$(sed -n 's/^arm //p' t.out); CAM=$(sed -n 's/^camera //p' t.out); \
-         {b} teach --camera $CAM --calib ci.yaml --depth-m 0.1 --arm $ARM --robot puma260 --range-deg 40 --step-deg 5 --time-limit-s 120 --out cell > teach.out 2> teach.err; \
+        "{b} serve-sim {scene} --ros2 --start desired --image-qos reliable --duration-s 300 > t.out 2> t.err & T=$!; \
+         {b} teach --camera ros2:///camera/image_raw --arm ros2:///joint_states --robot puma260 --depth-m 0.1 \
+           --range-deg 40 --step-deg 5 --time-limit-s 120 --out cell > teach.out 2> teach.err; \
          kill -INT $T; wait $T || true; \
          {b} serve-sim {scene} --ros2 --image-qos reliable --report report.json --duration-s 200 > sim.out 2> sim.err & SIM=$!; \
          {b} ros2 --taught cell --robot puma260 --image-qos reliable --image-timeout-ms 1000 --joint-timeout-ms 1000 --max-time-s 90 --out run > node.out 2> node.err || true; \
@@ -191,6 +191,11 @@ fn a_taught_cell_servoed_over_ros2_ends_at_the_desired_view() {
     let node: String = out.lines().filter(|l| l.starts_with("ros2:")).collect::<Vec<_>>().join("\n");
     assert!(node.contains("ros2: converged") && node.contains("no truth"), "the node did not converge:\n{out}");
     assert!(out.contains("no truth: the object's pose is not known"), "{out}");
+    assert!(out.contains("taught: ") && out.contains("learn: "), "teach did not finish:\n{out}");
+    let poly = std::fs::read_to_string(dir.join("cell/outline.poly")).unwrap();
+    assert!(poly.contains("calibration its CameraInfo"), "{poly}");
+    let info = std::fs::read_to_string(dir.join("cell/camera_info.yaml")).unwrap();
+    assert!(info.contains("image_width: 656") && info.contains("1081.08"), "{info}");
     support::assert_user_text("ros2 --taught", &std::fs::read_to_string(dir.join("node.err")).unwrap_or_default());
     let r: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(dir.join("report.json")).unwrap()).unwrap();
     let (mm, deg) = (r["final_pose_error_mm"].as_f64().unwrap(), r["final_pose_error_deg"].as_f64().unwrap());

@@ -123,7 +123,7 @@ pub fn run(_: Args) -> Result<()> {
 }
 
 #[cfg(feature = "ros2")]
-pub use node::run;
+pub use node::{intrinsics_of, run};
 
 #[cfg(feature = "ros2")]
 mod node {
@@ -188,7 +188,7 @@ mod node {
             }
             std::thread::sleep(crate::ros2::node::POLL);
         }
-        bail!("no {what} within {timeout:?}")
+        bail!("no {what} within {:.1} s", timeout.as_secs_f64())
     }
 
     fn ms_stats(mut v: Vec<f64>) -> Option<(f64, f64, f64)> {

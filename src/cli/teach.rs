@@ -12,12 +12,14 @@ use std::path::PathBuf;
 #[derive(clap::Args)]
 #[cfg_attr(not(feature = "hardware"), allow(dead_code))]
 pub struct Args {
-    /// The camera: aravis://[DEVICE], v4l2:///dev/videoN or sim://HOST:PORT.
+    /// The camera: aravis://[DEVICE], v4l2:///dev/videoN, sim://HOST:PORT, or
+    /// (feature `ros2`) ros2:///IMAGE/TOPIC, its CameraInfo on the topic beside it.
     #[arg(long, value_name = "URI")]
     camera: String,
-    /// The camera's calibration: a ROS camera_info YAML or an OpenCV FileStorage (YAML, XML).
+    /// The camera's calibration: a ROS camera_info YAML or an OpenCV
+    /// FileStorage (YAML, XML). A ros2:// camera without it reads its CameraInfo.
     #[arg(long, value_name = "FILE")]
-    calib: PathBuf,
+    calib: Option<PathBuf>,
     /// Z_d: the measured depth of the object's plane at the desired view, metres.
     #[arg(long, value_name = "Z_D")]
     depth_m: f64,
@@ -32,8 +34,9 @@ pub struct Args {
     /// The object: the component nearest this pixel (default: nearest the image centre).
     #[arg(long, value_name = "U,V", value_delimiter = ',')]
     pick: Option<Vec<f64>>,
-    /// The arm server, udp://HOST:PORT: its joints are read before and after
-    /// the frames (a moving arm is refused) and kept in joints.json.
+    /// The arm server, udp://HOST:PORT, or (feature `ros2`) its
+    /// ros2:///joint_states topic: its joints are read before and after the
+    /// frames (a moving arm is refused) and kept in joints.json.
     #[arg(long, value_name = "udp://HOST:PORT", requires = "robot")]
     arm: Option<String>,
     /// With --arm: the arm's key file (64 hex digits, mode 0600). Without it, only an arm on loopback.
@@ -60,6 +63,8 @@ pub struct Args {
     /// Wall-clock budget of the training, seconds.
     #[arg(long, default_value_t = 600.0)]
     time_limit_s: f64,
+    #[command(flatten)]
+    dds: super::ros2::DdsArgs,
 }
 
 #[cfg(not(feature = "hardware"))]
@@ -115,7 +120,15 @@ mod imp {
             Some(p) => bail!("--pick takes one pixel, U,V, got {} numbers", p.len()),
         };
         super::super::args::out_new_dir(&args.out, "--out")?;
-        let calib = Calibration::from_file(&args.calib).with_context(|| format!("--calib {}", args.calib.display()))?;
+        // A ROS 2 camera or arm: one participant for both.
+        let mut ros = ros_cell(&args)?;
+        let (calib, calib_shown) = match &args.calib {
+            Some(p) => (Calibration::from_file(p).with_context(|| format!("--calib {}", p.display()))?, p.display().to_string()),
+            None => match ros.as_mut() {
+                Some(r) => r.calibration()?,
+                None => bail!("--calib FILE: the camera's calibration (a ros2:// camera reads its CameraInfo instead)"),
+            },
+        };
         let cam = calib.intrinsics;
         let given_net = match &args.net {
             Some(p) => {
@@ -126,12 +139,15 @@ mod imp {
             None => None,
         };
         // The arm, read before the frames.
-        let arm = match &args.arm {
-            Some(uri) => Some(connect_arm(uri, &args)?),
+        let mut arm = match &args.arm {
+            Some(uri) => Some(connect_arm(uri, &args, ros.as_mut())?),
             None => None,
         };
-        let before = arm.as_ref().map(|(a, _)| read_joints(a, 0)).transpose()?;
-        let mut camera = open_camera(&args.camera).with_context(|| format!("opening the camera {}", args.camera))?;
+        let before = arm.as_mut().map(|(a, _)| a.read(0)).transpose()?;
+        let mut camera = match ros.as_mut().and_then(|r| r.take_camera()) {
+            Some(c) => c,
+            None => open_camera(&args.camera).with_context(|| format!("opening the camera {}", args.camera))?,
+        };
         let mut frames: Vec<Frame> = Vec::with_capacity(args.frames);
         for k in 0..args.frames {
             let f = camera.frame().with_context(|| format!("frame {k} of {}", args.camera))?;
@@ -140,7 +156,7 @@ mod imp {
                     "the camera gives {} x {} frames, and the calibration {} is for {} x {}: the calibration of another camera or mode",
                     f.width,
                     f.height,
-                    args.calib.display(),
+                    calib_shown,
                     cam.width,
                     cam.height
                 );
@@ -148,9 +164,9 @@ mod imp {
             frames.push(f);
         }
         drop(camera);
-        let joints = match (&arm, &before) {
+        let joints = match (&mut arm, &before) {
             (Some((a, robot)), Some(b)) => {
-                let after = read_joints(a, b.0)?;
+                let after = a.read(b.0)?;
                 let moved = b.1.iter().zip(&after.1).map(|(x, y)| (y - x).abs()).enumerate().max_by(|a, b| a.1.total_cmp(&b.1));
                 if let Some((j, d)) = moved
                     && d > JOINT_TOLERANCE_RAD
@@ -240,20 +256,201 @@ mod imp {
         Ok(())
     }
 
+    /// Where the arm's joints are read from: the keyed link, or a ROS 2
+    /// JointState topic.
+    enum Joints {
+        Udp(UdpArm),
+        #[cfg(feature = "ros2")]
+        Ros(ros::Joints),
+    }
+
+    impl Joints {
+        /// A fresh reading after sequence `after`: its sequence and joints, rad.
+        fn read(&mut self, after: u64) -> Result<(u64, Vec<f64>)> {
+            match self {
+                Joints::Udp(arm) => {
+                    let s = arm.wait_state(after, Duration::from_secs(2)).context("waiting for the arm's state")?;
+                    Ok((s.sequence, s.q_rad))
+                }
+                #[cfg(feature = "ros2")]
+                Joints::Ros(j) => j.read(after),
+            }
+        }
+    }
+
     /// Connects to the arm at `uri` (the joint count of `--robot`).
-    fn connect_arm(uri: &str, args: &Args) -> Result<(UdpArm, String)> {
+    fn connect_arm(uri: &str, args: &Args, ros: Option<&mut RosCell>) -> Result<(Joints, String)> {
         let robot_spec = args.robot.as_deref().context("--arm needs --robot")?;
         let (name, robot) = super::super::taught::open_robot(robot_spec)?;
+        if uri.starts_with("ros2://") {
+            #[cfg(feature = "ros2")]
+            if let Some(r) = ros {
+                return Ok((Joints::Ros(r.joints(uri, &robot)?), name));
+            }
+            let _ = ros;
+            bail!("--arm {uri}: a ROS 2 arm needs the feature `ros2` (cargo build --release --features ros2)");
+        }
         let addr = super::super::arm_link::parse_uri(uri, "--arm")?;
         let key = super::super::arm_link::key(args.key.as_deref())?;
         let udp = super::super::arm_link::connect(UdpArmConfig { key, ..UdpArmConfig::new(addr, robot.dof()) })?;
-        Ok((udp, name))
+        Ok((Joints::Udp(udp), name))
     }
 
-    /// A fresh state of the arm after sequence `after`: its sequence and joints, rad.
-    fn read_joints(arm: &UdpArm, after: u64) -> Result<(u64, Vec<f64>)> {
-        let s = arm.wait_state(after, Duration::from_secs(2)).context("waiting for the arm's state")?;
-        Ok((s.sequence, s.q_rad))
+    #[cfg(feature = "ros2")]
+    use ros::RosCell;
+
+    /// The ROS 2 participant of a ros2:// camera or arm, if either is one.
+    #[cfg(feature = "ros2")]
+    fn ros_cell(args: &Args) -> Result<Option<RosCell>> {
+        let any = args.camera.starts_with("ros2://") || args.arm.as_deref().is_some_and(|a| a.starts_with("ros2://"));
+        if !any {
+            return Ok(None);
+        }
+        Ok(Some(RosCell::open(&args.camera, &args.dds)?))
+    }
+
+    #[cfg(not(feature = "ros2"))]
+    enum RosCell {}
+
+    #[cfg(not(feature = "ros2"))]
+    impl RosCell {
+        fn calibration(&mut self) -> Result<(Calibration, String)> {
+            match *self {}
+        }
+        fn take_camera(&mut self) -> Option<Box<dyn moment_servo_arm::Camera>> {
+            match *self {}
+        }
+    }
+
+    #[cfg(not(feature = "ros2"))]
+    fn ros_cell(args: &Args) -> Result<Option<RosCell>> {
+        if args.camera.starts_with("ros2://") || args.arm.as_deref().is_some_and(|a| a.starts_with("ros2://")) {
+            bail!("a ros2:// camera or arm needs the feature `ros2` (cargo build --release --features ros2)");
+        }
+        Ok(None)
+    }
+
+    /// A ROS 2 camera (`ros2:///IMAGE/TOPIC`: its images, and its
+    /// CameraInfo on the topic beside it) and joint states
+    /// (`ros2:///joint_states`, read by the joint names of the arm's model).
+    #[cfg(feature = "ros2")]
+    mod ros {
+        use anyhow::{Context, Result, bail};
+        use moment_servo_arm::Camera;
+        use moment_servo_core::robot::Robot;
+        use moment_servo_vision::calib::Calibration;
+        use ros2_client::{Node, Subscription};
+        use std::sync::Arc;
+        use std::sync::atomic::AtomicBool;
+        use std::time::{Duration, Instant};
+
+        use crate::ros2::dds::{self, Network};
+        use crate::ros2::msg::{CameraInfo, Image, JointState};
+        use crate::ros2::node::{Counters, POLL, RosArm, RosCamera};
+
+        /// How long the first CameraInfo, image or joint state may take.
+        const FIRST: Duration = Duration::from_secs(10);
+
+        pub struct RosCell {
+            node: Node,
+            net: Network,
+            camera: Option<Box<dyn Camera>>,
+            info: Option<(String, Subscription<CameraInfo>)>,
+        }
+
+        /// The topic of `ros2:///a/b`: `/a/b`.
+        fn topic(uri: &str) -> Result<String> {
+            match uri.strip_prefix("ros2://") {
+                Some(t) if t.starts_with('/') && t.len() > 1 => Ok(t.to_string()),
+                _ => bail!("`{uri}`: expected ros2:///TOPIC (a ROS 2 topic name after ros2://)"),
+            }
+        }
+
+        impl RosCell {
+            /// The participant, on `dds`'s domain and interfaces; the camera's
+            /// subscriptions where `camera` is a ros2:// URI.
+            pub fn open(camera: &str, dds_args: &crate::cli::ros2::DdsArgs) -> Result<Self> {
+                let net = Network { domain_id: dds_args.domain_id, only: dds_args.interfaces.clone() };
+                let mut node = dds::node("moment_servo_teach", &net)?;
+                let (cam, info) = if camera.starts_with("ros2://") {
+                    let images = topic(camera)?;
+                    let info_topic = match images.rfind('/') {
+                        Some(0) | None => "/camera_info".to_string(),
+                        Some(k) => format!("{}/camera_info", &images[..k]),
+                    };
+                    let sub = dds::subscription::<Image>(&mut node, &images, dds::sensor_data())?;
+                    let info = dds::subscription::<CameraInfo>(&mut node, &info_topic, dds::reliable())?;
+                    let c = RosCamera::new(sub, FIRST, Arc::new(AtomicBool::new(false)), Arc::new(Counters::default()));
+                    (Some(Box::new(c) as Box<dyn Camera>), Some((info_topic, info)))
+                } else {
+                    (None, None)
+                };
+                Ok(Self { node, net, camera: cam, info })
+            }
+
+            /// The ros2:// camera, once.
+            pub fn take_camera(&mut self) -> Option<Box<dyn Camera>> {
+                self.camera.take()
+            }
+
+            /// The camera's calibration from its CameraInfo (the first that comes).
+            pub fn calibration(&mut self) -> Result<(Calibration, String)> {
+                let Some((name, sub)) = &self.info else {
+                    bail!("--calib FILE: the camera's calibration (a ros2:// camera reads its CameraInfo instead)");
+                };
+                let start = Instant::now();
+                while start.elapsed() < FIRST {
+                    if let Some((ci, _)) = sub.take().map_err(|e| anyhow::anyhow!("reading {name}: {e:?}"))? {
+                        let (intrinsics, distortion) = crate::cli::ros2::intrinsics_of(&ci).with_context(|| name.clone())?;
+                        return Ok((Calibration { intrinsics, distortion }, name.clone()));
+                    }
+                    std::thread::sleep(POLL);
+                }
+                bail!(
+                    "no CameraInfo on {name} within {} s (domain {}): give --calib FILE, or start the camera driver",
+                    FIRST.as_secs(),
+                    self.net.domain_id
+                )
+            }
+
+            /// The joint states of `uri` for `robot`'s joints.
+            pub fn joints(&mut self, uri: &str, robot: &Robot) -> Result<Joints> {
+                let t = topic(uri)?;
+                let sub = dds::subscription::<JointState>(&mut self.node, &t, dds::reliable())?;
+                Ok(Joints { topic: t, sub, names: robot.joint_names().iter().map(|n| n.to_string()).collect(), sequence: 0 })
+            }
+        }
+
+        /// A JointState topic as joint readings.
+        pub struct Joints {
+            topic: String,
+            sub: Subscription<JointState>,
+            names: Vec<String>,
+            sequence: u64,
+        }
+
+        impl Joints {
+            /// The newest JointState that came after reading `after` (its
+            /// sequence counts the messages taken), in the model's joint order.
+            pub fn read(&mut self, after: u64) -> Result<(u64, Vec<f64>)> {
+                let start = Instant::now();
+                let mut newest = None;
+                while start.elapsed() < FIRST {
+                    while let Some((js, _)) = self.sub.take().map_err(|e| anyhow::anyhow!("reading {}: {e:?}", self.topic))? {
+                        self.sequence += 1;
+                        newest = Some(js);
+                    }
+                    if let Some(js) = newest.take()
+                        && self.sequence > after
+                    {
+                        let (q, _) = RosArm::reorder(&self.names, &js).map_err(|e| anyhow::anyhow!("{}: {e}", self.topic))?;
+                        return Ok((self.sequence, q));
+                    }
+                    std::thread::sleep(POLL);
+                }
+                bail!("no joint state on {} within {} s", self.topic, FIRST.as_secs())
+            }
+        }
     }
 
     /// Refuses a frame in which another candidate lies nearly as far from
@@ -297,7 +494,7 @@ mod imp {
              # simplified within {} px: {} vertices, area {:.6e} m^2.\n",
             env!("CARGO_PKG_VERSION"),
             args.camera,
-            args.calib.display(),
+            args.calib.as_ref().map_or_else(|| "its CameraInfo".to_string(), |p| p.display().to_string()),
             args.depth_m,
             args.frames,
             SIMPLIFY_PX,
@@ -489,7 +686,7 @@ mod imp {
             "command": std::env::args().collect::<Vec<_>>(),
             "arguments": {
                 "camera": args.camera,
-                "calib": args.calib.display().to_string(),
+                "calib": args.calib.as_ref().map_or_else(|| format!("{} (CameraInfo)", args.camera), |p| p.display().to_string()),
                 "depth_m": args.depth_m,
                 "frames": args.frames,
                 "pick": args.pick,
