@@ -261,7 +261,7 @@ mod imp {
     enum Joints {
         Udp(UdpArm),
         #[cfg(feature = "ros2")]
-        Ros(ros::Joints),
+        Ros(Box<ros::Joints>),
     }
 
     impl Joints {
@@ -285,7 +285,7 @@ mod imp {
         if uri.starts_with("ros2://") {
             #[cfg(feature = "ros2")]
             if let Some(r) = ros {
-                return Ok((Joints::Ros(r.joints(uri, &robot)?), name));
+                return Ok((Joints::Ros(Box::new(r.joints(uri, &robot)?)), name));
             }
             let _ = ros;
             bail!("--arm {uri}: a ROS 2 arm needs the feature `ros2` (cargo build --release --features ros2)");
