@@ -259,7 +259,7 @@ mod imp {
     /// Where the arm's joints are read from: the keyed link, or a ROS 2
     /// JointState topic.
     enum Joints {
-        Udp(UdpArm),
+        Udp(Box<UdpArm>),
         #[cfg(feature = "ros2")]
         Ros(Box<ros::Joints>),
     }
@@ -293,7 +293,7 @@ mod imp {
         let addr = super::super::arm_link::parse_uri(uri, "--arm")?;
         let key = super::super::arm_link::key(args.key.as_deref())?;
         let udp = super::super::arm_link::connect(UdpArmConfig { key, ..UdpArmConfig::new(addr, robot.dof()) })?;
-        Ok((Joints::Udp(udp), name))
+        Ok((Joints::Udp(Box::new(udp)), name))
     }
 
     #[cfg(feature = "ros2")]
