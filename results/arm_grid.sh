@@ -39,12 +39,12 @@ for _ in $(seq 1 600); do
   [ -n "$ARM" ] && [ -n "$CAMERA" ] && break
   sleep 0.1
 done
-"$BIN" teach --camera "$CAMERA" --calib "$OUT/camera_info.yaml" --depth-m 0.1 --arm "$ARM" --robot ur5e --no-learn --out "$OUT/cell"
+"$BIN" teach --camera "$CAMERA" --calib "$OUT/camera_info.yaml" --depth-m 0.1 --arm "$ARM" --robot ur5e --no-learn --out "$OUT/cell" >/dev/null
 t0=$(date +%s)
 "$BIN" grid --backend hardware --taught "$OUT/cell" --robot ur5e --arm "$ARM" --camera "$CAMERA" \
   --range-deg "$RANGE" --step-deg "$STEP" --speed-fraction 0.2 --settle-s 0.1 --out "$OUT/arm.csv"
 t1=$(date +%s)
-"$BIN" grid --target star --range-deg "$RANGE" --step-deg "$STEP" --out "$OUT/rendered.csv"
+"$BIN" grid --target star --range-deg "$RANGE" --step-deg "$STEP" --out "$OUT/rendered.csv" 2>/dev/null
 python3 - "$OUT" "$((t1 - t0))" <<'PY'
 import csv, sys
 out, secs = sys.argv[1], sys.argv[2]
@@ -66,4 +66,8 @@ for b in betas:
     dg = max(abs(float(by_node[(b, float(arm[i]["gamma_deg"]))]["gamma_joints_deg"]) - float(arm[i]["gamma_deg"])) for i in idx)
     dc = [max(abs(float(arm[i][c]) - float(ren[i][c])) / span[c] for i in idx) for c in inv]
     print(f"| {b:+.0f} | {db:.4f} | {dg:.4f} | " + " | ".join(f"{d:.4f}" for d in dc) + " |")
+    if b == 0:
+        rest = [i for i in idx if float(arm[i]["gamma_deg"]) != 0]
+        dc = [max(abs(float(arm[i][c]) - float(ren[i][c])) / span[c] for i in rest) for c in inv]
+        print("| +0 without (0, 0) | | | " + " | ".join(f"{d:.4f}" for d in dc) + " |")
 PY

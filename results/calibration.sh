@@ -54,11 +54,14 @@ def calib(name, f=1.0, dc=0.0):
     p[0] *= f; p[5] *= f; p[2] += dc
     open(f"{out}/{name}.yaml", "w").write(yaml.safe_dump(d, default_flow_style=None, sort_keys=False))
 calib("focal", f=1.02); calib("principal", dc=5.0); calib("both", f=1.02, dc=5.0)
+calib("focal10", f=1.10); calib("principal25", dc=25.0)
 urdf = open("robots/puma260.urdf").read()
 old = '<origin xyz="0 0 0.105" rpy="0 0 0"/>'
 assert urdf.count(old) == 1
 # 5 mm across the optical axis, 3 deg about the mount's x axis.
 open(f"{out}/mount.urdf", "w").write(urdf.replace(old, '<origin xyz="0.003 0.004 0.105" rpy="0.05235987756 0 0"/>'))
+# Four times as far: 20 mm, 12 deg.
+open(f"{out}/mount4.urdf", "w").write(urdf.replace(old, '<origin xyz="0.012 0.016 0.105" rpy="0.20943951024 0 0"/>'))
 PY
 
 # case NAME CALIB DEPTH ROBOT: one row.
@@ -81,6 +84,8 @@ d, name, ok = sys.argv[1], sys.argv[2], sys.argv[3] == "1"
 r = json.load(open(f"{d}/report.json"))
 s = json.load(open(f"{d}/run/summary.json")) if ok else {}
 outcome = s.get("outcome", "refused")
+if outcome != "converged" and s.get("reason"):
+    outcome = f"{outcome} ({s['reason'].replace('_', ' ')})"
 t, steps = s.get("time_s"), s.get("steps")
 fmt = lambda v, f: f.format(v) if isinstance(v, (int, float)) else "-"
 print(f"| {name} | {outcome} | {fmt(t, '{:.2f}')} | {fmt(steps, '{}')} | {r['final_pose_error_mm']:.3f} | {r['final_pose_error_deg']:.3f} |")
@@ -92,4 +97,12 @@ case_ "focal length +2 %" "$OUT/focal.yaml" 0.1 puma260
 case_ "principal point +5 px" "$OUT/principal.yaml" 0.1 puma260
 case_ "Z_d +10 %" "$OUT/true.yaml" 0.11 puma260
 case_ "all together" "$OUT/both.yaml" 0.11 "$OUT/mount.urdf"
+# Beyond what a calibration leaves: where the errors start to tell.
+case_ "camera mount 20 mm, 12 deg" "$OUT/true.yaml" 0.1 "$OUT/mount4.urdf"
+case_ "focal length +10 %" "$OUT/focal10.yaml" 0.1 puma260
+case_ "principal point +25 px" "$OUT/principal25.yaml" 0.1 puma260
+case_ "Z_d +50 %" "$OUT/true.yaml" 0.15 puma260
+case_ "Z_d -30 %" "$OUT/true.yaml" 0.07 puma260
+echo "| error (the controller's belief against the truth) | outcome | time (s) | steps | final error (mm) | final error (deg) |"
+echo "|---|---|---:|---:|---:|---:|"
 cat "$OUT/rows.md"

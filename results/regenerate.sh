@@ -1,12 +1,14 @@
 #!/usr/bin/env bash
 # Regenerates the measured tables of results/ from the real commands.
 #
-#   results/regenerate.sh [--quick] [--cargo] [--visp VISP_SERVO] [--out DIR]
+#   results/regenerate.sh [--quick] [--cargo] [--visp VISP_SERVO] [--hardware] [--out DIR]
 #
 #   --quick        tiny sizes (a few starts, one task), for a smoke test of this
 #                  script in minutes; writes into target/results-quick unless --out
 #   --cargo        also the tables of tests, examples and benches (cargo builds them)
 #   --visp BIN     also parity.md, with ViSP's servo (tools/visp-golden/README.md)
+#   --hardware     also taught.md, a taught cell against serve-sim (the binary
+#                  built with --features hardware)
 #   --out DIR      where the .md files go (default results/, or target/results-quick)
 #
 # shapes.md learns and sweeps 20 generated outlines (2, tiny, with --quick);
@@ -22,12 +24,13 @@ set -euo pipefail
 root=$(cd "$(dirname "$0")/.." && pwd)
 cd "$root"
 
-quick=0 cargo=0 visp="" out=""
+quick=0 cargo=0 visp="" out="" hardware=0
 while [[ $# -gt 0 ]]; do
   case $1 in
     --quick) quick=1 ;;
     --cargo) cargo=1 ;;
     --visp) visp=$2; shift ;;
+    --hardware) hardware=1 ;;
     --out) out=$2; shift ;;
     -h|--help) sed -n '2,18p' "$0"; exit 0 ;;
     *) echo "regenerate.sh: unknown argument $1" >&2; exit 2 ;;
@@ -464,5 +467,9 @@ if [[ -n $visp ]]; then
     text
   done
   finish
+fi
+# ---- taught.md, a taught cell --------------------------------------------------
+if [[ $hardware == 1 ]]; then
+  results/taught.sh --bin "$bin" --out "$out" $([[ $quick == 1 ]] && echo --quick)
 fi
 echo "regenerate.sh: done; the log of every command is in the files' command blocks"
