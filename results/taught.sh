@@ -52,7 +52,7 @@ t2=$(date +%s)
   echo
   cat "$work/calibration.md"
   echo
-  echo "The servo converges to the features taught, which were measured through the same wrong calibration, so within a calibration's errors the end is the taught view's to a few hundredths of a millimetre: the errors change the path and the time (Z_d 30 % short: 25 s against 16 s, the interaction matrix's depth being off). The 20 mm, 12 deg mount error fails differently: the first steps turn the camera the wrong way and Task 1's initial view, 30 px from the image's edge, loses the target."
+  echo "The servo converges to the features taught, which were measured through the same wrong calibration, so within a calibration's errors the end is the taught view's to a few hundredths of a millimetre: the errors change the path and the time (most where Z_d is short, the interaction matrix's depth then too small). A mount four times the first one's error fails otherwise: the first steps turn the camera the wrong way, and Task 1's initial view, its target near the image's edge, loses it."
   echo
   echo "Where the numbers come from: the intrinsics and distortion from ROS camera_calibration or OpenCV's calibrateCamera (\`teach --calib\` reads their camera_info YAML or FileStorage); the hand-eye transform from easy_handeye2, MoveIt's hand-eye calibration or ViSP's vpHandEyeCalibration, into the URDF's \`camera_mount\` joint; Z_d measured at the desired view."
   echo
