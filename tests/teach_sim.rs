@@ -202,7 +202,7 @@ fn teach_learns_task1_s_star_from_the_served_desired_view_and_refuses_bad_input(
     let scaled: String = poly
         .lines()
         .map(|l| match l.split_whitespace().map(|x| x.parse::<f64>()).collect::<Result<Vec<_>, _>>() {
-            Ok(v) if v.len() == 2 => format!("{} {}\n", v[0] * 1.01, v[1]),
+            Ok(v) if v.len() == 2 => format!("{} {}\n", v[0] * 1.1, v[1]),
             _ => format!("{l}\n"),
         })
         .collect();

@@ -21,8 +21,10 @@ use std::path::{Path, PathBuf};
 pub const GAIN: f64 = 0.6;
 /// The shipped tasks' control period, seconds (scenes/task1.toml).
 pub const PERIOD_S: f64 = 0.05;
-/// How far a vertex of net.json's outline may lie from outline.poly's, metres.
-const OUTLINE_TOLERANCE_M: f64 = 1e-6;
+/// How far net.json's outline may lie from outline.poly's, as a fraction
+/// of the taught outline's radius (its farthest vertex from the centroid):
+/// a network learnt on the object's drawing fits a traced outline within it.
+const OUTLINE_TOLERANCE: f64 = 0.02;
 /// How far the taught area a* may be from the outline's A_o / Z_d^2, relative.
 const AREA_TOLERANCE: f64 = 0.05;
 
@@ -63,20 +65,34 @@ pub fn open_robot(spec: &Path) -> Result<(String, Robot)> {
     Ok((name, Robot::new(model, &camera_link)?))
 }
 
-/// How far the network's outline `o` lies from the taught one `mine` (both
-/// centred on their centroids, vertex for vertex): the largest distance of a
-/// vertex of `o` from the nearest of `mine` turned by the angle that best
-/// aligns them, theta = atan2(sum m_i x o_i, sum m_i . o_i) (`learn` may
-/// store the outline turned about its centroid, its major axis on x).
+/// How far the network's outline `o` lies from the taught one `mine`, both
+/// centred on their centroids: the Hausdorff distance between their
+/// boundaries (each vertex's distance to the other polygon's edges, the
+/// largest either way), at the turn of `mine` about the centroid that
+/// makes it least (`learn` may store the outline turned, its major axis on
+/// x): searched by the degree, then by the fiftieth of one.
 fn outline_distance(mine: &[nalgebra::Point2<f64>], o: &[[f64; 2]]) -> f64 {
-    let (mut cross, mut dot) = (0.0, 0.0);
-    for (m, q) in mine.iter().zip(o) {
-        cross += m.x * q[1] - m.y * q[0];
-        dot += m.x * q[0] + m.y * q[1];
-    }
-    let (sn, cs) = cross.atan2(dot).sin_cos();
-    let turned: Vec<[f64; 2]> = mine.iter().map(|m| [cs * m.x - sn * m.y, sn * m.x + cs * m.y]).collect();
-    o.iter().map(|q| turned.iter().map(|p| (p[0] - q[0]).hypot(p[1] - q[1])).fold(f64::INFINITY, f64::min)).fold(0.0, f64::max)
+    let theirs: Vec<[f64; 2]> = o.to_vec();
+    let mine: Vec<[f64; 2]> = mine.iter().map(|p| [p.x, p.y]).collect();
+    let at = |deg: f64| {
+        let (sn, cs) = deg.to_radians().sin_cos();
+        let turned: Vec<[f64; 2]> = mine.iter().map(|m| [cs * m[0] - sn * m[1], sn * m[0] + cs * m[1]]).collect();
+        one_way(&turned, &theirs).max(one_way(&theirs, &turned))
+    };
+    let best = (0..360).map(f64::from).min_by(|a, b| at(*a).total_cmp(&at(*b))).unwrap_or(0.0);
+    (-50..=50).map(|k| at(best + f64::from(k) / 50.0)).fold(f64::INFINITY, f64::min)
+}
+
+/// The largest distance of a vertex of `a` to the boundary of polygon `b`.
+fn one_way(a: &[[f64; 2]], b: &[[f64; 2]]) -> f64 {
+    let seg = |p: [f64; 2], u: [f64; 2], v: [f64; 2]| {
+        let (dx, dy) = (v[0] - u[0], v[1] - u[1]);
+        let len2 = dx * dx + dy * dy;
+        let t = if len2 > 0.0 { (((p[0] - u[0]) * dx + (p[1] - u[1]) * dy) / len2).clamp(0.0, 1.0) } else { 0.0 };
+        (p[0] - u[0] - t * dx).hypot(p[1] - u[1] - t * dy)
+    };
+    let n = b.len();
+    a.iter().map(|&p| (0..n).map(|i| seg(p, b[i], b[(i + 1) % n])).fold(f64::INFINITY, f64::min)).fold(0.0, f64::max)
 }
 
 /// The centroid of a polygon (Green's theorem: g = (1 / 6A) sum (p_i + p_(i+1)) (p_i x p_(i+1))).
@@ -122,13 +138,14 @@ impl Taught {
         if let Some(o) = net.as_ref().and_then(|n| n.outline.as_ref()) {
             let mine = target.polygon().unwrap_or(&[]);
             let far = outline_distance(mine, o);
-            if o.len() != mine.len() || far > OUTLINE_TOLERANCE_M {
+            let radius = mine.iter().map(|p| p.coords.norm()).fold(0.0, f64::max);
+            if !(far <= OUTLINE_TOLERANCE * radius) {
                 bail!(
-                    "{}: its outline is not outline.poly's ({} and {} vertices, a vertex {:.3} mm from the nearest): the network of another object",
+                    "{}: its outline is not outline.poly's (the boundaries {:.3} mm apart at best, more than {:.0} % of the outline's {:.2} mm radius): the network of another object",
                     shown("net.json"),
-                    o.len(),
-                    mine.len(),
-                    far * 1e3
+                    far * 1e3,
+                    OUTLINE_TOLERANCE * 100.0,
+                    radius * 1e3
                 );
             }
         }
