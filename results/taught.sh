@@ -1,7 +1,9 @@
 #!/usr/bin/env bash
 # results/taught.md: a taught cell against the simulated one (serve-sim):
 # what calibration errors do to it (results/calibration.sh) and the training
-# grid taken on the arm against the rendered one (results/arm_grid.sh).
+# grid taken on the arm against the rendered one (results/arm_grid.sh), and
+# taught s* against the model's through the realistic camera
+# (results/taught_realistic.sh; MS_SHAPES_DIR reuses its networks).
 #
 #   results/taught.sh [--bin PATH] [--out DIR] [--quick]
 #
@@ -35,6 +37,10 @@ bash results/calibration.sh --bin "$bin" --out "$work/calibration" >"$work/calib
 t1=$(date +%s)
 bash results/arm_grid.sh --bin "$bin" --out "$work/arm_grid" --range-deg "$range" >"$work/arm_grid.md"
 t2=$(date +%s)
+seeds=(2 4 6 8)
+[ "$range" = 10 ] && seeds=(6)
+bash results/taught_realistic.sh --bin "$bin" --out "$work/realistic" "${seeds[@]}" >"$work/realistic.md"
+t3=$(date +%s)
 {
   echo "# A taught cell"
   echo
@@ -65,6 +71,16 @@ t2=$(date +%s)
   echo '```'
   echo
   cat "$work/arm_grid.md"
+  echo
+  echo "## The realistic camera: s* taught against s* from the model"
+  echo
+  echo "Generated outlines (\`learn --generate SEED\`) with their networks, each on a Task 1 scene through the realistic camera (the JAI model), from a milder initial view. With the model's s* (\`run SCENE\`: m_x* = m_y* = 0, the rest imaged from the outline) the servo ends where the network reads zero tilt through the camera; the camera's blur adds its own variance to the image's second moments, which networks that weigh them heavily read as a tilt. Taught from the camera's frames (\`teach --net\`, then \`run --backend hardware --taught\`), s* holds that reading, and the servo ends at the view it was taught at. The first column is the network's reading at the desired view, through the camera."
+  echo
+  echo '```sh norun'
+  echo "results/taught_realistic.sh ${seeds[*]}   # ($((t3 - t2)) s; MS_SHAPES_DIR reuses the shapes study's networks)"
+  echo '```'
+  echo
+  cat "$work/realistic.md"
 } >"$f"
 mv "$f" "$out/taught.md"
 echo "wrote $out/taught.md"

@@ -2,9 +2,10 @@
 //! generated outline off the world's origin, turned on the table, and a
 //! camera mounted 5 mm and 2.6 deg from where the controller's URDF puts
 //! it. Each path teaches the cell at its desired view (learning the
-//! outline on a coarse grid, +-40 deg at 5 deg), then servos it from the
-//! scene's initial view from the taught folder alone, and reads the cell's
-//! truth from serve-sim's report:
+//! outline on a coarse grid, +-40 deg at 5 deg), rehearses the run on the
+//! simulated arm (`run --taught DIR --start-joints-deg`), then servos the
+//! cell from the scene's initial view from the taught folder alone, and
+//! reads the cell's truth from serve-sim's report:
 //! - the PUMA 260 over the UDP arm link (`serve-sim`);
 //! - the UR5e through the emulated UR and `serve-arm --driver ur://`.
 #![cfg(feature = "hardware")]
@@ -32,23 +33,30 @@ impl Drop for Kill {
 /// Starts `moment-servo ARGS` and reads its stdout until each of `keys`
 /// (line prefixes) has been seen: the child and the lines' rests.
 fn spawn(root: &Path, args: &[&str], keys: &[&str]) -> (Kill, Vec<String>) {
+    let err = std::env::temp_dir().join(format!("moment-servo-e2e-{}-{}.err", args[0], std::process::id()));
     let mut child = Command::new(env!("CARGO_BIN_EXE_moment-servo"))
         .current_dir(root)
         .args(args)
         .stdout(Stdio::piped())
-        .stderr(Stdio::null())
+        .stderr(std::fs::File::create(&err).unwrap())
         .spawn()
         .unwrap();
     let mut lines = BufReader::new(child.stdout.take().unwrap()).lines();
     let mut found = vec![String::new(); keys.len()];
     while found.iter().any(String::is_empty) {
-        let line = lines.next().unwrap_or_else(|| panic!("{args:?} stopped before printing {keys:?}")).unwrap();
+        let line = lines
+            .next()
+            .unwrap_or_else(|| panic!("{args:?} stopped before printing {keys:?}: {}", std::fs::read_to_string(&err).unwrap_or_default()))
+            .unwrap();
         for (k, key) in keys.iter().enumerate() {
             if let Some(rest) = line.strip_prefix(key) {
                 found[k] = rest.split_whitespace().next().unwrap_or_default().to_string();
             }
         }
     }
+    // The rest of its stdout read to the end, so that a later line (the
+    // emulated UR's `joints`) does not meet a closed pipe.
+    std::thread::spawn(move || lines.for_each(drop));
     (Kill(child), found)
 }
 
@@ -141,6 +149,20 @@ fn end_to_end(name: &str, scene: &str, robot: &str, ur: Option<&str>) {
     assert!((area / true_area - 1.0).abs() < 0.01, "{area} vs {true_area}");
     let learn = said.lines().find(|l| l.starts_with("learn: ") && l.contains("RMS")).expect("teach printed learn's errors");
     println!("{name}: {learn}");
+
+    // Rehearsed on the simulated arm first, from the joints the cell starts at.
+    let start: Vec<String> = truth.initial.q.iter().map(|q| format!("{:.6}", q.to_degrees())).collect();
+    let (code, said) = cli(
+        root,
+        &[
+            &["run", "--taught", &s(&taught), "--robot", robot, "--out", &s(&tmp.join("rehearsal"))][..],
+            &[&format!("--start-joints-deg={}", start.join(","))],
+        ]
+        .concat(),
+    );
+    println!("{name}: rehearsal:\n{said}");
+    assert_eq!(code, 0, "{said}");
+    assert!(said.contains("rehearsal converged"), "{said}");
 
     // Servo from the initial view with the taught folder alone.
     let (procs, arm, camera) = cell(root, scene, ur, "initial", &["--report", &s(&report)]);

@@ -67,9 +67,14 @@ pub struct Args {
     pub insecure: bool,
     /// Servo from a taught folder (what `moment-servo teach` wrote) and no
     /// scene: its outline, calibration, s* and network, on the arm `--robot`
-    /// (with `--backend hardware`, `--arm` and `--camera`).
+    /// (with `--backend hardware`, `--arm` and `--camera`); with the
+    /// simulated backend, a rehearsal on the simulated arm from --start-joints-deg.
     #[arg(long, value_name = "DIR", conflicts_with_all = ["scene", "net"], requires = "robot")]
     pub taught: Option<PathBuf>,
+    /// With --taught and the simulated backend: the joints the rehearsal
+    /// starts from, one angle per joint, degrees.
+    #[arg(long, value_name = "DEG,DEG,...", value_delimiter = ',', allow_hyphen_values = true, requires = "taught")]
+    pub start_joints_deg: Option<Vec<f64>>,
 }
 
 #[derive(Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
@@ -182,19 +187,71 @@ pub fn run(args: Args) -> Result<()> {
 /// against the taught view by the arm's joints.
 #[cfg(feature = "hardware")]
 fn taught_run(args: &Args, dir: &Path) -> Result<()> {
-    if args.backend != Backend::Hardware {
-        bail!("--taught runs on a real cell: it needs --backend hardware, --arm and --camera");
-    }
     let method = args.method.method;
     if method.is_oracle() || method.tahri().is_some() {
         bail!("--taught runs the paper's features on the taught network: method {} is not one of them", method.name());
     }
     let robot = args.scene.robot.robot.as_deref().context("--taught needs --robot")?;
+    if args.backend == Backend::Sim {
+        let Some(start) = &args.start_joints_deg else {
+            bail!(
+                "--taught rehearses on the simulated arm from --start-joints-deg (the joints it starts at), or runs a real cell with --backend hardware, --arm and --camera"
+            );
+        };
+        if args.arm.is_some() || args.camera.is_some() || args.key.is_some() || args.insecure || args.max_latency_ms.is_some() {
+            bail!("--arm, --camera, --key, --insecure and --max-latency-ms need --backend hardware");
+        }
+        let taught = super::taught::Taught::load(dir, robot, method.needs_estimator())?;
+        return rehearse(&taught, args, &start.iter().map(|d| d.to_radians()).collect::<Vec<_>>());
+    }
+    if args.start_joints_deg.is_some() {
+        bail!("--start-joints-deg is the rehearsal's: on a real cell the arm starts where it stands (`moment-servo move` takes it there)");
+    }
     let taught = super::taught::Taught::load(dir, robot, method.needs_estimator())?;
     if args.mcap.is_some() || args.rosbag.is_some() {
         bail!("--mcap and --rosbag are written by --backend sim runs only");
     }
     hardware::run_taught(&taught, args)
+}
+
+/// `run --taught DIR --start-joints-deg ...` (the simulated backend): the
+/// taught cell as a simulated one ([`super::taught::Taught::rehearsal`]),
+/// servoed from the taught folder's s* and network as the real cell will
+/// be; its truth is the taught model's.
+#[cfg(feature = "hardware")]
+fn rehearse(taught: &super::taught::Taught, args: &Args, q_start: &[f64]) -> Result<()> {
+    args::out_dir(&args.out, "--out")?;
+    let scene = taught.rehearsal(q_start)?;
+    let method = args.method.method;
+    let (src, images_desc) = scene_source(args.imaging.renderer, &scene, args.imaging.camera.supersample, true)?;
+    let est = taught.estimator(method)?;
+    let servo = taught.servo(method, est.as_ref(), src.as_ref())?;
+    let images = report_images(&scene)?;
+    eprintln!("rehearsal of {} on the simulated {}: images {images_desc}", taught.dir.display(), taught.robot_name);
+    let (summary, warnings) = sim::run(&servo, &scene, method, images.as_deref(), &args.out, &[])?;
+    for w in &warnings {
+        eprintln!("warning: {w}");
+    }
+    let verdict = if summary.reason.is_success() { "converged" } else { "FAILED" };
+    eprintln!(
+        "{} {} rehearsal {verdict}: {} after {:.2} s ({}); the camera {:.3} mm, {:.3} deg from the taught view; path ratio {:.3}",
+        scene.name,
+        method.name(),
+        summary.reason,
+        summary.time_s,
+        summary.detail,
+        summary.final_pose_error_mm,
+        summary.final_pose_error_deg,
+        summary.path_ratio
+    );
+    println!("results: {}", args.out.display());
+    for f in crate::report::FILES {
+        println!("  {}", args.out.join(f).display());
+    }
+    if !summary.reason.is_success() {
+        eprintln!("the rehearsal ended without convergence: see {}", args.out.join("summary.json").display());
+    }
+    Ok(())
 }
 
 #[cfg(not(feature = "hardware"))]

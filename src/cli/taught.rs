@@ -43,6 +43,8 @@ pub struct Taught {
     pub net: Option<NetFile>,
     pub robot_name: String,
     pub robot: Robot,
+    /// The arm's URDF, its path and text.
+    pub urdf: (PathBuf, String),
     /// The arm's joints at the taught view (joints.json's `after_rad`), rad.
     pub q_taught: Option<Vec<f64>>,
 }
@@ -50,19 +52,25 @@ pub struct Taught {
 /// The arm `spec`: a robot file, or a shipped robot the tasks carry as a
 /// URDF alone (the PUMA 260), its camera at the link `camera`.
 pub fn open_robot(spec: &Path) -> Result<(String, Robot)> {
+    open_robot_urdf(spec).map(|(name, _, _, robot)| (name, robot))
+}
+
+/// [`open_robot`], with the URDF's path and text (a simulated arm's).
+pub fn open_robot_urdf(spec: &Path) -> Result<(String, PathBuf, String, Robot)> {
     use moment_servo_workbench::{robots, shipped};
     let (name, urdf, urdf_text, camera_link) = match robots::RobotFile::open(spec) {
-        Ok(f) => (f.name, f.urdf.display().to_string(), f.urdf_text, f.camera_link),
+        Ok(f) => (f.name, f.urdf, f.urdf_text, f.camera_link),
         Err(e @ robots::RobotFileError::NotFound { .. }) => {
             let name = shipped::builtin_name(spec).unwrap_or_default().to_string();
             let path = format!("robots/{name}.urdf");
             let text = shipped::file(&path).ok_or(e)?;
-            (name, path, text.to_string(), "camera".to_string())
+            (name, PathBuf::from(path), text.to_string(), "camera".to_string())
         }
         Err(e) => return Err(e.into()),
     };
-    let model = moment_servo_core::robot::RobotModel::from_urdf_str(&urdf_text, &urdf)?;
-    Ok((name, Robot::new(model, &camera_link)?))
+    let model = moment_servo_core::robot::RobotModel::from_urdf_str(&urdf_text, &urdf.display().to_string())?;
+    let robot = Robot::new(model, &camera_link)?;
+    Ok((name, urdf, urdf_text, robot))
 }
 
 /// How far the network's outline `o` lies from the taught one `mine`, both
@@ -185,7 +193,7 @@ impl Taught {
         let g = centroid(&pts);
         let cd_t_o = Isometry3::from_parts(Translation3::new(g[0], g[1], z_d), UnitQuaternion::identity());
         // The arm, and its joints at the taught view.
-        let (robot_name, robot) = open_robot(robot).with_context(|| format!("--robot {}", robot.display()))?;
+        let (robot_name, urdf_path, urdf_text, robot) = open_robot_urdf(robot).with_context(|| format!("--robot {}", robot.display()))?;
         let q_taught = match dir.join("joints.json").is_file() {
             false => None,
             true => {
@@ -205,12 +213,46 @@ impl Taught {
                 Some(q)
             }
         };
-        Ok(Self { dir: dir.to_path_buf(), target, calib, z_d, s_star, cd_t_o, net, robot_name, robot, q_taught })
+        Ok(Self {
+            dir: dir.to_path_buf(),
+            target,
+            calib,
+            z_d,
+            s_star,
+            cd_t_o,
+            net,
+            robot_name,
+            robot,
+            urdf: (urdf_path, urdf_text),
+            q_taught,
+        })
     }
 
     /// The camera at the taught joints in the arm's base frame, b_T_cd = FK(q_taught).
     pub fn b_t_cd(&self) -> Option<Isometry3<f64>> {
         self.q_taught.as_ref().map(|q| self.robot.fk(&nalgebra::DVector::from_column_slice(q)))
+    }
+
+    /// The taught cell as a simulated one, the arm starting at `q_start`
+    /// ([`Scene::of_cell`]): to rehearse on before the arm moves.
+    pub fn rehearsal(&self, q_start: &[f64]) -> Result<moment_servo_workbench::scene::Scene> {
+        let q_d = self.q_taught.as_ref().with_context(|| {
+            format!("{}: no joints.json (taught without --arm): a rehearsal needs the taught view's joints", self.dir.display())
+        })?;
+        if q_start.len() != self.robot.dof() {
+            bail!("--start-joints-deg has {} angles, and the arm {} has {} joints", q_start.len(), self.robot_name, self.robot.dof());
+        }
+        let (urdf, text) = self.urdf.clone();
+        Ok(moment_servo_workbench::scene::Scene::of_cell(
+            &self.dir,
+            self.target.clone(),
+            self.calib.intrinsics,
+            (urdf, text, self.robot.clone()),
+            self.cd_t_o,
+            nalgebra::DVector::from_column_slice(q_d),
+            nalgebra::DVector::from_column_slice(q_start),
+            (GAIN, PERIOD_S),
+        )?)
     }
 
     /// The cell's name: the folder's.

@@ -135,5 +135,7 @@ pub fn serve(root: &std::path::Path, args: &[&str]) -> Served {
             camera = c.to_string();
         }
     }
+    // The rest of its stdout read to the end: a later line must not meet a closed pipe.
+    std::thread::spawn(move || lines.for_each(drop));
     Served { child, arm, camera }
 }

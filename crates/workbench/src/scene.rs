@@ -898,6 +898,74 @@ impl Scene {
         })
     }
 
+    /// The scene of a cell known only by what was taught there (a rehearsal
+    /// of it on the simulated arm): the world is the arm's base (w_T_b = I),
+    /// the desired camera FK(q_desired), the object where the taught view
+    /// puts it, w_T_o = FK(q_desired) cd_T_o, and the ideal camera with the
+    /// taught intrinsics; the arm starts at `q_initial`, whose view must
+    /// hold the whole outline. `path` names the cell in errors.
+    #[allow(clippy::too_many_arguments)]
+    pub fn of_cell(
+        path: &Path,
+        target: Target,
+        camera: Intrinsics,
+        (urdf, urdf_text, robot): (PathBuf, String, Robot),
+        cd_t_o: Isometry3<f64>,
+        q_desired: DVector<f64>,
+        q_initial: DVector<f64>,
+        (gain, period_s): (f64, f64),
+    ) -> Result<Self, SceneError> {
+        let shown = path.display().to_string();
+        let bad = |pose: &'static str, field: &str, detail: String| SceneError::OutOfView {
+            path: shown.clone(),
+            pose,
+            field: field.into(),
+            detail,
+        };
+        let robot_err = |field: &str, e: RobotError| SceneError::Robot { path: shown.clone(), field: field.into(), source: Box::new(e) };
+        robot.check_limits(&q_desired).map_err(|e| robot_err("joints.json", e))?;
+        robot.check_limits(&q_initial).map_err(|e| robot_err("--start-joints-deg", e))?;
+        let w_t_cd = robot.fk(&q_desired);
+        let w_t_o = w_t_cd * cd_t_o;
+        let mu_d = image_moments(&target, &cd_t_o).map_err(|e| bad("desired", "outline.poly", e.to_string()))?;
+        let features_d = Features::new(&mu_d, &UnitQuaternion::identity())
+            .ok_or_else(|| bad("desired", "outline.poly", "the outline's orientation alpha is undefined".into()))?;
+        let desired = TaskPose { c_t_o: cd_t_o, w_t_c: w_t_cd, q: q_desired, features: features_d };
+        let w_t_c = robot.fk(&q_initial);
+        let c_t_o = w_t_c.inverse() * w_t_o;
+        match view_margin_px(&target, &camera, &c_t_o) {
+            Ok((m, _)) if m >= 0.0 => {}
+            Ok((m, axis)) => {
+                return Err(bad("initial", "--start-joints-deg", format!("the outline comes {:.1} px outside the image ({axis} axis)", -m)));
+            }
+            Err(e) => return Err(bad("initial", "--start-joints-deg", e.to_string())),
+        }
+        let mu_i = image_moments(&target, &c_t_o).map_err(|e| bad("initial", "--start-joints-deg", e.to_string()))?;
+        let features_i = Features::new(&mu_i, &(w_t_cd.inverse() * w_t_c).rotation)
+            .ok_or_else(|| bad("initial", "--start-joints-deg", "the outline's orientation alpha is undefined".into()))?;
+        let initial = TaskPose { c_t_o, w_t_c, q: q_initial, features: features_i };
+        let name = path.file_name().map_or_else(|| shown.clone(), |n| n.to_string_lossy().into_owned());
+        Ok(Self {
+            name,
+            path: path.to_path_buf(),
+            shipped: false,
+            initial_asked: features_i.to_px(&camera),
+            target,
+            w_t_o,
+            camera,
+            camera_model: CameraModel::Ideal,
+            urdf,
+            urdf_text,
+            robot,
+            w_t_b: Isometry3::identity(),
+            depth_m: cd_t_o.translation.vector.z,
+            desired,
+            initial,
+            gain,
+            period_s,
+        })
+    }
+
     /// The scene's path as errors show it (a shipped scene's name, marked so).
     pub fn shown(&self) -> String {
         if self.shipped { format!("{} (shipped)", self.path.display()) } else { self.path.display().to_string() }
