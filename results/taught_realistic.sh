@@ -4,7 +4,8 @@
 #
 # For generated outlines (`learn --generate SEED`) and their networks: a
 # Task 1 scene with the outline through the realistic camera (the JAI
-# model) and a milder initial view; `run SCENE` servos with the model's s*
+# model) and a milder initial view (0.6 of the desired area, turned 20 deg
+# or more about the optical axis, the first turn the arm reaches); `run SCENE` servos with the model's s*
 # (m_x* = m_y* = 0 and the rest imaged from the outline), and a taught
 # cell (`teach --net` at `serve-sim --start desired`, then `run --backend
 # hardware --taught`) with the s* measured on the camera's frames. The
@@ -60,14 +61,33 @@ for S in "${seeds[@]}"; do
   fi
   # The scene: Task 1's arm and desired view, the outline through the JAI
   # model, an initial view at 0.6 of the desired area.
-  python3 - "$d" "$S" <<'PY'
+  for turn in -20 20 -40 40 -60 60; do
+  python3 - "$d" "$S" "$turn" <<'PY'
 import sys
-d, s = sys.argv[1], sys.argv[2]
+d, s, turn = sys.argv[1], sys.argv[2], float(sys.argv[3])
 p = [tuple(map(float, l.split()[:2])) for l in open(f"{d}/shape_{s}.poly") if l.strip() and not l.startswith("#")]
 n = len(p)
 area = abs(sum(p[i][0] * p[(i + 1) % n][1] - p[(i + 1) % n][0] * p[i][1] for i in range(n)) / 2)
 f = 1081.081081081081
 a_px2 = 0.6 * area / 0.01 * f * f
+# The image's orientation at the desired view (the card face down, rpy 180
+# about x: the image's y is the outline's -y), and the initial view's
+# `turn` from it about the optical axis, in (-90, 90].
+import math
+cx = sum((p[i][0] + p[(i + 1) % n][0]) * (p[i][0] * p[(i + 1) % n][1] - p[(i + 1) % n][0] * p[i][1]) for i in range(n))
+cy = sum((p[i][1] + p[(i + 1) % n][1]) * (p[i][0] * p[(i + 1) % n][1] - p[(i + 1) % n][0] * p[i][1]) for i in range(n))
+sa = sum(p[i][0] * p[(i + 1) % n][1] - p[(i + 1) % n][0] * p[i][1] for i in range(n)) / 2
+cx, cy = cx / (6 * sa), cy / (6 * sa)
+q = [(x - cx, y - cy) for x, y in p]
+m20 = m02 = m11 = 0.0
+for i in range(n):
+    (x0, y0), (x1, y1) = q[i], q[(i + 1) % n]
+    c = x0 * y1 - x1 * y0
+    m20 += c * (x0 * x0 + x0 * x1 + x1 * x1) / 12
+    m02 += c * (y0 * y0 + y0 * y1 + y1 * y1) / 12
+    m11 += c * (x0 * y1 + 2 * x0 * y0 + 2 * x1 * y1 + x1 * y0) / 24
+alpha_d = -math.degrees(0.5 * math.atan2(2 * m11, m20 - m02))
+alpha_i = (alpha_d + turn + 90.0) % 180.0 - 90.0
 scene = f"""name = "shape{s}"
 [target]
 shape = "shape_{s}.poly"
@@ -89,7 +109,7 @@ y_g_px = 50.0
 a_px2 = {a_px2:.1f}
 m_x_deg = -15.0
 m_y_deg = 12.0
-alpha_deg = -20.0
+alpha_deg = {alpha_i:.1f}
 q_seed_deg = [-97.8, 54.8, -177.6, -165.7, 100.7, 162.3]
 [control]
 gain = 0.6
@@ -98,6 +118,9 @@ period_s = 0.05
 open(f"{d}/scene.toml", "w").write(scene)
 PY
   sed -i "s|ROBOT|$PWD/robots/puma260.urdf|" "$d/scene.toml"
+  # The first turn whose initial view the arm reaches.
+  "$BIN" serve-sim "$d/scene.toml" --duration-s 0.1 >/dev/null 2>&1 && break
+  done
   "$BIN" run "$d/scene.toml" --method nn --net "$d/shape_$S.json" --out "$d/modelled" >"$d/modelled.out" 2>&1 || true
   serve "$d/scene.toml" --start desired --camera-info "$d/camera_info.yaml"
   "$BIN" teach --camera "$CAMERA" --calib "$d/camera_info.yaml" --depth-m 0.1 --arm "$ARM" --robot puma260 \
