@@ -165,7 +165,8 @@ fn ctrl_c_stops_the_node_with_zero_velocity() {
 /// the origin, a camera mount the controller's URDF does not know) taught
 /// at its desired view on ROS 2 (`teach --camera ros2:///camera/image_raw
 /// --arm ros2:///joint_states`: the images, the CameraInfo for the
-/// calibration, the joint states), its network learnt on a coarse grid; then `serve-sim --ros2` from the initial view, whose report gives
+/// calibration, the joint states), its network learnt on a coarse grid, and
+/// refused while the arm moves (taught again while the node servos); then `serve-sim --ros2` from the initial view, whose report gives
 /// the camera's true end. With MS_CYCLONE_PYTHON (a Python with PyPI's
 /// `cyclonedds`), again with every input the node hears published by
 /// Cyclone DDS and its command read by it.
@@ -183,8 +184,10 @@ fn a_taught_cell_servoed_over_ros2_ends_at_the_desired_view() {
            --range-deg 40 --step-deg 5 --time-limit-s 120 --out cell > teach.out 2> teach.err; \
          kill -INT $T; wait $T || true; \
          {b} serve-sim {scene} --ros2 --image-qos reliable --report report.json --duration-s 200 > sim.out 2> sim.err & SIM=$!; \
-         {b} ros2 --taught cell --robot puma260 --image-qos reliable --image-timeout-ms 1000 --joint-timeout-ms 1000 --max-time-s 90 --out run > node.out 2> node.err || true; \
-         kill -INT $SIM; wait $SIM || true; cat teach.err node.out node.err sim.out"
+         {b} ros2 --taught cell --robot puma260 --image-qos reliable --image-timeout-ms 1000 --joint-timeout-ms 1000 --max-time-s 90 --out run > node.out 2> node.err & NODE=$!; \
+         sleep 4; {b} teach --camera ros2:///camera/image_raw --arm ros2:///joint_states --robot puma260 --depth-m 0.1 --no-learn --out moving > moving.out 2> moving.err || true; \
+         wait $NODE || true; \
+         kill -INT $SIM; wait $SIM || true; cat teach.err node.out node.err sim.out; echo '== moving'; cat moving.err"
     );
     let out = in_namespace(&dir, &script);
     println!("{out}");
@@ -192,6 +195,11 @@ fn a_taught_cell_servoed_over_ros2_ends_at_the_desired_view() {
     assert!(node.contains("ros2: converged") && node.contains("no truth"), "the node did not converge:\n{out}");
     assert!(out.contains("no truth: the object's pose is not known"), "{out}");
     assert!(out.contains("taught: ") && out.contains("learn: "), "teach did not finish:\n{out}");
+    // teach while the node servos: the arm moved between its readings.
+    let moving = std::fs::read_to_string(dir.join("moving.err")).unwrap_or_default();
+    support::assert_user_text("teach", &moving);
+    assert!(moving.contains("the arm moved while the frames were taken") && moving.lines().count() == 1, "{moving}");
+    assert!(!dir.join("moving/manifest.json").exists());
     let poly = std::fs::read_to_string(dir.join("cell/outline.poly")).unwrap();
     assert!(poly.contains("calibration its CameraInfo"), "{poly}");
     let info = std::fs::read_to_string(dir.join("cell/camera_info.yaml")).unwrap();
