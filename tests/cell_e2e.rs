@@ -131,7 +131,7 @@ fn end_to_end(name: &str, scene: &str, robot: &str, ur: Option<&str>) {
         root,
         &[
             &["teach", "--camera", &camera, "--calib", &s(&info), "--depth-m", "0.1", "--arm", &arm, "--robot", robot][..],
-            &["--range-deg", "40", "--step-deg", "5", "--time-limit-s", "120", "--out", &s(&taught)],
+            &["--range-deg", "40", "--step-deg", "5", "--max-epochs", "150", "--time-limit-s", "120", "--out", &s(&taught)],
         ]
         .concat(),
     );

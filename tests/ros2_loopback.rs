@@ -181,7 +181,7 @@ fn a_taught_cell_servoed_over_ros2_ends_at_the_desired_view() {
     let script = format!(
         "{b} serve-sim {scene} --ros2 --start desired --image-qos reliable --duration-s 300 > t.out 2> t.err & T=$!; \
          {b} teach --camera ros2:///camera/image_raw --arm ros2:///joint_states --robot puma260 --depth-m 0.1 \
-           --range-deg 40 --step-deg 5 --time-limit-s 120 --out cell > teach.out 2> teach.err; \
+           --range-deg 40 --step-deg 5 --max-epochs 150 --time-limit-s 120 --out cell > teach.out 2> teach.err; \
          kill -INT $T; wait $T || true; \
          {b} serve-sim {scene} --ros2 --image-qos reliable --report report.json --duration-s 200 > sim.out 2> sim.err & SIM=$!; \
          {b} ros2 --taught cell --robot puma260 --image-qos reliable --image-timeout-ms 1000 --joint-timeout-ms 1000 --max-time-s 90 --out run > node.out 2> node.err & NODE=$!; \
