@@ -101,19 +101,6 @@ fn stop(mut procs: Vec<Kill>) {
     assert!(sim.0.wait().unwrap().success());
 }
 
-fn shoelace(poly: &str) -> f64 {
-    let p: Vec<[f64; 2]> = poly
-        .lines()
-        .filter(|l| !l.starts_with('#') && !l.trim().is_empty())
-        .map(|l| {
-            let v: Vec<f64> = l.split_whitespace().map(|x| x.parse().unwrap()).collect();
-            [v[0], v[1]]
-        })
-        .collect();
-    let n = p.len();
-    ((0..n).map(|i| p[i][0] * p[(i + 1) % n][1] - p[(i + 1) % n][0] * p[i][1]).sum::<f64>() / 2.0).abs()
-}
-
 /// Teach, learn, servo and the cell's truth, on one path.
 fn end_to_end(name: &str, scene: &str, robot: &str, ur: Option<&str>) {
     let _one = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
@@ -138,7 +125,7 @@ fn end_to_end(name: &str, scene: &str, robot: &str, ur: Option<&str>) {
     println!("{name}: teach:\n{said}");
     assert_eq!(code, 0, "{said}");
     stop(procs);
-    let area = shoelace(&std::fs::read_to_string(taught.join("outline.poly")).unwrap());
+    let (area, _) = support::poly_area_m2(&std::fs::read_to_string(taught.join("outline.poly")).unwrap());
     let true_area = truth.target.area_m2();
     println!(
         "{name}: taught area {:.4} cm^2, the true outline's {:.4} cm^2 ({:+.3} %)",

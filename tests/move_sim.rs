@@ -75,20 +75,12 @@ fn move_arrives_within_the_tolerance_and_stops_on_a_fault_or_a_silent_arm() {
 
     // The arm gone silent, 1.5 s into the move.
     let mut served = serve(root, &["task1", "--ideal-camera", "--duration-s", "300"]);
-    let child = Command::new(env!("CARGO_BIN_EXE_moment-servo"))
-        .current_dir(root)
-        .args(["move", "--arm", &served.arm, "--robot", "puma260", "--joints-deg", &goal])
-        .stdout(std::process::Stdio::piped())
-        .stderr(std::process::Stdio::piped())
-        .spawn()
-        .unwrap();
-    std::thread::sleep(std::time::Duration::from_millis(1500));
-    served.child.kill().unwrap();
-    let out = child.wait_with_output().unwrap();
-    let said = format!("{}{}", String::from_utf8_lossy(&out.stdout), String::from_utf8_lossy(&out.stderr));
+    let args = ["move", "--arm", &served.arm.clone(), "--robot", "puma260", "--joints-deg", &goal].map(String::from);
+    let args: Vec<&str> = args.iter().map(String::as_str).collect();
+    let (code, said) = support::with_cell_killed(root, &args, &mut served, std::time::Duration::from_millis(1500));
     support::assert_user_text("move", &said);
     println!("{said}");
-    assert_eq!(out.status.code(), Some(2), "{said}");
+    assert_eq!(code, Some(2), "{said}");
     assert!(said.contains("stopped: the link to the arm failed") && said.contains("no state from the arm"), "{said}");
     let _ = std::fs::remove_dir_all(&tmp);
 }

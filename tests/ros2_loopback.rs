@@ -129,7 +129,7 @@ fn a_stalled_image_stream_zeroes_the_command_within_the_image_timeout() {
     );
     let out = in_namespace(&dir, &script);
     println!("{out}");
-    assert!(out.contains("timed out after 300ms waiting for an image"), "the node did not stop on the stall:\n{out}");
+    assert!(out.contains("timed out after 300 ms waiting for an image"), "the node did not stop on the stall:\n{out}");
     let zero_ms = number_after(&out, "zero velocity received");
     println!("stall: zero velocity {zero_ms:.1} ms after the last image (image timeout {timeout_ms} ms)");
     // At most the image timeout, plus the step in progress and a period of

@@ -27,11 +27,6 @@ fn teach(root: &Path, args: &[&str]) -> (i32, String) {
     (out.status.code().unwrap_or(-1), said)
 }
 
-fn shoelace(p: &[[f64; 2]]) -> f64 {
-    let n = p.len();
-    ((0..n).map(|i| p[i][0] * p[(i + 1) % n][1] - p[(i + 1) % n][0] * p[i][1]).sum::<f64>() / 2.0).abs()
-}
-
 fn sha256_hex(bytes: &[u8]) -> String {
     use sha2::Digest;
     sha2::Sha256::digest(bytes).iter().map(|b| format!("{b:02x}")).collect()
@@ -64,21 +59,13 @@ fn teach_learns_task1_s_star_from_the_served_desired_view_and_refuses_bad_input(
     // The outline against the star.
     let poly = std::fs::read_to_string(out.join("outline.poly")).unwrap();
     assert!(poly.starts_with("# "), "{poly}");
-    let pts: Vec<[f64; 2]> = poly
-        .lines()
-        .filter(|l| !l.starts_with('#') && !l.trim().is_empty())
-        .map(|l| {
-            let v: Vec<f64> = l.split_whitespace().map(|x| x.parse().unwrap()).collect();
-            [v[0], v[1]]
-        })
-        .collect();
-    let (taught, truth) = (shoelace(&pts), scene.target.area_m2());
+    let ((taught, vertices), truth) = (support::poly_area_m2(&poly), scene.target.area_m2());
     println!(
         "taught area {:.4} cm^2, the star's {:.4} cm^2 ({:+.3} %), {} vertices",
         taught * 1e4,
         truth * 1e4,
         (taught / truth - 1.0) * 100.0,
-        pts.len()
+        vertices
     );
     assert!((taught / truth - 1.0).abs() < 0.01, "taught {taught} vs {truth}");
 
@@ -248,21 +235,13 @@ fn teach_learns_task1_s_star_from_the_served_desired_view_and_refuses_bad_input(
         &["task1", "--start", "desired", "--ideal-camera", "--duration-s", "600", "--slow-frame-every", "1", "--slow-frame-ms", "50"],
     );
     let stopped = tmp.join("camera-stopped");
-    let child = Command::new(env!("CARGO_BIN_EXE_moment-servo"))
-        .current_dir(root)
-        .args(["teach", "--camera", &served.camera, "--calib", &info_s, "--depth-m", "0.1", "--no-learn", "--frames", "1000"])
-        .args(["--out", &s(&stopped)])
-        .stdout(std::process::Stdio::piped())
-        .stderr(std::process::Stdio::piped())
-        .spawn()
-        .unwrap();
-    std::thread::sleep(std::time::Duration::from_millis(1500));
-    served.child.kill().unwrap();
-    let out = child.wait_with_output().unwrap();
-    let said = String::from_utf8_lossy(&out.stderr).to_string();
+    let (camera, stopped_s) = (served.camera.clone(), s(&stopped));
+    let args =
+        ["teach", "--camera", &camera, "--calib", &info_s, "--depth-m", "0.1", "--no-learn", "--frames", "1000", "--out", &stopped_s];
+    let (code, said) = support::with_cell_killed(root, &args, &mut served, std::time::Duration::from_millis(1500));
     println!("camera stopped mid-teach: {said}");
     support::assert_user_text("teach", &said);
-    assert_eq!(out.status.code(), Some(2), "{said}");
+    assert_eq!(code, Some(2), "{said}");
     assert!(said.contains("frame ") && said.contains(&served.camera) && said.lines().count() == 1, "{said}");
     assert!(!stopped.join("manifest.json").exists() && !stopped.join("outline.poly").exists());
     drop(served);

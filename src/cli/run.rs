@@ -171,15 +171,23 @@ pub fn run(args: Args) -> Result<()> {
         summary.final_pose_error_deg,
         summary.path_ratio
     );
-    println!("results: {}", args.out.display());
-    for f in crate::report::FILES {
-        println!("  {}", args.out.join(f).display());
-    }
-    if !summary.reason.is_success() {
-        // A failed run is a result, not an error of the command: the files are written.
-        eprintln!("the run ended without convergence: see {}", args.out.join("summary.json").display());
-    }
+    // A failed run is a result, not an error of the command: the files are written.
+    print_results(&args.out, summary.reason.is_success(), "run");
     Ok(())
+}
+
+/// The files a run wrote in `out`, on stdout; one that did not converge
+/// (`what`: a run, a rehearsal) said on stderr.
+fn print_results(out: &Path, converged: bool, what: &str) {
+    println!("results: {}", out.display());
+    for f in crate::report::FILES {
+        if out.join(f).is_file() {
+            println!("  {}", out.join(f).display());
+        }
+    }
+    if !converged {
+        eprintln!("the {what} ended without convergence: see {}", out.join("summary.json").display());
+    }
 }
 
 /// `run --taught DIR`: the folder checked, then the run on the hardware
@@ -244,13 +252,7 @@ fn rehearse(taught: &super::taught::Taught, args: &Args, q_start: &[f64]) -> Res
         summary.final_pose_error_deg,
         summary.path_ratio
     );
-    println!("results: {}", args.out.display());
-    for f in crate::report::FILES {
-        println!("  {}", args.out.join(f).display());
-    }
-    if !summary.reason.is_success() {
-        eprintln!("the rehearsal ended without convergence: see {}", args.out.join("summary.json").display());
-    }
+    print_results(&args.out, summary.reason.is_success(), "rehearsal");
     Ok(())
 }
 
@@ -527,15 +529,7 @@ pub(crate) mod hardware {
             Some((mm, deg)) => eprintln!("the camera ended {mm:.3} mm and {deg:.3} deg from the taught view, by the arm's joints"),
             None => eprintln!("no taught joints (joints.json): the camera's end is not compared with the taught view"),
         }
-        println!("results: {}", out.display());
-        for f in crate::report::FILES {
-            if out.join(f).is_file() {
-                println!("  {}", out.join(f).display());
-            }
-        }
-        if !summary.reason.is_success() {
-            eprintln!("the run ended without convergence: see {}", path.display());
-        }
+        super::print_results(out, summary.reason.is_success(), "run");
         Ok(())
     }
 

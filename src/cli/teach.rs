@@ -705,4 +705,46 @@ mod imp {
         std::fs::write(p, serde_json::to_string_pretty(&manifest)? + "\n").with_context(|| format!("cannot write {}", p.display()))?;
         Ok(())
     }
+
+    #[cfg(test)]
+    mod tests {
+        use super::*;
+        use moment_servo_arm::Pixels;
+        use moment_servo_core::camera::Intrinsics;
+
+        /// A 200 x 120 frame, dark, with bright 14 x 14 squares centred at `blobs`.
+        fn frame(blobs: &[(usize, usize)]) -> Frame {
+            let (w, h) = (200usize, 120usize);
+            let mut px = vec![20u8; w * h];
+            for &(cx, cy) in blobs {
+                for y in cy - 7..cy + 7 {
+                    for x in cx - 7..cx + 7 {
+                        px[y * w + x] = 230;
+                    }
+                }
+            }
+            Frame::new(w as u32, h as u32, Pixels::Mono8(px), 8, std::time::Instant::now(), 0).unwrap()
+        }
+
+        fn check(blobs: &[(usize, usize)]) -> Result<()> {
+            let cam = Intrinsics { width: 200, height: 120, px: 300.0, py: 300.0, u0: 99.5, v0: 59.5 };
+            let f = frame(blobs);
+            let cfg = PipelineConfig::new(0.0, 255.0);
+            let centre = (99.5, 59.5);
+            let mut p = Pipeline::new(cfg, cam);
+            p.seed(centre);
+            let (_, region) = p.process(&f.view(), 2).map_err(|e| anyhow::anyhow!("{e}"))?;
+            check_unambiguous(&f, &region, centre, cfg.min_area_px)
+        }
+
+        /// Two objects as far from the centre, either side of it, are for
+        /// --pick to name; one nearer than the other is taken.
+        #[test]
+        fn two_equal_candidates_are_refused_and_a_nearer_one_is_taken() {
+            let e = check(&[(60, 60), (140, 60)]).unwrap_err().to_string();
+            assert!(e.contains("two candidate objects") && e.contains("--pick"), "{e}");
+            check(&[(90, 60), (160, 60)]).unwrap();
+            check(&[(100, 60)]).unwrap();
+        }
+    }
 }

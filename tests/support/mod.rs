@@ -139,3 +139,36 @@ pub fn serve(root: &std::path::Path, args: &[&str]) -> Served {
     std::thread::spawn(move || lines.for_each(drop));
     Served { child, arm, camera }
 }
+
+/// Runs `moment-servo ARGS` in `root`, kills the cell `after` into it (a
+/// camera or an arm that stops), and returns its exit status and what it
+/// said (stdout, then stderr).
+pub fn with_cell_killed(root: &std::path::Path, args: &[&str], served: &mut Served, after: std::time::Duration) -> (Option<i32>, String) {
+    let child = std::process::Command::new(env!("CARGO_BIN_EXE_moment-servo"))
+        .current_dir(root)
+        .args(args)
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    std::thread::sleep(after);
+    served.child.kill().unwrap();
+    let out = child.wait_with_output().unwrap();
+    let said = format!("{}{}", String::from_utf8_lossy(&out.stdout), String::from_utf8_lossy(&out.stderr));
+    (out.status.code(), said)
+}
+
+/// The area of a polygon file's outline (`x y` a line, `#` comments),
+/// m^2 (the shoelace formula), and its vertex count.
+pub fn poly_area_m2(text: &str) -> (f64, usize) {
+    let p: Vec<[f64; 2]> = text
+        .lines()
+        .filter(|l| !l.starts_with('#') && !l.trim().is_empty())
+        .map(|l| {
+            let v: Vec<f64> = l.split_whitespace().map(|x| x.parse().unwrap()).collect();
+            [v[0], v[1]]
+        })
+        .collect();
+    let n = p.len();
+    (((0..n).map(|i| p[i][0] * p[(i + 1) % n][1] - p[(i + 1) % n][0] * p[i][1]).sum::<f64>() / 2.0).abs(), n)
+}
