@@ -936,7 +936,11 @@ impl Scene {
         match view_margin_px(&target, &camera, &c_t_o) {
             Ok((m, _)) if m >= 0.0 => {}
             Ok((m, axis)) => {
-                return Err(bad("initial", "--start-joints-deg", format!("the outline comes {:.1} px outside the image ({axis} axis)", -m)));
+                return Err(bad(
+                    "initial",
+                    "--start-joints-deg",
+                    format!("the outline comes {:.1} px outside the image ({axis} axis)", -m),
+                ));
             }
             Err(e) => return Err(bad("initial", "--start-joints-deg", e.to_string())),
         }
