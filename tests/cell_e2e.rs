@@ -105,9 +105,7 @@ fn stop(mut procs: Vec<Kill>) {
 fn end_to_end(name: &str, scene: &str, robot: &str, ur: Option<&str>) {
     let _one = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
     let root = Path::new(env!("CARGO_MANIFEST_DIR"));
-    let tmp: PathBuf = std::env::temp_dir().join(format!("moment-servo-e2e-{name}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&tmp);
-    std::fs::create_dir_all(&tmp).unwrap();
+    let tmp: PathBuf = support::scratch(&format!("e2e-{name}"));
     let s = |p: &Path| p.display().to_string();
     let (info, taught, report) = (tmp.join("camera_info.yaml"), tmp.join("cell"), tmp.join("report.json"));
     let truth = Scene::load(&root.join(scene)).unwrap();

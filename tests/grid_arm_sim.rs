@@ -25,9 +25,7 @@ fn cli(root: &Path, args: &[&str]) -> (i32, String) {
 #[test]
 fn the_grid_on_the_arm_resumes_after_an_e_stop_and_matches_the_rendered_grid() {
     let root = Path::new(env!("CARGO_MANIFEST_DIR"));
-    let tmp = std::env::temp_dir().join(format!("moment-servo-grid-arm-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&tmp);
-    std::fs::create_dir_all(&tmp).unwrap();
+    let tmp = support::scratch("grid-arm");
     let s = |p: &Path| p.display().to_string();
     let (info, cell, csv, sim) = (tmp.join("camera_info.yaml"), tmp.join("cell"), tmp.join("grid.csv"), tmp.join("sim.csv"));
     let served = serve(

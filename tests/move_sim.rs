@@ -28,9 +28,7 @@ fn deg_list(q: &[f64]) -> String {
 #[test]
 fn move_arrives_within_the_tolerance_and_stops_on_a_fault_or_a_silent_arm() {
     let root = Path::new(env!("CARGO_MANIFEST_DIR"));
-    let tmp = std::env::temp_dir().join(format!("moment-servo-move-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&tmp);
-    std::fs::create_dir_all(&tmp).unwrap();
+    let tmp = support::scratch("move");
     let scene = Scene::load(&root.join("scenes/task1.toml")).unwrap();
     let goal = deg_list(scene.desired.q.as_slice());
     let report = tmp.join("report.json");

@@ -22,9 +22,7 @@ fn deg_list(q: &[f64]) -> String {
 #[test]
 fn teach_refuses_an_empty_view_and_an_object_cut_by_the_border() {
     let root = Path::new(env!("CARGO_MANIFEST_DIR"));
-    let tmp = std::env::temp_dir().join(format!("moment-servo-teach-refusals-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&tmp);
-    std::fs::create_dir_all(&tmp).unwrap();
+    let tmp = support::scratch("teach-refusals");
     let s = |p: &Path| p.display().to_string();
     let info = tmp.join("camera_info.yaml");
     let served = serve(root, &["task1", "--start", "desired", "--ideal-camera", "--duration-s", "600", "--camera-info", &s(&info)]);

@@ -35,9 +35,7 @@ fn sha256_hex(bytes: &[u8]) -> String {
 #[test]
 fn teach_learns_task1_s_star_from_the_served_desired_view_and_refuses_bad_input() {
     let root = Path::new(env!("CARGO_MANIFEST_DIR"));
-    let tmp = std::env::temp_dir().join(format!("moment-servo-teach-sim-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&tmp);
-    std::fs::create_dir_all(&tmp).unwrap();
+    let tmp = support::scratch("teach-sim");
     let info = tmp.join("camera_info.yaml");
     let s = |p: &Path| p.display().to_string();
     let served = serve(root, &["task1", "--start", "desired", "--ideal-camera", "--duration-s", "600", "--camera-info", &s(&info)]);

@@ -172,3 +172,12 @@ pub fn poly_area_m2(text: &str) -> (f64, usize) {
     let n = p.len();
     (((0..n).map(|i| p[i][0] * p[(i + 1) % n][1] - p[(i + 1) % n][0] * p[i][1]).sum::<f64>() / 2.0).abs(), n)
 }
+
+/// A fresh scratch directory for a test, `moment-servo-NAME-PID` under the
+/// system's temporary directory (emptied if a run before left it).
+pub fn scratch(name: &str) -> std::path::PathBuf {
+    let dir = std::env::temp_dir().join(format!("moment-servo-{name}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    dir
+}
