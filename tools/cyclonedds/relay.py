@@ -17,8 +17,8 @@ Each sample is deserialized and serialized again (plain CDR, XCDR1, which
 Cyclone uses for final types): what the node reads is Cyclone's own encoding.
 
 Cyclone is configured by CYCLONEDDS_URI (run_e2e.sh sets loopback only,
-multicast off, unicast peer 127.0.0.1); the relay refuses to start without
-one unless --allow-default-config is given.
+multicast off, unicast peer 127.0.0.1); the relay refuses to start under a
+configuration that does not turn multicast off.
 
 At exit (SIGINT, SIGTERM or --duration-s) it prints one JSON line on stdout:
 per route, the samples taken and written, plus the matched remote endpoints.
@@ -273,11 +273,11 @@ def main():
     ap.add_argument("--joint-command-topic", default="/forward_velocity_controller/commands")
     ap.add_argument("--duration-s", type=float, default=600.0, help="stop after this long (default 600 s)")
     ap.add_argument("--verbose", action="store_true", help="log discovered participants and endpoints on stderr")
-    ap.add_argument("--allow-default-config", action="store_true", help="run without CYCLONEDDS_URI (Cyclone's default: multicast)")
     a = ap.parse_args()
 
-    if not os.environ.get("CYCLONEDDS_URI") and not a.allow_default_config:
-        sys.exit("relay: CYCLONEDDS_URI is not set; Cyclone's default configuration uses multicast (see run_e2e.sh)")
+    uri = os.environ.get("CYCLONEDDS_URI", "")
+    if "<AllowMulticast>false</AllowMulticast>" not in uri.replace(" ", ""):
+        sys.exit("relay: CYCLONEDDS_URI must turn multicast off (<AllowMulticast>false</AllowMulticast>); Cyclone's default uses it (see run_e2e.sh)")
 
     p = a.sim_prefix.rstrip("/")
     sim = {

@@ -16,7 +16,7 @@
 # loopback. In it, net.ipv4.igmp_max_memberships is 0: no socket there can join
 # a multicast group, which also stops Cyclone's multicast self-test of a
 # loopback interface without the MULTICAST flag (ddsrt_getifaddrs sends one
-# TTL-0 datagram to 239.255.0.1 unless the join fails) -- so IpExt
+# TTL-0 datagram to a multicast group unless the join fails) -- so IpExt
 # OutMcastPkts, printed at the end, is 0. Cyclone runs with multicast off and
 # 127.0.0.1 as its only interface and unicast peer.
 #
