@@ -24,6 +24,18 @@ pub fn key(path: Option<&Path>) -> Result<ArmKey> {
     })
 }
 
+/// The link to the arm at `uri` (`--arm udp://HOST:PORT`) for `dof` joints,
+/// under the key file (none: loopback only, unless `insecure`) and the
+/// link timeout, ms.
+pub fn config(uri: &str, key_file: Option<&Path>, insecure: bool, link_timeout_ms: u64, dof: usize) -> Result<UdpArmConfig> {
+    Ok(UdpArmConfig {
+        key: key(key_file)?,
+        link_timeout: Duration::from_millis(link_timeout_ms),
+        insecure,
+        ..UdpArmConfig::new(parse_uri(uri, "--arm")?, dof)
+    })
+}
+
 /// Connects to the arm server at `addr` (`dof` joints) under `cfg`'s key
 /// and timeouts, without enabling it (to read its joints).
 pub fn connect(cfg: UdpArmConfig) -> Result<UdpArm> {

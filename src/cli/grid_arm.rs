@@ -22,14 +22,14 @@
 //! last node is in. The segmented frames go to `FILE.frames/`.
 
 use super::grid::ArmGridArgs;
-use super::move_arm::{goal_within_limits, interrupt_flag, outcome_line, supervised_move};
+use super::move_arm::{goal_within_limits, interrupt_flag, move_limits, outcome_line, supervised_move};
 use super::taught::Taught;
 use anyhow::{Context, Result, bail};
 use indicatif::{ProgressBar, ProgressStyle};
 use moment_servo_arm::Camera;
 use moment_servo_arm::camera_uri::open_camera;
 use moment_servo_arm::joint_move::MoveLimits;
-use moment_servo_arm::udp_arm::{UdpArm, UdpArmConfig};
+use moment_servo_arm::udp_arm::UdpArm;
 use moment_servo_core::estimator::pose::{Tilt, grid_pose, tilt_of_pose};
 use moment_servo_core::estimator::recentre;
 use moment_servo_core::moments::CentralMoments;
@@ -84,13 +84,12 @@ pub fn run(spec: GridSpec, hw: &ArmGridArgs, camera_uri: &str, out: &Path) -> Re
     if !spec.extra_depths_m.is_empty() {
         bail!("--extra-depths: the grid on the arm is taken at the taught depth alone");
     }
-    if !(hw.speed_fraction > 0.0 && hw.speed_fraction <= 1.0) {
-        bail!("--speed-fraction must lie in (0, 1], got {}", hw.speed_fraction);
-    }
     if !(hw.settle_s.is_finite() && (0.0..=60.0).contains(&hw.settle_s)) {
         bail!("--settle-s must be between 0 and 60 s, got {}", hw.settle_s);
     }
     let taught = Taught::load(dir, robot, false)?;
+    let mut limits = move_limits(&taught.robot, hw.speed_fraction)?;
+    limits.tolerance_rad = 0.01f64.to_radians();
     let q_taught = taught
         .q_taught
         .clone()
@@ -132,20 +131,12 @@ pub fn run(spec: GridSpec, hw: &ArmGridArgs, camera_uri: &str, out: &Path) -> Re
         goals.insert(key(b, g), prev.clone());
     }
     std::fs::create_dir_all(&frames_dir).with_context(|| format!("cannot create {}", frames_dir.display()))?;
-    let addr = super::arm_link::parse_uri(arm_uri, "--arm")?;
-    let cfg = UdpArmConfig {
-        key: super::arm_link::key(hw.key.as_deref())?,
-        link_timeout: Duration::from_millis(hw.link_timeout_ms),
-        insecure: hw.insecure,
-        ..UdpArmConfig::new(addr, taught.robot.dof())
-    };
+    let cfg = super::arm_link::config(arm_uri, hw.key.as_deref(), hw.insecure, hw.link_timeout_ms, taught.robot.dof())?;
+    let addr = cfg.server;
     let (arm, first) = super::arm_link::connect_enabled(cfg)?;
     eprintln!("arm at {addr}: {}, status {}; camera {camera_uri}", taught.robot_name, first.status);
     let camera = open_camera(camera_uri).with_context(|| format!("opening the camera {camera_uri}"))?;
     let stop = interrupt_flag()?;
-    let speed: Vec<f64> = taught.robot.limits().iter().map(|l| l.velocity).collect();
-    let mut limits = MoveLimits::fraction_of(&speed, hw.speed_fraction);
-    limits.tolerance_rad = 0.01f64.to_radians();
     let mut pipeline = PipelineConfig::new(0.0, 1.0);
     pipeline.distortion = taught.calib.distortion;
     let mut cell = Cell {
@@ -244,10 +235,8 @@ impl Cell<'_> {
         if let Some(fault) = s.status.fault {
             bail!("the arm reported a fault ({fault}) at the node");
         }
+        self.taught.check_frame_size(f.width, f.height, "the camera")?;
         let cam = self.taught.calib.intrinsics;
-        if (f.width, f.height) != (cam.width, cam.height) {
-            bail!("the camera gives {} x {} frames, and the taught calibration is for {} x {}", f.width, f.height, cam.width, cam.height);
-        }
         let mut cfg = self.pipeline;
         cfg.max_value = f64::from((1u32 << f.significant_bits) - 1);
         let mut p = Pipeline::new(cfg, cam);

@@ -46,24 +46,20 @@ pub fn run(_: Args) -> anyhow::Result<()> {
 #[cfg(feature = "hardware")]
 pub use imp::run;
 #[cfg(feature = "hardware")]
-pub(crate) use imp::{goal_within_limits, interrupt_flag, outcome_line, supervised_move};
+pub(crate) use imp::{goal_within_limits, interrupt_flag, move_limits, outcome_line, supervised_move};
 
 #[cfg(feature = "hardware")]
 mod imp {
     use super::Args;
     use anyhow::{Context, Result, bail};
     use moment_servo_arm::joint_move::{MoveLimits, MoveOutcome, move_to};
-    use moment_servo_arm::udp_arm::{UdpArm, UdpArmConfig};
+    use moment_servo_arm::udp_arm::UdpArm;
     use moment_servo_core::robot::Robot;
     use std::path::Path;
     use std::sync::Arc;
     use std::sync::atomic::{AtomicBool, Ordering};
-    use std::time::Duration;
 
     pub fn run(args: Args) -> Result<()> {
-        if !(args.speed_fraction > 0.0 && args.speed_fraction <= 1.0) {
-            bail!("--speed-fraction must lie in (0, 1], got {}", args.speed_fraction);
-        }
         if !(args.tolerance_deg > 0.0 && args.tolerance_deg.is_finite()) {
             bail!("--tolerance-deg must be a positive number of degrees, got {}", args.tolerance_deg);
         }
@@ -87,13 +83,11 @@ mod imp {
             (None, None) => bail!("give the goal: --to taught:DIR or --joints-deg"),
         };
         goal_within_limits(&robot, &goal, &name)?;
-        let addr = super::super::arm_link::parse_uri(&args.arm, "--arm")?;
-        let key = super::super::arm_link::key(args.key.as_deref())?;
-        let link_timeout = Duration::from_millis(args.link_timeout_ms);
-        let cfg = UdpArmConfig { key, link_timeout, insecure: args.insecure, ..UdpArmConfig::new(addr, robot.dof()) };
+        let mut limits = move_limits(&robot, args.speed_fraction)?;
+        let cfg = super::super::arm_link::config(&args.arm, args.key.as_deref(), args.insecure, args.link_timeout_ms, robot.dof())?;
+        let addr = cfg.server;
         let (mut arm, first) = super::super::arm_link::connect_enabled(cfg)?;
         eprintln!("arm at {addr}: {name}, status {}", first.status);
-        let mut limits = MoveLimits::fraction_of(&speed_limits(&robot), args.speed_fraction);
         limits.tolerance_rad = args.tolerance_deg.to_radians();
         let stop = interrupt_flag()?;
         let out = supervised_move(&mut arm, &goal, &limits, &stop)?;
@@ -111,9 +105,13 @@ mod imp {
         }
     }
 
-    /// The URDF's speed limits, rad/s.
-    fn speed_limits(robot: &Robot) -> Vec<f64> {
-        robot.limits().iter().map(|l| l.velocity).collect()
+    /// A move's caps at `fraction` (0 < f <= 1, `--speed-fraction`) of the
+    /// URDF's speed limits ([`MoveLimits::fraction_of`]).
+    pub fn move_limits(robot: &Robot, fraction: f64) -> Result<MoveLimits> {
+        if !(fraction > 0.0 && fraction <= 1.0) {
+            bail!("--speed-fraction must lie in (0, 1], got {fraction}");
+        }
+        Ok(MoveLimits::fraction_of(&robot.limits().iter().map(|l| l.velocity).collect::<Vec<_>>(), fraction))
     }
 
     /// Refuses a goal outside the arm's joint ranges, naming the joint.

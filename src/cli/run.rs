@@ -122,9 +122,7 @@ pub fn run(args: Args) -> Result<()> {
     let images = report_images(&scene)?;
     let (summary, warnings) = match args.backend {
         Backend::Sim => {
-            if args.arm.is_some() || args.camera.is_some() || args.key.is_some() || args.insecure || args.max_latency_ms.is_some() {
-                bail!("--arm, --camera, --key, --insecure and --max-latency-ms need --backend hardware");
-            }
+            no_hardware_args(&args)?;
             eprintln!("images: {images_desc}");
             let profile = match args.mcap_profile {
                 McapProfile::Ros2 => crate::report::RecordFormat::McapRos2,
@@ -176,6 +174,14 @@ pub fn run(args: Args) -> Result<()> {
     Ok(())
 }
 
+/// Refuses the options of `--backend hardware` on the simulated backend.
+fn no_hardware_args(args: &Args) -> Result<()> {
+    if args.arm.is_some() || args.camera.is_some() || args.key.is_some() || args.insecure || args.max_latency_ms.is_some() {
+        bail!("--arm, --camera, --key, --insecure and --max-latency-ms need --backend hardware");
+    }
+    Ok(())
+}
+
 /// The files a run wrote in `out`, on stdout; one that did not converge
 /// (`what`: a run, a rehearsal) said on stderr.
 fn print_results(out: &Path, converged: bool, what: &str) {
@@ -200,26 +206,30 @@ fn taught_run(args: &Args, dir: &Path) -> Result<()> {
         bail!("--taught runs the paper's features on the taught network: method {} is not one of them", method.name());
     }
     let robot = args.scene.robot.robot.as_deref().context("--taught needs --robot")?;
-    if args.backend == Backend::Sim {
-        let Some(start) = &args.start_joints_deg else {
-            bail!(
-                "--taught rehearses on the simulated arm from --start-joints-deg (the joints it starts at), or runs a real cell with --backend hardware, --arm and --camera"
-            );
-        };
-        if args.arm.is_some() || args.camera.is_some() || args.key.is_some() || args.insecure || args.max_latency_ms.is_some() {
-            bail!("--arm, --camera, --key, --insecure and --max-latency-ms need --backend hardware");
+    // The rehearsal's start, or the real cell's run.
+    let start = match (args.backend, &args.start_joints_deg) {
+        (Backend::Sim, None) => bail!(
+            "--taught rehearses on the simulated arm from --start-joints-deg (the joints it starts at), or runs a real cell with --backend hardware, --arm and --camera"
+        ),
+        (Backend::Sim, Some(deg)) => {
+            no_hardware_args(args)?;
+            Some(deg.iter().map(|d| d.to_radians()).collect::<Vec<_>>())
         }
-        let taught = super::taught::Taught::load(dir, robot, method.needs_estimator())?;
-        return rehearse(&taught, args, &start.iter().map(|d| d.to_radians()).collect::<Vec<_>>());
-    }
-    if args.start_joints_deg.is_some() {
-        bail!("--start-joints-deg is the rehearsal's: on a real cell the arm starts where it stands (`moment-servo move` takes it there)");
-    }
+        (Backend::Hardware, Some(_)) => {
+            bail!(
+                "--start-joints-deg is the rehearsal's: on a real cell the arm starts where it stands (`moment-servo move` takes it there)"
+            )
+        }
+        (Backend::Hardware, None) if args.mcap.is_some() || args.rosbag.is_some() => {
+            bail!("--mcap and --rosbag are written by --backend sim runs only")
+        }
+        (Backend::Hardware, None) => None,
+    };
     let taught = super::taught::Taught::load(dir, robot, method.needs_estimator())?;
-    if args.mcap.is_some() || args.rosbag.is_some() {
-        bail!("--mcap and --rosbag are written by --backend sim runs only");
+    match start {
+        Some(q) => rehearse(&taught, args, &q),
+        None => hardware::run_taught(&taught, args),
     }
-    hardware::run_taught(&taught, args)
 }
 
 /// `run --taught DIR --start-joints-deg ...` (the simulated backend): the
@@ -480,16 +490,7 @@ pub(crate) mod hardware {
         // The camera's frames against the taught calibration, before the arm is reached.
         let mut source = open_camera(camera).with_context(|| format!("opening the camera {camera}"))?;
         let f = source.frame().with_context(|| format!("the first frame of {camera}"))?;
-        if (f.width, f.height) != (cam.width, cam.height) {
-            bail!(
-                "{}: calibrated for {} x {} frames, and the camera {camera} gives {} x {}: the calibration of another camera or mode",
-                taught.dir.join("camera_info.yaml").display(),
-                cam.width,
-                cam.height,
-                f.width,
-                f.height
-            );
-        }
+        taught.check_frame_size(f.width, f.height, &format!("the camera {camera}"))?;
         args::out_dir(out, "--out")?;
         let method = args.method.method;
         let est = taught.estimator(method)?;

@@ -255,6 +255,21 @@ impl Taught {
         )?)
     }
 
+    /// Refuses frames of another size than the taught calibration's, from
+    /// `source` (a camera, a CameraInfo topic).
+    pub fn check_frame_size(&self, width: u32, height: u32, source: &str) -> Result<()> {
+        let cam = self.calib.intrinsics;
+        if (width, height) != (cam.width, cam.height) {
+            bail!(
+                "{}: calibrated for {} x {} frames, and {source} gives {width} x {height}: the calibration of another camera or mode",
+                self.dir.join("camera_info.yaml").display(),
+                cam.width,
+                cam.height
+            );
+        }
+        Ok(())
+    }
+
     /// The cell's name: the folder's.
     pub fn name(&self) -> String {
         self.dir.file_name().map_or_else(|| self.dir.display().to_string(), |n| n.to_string_lossy().into_owned())
