@@ -144,6 +144,12 @@ mod node {
     use std::sync::atomic::{AtomicBool, Ordering};
     use std::time::{Duration, Instant};
 
+    /// What the node servos on: a scene's model, or a taught folder.
+    enum Known {
+        Model(Box<moment_servo_workbench::scene::Scene>),
+        Taught(Box<super::super::taught::Taught>),
+    }
+
     /// The zero command at the end of a run, published this many times,
     /// this far apart, before the node goes (300 ms of linger).
     const ZERO_LINGER_REPEATS: usize = 6;
@@ -206,53 +212,49 @@ mod node {
             super::super::args::out_new_dir(p, "--rosbag")?;
         }
         let method = args.method.method;
-        let taught = match &args.taught {
+        // What the servo knows of the cell: a scene's model, or what was taught.
+        let known = match &args.taught {
             Some(dir) => {
                 let robot = args.scene.robot.robot.as_deref().context("--taught needs --robot (the arm the cell was taught on)")?;
-                Some(super::super::taught::Taught::load(dir, robot, method.needs_estimator())?)
+                Known::Taught(Box::new(super::super::taught::Taught::load(dir, robot, method.needs_estimator())?))
             }
-            None => None,
+            None => Known::Model(Box::new(args.scene.open()?)),
         };
-        let scene = match &taught {
-            None => Some(args.scene.open()?),
-            Some(_) => None,
+        let (scene, taught) = match &known {
+            Known::Model(s) => (Some(s.as_ref()), None),
+            Known::Taught(t) => (None, Some(t.as_ref())),
         };
-        // What the servo knows of the cell: a scene's model, or what was taught.
-        let (src, images_desc): (Box<dyn moment_servo_core::source::MomentSource>, String) = match (&scene, &taught) {
-            (Some(scene), _) => super::super::source::scene_source(
-                args.imaging.renderer,
-                scene,
-                args.imaging.camera.supersample,
-                args.imaging.camera.ideal_camera,
-            )?,
-            (None, Some(t)) => (
-                Box::new(moment_servo_core::source::ExactCamera { cam: t.calib.intrinsics }),
-                format!("s* as taught in {}", t.dir.display()),
-            ),
-            (None, None) => unreachable!("a scene or a taught folder"),
+        let (src, images_desc, est) = match &known {
+            Known::Model(scene) => {
+                let (src, desc) = super::super::source::scene_source(
+                    args.imaging.renderer,
+                    scene,
+                    args.imaging.camera.supersample,
+                    args.imaging.camera.ideal_camera,
+                )?;
+                (src, desc, super::super::run::estimator(method, scene, args.method.net.as_deref())?)
+            }
+            Known::Taught(t) => {
+                let src: Box<dyn moment_servo_core::source::MomentSource> =
+                    Box::new(moment_servo_core::source::ExactCamera { cam: t.calib.intrinsics });
+                (src, format!("s* as taught in {}", t.dir.display()), t.estimator(method)?)
+            }
         };
-        let est = match (&scene, &taught) {
-            (Some(scene), _) => super::super::run::estimator(method, scene, args.method.net.as_deref())?,
-            (None, Some(t)) => t.estimator(method)?,
-            (None, None) => None,
-        };
-        let (target, robot, w_t_b, w_t_o, name, cd_t_o) = match (&scene, &taught) {
-            (Some(sc), _) => (&sc.target, sc.robot.clone(), sc.w_t_b, sc.w_t_o, sc.name.clone(), sc.desired.c_t_o),
-            (None, Some(t)) => {
+        let (target, robot, w_t_b, w_t_o, name, cd_t_o) = match &known {
+            Known::Model(sc) => (&sc.target, sc.robot.clone(), sc.w_t_b, sc.w_t_o, sc.name.clone(), sc.desired.c_t_o),
+            Known::Taught(t) => {
                 (&t.target, t.robot.clone(), nalgebra::Isometry3::identity(), super::super::taught::unknown_pose(), t.name(), t.cd_t_o)
             }
-            (None, None) => unreachable!("a scene or a taught folder"),
         };
-        let mut servo = match (&scene, &taught) {
-            (Some(scene), _) => Servo::new(
+        let mut servo = match &known {
+            Known::Model(scene) => Servo::new(
                 scene.servo_config(method),
                 &scene.target,
                 src.as_ref(),
                 est.as_ref().map(|e| e as &dyn TiltEstimator),
                 &scene.desired.c_t_o,
             )?,
-            (None, Some(t)) => t.servo(method, est.as_ref(), src.as_ref())?,
-            (None, None) => unreachable!("a scene or a taught folder"),
+            Known::Taught(t) => t.servo(method, est.as_ref(), src.as_ref())?,
         };
         if !(args.max_latency_ms.is_finite() && args.max_latency_ms > 0.0) {
             bail!("--max-latency-ms must be a positive number of milliseconds, got {}", args.max_latency_ms);
@@ -304,19 +306,9 @@ mod node {
         );
         let info = first(&info_sub, startup, &t.camera_info_topic, &stop)?;
         let (mut cam, mut distortion) = intrinsics_of(&info)?;
-        if let Some(tc) = &taught {
+        if let Some(tc) = taught {
+            tc.check_frame_size(cam.width, cam.height, &format!("the CameraInfo on {}", t.camera_info_topic))?;
             let want = tc.calib.intrinsics;
-            if (cam.width, cam.height) != (want.width, want.height) {
-                bail!(
-                    "{}: calibrated for {} x {} frames, and {} says {} x {}: the calibration of another camera or mode",
-                    tc.dir.join("camera_info.yaml").display(),
-                    want.width,
-                    want.height,
-                    t.camera_info_topic,
-                    cam.width,
-                    cam.height
-                );
-            }
             let off = [(cam.px, want.px), (cam.py, want.py), (cam.u0, want.u0), (cam.v0, want.v0)]
                 .iter()
                 .map(|(a, b)| (a - b).abs())
@@ -356,7 +348,7 @@ mod node {
         let camera = RosCamera::new(image_sub, Duration::from_millis(args.image_timeout_ms.max(1)), stop.clone(), counters.clone());
         let mut frames = FrameSource::new(Box::new(camera), cam);
         frames.distortion = distortion;
-        if let Some(scene) = &scene
+        if let Some(scene) = scene
             && let CameraModel::Realistic(m) = resolve::camera_model(scene, args.imaging.renderer, args.imaging.camera.ideal_camera)
         {
             frames.config = Some(super::super::run::hardware::frame_pipeline(&m, scene));
@@ -393,7 +385,7 @@ mod node {
             published: 0,
         };
         let mut sinks: Vec<Box<dyn StepSink + '_>> = vec![Box::new(outputs)];
-        if let (Some(dir), Some(scene)) = (&args.rosbag, &scene) {
+        if let (Some(dir), Some(scene)) = (&args.rosbag, scene) {
             let mut ms = mcap_scene(scene, args.method.method);
             ms.cam = cam;
             sinks.extend(open_records(vec![McapOut { path: dir.clone(), format: RecordFormat::Rosbag2, scene: ms }])?);
@@ -415,7 +407,7 @@ mod node {
         for w in &warnings {
             eprintln!("warning: {w}");
         }
-        if let Some(t) = &taught {
+        if let Some(t) = taught {
             let b_t_c = moment_servo_core::servo::Plant::b_t_c(&plant);
             let (v, ended) = t.summary_json(&summary, &steps, &b_t_c)?;
             let path = args.out.join("summary.json");
