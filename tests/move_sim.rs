@@ -47,20 +47,12 @@ fn move_arrives_within_the_tolerance_and_stops_on_a_fault_or_a_silent_arm() {
     assert!(out.status.success(), "{said}");
     let line = String::from_utf8_lossy(&out.stdout);
     assert!(line.starts_with("moved; the arm stands at [") && line.contains("at 10 % of the speed limits"), "{line}");
-    let off: f64 = line
-        .split(", ")
-        .find_map(|p| p.strip_suffix(" deg from the goal [").or(None))
-        .map_or_else(|| line.split("] deg, ").nth(1).unwrap().split(' ').next().unwrap().parse().unwrap(), |v| v.parse().unwrap());
+    // "... [q] deg, OFF deg from the goal [...]"
+    let off: f64 = line.split("] deg, ").nth(1).and_then(|r| r.split(" deg from the goal").next()).unwrap().parse().unwrap();
     assert!(off <= 0.05, "{line}");
-    let pid = served.child.id().to_string();
-    assert!(Command::new("kill").args(["-INT", &pid]).status().unwrap().success());
-    let mut served = served;
-    assert!(served.child.wait().unwrap().success());
-    let r: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&report).unwrap()).unwrap();
-    let (mm, deg) = (r["final_pose_error_mm"].as_f64().unwrap(), r["final_pose_error_deg"].as_f64().unwrap());
+    let (mm, deg, r) = served.stop_report(&report);
     println!("moved to Task 1's desired joints: the camera {mm:.3} mm and {deg:.3} deg from the desired view");
     assert!(mm < 0.5 && deg < 0.1, "{r}");
-    drop(served);
 
     // The e-stop, 1 s into the move.
     let served = serve(root, &["task1", "--ideal-camera", "--duration-s", "300", "--estop-after-s", "1"]);

@@ -213,18 +213,12 @@ fn teach_learns_task1_s_star_from_the_served_desired_view_and_refuses_bad_input(
     assert_eq!(last.len(), header.len());
     assert!(last[col].is_empty() && !last[header.iter().position(|h| *h == "beta_est_deg").unwrap()].is_empty(), "{log}");
     // The cell's truth, written as it stops.
-    let pid = served.child.id().to_string();
-    assert!(Command::new("kill").args(["-INT", &pid]).status().unwrap().success());
-    let mut served = served;
-    assert!(served.child.wait().unwrap().success());
-    let r: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&report).unwrap()).unwrap();
-    let (mm, deg) = (r["final_pose_error_mm"].as_f64().unwrap(), r["final_pose_error_deg"].as_f64().unwrap());
+    let (mm, deg, r) = served.stop_report(&report);
     println!(
         "run --taught: the camera {mm:.3} mm and {deg:.3} deg from Task 1's desired view (the cell's truth); {to_taught_mm:.3} mm from the taught view by the joints"
     );
     assert!(mm < 2.0 && deg < 0.5, "{r}");
     assert!(to_taught_mm < 2.0, "{summary}");
-    drop(served);
 
     // A camera that stops mid-teach: one line naming the frame, nothing written.
     // (every frame leaves 50 ms late, so that 1000 frames take 50 s)

@@ -113,6 +113,19 @@ impl Drop for Served {
     }
 }
 
+impl Served {
+    /// Stops the cell as Ctrl-C does (SIGINT), which must exit cleanly, and
+    /// reads the `--report` it wrote at `path`: final_pose_error_mm,
+    /// final_pose_error_deg, and the whole report.
+    pub fn stop_report(mut self, path: &std::path::Path) -> (f64, f64, serde_json::Value) {
+        let pid = self.child.id().to_string();
+        assert!(std::process::Command::new("kill").args(["-INT", &pid]).status().unwrap().success());
+        assert!(self.child.wait().unwrap().success());
+        let r: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(path).unwrap()).unwrap();
+        (r["final_pose_error_mm"].as_f64().unwrap(), r["final_pose_error_deg"].as_f64().unwrap(), r)
+    }
+}
+
 /// Starts `moment-servo serve-sim ARGS` in `root` and waits for its `arm`
 /// and `camera` lines.
 pub fn serve(root: &std::path::Path, args: &[&str]) -> Served {
